@@ -1,0 +1,77 @@
+"""Pinhole camera model (3), (6)–(7) and the linear parameterisation of Property 1, (9)–(11).
+
+θ = [d11 d12 d13 d14 d21 d22 d23 d24 d31 d32 d33] is D = [R_cam_base, t_cam_base] row-major
+without d34 (see ../shared/paper/NOTES.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+K_AXIS = np.array([0.0, 0.0, 1.0])  # k = [0, 0, 1]ᵀ
+
+
+def look_at_extrinsics(position_base: np.ndarray, look_at_base: np.ndarray) -> np.ndarray:
+    """D = [R_cam_base, t_cam_base] of a camera at ``position_base`` looking at ``look_at_base``.
+
+    Vision frame: z along the optical axis, y as close to base −z (down) as possible, x = y × z.
+    """
+    position_base = np.asarray(position_base, float)
+    z = np.asarray(look_at_base, float) - position_base
+    norm = np.linalg.norm(z)
+    if norm < 1e-9:
+        raise ValueError("camera.look_at_m coincides with camera.position_m")
+    z = z / norm
+    down = np.array([0.0, 0.0, -1.0])
+    x = np.cross(down, z)
+    if np.linalg.norm(x) < 1e-6:
+        raise ValueError("camera optical axis is vertical: the image's up direction is undefined")
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R_cam_base = np.vstack([x, y, z])
+    t_cam_base = -R_cam_base @ position_base
+    return np.hstack([R_cam_base, t_cam_base[:, None]])
+
+
+def theta_from_D(D: np.ndarray) -> np.ndarray:
+    """θ (11,) from D (3, 4): all entries but d34."""
+    return np.asarray(D, float).reshape(-1)[:11].copy()
+
+
+def D_from_theta(theta: np.ndarray, d34: float) -> np.ndarray:
+    """D (3, 4) from θ (11,) and d34."""
+    return np.append(np.asarray(theta, float), d34).reshape(3, 4)
+
+
+def project(K: np.ndarray, D: np.ndarray, P_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(6)–(7): pixels (N, 2) and depths z = d3ᵀ bx (N,) of base-frame points P_base (N, 3)."""
+    Xc = P_base @ D[:, :3].T + D[:, 3]  # (N, 3) camera-frame points
+    z = Xc[:, 2]
+    uvw = Xc @ K.T
+    return uvw[:, :2] / z[:, None], z
+
+
+def B(gamma: np.ndarray) -> np.ndarray:
+    """(10): B(γ) (11, 3) with γ, γ, γ[0:3] down the block diagonal; Bᵀθ = Dγ − d34 γ4 k."""
+    out = np.zeros((11, 3))
+    out[0:4, 0] = gamma
+    out[4:8, 1] = gamma
+    out[8:11, 2] = gamma[:3]
+    return out
+
+
+def Phi(K: np.ndarray, eta: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+    """(9): Φ(η, γ) = B(γ)(k ηᵀ − Kᵀ)  (11, 3).  η: (3,), γ: (4,)."""
+    return B(gamma) @ (np.outer(K_AXIS, eta) - K.T)
+
+
+def y(K: np.ndarray, eta: np.ndarray, gamma: np.ndarray, d34: float) -> np.ndarray:
+    """(9): y(η, γ) = d34 γ4 (K k − η)  (3,)."""
+    return d34 * gamma[3] * (K[:, 2] - eta)
+
+
+def prediction_error(
+    K: np.ndarray, p: np.ndarray, bx: np.ndarray, theta_hat: np.ndarray, d34: float
+) -> np.ndarray:
+    """ε_p := y(p, bx) − Φᵀ(p, bx) θ̂  (Sec. IV, Fig. 5); zero for θ̂ = θ by (11).  (3,)"""
+    return y(K, p, bx, d34) - Phi(K, p, bx).T @ theta_hat

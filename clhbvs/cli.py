@@ -1,0 +1,123 @@
+"""The ``clhbvs`` command line: thin commands that parse, validate, delegate and report."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from clhbvs.config import ConfigError, load_config
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="CL-HBVS experiment runner: simulate, log and measure adaptive visual servoing.",
+)
+
+SetOpt = Annotated[
+    Optional[list[str]],
+    typer.Option("--set", help="Override a config field: dotted.path=value (value is YAML)."),
+]
+
+
+def _fail(msg: str, code: int = 2) -> None:
+    typer.echo(f"error: {msg}", err=True)
+    raise typer.Exit(code)
+
+
+def _load(config: Path, overrides: list[str] | None):
+    try:
+        cfg = load_config(config, overrides or [])
+        from clhbvs.experiment import build_setup
+
+        return cfg, build_setup(cfg)
+    except ConfigError as exc:
+        _fail(str(exc))
+
+
+SUMMARY_KEYS = (
+    "status", "sim_duration_s", "wall_time_s", "real_time_factor", "theta_rel_error_final",
+    "theta_convergence_time_s", "pixel_error_rms_steady", "rotation_error_mean_steady",
+    "depth_tracking_error_max_steady_m", "depth_estimation_error_max_steady_m",
+    "psi_min_eig_frozen", "d34_true", "d34_used",
+)
+
+
+def _summary(metrics: dict) -> str:
+    lines = []
+    for k in SUMMARY_KEYS:
+        v = metrics.get(k)
+        lines.append(f"  {k:36s} {v:.6g}" if isinstance(v, float) else f"  {k:36s} {v}")
+    return "\n".join(lines)
+
+
+@app.command()
+def run(
+    config: Annotated[Path, typer.Argument(help="Experiment config (YAML).")],
+    set_: SetOpt = None,
+    runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Where run dirs go.")] = Path("runs"),
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress, no summary.")] = False,
+) -> None:
+    """Simulate CONFIG and write a run directory; its path is the last line printed."""
+    from clhbvs.runner import run_to_dir
+
+    cfg, _ = _load(config, set_)
+    progress = None
+    bar = None
+    if not quiet and sys.stderr.isatty():
+        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+        bar = Progress(
+            TextColumn(f"[bold]{cfg.name}"), BarColumn(),
+            TextColumn("{task.completed:.0f}/{task.total:.0f} s sim"), TimeRemainingColumn(),
+            transient=True,
+        )
+        task = bar.add_task("run", total=cfg.duration_s)
+        bar.start()
+
+        def progress(t: float) -> None:
+            bar.update(task, completed=t)
+
+    try:
+        run_dir, metrics = run_to_dir(cfg, runs_dir, str(config), set_ or [], progress)
+    except ConfigError as exc:
+        _fail(str(exc))
+    finally:
+        if bar is not None:
+            bar.stop()
+    if not quiet:
+        typer.echo(_summary(metrics))
+    typer.echo(str(run_dir))
+    if metrics["status"] != "completed":
+        typer.echo(f"error: run {metrics['status']}: {metrics.get('reason', '')}", err=True)
+        raise typer.Exit(1)
+
+
+@app.command()
+def validate(
+    config: Annotated[Path, typer.Argument(help="Experiment config (YAML).")],
+    set_: SetOpt = None,
+) -> None:
+    """Run every check on CONFIG without simulating."""
+    cfg, setup = _load(config, set_)
+    typer.echo(f"{config}: ok ({cfg.duration_s:g} s, {cfg.estimator.kind}, d34 used "
+               f"{setup.d34_used:.4f}, true {setup.D_true[2, 3]:.4f})")
+
+
+@app.command()
+def metrics(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory.")],
+) -> None:
+    """Recompute metrics.json of RUN_DIR from its log and print it."""
+    from clhbvs.runner import LOG_NAME, metrics_for_run
+
+    if not (run_dir / LOG_NAME).is_file() or not (run_dir / "manifest.json").is_file():
+        _fail(f"{run_dir}: not a run directory (needs manifest.json and {LOG_NAME})")
+    typer.echo(json.dumps(metrics_for_run(run_dir), indent=2))
+
+
+if __name__ == "__main__":
+    app()

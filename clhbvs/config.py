@@ -1,0 +1,283 @@
+"""Experiment configuration: frozen pydantic models loaded from YAML, with ``--set`` overrides.
+
+Every float is finite; unknown keys are errors. ``ConfigError`` carries messages that name the
+field path (``estimator.theta0``) or the file.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+# strict: a YAML boolean (true/on/yes) or a string such as "1e-3" (YAML 1.1 reads it as text)
+# is never taken for a number; ints are accepted as floats.
+FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+PosFloat = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
+Vec3 = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
+
+
+class ConfigError(ValueError):
+    """A configuration problem; the message names the field path or the file."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class CameraConfig(_Model):
+    width_px: Annotated[int, Field(strict=True, gt=0)] = 640
+    height_px: Annotated[int, Field(strict=True, gt=0)] = 480
+    fps: PosFloat = 30.0
+    K: Annotated[list[Vec3], Field(min_length=3, max_length=3)] = [
+        [608.0, 0.0, 327.0],
+        [0.0, 608.0, 232.0],
+        [0.0, 0.0, 1.0],
+    ]
+    position_m: Vec3  # true camera position in {B} (simulator only)
+    look_at_m: Vec3  # a point on the optical axis, in {B}
+    pixel_noise_std_px: NonNegFloat = 0.0
+
+    @field_validator("K")
+    @classmethod
+    def _check_K(cls, K: list[list[float]]) -> list[list[float]]:
+        if K[2] != [0.0, 0.0, 1.0] or K[1][0] != 0.0 or K[0][0] <= 0 or K[1][1] <= 0:
+            raise ValueError("K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0")
+        return K
+
+
+class CalibrationConfig(_Model):
+    """A seeded perturbation of the true extrinsics standing in for a ViSP calibration D̂_r."""
+
+    rotation_error_deg: NonNegFloat = 1.0
+    translation_error_m: NonNegFloat = 0.02
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0  # the perturbation's own seed
+
+
+class TagConfig(_Model):
+    size_m: PosFloat = 0.2
+    center_in_hand_m: Vec3 = [0.07, 0.0, 0.06]
+
+
+class RobotConfig(_Model):
+    q0: Annotated[list[FiniteFloat], Field(min_length=7, max_length=7)]
+    velocity_gain: PosFloat = 150.0  # k_v of the computed-torque velocity loop (1/s)
+    tag: TagConfig = TagConfig()
+
+
+class ControllerConfig(_Model):
+    Kp: Vec3 = [4e-5, 4e-5, 0.2]
+    Komega: Vec3 = [0.2, 0.2, 0.2]
+    lambda_v: PosFloat = 2.0
+    lambda_omega: PosFloat = 2.0
+
+    @field_validator("Kp", "Komega")
+    @classmethod
+    def _positive(cls, v: list[float]) -> list[float]:
+        if min(v) <= 0:
+            raise ValueError("gains must be positive definite (every diagonal entry > 0)")
+        return v
+
+
+class EstimatorConfig(_Model):
+    kind: Literal["composite", "gradient", "fixed"] = "composite"
+    gamma: PosFloat = 0.4  # Γ = γ I
+    kappa: NonNegFloat = 15.0
+    rho: PosFloat = 3.0
+    t_e_s: PosFloat = 25.0
+    tau_d_s: PosFloat = 25.0
+    theta0: Annotated[list[FiniteFloat], Field(min_length=11, max_length=11)]
+    d34: Union[Literal["reference", "truth"], PosFloat] = "reference"
+    d34_scale: PosFloat = 1.0  # multiplies the chosen d34 (a deliberate prior error)
+    # low-pass filter of the regressor (Φ, y) before it enters Ψ_e; 0 = the paper's raw law
+    regressor_filter_s: NonNegFloat = 0.0
+
+    @field_validator("d34", mode="before")
+    @classmethod
+    def _d34(cls, v: Any) -> Any:
+        if isinstance(v, bool):
+            raise ValueError(
+                f"got the boolean {v!r} (YAML reads a bare true/yes/on as a boolean): "
+                "use a number, 'reference' or 'truth'"
+            )
+        return v
+
+
+class Waypoint(_Model):
+    t_s: NonNegFloat
+    position_m: Vec3  # Q_e in {B}
+    rotation_deg: Vec3 = [0.0, 0.0, 0.0]  # rotation vector applied to the nominal orientation
+
+
+class ExcitationConfig(_Model):
+    until_s: NonNegFloat = 25.0
+    position_amplitude_m: Vec3 = [0.0, 0.0, 0.0]
+    rotation_amplitude_deg: Vec3 = [0.0, 0.0, 0.0]
+    frequency_hz: Vec3 = [0.13, 0.21, 0.17]
+
+
+class TrajectoryConfig(_Model):
+    waypoints: Annotated[list[Waypoint], Field(min_length=1)]
+    excitation: ExcitationConfig = ExcitationConfig()
+    reference: Waypoint | None = None  # pose of ℵ_r (t_s ignored); default: the first waypoint
+
+    @field_validator("waypoints")
+    @classmethod
+    def _increasing(cls, wps: list[Waypoint]) -> list[Waypoint]:
+        ts = [w.t_s for w in wps]
+        if ts[0] != 0.0 or any(b <= a for a, b in zip(ts, ts[1:])):
+            raise ValueError(f"waypoint times must start at 0 and increase strictly, got {ts}")
+        return wps
+
+
+class ExperimentConfig(_Model):
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$", min_length=1, max_length=64)]
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0
+    duration_s: PosFloat
+    physics_hz: PosFloat = 990.0
+    camera: CameraConfig
+    calibration: CalibrationConfig = CalibrationConfig()
+    robot: RobotConfig
+    controller: ControllerConfig = ControllerConfig()
+    estimator: EstimatorConfig
+    trajectory: TrajectoryConfig
+
+    @model_validator(mode="after")
+    def _rates(self) -> ExperimentConfig:
+        ratio = self.physics_hz / self.camera.fps
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                f"physics_hz ({self.physics_hz:g}) must be a whole multiple of camera.fps "
+                f"({self.camera.fps:g}) so that the controller runs on physics steps"
+            )
+        if self.trajectory.waypoints[-1].t_s > self.duration_s + 1e-9:
+            raise ValueError("the last trajectory waypoint lies after duration_s")
+        return self
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.physics_hz / self.camera.fps))
+
+
+# ---- loading ----------------------------------------------------------------------------------
+
+
+def _format_validation_error(err: ValidationError, source: str) -> str:
+    lines = [f"{source}: invalid configuration"]
+    for e in err.errors():
+        path = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        msg = e["msg"]
+        if e["type"] == "missing":
+            msg = "required field is missing"
+        elif e["type"] == "extra_forbidden":
+            msg = "unknown field"
+        lines.append(f"  {path}: {msg}")
+    return "\n".join(lines)
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys."""
+
+
+def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    keys = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in keys:
+            raise ConfigError(f"duplicate key {key!r} at line {key_node.start_mark.line + 1}")
+        keys.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML: {exc}") from None
+
+
+def _reject_nonfinite(obj: Any, path: str, source: str) -> None:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        raise ConfigError(f"{source}: {path or '(top level)'}: {obj!r} is not a finite number")
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _reject_nonfinite(v, f"{path}.{k}" if path else str(k), source)
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            _reject_nonfinite(v, f"{path}.{i}", source)
+
+
+def apply_override(data: dict, assignment: str) -> dict:
+    """Apply one ``dotted.path=value`` (value parsed as YAML) to a nested dict (copy)."""
+    if "=" not in assignment:
+        raise ConfigError(f"--set {assignment!r}: expected dotted.path=value")
+    path, raw = assignment.split("=", 1)
+    keys = path.strip().split(".")
+    if not all(keys):
+        raise ConfigError(f"--set {assignment!r}: empty field name in {path!r}")
+    value = parse_yaml(raw, f"--set {path}")
+    out = _deep_copy(data)
+    node: Any = out
+    for i, k in enumerate(keys[:-1]):
+        if isinstance(node, list) and k.isdigit() and int(k) < len(node):
+            node = node[int(k)]
+            continue
+        if not isinstance(node, dict):
+            raise ConfigError(f"--set {path}: {'.'.join(keys[: i + 1])} is not a section")
+        node = node.setdefault(k, {})
+    last = keys[-1]
+    if isinstance(node, list) and last.isdigit() and int(last) < len(node):
+        node[int(last)] = value
+    elif isinstance(node, dict):
+        node[last] = value
+    else:
+        raise ConfigError(f"--set {path}: {'.'.join(keys[:-1])} is not a section")
+    return out
+
+
+def _deep_copy(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _deep_copy(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_deep_copy(v) for v in obj]
+    return obj
+
+
+def build_config(data: Any, source: str) -> ExperimentConfig:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: the top level must be a mapping of fields")
+    _reject_nonfinite(data, "", source)
+    try:
+        return ExperimentConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_validation_error(err, source)) from None
+
+
+def load_config(path: str | Path, overrides: list[str] | None = None) -> ExperimentConfig:
+    """Load a YAML config and apply ``--set`` overrides; raises ConfigError naming the problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found")
+    data = parse_yaml(path.read_text(), str(path))
+    for ov in overrides or []:
+        data = apply_override(data, ov)
+    source = str(path) + (" (with --set overrides)" if overrides else "")
+    return build_config(data, source)
+
+
+def config_to_yaml(cfg: ExperimentConfig) -> str:
+    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)

@@ -1,0 +1,144 @@
+"""The HBVS kinematics (20)–(22), the control law (25) and Properties 2–3, (27)–(28).
+
+Shapes: J_v (4, n) homogeneous translational Jacobian of Q_e (last row 0), J_w (3, n),
+D (3, 4), p (2,) pixel of Q_e, e_v, e_w (3,).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from clhbvs.frames import L_omega
+
+
+def A_e(K: np.ndarray, D: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(20): A_e(p) = K D − p0 d3ᵀ with p0 = [u, v, 0]  (3, 4)."""
+    A = K @ D
+    A[0] -= p[0] * D[2]
+    A[1] -= p[1] * D[2]
+    return A
+
+
+def Q_matrix(K: np.ndarray, D: np.ndarray, p: np.ndarray, e_v: np.ndarray) -> np.ndarray:
+    """(22): Q(p, e_v) = A_e(p) + ½ e_v d3ᵀ  (3, 4)."""
+    return A_e(K, D, p) + 0.5 * np.outer(e_v, D[2])
+
+
+def J_p(
+    K: np.ndarray,
+    D: np.ndarray,
+    p: np.ndarray,
+    e_v: np.ndarray,
+    vartheta: np.ndarray,
+    J_v: np.ndarray,
+    J_w: np.ndarray,
+) -> np.ndarray:
+    """(22): J_p = [Q J_v; L_ω R_cam_base J_ω]  (6, n)."""
+    return np.vstack([Q_matrix(K, D, p, e_v) @ J_v, L_omega(vartheta) @ D[:, :3] @ J_w])
+
+
+def damped_pinv(
+    J: np.ndarray, eps: float = 0.02, lam_max: float = 0.05
+) -> tuple[np.ndarray, np.ndarray]:
+    """Robust pseudo-inverse: SVD with damping that grows only as σ_min falls below ``eps``.
+
+    J⁺ = V diag(σ/(σ² + λ²)) Uᵀ,  λ² = (1 − (σ_min/eps)²) lam_max² when σ_min < eps, else 0.
+    Returns (J⁺, singular values).
+    """
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    smin = s[-1]
+    lam2 = (1.0 - (smin / eps) ** 2) * lam_max**2 if smin < eps else 0.0
+    return Vt.T @ ((s / (s**2 + lam2))[:, None] * U.T), s
+
+
+def Y1(
+    K: np.ndarray,
+    p: np.ndarray,
+    e_v: np.ndarray,
+    J_v: np.ndarray,
+    J_w: np.ndarray,
+    eta1: np.ndarray,
+    eta2: np.ndarray,
+) -> np.ndarray:
+    """Property 2, (27): Y1 = [Φ_r1 η2 − Φ_y1 η1, …]  (11, n).
+
+    Φ_yi = Φ(p0 − e_v/2, J_vi), Φ_ri = B([J_ωi; 0]) (NOTES.md: J_ω, not J_v), so that
+    Y1ᵀ θ = J_vᵀ Qᵀ η1 + J_ωᵀ R_cam_baseᵀ η2.
+    """
+    eta = np.array([p[0], p[1], 0.0]) - 0.5 * e_v
+    # Φ_yi η1 = B(J_vi) c with c = k (ηᵀ η1) − Kᵀ η1
+    c = -K.T @ eta1
+    c[2] += eta @ eta1
+    n = J_v.shape[1]
+    out = np.empty((11, n))
+    out[0:3] = J_w * eta2[0] - J_v[0:3] * c[0]
+    out[3] = -J_v[3] * c[0]
+    out[4:7] = J_w * eta2[1] - J_v[0:3] * c[1]
+    out[7] = -J_v[3] * c[1]
+    out[8:11] = J_w * eta2[2] - J_v[0:3] * c[2]
+    return out
+
+
+def Y2(bx: np.ndarray, eta: np.ndarray) -> np.ndarray:
+    """Property 3, (28): Y2(q, η) = B(bx) k ηᵀ  (11, 3), so ẑ η = Y2ᵀ θ̂ + d34 η."""
+    out = np.zeros((11, 3))
+    out[8:11] = np.outer(bx[:3], eta)
+    return out
+
+
+@dataclass(frozen=True)
+class Gains:
+    Kp: np.ndarray  # (3,) diagonal of K_p
+    Kw: np.ndarray  # (3,) diagonal of K_ω
+    lambda_v: float
+    lambda_w: float
+
+
+@dataclass(frozen=True)
+class LawOutput:
+    qdot_c: np.ndarray  # (n,)
+    eta1: np.ndarray  # K_p e_v
+    eta2: np.ndarray  # L_ωᵀ K_ω e_ω
+    pdot_er: np.ndarray  # (24)
+    z_hat: float
+    cond: float  # condition number of the row-scaled Ĵ_p
+
+
+def hbvs_law(
+    K: np.ndarray,
+    D_hat: np.ndarray,
+    gains: Gains,
+    p: np.ndarray,
+    bx: np.ndarray,
+    J_v: np.ndarray,
+    J_w: np.ndarray,
+    e_v: np.ndarray,
+    e_w: np.ndarray,
+    vartheta: np.ndarray,
+    pdot_ed: np.ndarray,
+    varthetadot_d: np.ndarray,
+) -> LawOutput:
+    """(24)–(25): q̇_c = Ĵ_p⁺ [ẑ ṗ_er; ϑ̇_r] − J_vᵀ Q̂ᵀ K_p e_v − J_ωᵀ R̂ᵀ L_ωᵀ K_ω e_ω."""
+    pdot_er = pdot_ed - gains.lambda_v * e_v  # (24)
+    varthetadot_r = varthetadot_d - gains.lambda_w * e_w
+    z_hat = float(D_hat[2] @ bx)  # (7) with θ̂
+    Lw = L_omega(vartheta)
+    Qh = Q_matrix(K, D_hat, p, e_v)
+    R_hat = D_hat[:, :3]
+    Jp = np.vstack([Qh @ J_v, Lw @ R_hat @ J_w])
+    # The pseudo-inverse of a full-row-rank J_p does not depend on row scaling; scaling the pixel
+    # rows by 1/f only makes the damping threshold dimensionless.
+    scale = np.array([1.0 / K[0, 0], 1.0 / K[1, 1], 1.0, 1.0, 1.0, 1.0])
+    Js = scale[:, None] * Jp
+    Js_pinv, s = damped_pinv(Js)
+    Jp_pinv = Js_pinv * scale[None, :]
+    eta1 = gains.Kp * e_v
+    eta2 = Lw.T @ (gains.Kw * e_w)
+    qdot_c = (
+        Jp_pinv @ np.concatenate([z_hat * pdot_er, varthetadot_r])
+        - J_v.T @ (Qh.T @ eta1)
+        - J_w.T @ (R_hat.T @ eta2)
+    )
+    return LawOutput(qdot_c, eta1, eta2, pdot_er, z_hat, float(s[0] / max(s[-1], 1e-300)))

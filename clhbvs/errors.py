@@ -1,0 +1,67 @@
+"""Pose measurement from the image and the extended errors (13)–(18).
+
+``HomographyMeasurer`` turns four pixels into (R̃, α) using the reference pixels p_ri and the
+(once inferred, then constant) reference-plane normal n_r.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from clhbvs.frames import matrix_to_rotvec
+from clhbvs.homography import (
+    decompose,
+    estimate_homography,
+    euclidean_homography,
+    infer_plane_normal,
+    rotation_given_normal,
+)
+
+
+@dataclass(frozen=True)
+class PoseMeasurement:
+    R_tilde: np.ndarray  # R̃ = R Rᵣᵀ (3, 3)
+    alpha: float  # α = z_r / z of Q_e
+    vartheta: np.ndarray  # ϑ = μφ of R̃ (14) (3,)
+
+
+class HomographyMeasurer:
+    """(1)–(5), (14)–(15): pixels of the N ≥ 4 points → (R̃, α, ϑ)."""
+
+    def __init__(self, K: np.ndarray, p_ref: np.ndarray):
+        self.K = np.asarray(K, float)
+        self.K_inv = np.linalg.inv(self.K)
+        self.p_ref = np.asarray(p_ref, float)  # (N, 2)
+        self.x_ref = np.c_[self.p_ref, np.ones(len(self.p_ref))] @ self.K_inv.T  # (N, 3)
+        self.n_r: np.ndarray | None = None
+
+    def H_alpha(self, p: np.ndarray) -> tuple[np.ndarray, float]:
+        G = estimate_homography(self.p_ref, p)
+        return euclidean_homography(G, self.K, self.K_inv, self.x_ref[0])
+
+    def fix_normal(self, frames: list[np.ndarray]) -> np.ndarray:
+        """Infer n_r from several pixel frames (e.g. the known desired trajectory)."""
+        sets = [decompose(self.H_alpha(p)[0], self.x_ref) for p in frames]
+        self.n_r = infer_plane_normal(sets)
+        return self.n_r
+
+    def measure(self, p: np.ndarray) -> PoseMeasurement:
+        if self.n_r is None:
+            raise RuntimeError("the reference-plane normal is not fixed yet (call fix_normal)")
+        H, alpha = self.H_alpha(p)
+        R = rotation_given_normal(H, self.n_r)
+        return PoseMeasurement(R, alpha, matrix_to_rotvec(R))
+
+
+def extended_translation(p_e1: np.ndarray, alpha: float) -> np.ndarray:
+    """(17): p_e = [u, v, −ln α].  p_e1: pixel (2,) of Q_e."""
+    return np.array([p_e1[0], p_e1[1], -np.log(alpha)])
+
+
+def extended_errors(
+    p_e1: np.ndarray, alpha: float, vartheta: np.ndarray, p_ed: np.ndarray, vartheta_d: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(18) e_v = p_e − p_ed and (13) e_ω = ϑ − ϑ_d."""
+    return extended_translation(p_e1, alpha) - p_ed, vartheta - vartheta_d

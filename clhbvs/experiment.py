@@ -1,0 +1,243 @@
+"""The one closed loop: clocks, rates and wiring. Owns no mathematics.
+
+Physics at ``physics_hz``; the kinematic controller and the estimator at the camera rate with
+zero-order hold of q̇_c; every control tick is written to the sink.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+import pybullet as pb
+
+from clhbvs.camera import (
+    D_from_theta,
+    Phi,
+    look_at_extrinsics,
+    prediction_error,
+    project,
+    theta_from_D,
+    y,
+)
+from clhbvs.config import ConfigError, ExperimentConfig
+from clhbvs.control import Gains, Y1, Y2, hbvs_law
+from clhbvs.errors import HomographyMeasurer, extended_errors
+from clhbvs.estimator import Estimator
+from clhbvs.frames import rotvec_to_matrix
+from clhbvs.robot import Panda, tag_mount
+from clhbvs.trajectory import TagTrajectory, desired_features
+
+IMAGE_MARGIN_PX = 2.0
+
+
+class Sink(Protocol):
+    def write(self, topic: str, t: float, msg: dict) -> None: ...
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Everything fixed before the loop starts (derived from the config alone)."""
+
+    K: np.ndarray
+    D_true: np.ndarray
+    D_ref: np.ndarray  # calibrated reference D̂_r
+    d34_used: float
+    theta0: np.ndarray
+    P_tag: np.ndarray  # (4, 3) in the tag frame
+    T_hand_tag: np.ndarray
+    trajectory: TagTrajectory
+    R_cam_tag_ref: np.ndarray
+    z_ref: float
+    p_ref: np.ndarray  # (4, 2) reference pixels p_ri
+    n_r: np.ndarray  # reference-plane normal inferred from the desired image trajectory
+
+
+def calibrated_reference(D_true: np.ndarray, rot_deg: float, trans_m: float, seed: int):
+    """D̂_r: the true extrinsics perturbed by a seeded rotation and translation of given sizes."""
+    rng = np.random.default_rng([seed, 7919])
+    axis, direction = rng.normal(size=3), rng.normal(size=3)
+    R = rotvec_to_matrix(axis / np.linalg.norm(axis) * np.deg2rad(rot_deg)) @ D_true[:, :3]
+    t = D_true[:, 3] + direction / np.linalg.norm(direction) * trans_m
+    return np.hstack([R, t[:, None]])
+
+
+def _in_image(pix: np.ndarray, z: np.ndarray, cfg: ExperimentConfig) -> bool:
+    w, h, m = cfg.camera.width_px, cfg.camera.height_px, IMAGE_MARGIN_PX
+    return bool(
+        np.all(z > 0)
+        and np.all(pix[:, 0] >= m)
+        and np.all(pix[:, 0] <= w - 1 - m)
+        and np.all(pix[:, 1] >= m)
+        and np.all(pix[:, 1] <= h - 1 - m)
+    )
+
+
+def build_setup(cfg: ExperimentConfig) -> Setup:
+    K = np.array(cfg.camera.K)
+    try:
+        D_true = look_at_extrinsics(cfg.camera.position_m, cfg.camera.look_at_m)
+    except ValueError as exc:
+        raise ConfigError(f"camera: {exc}") from None
+    cal = cfg.calibration
+    D_ref = calibrated_reference(D_true, cal.rotation_error_deg, cal.translation_error_m, cal.seed)
+    est = cfg.estimator
+    if est.d34 == "reference":
+        d34 = float(D_ref[2, 3])
+    elif est.d34 == "truth":
+        d34 = float(D_true[2, 3])
+    else:
+        d34 = float(est.d34)
+    d34 *= est.d34_scale
+    theta0 = theta_from_D(D_ref) if est.kind == "fixed" else np.array(est.theta0)
+
+    T_hand_tag, P_tag = tag_mount(cfg.robot.tag.size_m, cfg.robot.tag.center_in_hand_m)
+    # nominal tag orientation: facing the camera, tag y = image up
+    R0 = D_true[:, :3].T @ np.diag([1.0, -1.0, -1.0])
+    tr = cfg.trajectory
+    wps = tr.waypoints
+    exc = tr.excitation
+    traj = TagTrajectory(
+        times=[w.t_s for w in wps],
+        positions=[w.position_m for w in wps],
+        rotvecs=[np.deg2rad(w.rotation_deg) for w in wps],
+        R0=R0,
+        exc_until=exc.until_s,
+        exc_pos_amp=exc.position_amplitude_m,
+        exc_rot_amp=np.deg2rad(exc.rotation_amplitude_deg),
+        exc_freq=exc.frequency_hz,
+    )
+    ref = tr.reference or wps[0]
+    R_base_tag_ref = rotvec_to_matrix(np.deg2rad(ref.rotation_deg)) @ R0
+    P_ref_base = np.asarray(ref.position_m) + P_tag @ R_base_tag_ref.T
+    p_ref, z_all = project(K, D_true, P_ref_base)
+    if not _in_image(p_ref, z_all, cfg):
+        raise ConfigError("trajectory.reference: the reference tag pose is not inside the image")
+    R_cam_tag_ref = D_true[:, :3] @ R_base_tag_ref
+
+    # the desired image trajectory must stay in view; it also tells n_r apart (no ground truth)
+    measurer = HomographyMeasurer(K, p_ref)
+    frames = []
+    for t in np.linspace(0.0, cfg.duration_s, 61):
+        s = traj.sample(float(t))
+        pix, z = project(K, D_true, s.p + P_tag @ s.R.T)
+        if not _in_image(pix, z, cfg):
+            raise ConfigError(f"trajectory: the desired tag leaves the image at t = {t:.1f} s")
+        frames.append(pix)
+    n_r = measurer.fix_normal(frames)
+    return Setup(
+        K, D_true, D_ref, d34, theta0, P_tag, T_hand_tag, traj, R_cam_tag_ref,
+        float(z_all[0]), p_ref, n_r,
+    )
+
+
+@dataclass
+class RunResult:
+    status: str  # completed | failed
+    reason: str
+    sim_duration_s: float
+    n_ticks: int
+    setup: Setup
+
+
+def run_experiment(
+    cfg: ExperimentConfig,
+    sink: Sink,
+    setup: Setup | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> RunResult:
+    """Simulate the closed loop of (25) + (34) and write every control tick to ``sink``."""
+    S = setup or build_setup(cfg)
+    K = S.K
+    rng = np.random.default_rng(cfg.seed)
+    fps = cfg.camera.fps
+    dt = 1.0 / fps
+    n_ticks = int(round(cfg.duration_s * fps)) + 1
+    sigma = cfg.camera.pixel_noise_std_px
+    c = cfg.controller
+    gains = Gains(np.array(c.Kp), np.array(c.Komega), c.lambda_v, c.lambda_omega)
+    e = cfg.estimator
+    est = Estimator(
+        e.kind, S.theta0, e.gamma, e.kappa, e.rho, e.t_e_s, e.tau_d_s, dt, e.regressor_filter_s
+    )
+    theta_true = theta_from_D(S.D_true)
+    theta_ref, d34_ref = theta_from_D(S.D_ref), float(S.D_ref[2, 3])
+    measurer = HomographyMeasurer(K, S.p_ref)
+    measurer.n_r = S.n_r
+
+    client = pb.connect(pb.DIRECT)
+    try:
+        robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag, cfg.robot.velocity_gain)
+        robot.reset(np.array(cfg.robot.q0))
+        status, reason, t = "completed", "", 0.0
+        for k in range(n_ticks):
+            t = k * dt
+            q9, qd9 = robot.joint_state()
+            kin = robot.kinematics(q9)
+            P_base = kin.bx[:3] + S.P_tag @ kin.R_base_tag.T
+            pix_true, z_pts = project(K, S.D_true, P_base)
+            if not _in_image(pix_true, z_pts, cfg):
+                status, reason = "failed", f"the tag left the image at t = {t:.3f} s"
+                break
+            pix = pix_true + rng.normal(0.0, sigma, pix_true.shape) if sigma > 0 else pix_true
+            meas = measurer.measure(pix)
+            des = desired_features(
+                K, S.D_true, S.P_tag, S.trajectory.sample(t), S.R_cam_tag_ref, S.z_ref
+            )
+            e_v, e_w = extended_errors(pix[0], meas.alpha, meas.vartheta, des.p_ed, des.vartheta_d)
+            theta_hat = est.theta_hat
+            D_hat = D_from_theta(theta_hat, S.d34_used)
+            law = hbvs_law(
+                K, D_hat, gains, pix[0], kin.bx, kin.J_v, kin.J_w, e_v, e_w, meas.vartheta,
+                des.pdot_ed, des.varthetadot_d,
+            )
+            qd_c = robot.limit_command(q9, law.qdot_c)
+            p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
+            # (34): composite learning from Q_e's measured pixel and known base position
+            Y1_qd = Y1(K, pix[0], e_v, kin.J_v, kin.J_w, law.eta1, law.eta2) @ qd9[:7]
+            Y2_Kpe = Y2(kin.bx, law.pdot_er) @ law.eta1
+            xi = est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, S.d34_used), Y1_qd, Y2_Kpe)
+            if not np.all(np.isfinite(est.theta_hat)):
+                status, reason = "failed", f"the estimate became non-finite at t = {t:.3f} s"
+                break
+            sink.write("/clhbvs/tick", t, {
+                "t": t,
+                "q": q9[:7].tolist(),
+                "qd": qd9[:7].tolist(),
+                "qd_c": qd_c.tolist(),
+                "tau": robot.tau.tolist(),
+                "p": pix.reshape(-1).tolist(),
+                "p_d": des.p_d.reshape(-1).tolist(),
+                "e_v": e_v.tolist(),
+                "e_w": e_w.tolist(),
+                "vartheta": meas.vartheta.tolist(),
+                "vartheta_d": des.vartheta_d.tolist(),
+                "alpha": meas.alpha,
+                "alpha_d": des.alpha_d,
+                "z_hat": law.z_hat,
+                "z_d": des.z_d,
+                "theta_hat": theta_hat.tolist(),
+                "xi": xi.tolist(),
+                "psi_min_eig": est.psi_min_eig,
+                "window_frozen": float(est.window.frozen),
+                "eps_p": prediction_error(K, p_h, kin.bx, theta_hat, S.d34_used).tolist(),
+                "eps_p_ref": prediction_error(K, p_h, kin.bx, theta_ref, d34_ref).tolist(),
+                "jp_cond": law.cond,
+            })
+            sink.write("/clhbvs/ground_truth", t, {
+                "t": t,
+                "theta": theta_true.tolist(),
+                "d34": float(S.D_true[2, 3]),
+                "z": float(z_pts[0]),
+                "p_true": pix_true.reshape(-1).tolist(),
+                "x_base": kin.bx[:3].tolist(),
+            })
+            if progress is not None and k % 30 == 0:
+                progress(t)
+            if k < n_ticks - 1:
+                robot.qdot_c = qd_c
+                robot.step(cfg.substeps)
+        return RunResult(status, reason, t, k + 1, S)
+    finally:
+        pb.disconnect(client)

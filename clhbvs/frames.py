@@ -1,0 +1,107 @@
+"""SO(3) helpers: skew, angle-axis (rotation vectors), Jacobians of the exponential map, L_ω.
+
+Frame convention (used everywhere in clhbvs):
+
+* ``R_a_b`` / ``T_a_b`` maps coordinates expressed in frame *b* into frame *a*:
+  ``p_a = R_a_b @ p_b + t_a_b``. Neighbouring subscripts cancel:
+  ``T_cam_ee = T_cam_base @ T_base_ee``.
+* Frames: ``base`` = the robot base {B}; ``cam`` = the camera {C} in the *vision* convention
+  (x right, y down, z forward along the optical axis); ``tag`` = the end-effector frame {E},
+  whose origin is the feature point Q_e = Q_1 and whose z axis is the tag's outward normal.
+* The paper's extrinsic matrix is ``D = [R_cam_base, t_cam_base]`` (3×4).
+* Points are ``p_base`` (3,), stacks ``P_base`` (N, 3); homogeneous points carry a trailing 1.
+* Rotation vectors ``ϑ = μ φ`` with φ ∈ [0, π] (eqs. (14)–(15)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_EPS = 1e-9
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]× such that skew(a) @ b = a × b.  v: (3,) → (3, 3)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def rotvec_to_matrix(rv: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula: exp([rv]×).  rv: (3,) → (3, 3)."""
+    phi = float(np.linalg.norm(rv))
+    S = skew(rv)
+    if phi < 1e-6:  # second-order Taylor expansion
+        return np.eye(3) + S + 0.5 * S @ S
+    return np.eye(3) + (np.sin(phi) / phi) * S + ((1.0 - np.cos(phi)) / phi**2) * S @ S
+
+
+def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
+    """Angle-axis ϑ = μφ of a rotation matrix, eqs. (14)–(15).  R: (3, 3) → (3,).
+
+    Numerically robust near φ = 0 (first-order) and φ = π (axis from the symmetric part).
+    """
+    cos_phi = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
+    phi = float(np.arccos(cos_phi))
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # sin φ · μ
+    if phi < 1e-6:
+        return w  # sin φ ≈ φ
+    if phi < np.pi - 1e-4:
+        return w * (phi / np.sin(phi))  # (15): [μ]× = (R − Rᵀ) / (2 sin φ)
+    # near π: R ≈ 2μμᵀ − I, take the largest column of (R + I)/2 for the axis
+    M = 0.5 * (R + np.eye(3))
+    k = int(np.argmax(np.diag(M)))
+    mu = M[:, k] / np.sqrt(max(M[k, k], _EPS))
+    if np.dot(mu, w) < 0:
+        mu = -mu
+    return mu / np.linalg.norm(mu) * phi
+
+
+def _sinc(x: float) -> float:
+    return 1.0 if abs(x) < 1e-12 else float(np.sin(x) / x)
+
+
+def L_omega(rv: np.ndarray) -> np.ndarray:
+    """L_ω(ϑ) of (16): ϑ̇ = L_ω ω for dR/dt = [ω]× R (the inverse left Jacobian of SO(3)).
+
+    L_ω = I − (φ/2)[μ]× + (1 − sinc(φ)/sinc²(φ/2)) [μ]×².   rv: (3,) → (3, 3)
+    """
+    phi = float(np.linalg.norm(rv))
+    if phi < 1e-9:
+        return np.eye(3) - 0.5 * skew(rv)
+    S = skew(rv / phi)
+    c = 1.0 - _sinc(phi) / _sinc(0.5 * phi) ** 2
+    return np.eye(3) - 0.5 * phi * S + c * S @ S
+
+
+def left_jacobian(rv: np.ndarray) -> np.ndarray:
+    """Left Jacobian J_l of SO(3): ω = J_l(ϑ) ϑ̇ for R = exp([ϑ]×), dR/dt = [ω]× R.
+
+    J_l = I + (1 − cos φ)/φ² [ϑ]× + (φ − sin φ)/φ³ [ϑ]×²  (the inverse of L_ω).  rv: (3,) → (3, 3)
+    """
+    phi = float(np.linalg.norm(rv))
+    S = skew(rv)
+    if phi < 1e-6:
+        return np.eye(3) + 0.5 * S + S @ S / 6.0
+    return (
+        np.eye(3)
+        + ((1.0 - np.cos(phi)) / phi**2) * S
+        + ((phi - np.sin(phi)) / phi**3) * S @ S
+    )
+
+
+def project_to_so3(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation matrix (orthogonal Procrustes, det = +1).  M: (3, 3) → (3, 3)."""
+    U, _, Vt = np.linalg.svd(M)
+    S = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    return U @ S @ Vt
+
+
+def quat_xyzw_to_matrix(q) -> np.ndarray:
+    """pybullet's (x, y, z, w) quaternion → rotation matrix (3, 3)."""
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )

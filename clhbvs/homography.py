@@ -1,0 +1,133 @@
+"""Homography estimation (4), normalisation to the Euclidean H of (1), and its decomposition.
+
+Convention of (1): x_i = α_i (R̃ + (t̃/d_r) n_rᵀ) x_ri with x normalised image coordinates,
+R̃ = R Rᵣᵀ the rotation from the reference plane pose to the current one, n_r the (constant)
+unit normal of the reference plane ℵ_r in {C} with n_rᵀ X = d_r for points X of ℵ_r.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from clhbvs.frames import project_to_so3, skew
+
+
+def _normalising_transform(pts: np.ndarray) -> np.ndarray:
+    """Hartley normalisation: centroid to 0, mean distance √2.  pts: (N, 2) → T (3, 3)."""
+    c = pts.mean(axis=0)
+    d = np.mean(np.linalg.norm(pts - c, axis=1))
+    s = np.sqrt(2.0) / max(d, 1e-12)
+    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+
+
+def estimate_homography(p_ref: np.ndarray, p_cur: np.ndarray) -> np.ndarray:
+    """Projective homography G of (4), p_cur ∝ G p_ref, by the normalised DLT.
+
+    p_ref, p_cur: (N, 2) pixel coordinates, N ≥ 4 → G (3, 3) with ‖G‖_F = 1.
+    """
+    p_ref = np.asarray(p_ref, float)
+    p_cur = np.asarray(p_cur, float)
+    if p_ref.shape != p_cur.shape or p_ref.ndim != 2 or p_ref.shape[1] != 2:
+        raise ValueError(f"point arrays must both be (N, 2), got {p_ref.shape} and {p_cur.shape}")
+    n = p_ref.shape[0]
+    if n < 4:
+        raise ValueError(f"a homography needs at least 4 correspondences, got {n}")
+    T1, T2 = _normalising_transform(p_ref), _normalising_transform(p_cur)
+    a = np.c_[p_ref, np.ones(n)] @ T1.T
+    b = np.c_[p_cur, np.ones(n)] @ T2.T
+    A = np.zeros((2 * n, 9))
+    A[0::2, 3:6] = -a
+    A[0::2, 6:9] = b[:, 1:2] * a
+    A[1::2, 0:3] = a
+    A[1::2, 6:9] = -b[:, 0:1] * a
+    _, _, Vt = np.linalg.svd(A)
+    Gn = Vt[-1].reshape(3, 3)
+    G = np.linalg.solve(T2, Gn @ T1)
+    return G / np.linalg.norm(G)
+
+
+def euclidean_homography(
+    G: np.ndarray, K: np.ndarray, K_inv: np.ndarray, x_r1: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """H = K⁻¹ G K scaled so that its middle singular value is 1 and e3ᵀ H x_r1 > 0.
+
+    Returns (H, α) with α = z_r/z = 1 / (e3ᵀ H x_r1) the depth ratio of Q_e (1), (4).
+    """
+    H = K_inv @ G @ K
+    H = H / np.linalg.svd(H, compute_uv=False)[1]
+    s = H[2] @ x_r1
+    if s < 0:
+        H, s = -H, -s
+    return H, 1.0 / s
+
+
+@dataclass(frozen=True)
+class HomographySolution:
+    R: np.ndarray  # R̃ (3, 3)
+    t_over_d: np.ndarray  # t̃ / d_r (3,)
+    n: np.ndarray  # n_r (3,), unit
+
+
+def decompose(H: np.ndarray, x_ref: np.ndarray | None = None) -> list[HomographySolution]:
+    """All decompositions H = R + (t/d) nᵀ (Ma, Soatto, Košecká, Sastry, §5.3.3).
+
+    H must be normalised (middle singular value 1). With ``x_ref`` (N, 3) normalised reference
+    points, only the solutions that put every point in front of the camera (nᵀ x > 0) are kept
+    (two, in general). A pure rotation (σ1 ≈ σ3) has no defined normal: returns [] then.
+    """
+    W, s, Vt = np.linalg.svd(H.T @ H)
+    V = Vt.T
+    if np.linalg.det(V) < 0:
+        V = -V
+    s1, s3 = s[0], s[2]
+    if s1 - s3 < 1e-10:
+        return []
+    v1, v2, v3 = V[:, 0], V[:, 1], V[:, 2]
+    a, b = np.sqrt(max(1.0 - s3, 0.0)), np.sqrt(max(s1 - 1.0, 0.0))
+    den = np.sqrt(s1 - s3)
+    sols = []
+    for u in ((a * v1 + b * v3) / den, (a * v1 - b * v3) / den):
+        U = np.column_stack([v2, u, skew(v2) @ u])
+        Hv2, Hu = H @ v2, H @ u
+        Wm = np.column_stack([Hv2, Hu, skew(Hv2) @ Hu])
+        R = Wm @ U.T
+        n = skew(v2) @ u
+        t = (H - R) @ n
+        sols.append(HomographySolution(R, t, n))
+        sols.append(HomographySolution(R, -t, -n))
+    if x_ref is not None:
+        sols = [sol for sol in sols if np.all(x_ref @ sol.n > 0)]
+    return sols
+
+
+def infer_plane_normal(solution_sets: list[list[HomographySolution]]) -> np.ndarray:
+    """The normal common to every frame's candidate set (n_r is constant over the run).
+
+    Each frame offers (usually) two physically valid candidates; only the true normal recurs in
+    all of them when the frames differ in motion. Uses no ground truth.
+    """
+    sets = [s for s in solution_sets if s]
+    if len(sets) < 2:
+        raise ValueError("need at least two non-degenerate homographies to infer the plane normal")
+    best, best_cost = None, np.inf
+    for cand in sets[0]:
+        cost = sum(min(np.arccos(np.clip(cand.n @ o.n, -1, 1)) for o in other) for other in sets[1:])
+        if cost < best_cost:
+            best, best_cost = cand.n, cost
+    return best / np.linalg.norm(best)
+
+
+def rotation_given_normal(H: np.ndarray, n_r: np.ndarray) -> np.ndarray:
+    """R̃ from a normalised H and the known plane normal n_r.
+
+    For w ⊥ n_r, H w = R̃ w exactly, so R̃ [w1 w2 n_r] = [Hw1 Hw2 Hw1×Hw2]; the nearest rotation
+    (Procrustes) is robust to noise and continuous — no switching between solutions.
+    """
+    w1 = np.cross(n_r, [1.0, 0.0, 0.0] if abs(n_r[0]) < 0.9 else [0.0, 1.0, 0.0])
+    w1 /= np.linalg.norm(w1)
+    w2 = np.cross(n_r, w1)
+    a, b = H @ w1, H @ w2
+    M = np.column_stack([a, b, np.cross(a, b)]) @ np.vstack([w1, w2, n_r])
+    return project_to_so3(M)

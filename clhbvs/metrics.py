@@ -1,0 +1,87 @@
+"""Run metrics computed from the log alone (``metrics.json``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+STEADY_FROM_S = 30.0
+TABLE1_TIMES_S = (31.0, 42.0, 53.0, 64.0, 75.0, 86.0, 95.0, 100.0)
+CONVERGED_REL_ERROR = 0.01
+
+
+def theta_rel_error(theta_hat: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """‖θ̃‖/‖θ‖ per tick.  theta_hat, theta: (T, 11) → (T,)"""
+    return np.linalg.norm(theta_hat - theta, axis=1) / np.linalg.norm(theta, axis=1)
+
+
+def convergence_time(t: np.ndarray, rel: np.ndarray, tol: float = CONVERGED_REL_ERROR):
+    """First time after which rel stays below tol (None if it never does)."""
+    above = np.nonzero(rel >= tol)[0]
+    if len(above) == 0:
+        return float(t[0])
+    if above[-1] == len(t) - 1:
+        return None
+    return float(t[above[-1] + 1])
+
+
+def _scale_fit(theta_hat: np.ndarray, theta: np.ndarray) -> dict:
+    """θ̂/θ per entry (None where θ_i = 0) and the best scale c with θ̂ ≈ c θ (NOTES: the d34
+    scale effect gives c = d34_used / d34_true), with the residual relative to ‖θ‖."""
+    ratio = [float(a / b) if abs(b) > 1e-9 else None for a, b in zip(theta_hat, theta)]
+    c = float(theta_hat @ theta / (theta @ theta))
+    resid = float(np.linalg.norm(theta_hat - c * theta) / np.linalg.norm(theta))
+    return {"theta_ratio_final": ratio, "theta_scale_final": c, "theta_scale_residual": resid}
+
+
+def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
+    tick, gt = log["/clhbvs/tick"], log["/clhbvs/ground_truth"]
+    t = tick["t"]
+    if len(t) == 0:
+        raise ValueError("the log holds no control tick")
+    theta = gt["theta"]
+    rel = theta_rel_error(tick["theta_hat"], theta)
+    z, z_hat, z_d = gt["z"], tick["z_hat"], tick["z_d"]
+    steady = t >= STEADY_FROM_S - 1e-9
+    pix_err = np.linalg.norm(tick["e_v"][:, :2], axis=1)
+    rot_err = np.linalg.norm(tick["e_w"], axis=1)
+
+    def steady_stat(x: np.ndarray, fn) -> float | None:
+        return float(fn(x[steady])) if steady.any() else None
+
+    frozen = np.nonzero(tick["window_frozen"] > 0.5)[0]
+    table1 = []
+    for ts in TABLE1_TIMES_S:
+        if ts > t[-1] + 1e-9:
+            continue
+        k = int(np.argmin(np.abs(t - ts)))
+        table1.append({
+            "t_s": ts,
+            "z_hat_m": float(z_hat[k]),
+            "z_m": float(z[k]),
+            "z_d_m": float(z_d[k]),
+            "theta_rel_error_pct": float(100.0 * rel[k]),
+        })
+    eps_after = t >= (float(t[frozen[0]]) if len(frozen) else np.inf)
+    return {
+        "sim_duration_s": float(t[-1]),
+        "n_ticks": int(len(t)),
+        "theta_true": theta[-1].tolist(),
+        "theta_hat_final": tick["theta_hat"][-1].tolist(),
+        "theta_rel_error_initial": float(rel[0]),
+        "theta_rel_error_final": float(rel[-1]),
+        **_scale_fit(tick["theta_hat"][-1], theta[-1]),
+        "d34_true": float(gt["d34"][-1]),
+        "theta_convergence_time_s": convergence_time(t, rel),
+        "pixel_error_rms_steady": steady_stat(pix_err, lambda x: np.sqrt(np.mean(x**2))),
+        "pixel_error_max_steady": steady_stat(pix_err, np.max),
+        "rotation_error_mean_steady": steady_stat(rot_err, np.mean),
+        "depth_tracking_error_max_steady_m": steady_stat(np.abs(z - z_d), np.max),
+        "depth_estimation_error_max_steady_m": steady_stat(np.abs(z_hat - z), np.max),
+        "psi_min_eig_frozen": float(tick["psi_min_eig"][frozen[0]]) if len(frozen) else None,
+        "eps_p_mean_after_te": float(np.mean(np.linalg.norm(tick["eps_p"][eps_after], axis=1)))
+        if eps_after.any() else None,
+        "eps_p_ref_mean_after_te": float(
+            np.mean(np.linalg.norm(tick["eps_p_ref"][eps_after], axis=1))
+        ) if eps_after.any() else None,
+        "table1": table1,
+    }

@@ -1,0 +1,69 @@
+"""The log's channels and their fields: one JSON message per control tick per channel.
+
+Each field is a number or a flat array of numbers; the JSON Schemas below are written into the
+MCAP so that any MCAP tool (Foxglove, ``mcap cat``) can decode the messages.
+"""
+
+from __future__ import annotations
+
+import json
+
+# field name → (length or 0 for a scalar, description)
+TICK_FIELDS: dict[str, tuple[int, str]] = {
+    "t": (0, "sim time (s)"),
+    "q": (7, "joint positions (rad)"),
+    "qd": (7, "joint velocities (rad/s)"),
+    "qd_c": (7, "commanded joint velocities q̇_c of (25), after limits (rad/s)"),
+    "tau": (7, "joint torques applied in the last physics step (N·m)"),
+    "p": (8, "measured pixels of Q_1..Q_4, (u, v) interleaved (px)"),
+    "p_d": (8, "desired pixels of Q_1..Q_4 (px)"),
+    "e_v": (3, "extended translation error (18): px, px, 1"),
+    "e_w": (3, "rotation error (13) (rad)"),
+    "vartheta": (3, "angle-axis of R̃ (14) (rad)"),
+    "vartheta_d": (3, "angle-axis of R̃_d (rad)"),
+    "alpha": (0, "depth ratio α = z_r / z"),
+    "alpha_d": (0, "desired depth ratio α_d"),
+    "z_hat": (0, "estimated depth ẑ of Q_e (m)"),
+    "z_d": (0, "desired depth z_d of Q_e (m)"),
+    "theta_hat": (11, "estimate θ̂"),
+    "xi": (11, "generalised prediction error ξ (32)"),
+    "psi_min_eig": (0, "λ_min(Ψ_e)"),
+    "window_frozen": (0, "1 once Ψ_e is frozen at T_e, else 0"),
+    "eps_p": (3, "prediction error ε_p with θ̂"),
+    "eps_p_ref": (3, "prediction error ε_p with the calibrated reference θ̂_r"),
+    "jp_cond": (0, "condition number of the row-scaled Ĵ_p"),
+}
+
+TRUTH_FIELDS: dict[str, tuple[int, str]] = {
+    "t": (0, "sim time (s)"),
+    "theta": (11, "true θ"),
+    "d34": (0, "true d34"),
+    "z": (0, "true depth of Q_e (m)"),
+    "p_true": (8, "noise-free pixels of Q_1..Q_4 (px)"),
+    "x_base": (3, "position of Q_e in {B} (m)"),
+}
+
+TOPICS = {"/clhbvs/tick": TICK_FIELDS, "/clhbvs/ground_truth": TRUTH_FIELDS}
+
+
+def json_schema(title: str, fields: dict[str, tuple[int, str]]) -> bytes:
+    props = {}
+    for name, (n, desc) in fields.items():
+        if n:
+            props[name] = {
+                "type": "array",
+                "items": {"type": "number"},
+                "minItems": n,
+                "maxItems": n,
+                "description": desc,
+            }
+        else:
+            props[name] = {"type": "number", "description": desc}
+    schema = {
+        "title": title,
+        "type": "object",
+        "properties": props,
+        "required": list(fields),
+        "additionalProperties": False,
+    }
+    return json.dumps(schema, ensure_ascii=False).encode()

@@ -1,0 +1,179 @@
+"""The simulated Franka Panda: the only module that imports pybullet.
+
+Boundary conventions: pybullet quaternions are (x, y, z, w); ``calculateJacobian`` takes its
+point relative to the link's centre of mass, expressed in the link's inertial frame.
+The tag frame {E} is rigidly attached to ``panda_hand``: ``T_hand_tag``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+import pybullet_data
+
+from clhbvs.frames import quat_xyzw_to_matrix, skew
+
+ARM_JOINTS = list(range(7))
+FINGER_JOINTS = [9, 10]
+MOVABLE = ARM_JOINTS + FINGER_JOINTS  # pybullet's DoF order for dynamics calls
+HAND_LINK = 8
+FINGER_OPENING_M = 0.02
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """What the controller may know from the robot model, for Q_e (the tag-frame origin)."""
+
+    bx: np.ndarray  # homogeneous position of Q_e in {B} (4,)
+    J_v: np.ndarray  # (4, 7) homogeneous translational Jacobian (last row 0)
+    J_w: np.ndarray  # (3, 7) rotational Jacobian
+    R_base_tag: np.ndarray  # (3, 3)
+
+
+class Panda:
+    """Torque-controlled Panda with a computed-torque joint-velocity loop at the physics rate.
+
+    The loop: q̈* = k_v (q̇_c − q̇); τ = ID(q, q̇, q̈*) (pybullet's inverse dynamics, which
+    includes gravity and Coriolis terms), clamped to the URDF efforts.
+    """
+
+    def __init__(
+        self,
+        client: int,
+        physics_dt: float,
+        T_hand_tag: np.ndarray,
+        velocity_gain: float = 150.0,
+        limit_margin_rad: float = 0.05,
+    ):
+        self.client = client
+        self.dt = physics_dt
+        self.kv = velocity_gain
+        self.limit_margin = limit_margin_rad
+        pb.setTimeStep(physics_dt, physicsClientId=client)
+        pb.setGravity(0, 0, -9.81, physicsClientId=client)
+        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
+        self.body = pb.loadURDF(
+            "franka_panda/panda.urdf",
+            useFixedBase=True,
+            flags=pb.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=client,
+        )
+        for j in range(-1, pb.getNumJoints(self.body, physicsClientId=client)):
+            pb.changeDynamics(
+                self.body, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=client
+            )
+        info = [pb.getJointInfo(self.body, j, physicsClientId=client) for j in MOVABLE]
+        self.q_lower = np.array([i[8] for i in info[:7]])
+        self.q_upper = np.array([i[9] for i in info[:7]])
+        self.effort = np.array([i[10] for i in info])
+        self.qd_max = np.array([i[11] for i in info[:7]])
+        # default velocity motors would fight the torques: disable them
+        pb.setJointMotorControlArray(
+            self.body, MOVABLE, pb.VELOCITY_CONTROL, forces=[0.0] * len(MOVABLE),
+            physicsClientId=client,
+        )
+        self.T_hand_tag = np.asarray(T_hand_tag, float)
+        # Poses come from the hand's centre-of-mass frame (getLinkState's worldLinkFrame* outputs
+        # are rounded to float32, too coarse for finite differences). calculateJacobian at the
+        # inertial offset is the Jacobian of the centre of mass (checked against finite
+        # differences); other points are moved there by J_w.
+        dyn = pb.getDynamicsInfo(self.body, HAND_LINK, physicsClientId=client)
+        self._com_local = list(dyn[3])
+        R_hand_inertial = quat_xyzw_to_matrix(dyn[4])
+        self._T_inertial_tag = np.eye(4)
+        self._T_inertial_tag[:3, :3] = R_hand_inertial.T @ self.T_hand_tag[:3, :3]
+        self._T_inertial_tag[:3, 3] = R_hand_inertial.T @ (self.T_hand_tag[:3, 3] - dyn[3])
+        self.qdot_c = np.zeros(7)
+        self.tau = np.zeros(7)
+
+    # ---- state ---------------------------------------------------------------------------
+    def reset(self, q0: np.ndarray) -> None:
+        for j, qj in zip(ARM_JOINTS, q0):
+            pb.resetJointState(self.body, j, float(qj), 0.0, physicsClientId=self.client)
+        for j in FINGER_JOINTS:
+            pb.resetJointState(self.body, j, FINGER_OPENING_M, 0.0, physicsClientId=self.client)
+        self.qdot_c = np.zeros(7)
+        self.tau = np.zeros(7)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, q̇) of all 9 DoFs (arm first, then the fingers)."""
+        st = pb.getJointStates(self.body, MOVABLE, physicsClientId=self.client)
+        return np.array([s[0] for s in st]), np.array([s[1] for s in st])
+
+    # ---- kinematics ----------------------------------------------------------------------
+    def _com_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        ls = pb.getLinkState(
+            self.body, HAND_LINK, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        return np.array(ls[0]), quat_xyzw_to_matrix(ls[1])
+
+    def tag_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position of Q_e, R_base_tag) in {B} at the current state."""
+        c, R = self._com_pose()
+        return c + R @ self._T_inertial_tag[:3, 3], R @ self._T_inertial_tag[:3, :3]
+
+    def kinematics(self, q9: np.ndarray) -> Kinematics:
+        """bx(q), J_v(q), J_ω(q) of Q_e at the current state: what the controller knows (21)."""
+        c, R_c = self._com_pose()
+        p = c + R_c @ self._T_inertial_tag[:3, 3]
+        zeros = [0.0] * len(MOVABLE)
+        Jt, Jr = pb.calculateJacobian(
+            self.body, HAND_LINK, self._com_local, q9.tolist(), zeros, zeros,
+            physicsClientId=self.client,
+        )
+        J_w = np.asarray(Jr)[:, :7]
+        J_v = np.zeros((4, 7))
+        J_v[:3] = np.asarray(Jt)[:, :7] - skew(p - c) @ J_w  # v_x = v_c + ω × (x − c)
+        return Kinematics(np.append(p, 1.0), J_v, J_w, R_c @ self._T_inertial_tag[:3, :3])
+
+    # ---- low-level control ---------------------------------------------------------------
+    def limit_command(self, q: np.ndarray, qdot_c: np.ndarray) -> np.ndarray:
+        """Respect joint velocity limits (uniform scaling keeps the direction) and position
+        limits (no velocity that would carry a joint past its margin within 0.1 s)."""
+        lo = (self.q_lower + self.limit_margin - q[:7]) / 0.1
+        hi = (self.q_upper - self.limit_margin - q[:7]) / 0.1
+        qd = np.clip(qdot_c, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
+        ratio = np.max(np.abs(qd) / self.qd_max)
+        return qd / ratio if ratio > 1.0 else qd
+
+    def step(self, n_steps: int) -> None:
+        """Advance n physics steps tracking ``self.qdot_c`` (zero-order hold)."""
+        c, body = self.client, self.body
+        qdd = np.zeros(len(MOVABLE))
+        for _ in range(n_steps):
+            st = pb.getJointStates(body, MOVABLE, physicsClientId=c)
+            q = [s[0] for s in st]
+            qd = [s[1] for s in st]
+            for i in range(7):
+                qdd[i] = self.kv * (self.qdot_c[i] - qd[i])
+            for i in (7, 8):  # fingers: hold the opening
+                qdd[i] = 400.0 * (FINGER_OPENING_M - q[i]) - 40.0 * qd[i]
+            tau = np.clip(
+                pb.calculateInverseDynamics(body, q, qd, qdd.tolist(), physicsClientId=c),
+                -self.effort,
+                self.effort,
+            )
+            pb.setJointMotorControlArray(
+                body, MOVABLE, pb.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=c
+            )
+            pb.stepSimulation(physicsClientId=c)
+        self.tau = tau[:7]
+
+
+def tag_mount(size_m: float, center_hand_m) -> tuple[np.ndarray, np.ndarray]:
+    """T_hand_tag (4, 4) and the tag points P_tag (4, 3) in the tag frame.
+
+    The square plate is mounted on the side of the hand, facing along hand +x (tag z = hand x),
+    its "up" (tag y) along hand −z, so that with the hand pointing down the tag faces forward.
+    ``center_hand_m`` is the plate centre in the hand frame. Q_1 = Q_e is the corner at
+    (−s/2, −s/2): Q_1..Q_4 run bottom-left, bottom-right, top-right, top-left as seen facing it.
+    """
+    s = size_m
+    R_hand_tag = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    T = np.eye(4)
+    T[:3, :3] = R_hand_tag
+    T[:3, 3] = np.asarray(center_hand_m, float) + R_hand_tag @ np.array([-s / 2, -s / 2, 0.0])
+    P_tag = np.array([[0.0, 0.0, 0.0], [s, 0.0, 0.0], [s, s, 0.0], [0.0, s, 0.0]])
+    return T, P_tag

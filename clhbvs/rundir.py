@@ -1,0 +1,89 @@
+"""Run directories: unique creation, atomic JSON/text writes, the manifest."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import secrets
+import socket
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+
+PACKAGES = ("clhbvs", "numpy", "scipy", "pybullet", "mcap", "pydantic", "typer", "rerun-sdk",
+            "opencv-python-headless")
+
+
+def create_run_dir(root: str | Path, name: str) -> Path:
+    """runs/<name>-<UTC timestamp>-<random suffix>/, created exclusively (never reused)."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    for _ in range(100):
+        path = root / f"{name}-{stamp}-{secrets.token_hex(3)}"
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            continue
+    raise RuntimeError(f"could not create a unique run directory under {root}")
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write via a temp file in the same directory, fsync, then rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_write_json(path: str | Path, obj) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def _git_info() -> dict:
+    repo = Path(__file__).resolve().parent.parent
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=5
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo,
+            capture_output=True, text=True, timeout=5,
+        ).stdout.strip()
+        return {"commit": commit or None, "dirty": bool(dirty)}
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+
+
+def package_versions() -> dict:
+    out = {"python": platform.python_version()}
+    for p in PACKAGES:
+        try:
+            out[p] = metadata.version(p)
+        except metadata.PackageNotFoundError:
+            out[p] = None
+    return out
+
+
+def new_manifest(config_path: str, overrides: list[str], seed: int) -> dict:
+    return {
+        "status": "running",
+        "command": sys.argv,
+        "config_file": str(config_path),
+        "overrides": list(overrides),
+        "seed": seed,
+        "git": _git_info(),
+        "packages": package_versions(),
+        "host": {"name": socket.gethostname(), "platform": platform.platform(),
+                 "cpus": os.cpu_count()},
+        "started_utc": datetime.now(timezone.utc).isoformat(),
+        "started_unix": time.time(),
+    }

@@ -1,0 +1,78 @@
+"""Run an experiment into a run directory: config, manifest, log.mcap, metrics.json."""
+
+from __future__ import annotations
+
+import json
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Callable
+
+from clhbvs.config import ExperimentConfig, config_to_yaml
+from clhbvs.experiment import build_setup, run_experiment
+from clhbvs.metrics import compute_metrics
+from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
+from clhbvs.rundir import atomic_write_json, atomic_write_text, create_run_dir, new_manifest
+
+LOG_NAME = "log.mcap"
+
+
+def run_to_dir(
+    cfg: ExperimentConfig,
+    runs_root: str | Path,
+    config_path: str = "",
+    overrides: list[str] | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> tuple[Path, dict]:
+    """Validate, create the run directory, simulate, write metrics. Returns (dir, metrics)."""
+    setup = build_setup(cfg)  # every static check before anything is written
+    run_dir = create_run_dir(runs_root, cfg.name)
+    manifest = new_manifest(config_path, overrides or [], cfg.seed)
+    atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
+    atomic_write_json(run_dir / "manifest.json", manifest)
+    from clhbvs import __version__
+
+    log = McapLog(run_dir / LOG_NAME, library=f"clhbvs/{__version__}")
+    log.add_metadata("config", {"yaml": config_to_yaml(cfg)})
+    log.add_metadata("setup", {
+        "d34_used": repr(setup.d34_used),
+        "D_ref": json.dumps(setup.D_ref.tolist()),
+        "p_ref": json.dumps(setup.p_ref.tolist()),
+        "n_r": json.dumps(setup.n_r.tolist()),
+        "K": json.dumps(setup.K.tolist()),
+    })
+    wall0 = time.perf_counter()
+    status, reason = "failed", "interrupted before the first tick"
+    try:
+        result = run_experiment(cfg, log, setup, progress)
+        status, reason = result.status, result.reason
+    except KeyboardInterrupt:
+        status, reason = "interrupted", "KeyboardInterrupt"
+        raise
+    finally:
+        log.close()
+        wall = time.perf_counter() - wall0
+        manifest.update(status=status, reason=reason, wall_time_s=wall,
+                        finished_utc=datetime.now(timezone.utc).isoformat())
+        atomic_write_json(run_dir / "manifest.json", manifest)
+    metrics = metrics_for_run(run_dir)
+    return run_dir, metrics
+
+
+def metrics_for_run(run_dir: str | Path) -> dict:
+    """(Re)compute metrics.json from the run's log and manifest alone."""
+    run_dir = Path(run_dir)
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    log_path = run_dir / LOG_NAME
+    meta = read_metadata(log_path)
+    metrics = {
+        "status": manifest.get("status"),
+        "reason": manifest.get("reason", ""),
+        "wall_time_s": manifest.get("wall_time_s"),
+        "d34_used": float(meta["setup"]["d34_used"]),
+        **compute_metrics(read_log(log_path)),
+    }
+    if metrics["wall_time_s"]:
+        metrics["real_time_factor"] = metrics["sim_duration_s"] / metrics["wall_time_s"]
+    atomic_write_json(run_dir / "metrics.json", metrics)
+    return metrics

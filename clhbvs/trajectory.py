@@ -1,0 +1,139 @@
+"""The desired tag-pose trajectory (the desired plane ℵ_d) and the desired features it produces.
+
+The pose of the tag frame in {B} is a C² function of time:
+position  p(t) = minimum-jerk interpolation of the waypoints + w(t)·excitation(t),
+rotation  R(t) = exp([r(t)]×) R0,  r(t) likewise,
+with w(t) = sin³(π t / T_x) on [0, T_x] (zero with its first two derivatives at both ends) and
+excitation a sum of sinusoids, so that Q_e moves through genuinely 3-D positions inside the
+learning window and interval excitation (Definition 1) can hold. Velocities are analytic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from clhbvs.frames import L_omega, left_jacobian, matrix_to_rotvec, rotvec_to_matrix
+
+
+@dataclass(frozen=True)
+class PoseSample:
+    p: np.ndarray  # position of Q_e in {B} (3,)
+    v: np.ndarray  # its velocity (3,)
+    R: np.ndarray  # R_base_tag (3, 3)
+    w: np.ndarray  # angular velocity in {B} (3,)
+
+
+def _min_jerk(s: float) -> tuple[float, float]:
+    """s ∈ [0, 1] → (10s³ − 15s⁴ + 6s⁵, its derivative)."""
+    return s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2
+
+
+class TagTrajectory:
+    def __init__(
+        self,
+        times: np.ndarray,
+        positions: np.ndarray,
+        rotvecs: np.ndarray,
+        R0: np.ndarray,
+        exc_until: float,
+        exc_pos_amp: np.ndarray,
+        exc_rot_amp: np.ndarray,
+        exc_freq: np.ndarray,
+    ):
+        """times (M,), positions (M, 3), rotvecs (M, 3) [rad, applied on the left of R0],
+        excitation: position amplitudes (3,) m, rotation amplitudes (3,) rad, frequencies (3,) Hz
+        (axis i of position uses f_i, of rotation f_(i+1 mod 3))."""
+        self.times = np.asarray(times, float)
+        self.positions = np.asarray(positions, float)
+        self.rotvecs = np.asarray(rotvecs, float)
+        self.R0 = np.asarray(R0, float)
+        self.exc_until = float(exc_until)
+        self.exc_pos_amp = np.asarray(exc_pos_amp, float)
+        self.exc_rot_amp = np.asarray(exc_rot_amp, float)
+        self.exc_freq = np.asarray(exc_freq, float)
+
+    def _waypoints(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        ts = self.times
+        if t <= ts[0]:
+            return self.positions[0], np.zeros(3), self.rotvecs[0], np.zeros(3)
+        if t >= ts[-1]:
+            return self.positions[-1], np.zeros(3), self.rotvecs[-1], np.zeros(3)
+        k = int(np.searchsorted(ts, t, side="right") - 1)
+        T = ts[k + 1] - ts[k]
+        s, ds = _min_jerk((t - ts[k]) / T)
+        dp = self.positions[k + 1] - self.positions[k]
+        dr = self.rotvecs[k + 1] - self.rotvecs[k]
+        return self.positions[k] + s * dp, ds / T * dp, self.rotvecs[k] + s * dr, ds / T * dr
+
+    def _excitation(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if not (0.0 < t < self.exc_until):
+            z = np.zeros(3)
+            return z, z, z, z
+        a = np.pi / self.exc_until
+        sn, cs = np.sin(a * t), np.cos(a * t)
+        w, dw = sn**3, 3 * sn * sn * cs * a
+        om = 2 * np.pi * self.exc_freq
+        sp, dsp = np.sin(om * t), om * np.cos(om * t)
+        om_r = np.roll(om, -1)
+        sr, dsr = np.sin(om_r * t + 1.0), om_r * np.cos(om_r * t + 1.0)
+        return (
+            w * self.exc_pos_amp * sp,
+            self.exc_pos_amp * (dw * sp + w * dsp),
+            w * self.exc_rot_amp * sr,
+            self.exc_rot_amp * (dw * sr + w * dsr),
+        )
+
+    def sample(self, t: float) -> PoseSample:
+        p, v, r, dr = self._waypoints(t)
+        ep, ev, er, edr = self._excitation(t)
+        r, dr = r + er, dr + edr
+        return PoseSample(p + ep, v + ev, rotvec_to_matrix(r) @ self.R0, left_jacobian(r) @ dr)
+
+
+@dataclass(frozen=True)
+class DesiredFeatures:
+    """Desired image features and their exact time derivatives at one instant."""
+
+    p_d: np.ndarray  # (N, 2) desired pixels of the N points
+    p_ed: np.ndarray  # (17) [u_d, v_d, −ln α_d] of Q_e
+    pdot_ed: np.ndarray  # its exact derivative [u̇_d, v̇_d, ż_d / z_d]
+    vartheta_d: np.ndarray  # (14) angle-axis of R̃_d = R_d R_rᵀ
+    varthetadot_d: np.ndarray  # L_ω(ϑ_d) R_cam_base ω_d, exact
+    alpha_d: float
+    z_d: float
+
+
+def desired_features(
+    K: np.ndarray,
+    D: np.ndarray,
+    P_tag: np.ndarray,
+    pose: PoseSample,
+    R_cam_tag_ref: np.ndarray,
+    z_ref: float,
+) -> DesiredFeatures:
+    """Project the desired tag pose through the true camera D (ℵ_d of (2), (5)).
+
+    P_tag: (N, 3) tag points in the tag frame (P_tag[0] = 0 is Q_e); R_cam_tag_ref and z_ref:
+    orientation and Q_e depth of the reference plane ℵ_r.
+    """
+
+    R_cb, t_cb = D[:, :3], D[:, 3]
+    P_cam = (P_tag @ pose.R.T + pose.p) @ R_cb.T + t_cb  # (N, 3)
+    uvw = P_cam @ K.T
+    p_d = uvw[:, :2] / P_cam[:, 2:3]
+    X, Xdot = P_cam[0], R_cb @ pose.v
+    z, zdot = X[2], Xdot[2]
+    pdot = (K @ Xdot - np.array([p_d[0, 0], p_d[0, 1], 1.0]) * zdot) / z
+    R_tilde_d = R_cb @ pose.R @ R_cam_tag_ref.T
+    vartheta_d = matrix_to_rotvec(R_tilde_d)
+    return DesiredFeatures(
+        p_d=p_d,
+        p_ed=np.array([p_d[0, 0], p_d[0, 1], np.log(z / z_ref)]),
+        pdot_ed=np.array([pdot[0], pdot[1], zdot / z]),
+        vartheta_d=vartheta_d,
+        varthetadot_d=L_omega(vartheta_d) @ (R_cb @ pose.w),
+        alpha_d=z_ref / z,
+        z_d=float(z),
+    )
