@@ -161,8 +161,6 @@ class ExperimentConfig(_Model):
                 f"physics_hz ({self.physics_hz:g}) must be a whole multiple of camera.fps "
                 f"({self.camera.fps:g}) so that the controller runs on physics steps"
             )
-        if self.trajectory.waypoints[-1].t_s > self.duration_s + 1e-9:
-            raise ValueError("the last trajectory waypoint lies after duration_s")
         return self
 
     @property

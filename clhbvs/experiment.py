@@ -74,6 +74,13 @@ def _in_image(pix: np.ndarray, z: np.ndarray, cfg: ExperimentConfig) -> bool:
     )
 
 
+def _faces_camera(D: np.ndarray, p_base: np.ndarray, R_base_tag: np.ndarray) -> bool:
+    """The tag's front (its +z normal) is turned towards the camera, by more than ≈ 6°."""
+    n_cam = D[:, :3] @ R_base_tag[:, 2]
+    X = D[:, :3] @ p_base + D[:, 3]
+    return bool(n_cam @ X < -0.1 * np.linalg.norm(X))
+
+
 def build_setup(cfg: ExperimentConfig) -> Setup:
     K = np.array(cfg.camera.K)
     try:
@@ -122,14 +129,41 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
     for t in np.linspace(0.0, cfg.duration_s, 61):
         s = traj.sample(float(t))
         pix, z = project(K, D_true, s.p + P_tag @ s.R.T)
-        if not _in_image(pix, z, cfg):
+        if not (_in_image(pix, z, cfg) and _faces_camera(D_true, s.p, s.R)):
             raise ConfigError(f"trajectory: the desired tag leaves the image at t = {t:.1f} s")
         frames.append(pix)
     n_r = measurer.fix_normal(frames)
+    _check_start(cfg, K, D_true, T_hand_tag, P_tag)
     return Setup(
         K, D_true, D_ref, d34, theta0, P_tag, T_hand_tag, traj, R_cam_tag_ref,
         float(z_all[0]), p_ref, n_r,
     )
+
+
+def _check_start(cfg: ExperimentConfig, K, D_true, T_hand_tag, P_tag) -> None:
+    """robot.q0 within the joint limits and the tag in view of the camera at the start."""
+    client = pb.connect(pb.DIRECT)
+    try:
+        robot = Panda(client, 1.0 / cfg.physics_hz, T_hand_tag)
+        q0 = np.array(cfg.robot.q0)
+        bad = np.nonzero((q0 < robot.q_lower) | (q0 > robot.q_upper))[0]
+        if len(bad):
+            j = int(bad[0])
+            raise ConfigError(
+                f"robot.q0.{j}: {q0[j]:g} rad is outside the joint limits "
+                f"[{robot.q_lower[j]:g}, {robot.q_upper[j]:g}]"
+            )
+        robot.reset(q0)
+        p, R = robot.tag_pose()
+        pix, z = project(K, D_true, p + P_tag @ R.T)
+        if not (_in_image(pix, z, cfg) and _faces_camera(D_true, p, R)):
+            raise ConfigError(
+                "robot.q0: the tag is not in view of the camera at the start (it must lie "
+                f"inside the image and face the camera; its corners project to {np.round(pix, 1).tolist()} px, depths "
+                f"{np.round(z, 3).tolist()} m, image {cfg.camera.width_px}×{cfg.camera.height_px})"
+            )
+    finally:
+        pb.disconnect(client)
 
 
 @dataclass
@@ -177,8 +211,9 @@ def run_experiment(
             kin = robot.kinematics(q9)
             P_base = kin.bx[:3] + S.P_tag @ kin.R_base_tag.T
             pix_true, z_pts = project(K, S.D_true, P_base)
-            if not _in_image(pix_true, z_pts, cfg):
-                status, reason = "failed", f"the tag left the image at t = {t:.3f} s"
+            if not (_in_image(pix_true, z_pts, cfg) and _faces_camera(S.D_true, kin.bx[:3],
+                                                                       kin.R_base_tag)):
+                status, reason = "failed", f"the tag left the camera's view at t = {t:.3f} s"
                 break
             pix = pix_true + rng.normal(0.0, sigma, pix_true.shape) if sigma > 0 else pix_true
             meas = measurer.measure(pix)

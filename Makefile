@@ -1,0 +1,35 @@
+# clhbvs — every target installs what it needs into .venv/ first.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: help install test paper bench lint clean
+
+help:  ## list the targets
+	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-8s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (set PYTHON=...)"; exit 2; }
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+install: $(STAMP)  ## make .venv/ and install clhbvs with its dependencies
+
+test: $(STAMP)  ## run the test suite
+	$(BIN)/python -m pytest
+
+paper: $(STAMP)  ## run the paper experiment (configs/paper.yaml) and print its metrics
+	$(BIN)/clhbvs run configs/paper.yaml | tee runs/.paper-last.txt
+	@echo "run directory: $$(tail -n 1 runs/.paper-last.txt)"
+
+bench: $(STAMP)  ## time the paper run (100 s simulated) and print the real-time factor
+	$(BIN)/python -m clhbvs.bench
+
+lint: $(STAMP)  ## ruff
+	$(BIN)/ruff check clhbvs tests
+
+clean:  ## remove the virtual environment and caches (keeps runs/)
+	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info

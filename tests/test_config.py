@@ -1,0 +1,110 @@
+import copy
+
+import pytest
+import yaml
+
+from clhbvs.config import ConfigError, apply_override, build_config, load_config
+from clhbvs.experiment import build_setup
+
+from conftest import PAPER, paper_dict
+
+
+def load_with(tmp_path, text: str):
+    p = tmp_path / "c.yaml"
+    p.write_text(text)
+    return load_config(p)
+
+
+def test_paper_config_loads_and_matches_section_iv():
+    cfg = load_config(PAPER)
+    assert cfg.camera.K == [[608, 0, 327], [0, 608, 232], [0, 0, 1]]
+    assert (cfg.camera.width_px, cfg.camera.height_px, cfg.camera.fps) == (640, 480, 30)
+    assert cfg.controller.Kp == [4e-5, 4e-5, 0.2] and cfg.controller.Komega == [0.2] * 3
+    e = cfg.estimator
+    assert (e.gamma, e.kappa, e.rho, e.t_e_s, e.tau_d_s) == (0.4, 15, 3, 25, 25)
+    assert [w.t_s for w in cfg.trajectory.waypoints] == [0, 30, 60, 100]
+    assert cfg.substeps * cfg.camera.fps == cfg.physics_hz
+
+
+def test_overrides_parse_values_as_yaml():
+    cfg = load_config(PAPER, ["estimator.kappa=0", "seed=3", "estimator.d34=truth",
+                              "camera.position_m=[1.9, 0.1, 0.7]", "estimator.theta0.3=0.5"])
+    assert cfg.estimator.kappa == 0 and cfg.seed == 3 and cfg.estimator.d34 == "truth"
+    assert cfg.camera.position_m == [1.9, 0.1, 0.7] and cfg.estimator.theta0[3] == 0.5
+    assert load_config(PAPER, ["estimator.d34=1.9"]).estimator.d34 == 1.9
+
+
+@pytest.mark.parametrize("override, needle", [
+    ("estimator.kapa=1", "estimator.kapa: unknown field"),
+    ("estimator.theta0=[1, 2, 3]", "estimator.theta0"),
+    ("estimator.d34=true", "estimator.d34"),
+    ("estimator.d34=yes", "estimator.d34"),
+    ("duration_s=-1", "duration_s"),
+    ("duration_s=0", "duration_s"),
+    ("duration_s=.nan", "duration_s"),
+    ("camera.fps=.inf", "camera.fps"),
+    ("estimator.gamma=1e-3", "estimator.gamma"),  # YAML 1.1 reads 1e-3 as a string
+    ("camera.pixel_noise_std_px=on", "camera.pixel_noise_std_px"),
+    ("physics_hz=1000", "physics_hz"),
+    ("controller.Kp=[1, 0, 1]", "controller.Kp"),
+    ("estimator.kind=magic", "estimator.kind"),
+    ("camera.K=[[1, 0, 0], [0, 1, 0]]", "camera.K"),
+    ("seed=1.5", "seed"),
+])
+def test_bad_values_name_the_field(override, needle):
+    with pytest.raises(ConfigError) as exc:
+        load_config(PAPER, [override])
+    assert needle in str(exc.value)
+
+
+def test_missing_field_and_missing_file(tmp_path):
+    d = paper_dict()
+    del d["estimator"]["theta0"]
+    with pytest.raises(ConfigError, match="estimator.theta0: required field is missing"):
+        build_config(d, "x.yaml")
+    with pytest.raises(ConfigError, match="config file not found"):
+        load_config(tmp_path / "nope.yaml")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_with(tmp_path, "name: [unclosed")
+    with pytest.raises(ConfigError, match="duplicate key"):
+        load_with(tmp_path, "name: a\nname: b\n")
+
+
+def test_bad_override_syntax():
+    with pytest.raises(ConfigError, match="dotted.path=value"):
+        apply_override({}, "estimator.kappa")
+    with pytest.raises(ConfigError, match="not a section"):
+        apply_override({"seed": 1}, "seed.x=2")
+
+
+def test_setup_rejects_tag_out_of_view_and_bad_q0():
+    d = paper_dict()
+    d["camera"]["look_at_m"] = [0.3, 1.5, 0.7]  # camera looks away from the robot
+    with pytest.raises(ConfigError, match="not inside the image|leaves the image|not in view"):
+        build_setup(build_config(d, "x"))
+    d = paper_dict()
+    d["robot"]["q0"] = [-0.2, -0.89, -0.02, -2.31, 0.07, 1.51, 2.4]
+    with pytest.raises(ConfigError, match="robot.q0: the tag is not in view"):
+        build_setup(build_config(d, "x"))
+    d = paper_dict()
+    d["robot"]["q0"][3] = 0.5
+    with pytest.raises(ConfigError, match=r"robot.q0.3: .* outside the joint limits"):
+        build_setup(build_config(d, "x"))
+
+
+def test_d34_choices():
+    base = paper_dict()
+    s_ref = build_setup(build_config(base, "x"))
+    assert s_ref.d34_used == pytest.approx(s_ref.D_ref[2, 3])
+    d = copy.deepcopy(base)
+    d["estimator"].update(d34="truth", d34_scale=1.05)
+    s = build_setup(build_config(d, "x"))
+    assert s.d34_used == pytest.approx(1.05 * s.D_true[2, 3])
+    assert abs(s_ref.D_ref[2, 3] - s_ref.D_true[2, 3]) <= 0.02 + 1e-12  # translation_error_m
+
+
+def test_config_roundtrip_yaml():
+    from clhbvs.config import config_to_yaml
+
+    cfg = load_config(PAPER)
+    assert build_config(yaml.safe_load(config_to_yaml(cfg)), "x") == cfg

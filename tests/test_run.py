@@ -1,0 +1,120 @@
+"""Short closed-loop runs through the CLI: run directory, log, metrics, determinism."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from clhbvs.cli import app
+from clhbvs.metrics import compute_metrics, theta_rel_error
+from clhbvs.recording.mcap_log import read_log, read_metadata
+from clhbvs.recording.schema import TICK_FIELDS, TRUTH_FIELDS
+
+from conftest import tiny_dict
+
+runner = CliRunner()
+
+
+def run_cli(config, runs, *sets):
+    args = ["run", str(config), "--runs-dir", str(runs), "--quiet"]
+    for s in sets:
+        args += ["--set", s]
+    return runner.invoke(app, args)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("tiny")
+    cfg = base / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump(tiny_dict()))
+    res = run_cli(cfg, base / "runs")
+    assert res.exit_code == 0, res.output
+    return cfg, base, res
+
+
+def test_run_directory_contents(tiny_run):
+    cfg, base, res = tiny_run
+    run_dir = base / "runs" / res.output.strip().splitlines()[-1].split("/")[-1]
+    assert run_dir.is_dir() and run_dir.name.startswith("tiny-")
+    for name in ("config.yaml", "manifest.json", "log.mcap", "metrics.json"):
+        assert (run_dir / name).is_file(), name
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["status"] == "completed" and manifest["seed"] == 0
+    assert manifest["packages"]["pybullet"] and "commit" in manifest["git"]
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    for key in ("status", "sim_duration_s", "wall_time_s", "theta_true", "theta_hat_final",
+                "theta_rel_error_final", "d34_true", "d34_used", "theta_convergence_time_s",
+                "pixel_error_rms_steady", "pixel_error_max_steady", "rotation_error_mean_steady",
+                "depth_tracking_error_max_steady_m", "depth_estimation_error_max_steady_m",
+                "psi_min_eig_frozen", "table1"):
+        assert key in metrics, key
+    assert metrics["sim_duration_s"] == pytest.approx(6.0)
+
+
+def test_log_is_complete_and_decodable(tiny_run):
+    _, base, res = tiny_run
+    run_dir = base / "runs" / res.output.strip().splitlines()[-1].split("/")[-1]
+    log = read_log(run_dir / "log.mcap")
+    tick, gt = log["/clhbvs/tick"], log["/clhbvs/ground_truth"]
+    assert len(tick["t"]) == 6 * 30 + 1 == len(gt["t"])
+    assert np.allclose(np.diff(tick["t"]), 1 / 30)
+    assert set(tick) == set(TICK_FIELDS) and set(gt) == set(TRUTH_FIELDS)
+    for arr in list(tick.values()) + list(gt.values()):
+        assert np.all(np.isfinite(arr))
+    meta = read_metadata(run_dir / "log.mcap")
+    assert "yaml" in meta["config"] and float(meta["setup"]["d34_used"]) > 0
+    # the simulator's ground truth agrees with the controller's view when noise-free
+    assert np.allclose(tick["p"], gt["p_true"])
+    # learning happens: ‖θ̃‖/‖θ‖ drops by orders of magnitude, ẑ → z, tracking converges
+    rel = theta_rel_error(tick["theta_hat"], gt["theta"])
+    assert rel[0] > 0.5 and rel[-1] < 0.02
+    assert abs(tick["z_hat"][-1] - gt["z"][-1]) < 0.02
+    assert np.linalg.norm(tick["e_v"][-1, :2]) < 1.0
+    # metrics.json is what the reader computes from this log
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    fresh = compute_metrics(log)
+    for k in ("theta_rel_error_final", "pixel_error_rms_steady", "theta_hat_final", "table1"):
+        assert metrics[k] == fresh[k]
+    assert metrics["theta_rel_error_final"] == pytest.approx(rel[-1])
+
+
+def test_same_seed_same_bytes_other_seed_other_noise(tmp_path):
+    cfg = tmp_path / "n.yaml"
+    d = tiny_dict()
+    d["duration_s"] = 1.0
+    d["camera"]["pixel_noise_std_px"] = 0.3
+    cfg.write_text(yaml.safe_dump(d))
+    dirs = []
+    for seed in (5, 5, 6):
+        res = run_cli(cfg, tmp_path / "runs", f"seed={seed}")
+        assert res.exit_code == 0, res.output
+        dirs.append(tmp_path / "runs" / res.output.strip().splitlines()[-1].split("/")[-1])
+    assert len(set(dirs)) == 3
+    logs = [(d / "log.mcap").read_bytes() for d in dirs]
+    assert logs[0] == logs[1]
+    assert logs[0] != logs[2]
+    p = [read_log(d / "log.mcap")["/clhbvs/tick"]["p"] for d in dirs]
+    assert not np.allclose(p[0], p[2])
+
+
+def test_cli_bad_field_exits_2_and_writes_nothing(tiny_config_file, tmp_path):
+    runs = tmp_path / "runs"
+    res = run_cli(tiny_config_file, runs, "estimator.kapa=1")
+    assert res.exit_code == 2
+    assert "estimator.kapa: unknown field" in res.output
+    res = run_cli(tiny_config_file, runs, "estimator.theta0=[1, 2]")
+    assert res.exit_code == 2 and "estimator.theta0" in res.output
+    res = run_cli(tmp_path / "missing.yaml", runs)
+    assert res.exit_code == 2 and "config file not found" in res.output
+    assert not runs.exists() or not any(runs.iterdir())
+
+
+def test_validate_and_metrics_commands(tiny_config_file, tiny_run, tmp_path):
+    res = runner.invoke(app, ["validate", str(tiny_config_file)])
+    assert res.exit_code == 0 and "ok" in res.output
+    res = runner.invoke(app, ["validate", str(tiny_config_file), "--set", "duration_s=-1"])
+    assert res.exit_code == 2 and "duration_s" in res.output
+    res = runner.invoke(app, ["metrics", str(tmp_path)])
+    assert res.exit_code == 2 and "not a run directory" in res.output
