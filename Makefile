@@ -21,9 +21,11 @@ install: $(STAMP)  ## make .venv/ and install clhbvs with its dependencies
 test: $(STAMP)  ## run the test suite
 	$(BIN)/python -m pytest
 
-paper: $(STAMP)  ## run the paper experiment (configs/paper.yaml) and print its metrics
+paper: $(STAMP)  ## run the paper experiment, draw its figures and Table I, compare with baselines
 	$(BIN)/clhbvs run configs/paper.yaml | tee runs/.paper-last.txt
-	@echo "run directory: $$(tail -n 1 runs/.paper-last.txt)"
+	$(BIN)/clhbvs plot "$$(tail -n 1 runs/.paper-last.txt)"
+	$(BIN)/clhbvs compare "$$(tail -n 1 runs/.paper-last.txt)"
+	@echo "paper run: $$(tail -n 1 runs/.paper-last.txt) (figures/, compare/ inside)"
 
 bench: $(STAMP)  ## time the paper run (100 s simulated) and print the real-time factor
 	$(BIN)/python -m clhbvs.bench

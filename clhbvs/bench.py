@@ -17,6 +17,8 @@ import pybullet as pb
 
 from clhbvs.config import load_config
 from clhbvs.experiment import build_setup, run_experiment
+from clhbvs.report.figures import write_figures
+from clhbvs.report.rundata import load_run
 from clhbvs.robot import Panda
 from clhbvs.runner import run_to_dir
 
@@ -47,6 +49,7 @@ def main(repeats: int = 3) -> dict:
     setup = build_setup(cfg)
     sim = cfg.duration_s
     walls = {"physics only": [], "closed loop, no logging": [], "closed loop + MCAP (clhbvs run)": []}
+    plot_walls: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeats):
             print(f"repeat {i + 1}/{repeats} …", file=sys.stderr, flush=True)
@@ -55,8 +58,11 @@ def main(repeats: int = 3) -> dict:
             run_experiment(cfg, _NullSink(), setup)
             walls["closed loop, no logging"].append(time.perf_counter() - t0)
             t0 = time.perf_counter()
-            run_to_dir(cfg, tmp)
+            run_dir, _ = run_to_dir(cfg, tmp)
             walls["closed loop + MCAP (clhbvs run)"].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            write_figures(load_run(run_dir), run_dir / "figures")
+            plot_walls.append(time.perf_counter() - t0)
     rows = {k: {"wall_s_median": statistics.median(v), "wall_s_all": v,
                 "real_time_factor": sim / statistics.median(v)} for k, v in walls.items()}
     steps = int(round(sim * cfg.physics_hz))
@@ -68,6 +74,8 @@ def main(repeats: int = 3) -> dict:
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                     "processor": platform.processor() or platform.machine()},
         "results": rows,
+        "plot_wall_s_median": statistics.median(plot_walls),
+        "plot_wall_s_all": plot_walls,
     }
     print(f"\npaper run: {sim:g} s simulated at {cfg.physics_hz:g} Hz physics, "
           f"{cfg.camera.fps:g} Hz control; median of {repeats}")
@@ -75,6 +83,8 @@ def main(repeats: int = 3) -> dict:
     for k, r in rows.items():
         print(f"{k:34s} {r['wall_s_median']:9.2f} {r['real_time_factor']:12.1f}")
     print(f"physics: {result['physics_us_per_step']:.1f} µs per step")
+    print(f"clhbvs plot (load log + all figures, 2 workers): "
+          f"{result['plot_wall_s_median']:.2f} s")
     (ROOT / "bench.json").write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {ROOT / 'bench.json'}")
     return result

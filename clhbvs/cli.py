@@ -119,5 +119,62 @@ def metrics(
     typer.echo(json.dumps(metrics_for_run(run_dir), indent=2))
 
 
+def _load_run_or_exit(path: Path):
+    from clhbvs.report.rundata import RunDirError, load_run
+
+    try:
+        return load_run(path)
+    except RunDirError as exc:
+        _fail(str(exc))
+
+
+@app.command()
+def plot(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory.")],
+    workers: Annotated[int, typer.Option(help="Processes drawing figures.")] = 2,
+) -> None:
+    """Draw Fig. 3, Fig. 4 (a)–(h), Fig. 5, extra panels and Table I into RUN_DIR/figures/."""
+    import time
+
+    from clhbvs.report.figures import write_figures
+    from clhbvs.report.table1 import write_table1
+    from clhbvs.runner import metrics_for_run
+
+    t0 = time.perf_counter()
+    run = _load_run_or_exit(run_dir)
+    metrics = run.metrics or metrics_for_run(run_dir)
+    out = run_dir / "figures"
+    files = write_figures(run, out, workers) + write_table1(metrics, out)
+    typer.echo(f"{len(files)} files in {out} ({time.perf_counter() - t0:.1f} s)")
+
+
+@app.command()
+def compare(
+    run_dirs: Annotated[list[Path], typer.Argument(help="Run directories of one experiment.")],
+    out: Annotated[Optional[Path], typer.Option("--out", help="Output directory.")] = None,
+) -> None:
+    """Compare runs; with one run, also run (or reuse) its fixed and gradient baselines."""
+    from clhbvs.report.compare import compare as do_compare
+    from clhbvs.report.rundata import RunDirError
+
+    runs = [_load_run_or_exit(d) for d in run_dirs]
+    if len(runs) == 1:
+        from clhbvs.runner import find_or_run_variant
+
+        for kind in ("fixed", "gradient"):
+            if runs[0].config.estimator.kind == kind:
+                continue
+            path, reused = find_or_run_variant(run_dirs[0], kind)
+            typer.echo(f"{'reusing' if reused else 'ran'} {kind} baseline: {path}")
+            runs.append(_load_run_or_exit(path))
+    out = out or (run_dirs[0] / "compare")
+    try:
+        files, rows = do_compare(runs, out)
+    except RunDirError as exc:
+        _fail(str(exc))
+    typer.echo((out / "compare.md").read_text())
+    typer.echo(f"{len(files)} files in {out}")
+
+
 if __name__ == "__main__":
     app()

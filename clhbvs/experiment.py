@@ -217,9 +217,8 @@ def run_experiment(
                 break
             pix = pix_true + rng.normal(0.0, sigma, pix_true.shape) if sigma > 0 else pix_true
             meas = measurer.measure(pix)
-            des = desired_features(
-                K, S.D_true, S.P_tag, S.trajectory.sample(t), S.R_cam_tag_ref, S.z_ref
-            )
+            pose_d = S.trajectory.sample(t)
+            des = desired_features(K, S.D_true, S.P_tag, pose_d, S.R_cam_tag_ref, S.z_ref)
             e_v, e_w = extended_errors(pix[0], meas.alpha, meas.vartheta, des.p_ed, des.vartheta_d)
             theta_hat = est.theta_hat
             D_hat = D_from_theta(theta_hat, S.d34_used)
@@ -267,6 +266,7 @@ def run_experiment(
                 "z": float(z_pts[0]),
                 "p_true": pix_true.reshape(-1).tolist(),
                 "x_base": kin.bx[:3].tolist(),
+                "x_d_base": pose_d.p.tolist(),
             })
             if progress is not None and k % 30 == 0:
                 progress(t)

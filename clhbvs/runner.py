@@ -76,3 +76,34 @@ def metrics_for_run(run_dir: str | Path) -> dict:
         metrics["real_time_factor"] = metrics["sim_duration_s"] / metrics["wall_time_s"]
     atomic_write_json(run_dir / "metrics.json", metrics)
     return metrics
+
+
+def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[Path, bool]:
+    """A completed run of ``run_dir``'s experiment with ``estimator.kind = kind``: reused if an
+    identical one (same resolved config but the name) exists beside it, else run now.
+    Returns (directory, reused)."""
+    import yaml
+
+    from clhbvs.config import build_config
+
+    run_dir = Path(run_dir)
+    base = yaml.safe_load((run_dir / "config.yaml").read_text())
+    variant = {**base, "name": f"{base['name']}-{kind}",
+               "estimator": {**base["estimator"], "kind": kind}}
+    wanted = {k: v for k, v in variant.items() if k != "name"}
+    for other in sorted(run_dir.parent.iterdir()):
+        cfg_file, man_file = other / "config.yaml", other / "manifest.json"
+        if other == run_dir or not (cfg_file.is_file() and man_file.is_file()):
+            continue
+        try:
+            data = yaml.safe_load(cfg_file.read_text())
+            status = json.loads(man_file.read_text()).get("status")
+        except (yaml.YAMLError, json.JSONDecodeError, OSError):
+            continue
+        if (isinstance(data, dict) and status == "completed" and (other / "metrics.json").is_file()
+                and {k: v for k, v in data.items() if k != "name"} == wanted):
+            return other, True
+    cfg = build_config(variant, f"{run_dir / 'config.yaml'} with estimator.kind={kind}")
+    new_dir, _ = run_to_dir(cfg, run_dir.parent, str(run_dir / "config.yaml"),
+                            [f"estimator.kind={kind}"], progress)
+    return new_dir, False

@@ -41,6 +41,7 @@ TRUTH_FIELDS: dict[str, tuple[int, str]] = {
     "z": (0, "true depth of Q_e (m)"),
     "p_true": (8, "noise-free pixels of Q_1..Q_4 (px)"),
     "x_base": (3, "position of Q_e in {B} (m)"),
+    "x_d_base": (3, "desired position of Q_e in {B} (m)"),
 }
 
 TOPICS = {"/clhbvs/tick": TICK_FIELDS, "/clhbvs/ground_truth": TRUTH_FIELDS}

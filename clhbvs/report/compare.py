@@ -1,0 +1,123 @@
+"""Side-by-side comparison of runs of the same experiment: overlays and a metrics table."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from clhbvs.metrics import compute_metrics
+from clhbvs.report.rundata import RunData, RunDirError
+
+# config sections that must agree for two runs to be comparable (the experiment itself);
+# the estimator, controller gains, calibration, noise and seed may differ
+SAME_EXPERIMENT = ("duration_s", "physics_hz", "robot", "trajectory")
+SAME_CAMERA = ("width_px", "height_px", "fps", "K", "position_m", "look_at_m")
+
+TABLE_COLUMNS = [
+    ("run", "run"),
+    ("method", "method"),
+    ("pixel_error_rms_steady", "pixel RMS, t ≥ 30 s (px)"),
+    ("pixel_error_max_steady", "pixel max, t ≥ 30 s (px)"),
+    ("rotation_error_mean_steady", "mean ‖e_ω‖ (rad)"),
+    ("depth_tracking_error_max_steady_m", "max |z − z_d| (m)"),
+    ("depth_estimation_error_max_steady_m", "max |ẑ − z| (m)"),
+    ("theta_rel_error_final", "final ‖θ̃‖/‖θ‖"),
+    ("theta_convergence_time_s", "θ convergence (< 1 %) (s)"),
+    ("eps_p_mean_after_te", "mean ‖ε_p‖ after T_e"),
+]
+
+
+def mismatch(a: RunData, b: RunData) -> str | None:
+    """Why a and b are not runs of the same experiment (None if they are)."""
+    da, db = a.config.model_dump(), b.config.model_dump()
+    for key in SAME_EXPERIMENT:
+        if da[key] != db[key]:
+            return f"{key} differs"
+    for key in SAME_CAMERA:
+        if da["camera"][key] != db["camera"][key]:
+            return f"camera.{key} differs"
+    return None
+
+
+def check_comparable(runs: list[RunData]) -> None:
+    for r in runs[1:]:
+        why = mismatch(runs[0], r)
+        if why:
+            raise RunDirError(
+                f"{r.path} and {runs[0].path} are not runs of the same experiment ({why})"
+            )
+
+
+def run_metrics(run: RunData) -> dict:
+    m = compute_metrics({"/clhbvs/tick": run.tick, "/clhbvs/ground_truth": run.truth})
+    return {"run": run.path.name, "method": run.label, **m}
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def write_table(rows: list[dict], out: Path) -> list[Path]:
+    md = ["| " + " | ".join(h for _, h in TABLE_COLUMNS) + " |",
+          "|" + "---|" * len(TABLE_COLUMNS)]
+    for r in rows:
+        md.append("| " + " | ".join(_fmt(r.get(k)) for k, _ in TABLE_COLUMNS) + " |")
+    (out / "compare.md").write_text("\n".join(md) + "\n")
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([k for k, _ in TABLE_COLUMNS])
+    for r in rows:
+        w.writerow(["" if r.get(k) is None else r.get(k) for k, _ in TABLE_COLUMNS])
+    (out / "compare.csv").write_text(buf.getvalue())
+    return [out / "compare.md", out / "compare.csv"]
+
+
+def write_overlays(runs: list[RunData], out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    from clhbvs.report.figures import STYLE, _mark_subtasks
+
+    series = [
+        ("pixel error $\\|(e_{v1}, e_{v2})\\|$ (px)", False,
+         lambda r: np.linalg.norm(r.tick["e_v"][:, :2], axis=1)),
+        ("$\\|e_\\omega\\|$ (rad)", False, lambda r: np.linalg.norm(r.tick["e_w"], axis=1)),
+        ("$\\hat z - z$ (m)", False, lambda r: r.tick["z_hat"] - r.truth["z"]),
+        ("$\\|\\tilde\\theta\\| / \\|\\theta\\|$", True, lambda r: r.theta_rel_error),
+        ("$\\|\\epsilon_p\\|$", True, lambda r: np.linalg.norm(r.tick["eps_p"], axis=1)),
+    ]
+    written = []
+    with plt.rc_context(STYLE):
+        fig, axs = plt.subplots(len(series), 1, figsize=(7.0, 10.5), sharex=True)
+        for ax, (label, log, fn) in zip(axs, series):
+            for r in runs:
+                y = fn(r)
+                if log:
+                    ax.semilogy(r.t, np.maximum(y, 1e-12), label=f"{r.label} ({r.path.name})")
+                else:
+                    ax.plot(r.t, y, label=f"{r.label} ({r.path.name})", alpha=0.85)
+            ax.set_ylabel(label)
+            _mark_subtasks(ax, runs[0])
+        for ax in axs[:-1]:
+            ax.set_xlabel("")
+        axs[0].legend(fontsize=7)
+        axs[0].set_title("comparison of runs of the same experiment")
+        fig.tight_layout()
+        for ext in ("png", "pdf"):
+            fig.savefig(out / f"compare.{ext}")
+            written.append(out / f"compare.{ext}")
+        plt.close(fig)
+    return written
+
+
+def compare(runs: list[RunData], out: Path) -> tuple[list[Path], list[dict]]:
+    check_comparable(runs)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [run_metrics(r) for r in runs]
+    return write_table(rows, out) + write_overlays(runs, out), rows

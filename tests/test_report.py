@@ -1,0 +1,111 @@
+"""clhbvs plot / compare on a real short run: files, Table I, data provenance, refusals."""
+
+import csv
+import json
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from clhbvs.cli import app
+from clhbvs.recording.mcap_log import read_log
+from clhbvs.report.figures import FIG4_PANELS, OTHER_FIGURES, panel_depths, panel_pixels
+from clhbvs.report.rundata import load_run
+from clhbvs.report.table1 import PAPER_TABLE1
+
+from conftest import tiny_dict
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    base = tmp_path_factory.mktemp("rep")
+    d = tiny_dict()
+    d["duration_s"] = 32.0  # reaches the first Table I instant (31 s)
+    d["trajectory"]["waypoints"].append({"t_s": 20.0, "position_m": [0.36, -0.12, 0.5]})
+    cfg = base / "r.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+    res = runner.invoke(app, ["run", str(cfg), "--runs-dir", str(base / "runs"), "--quiet"])
+    assert res.exit_code == 0, res.output
+    return base / "runs" / res.output.strip().splitlines()[-1].split("/")[-1]
+
+
+def test_plot_writes_every_file_and_table1_matches_metrics(run_dir):
+    res = runner.invoke(app, ["plot", str(run_dir), "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    out = run_dir / "figures"
+    stems = ["fig4", *(s for s, _ in FIG4_PANELS), *OTHER_FIGURES]
+    for stem in stems:
+        for ext in ("png", "pdf"):
+            f = out / f"{stem}.{ext}"
+            assert f.is_file() and f.stat().st_size > 5000, f
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    rows = list(csv.DictReader((out / "table1.csv").open()))
+    assert len(rows) == len(metrics["table1"]) == 1
+    for row, m in zip(rows, metrics["table1"]):
+        for k in ("t_s", "z_hat_m", "z_m", "z_d_m", "theta_rel_error_pct"):
+            assert float(row[k]) == pytest.approx(m[k], rel=1e-12)
+        assert float(row["paper_z_m"]) == PAPER_TABLE1[31][1]
+    md = (out / "table1.md").read_text()
+    assert f"{metrics['table1'][0]['z_m']:.3f}" in md and "4.88" in md
+    assert r"\begin{tabular}" in (out / "table1.tex").read_text()
+
+
+def test_plotted_series_are_the_logged_values(run_dir):
+    """The lines drawn are exactly the series decoded from log.mcap."""
+    import matplotlib.pyplot as plt
+
+    log = read_log(run_dir / "log.mcap")
+    run = load_run(run_dir)
+    fig, ax = plt.subplots()
+    panel_pixels(ax, run)
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert np.array_equal(lines["$u$"].get_ydata(), log["/clhbvs/tick"]["p"][:, 0])
+    assert np.array_equal(lines["$v_d$"].get_ydata(), log["/clhbvs/tick"]["p_d"][:, 1])
+    ax.clear()
+    panel_depths(ax, run)
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert np.array_equal(lines["$z$"].get_ydata(), log["/clhbvs/ground_truth"]["z"])
+    assert np.array_equal(lines[r"$\hat z$"].get_ydata(), log["/clhbvs/tick"]["z_hat"])
+    plt.close(fig)
+
+
+def test_compare_one_run_runs_then_reuses_baselines(run_dir, tmp_path):
+    out = tmp_path / "cmp"
+    res = runner.invoke(app, ["compare", str(run_dir), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "ran fixed baseline" in res.output and "ran gradient baseline" in res.output
+    for f in ("compare.md", "compare.csv", "compare.png", "compare.pdf"):
+        assert (out / f).is_file()
+    rows = list(csv.DictReader((out / "compare.csv").open()))
+    assert [r["method"] for r in rows] == ["CL-HBVS", "calibrated (ViSP-style)",
+                                           "adaptive HBVS (gradient)"]
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert float(rows[0]["theta_rel_error_final"]) == pytest.approx(
+        metrics["theta_rel_error_final"])
+    # the composite law learns, the gradient law does not
+    assert float(rows[0]["theta_rel_error_final"]) < 0.1 * float(rows[2]["theta_rel_error_final"])
+    res = runner.invoke(app, ["compare", str(run_dir), "--out", str(out)])
+    assert res.exit_code == 0 and "reusing fixed baseline" in res.output
+
+
+def test_compare_refuses_missing_and_mismatched(run_dir, tmp_path):
+    res = runner.invoke(app, ["compare", str(run_dir), str(tmp_path / "nope")])
+    assert res.exit_code == 2 and "no such run directory" in res.output
+    broken = tmp_path / "broken"
+    shutil.copytree(run_dir, broken)
+    (broken / "log.mcap").unlink()
+    res = runner.invoke(app, ["compare", str(run_dir), str(broken)])
+    assert res.exit_code == 2 and "log.mcap: missing" in res.output
+    other = tmp_path / "other"
+    shutil.copytree(run_dir, other)
+    cfg = yaml.safe_load((other / "config.yaml").read_text())
+    cfg["duration_s"] = 31.0
+    (other / "config.yaml").write_text(yaml.safe_dump(cfg))
+    res = runner.invoke(app, ["compare", str(run_dir), str(other)])
+    assert res.exit_code == 2 and "not runs of the same experiment (duration_s differs)" in res.output
+    res = runner.invoke(app, ["plot", str(tmp_path / "nope")])
+    assert res.exit_code == 2 and "no such run directory" in res.output
