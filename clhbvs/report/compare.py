@@ -65,7 +65,7 @@ def _fmt(v) -> str:
 
 
 def write_table(rows: list[dict], out: Path) -> list[Path]:
-    md = ["| " + " | ".join(h for _, h in TABLE_COLUMNS) + " |",
+    md = ["| " + " | ".join(h.replace("|", "\\|") for _, h in TABLE_COLUMNS) + " |",
           "|" + "---|" * len(TABLE_COLUMNS)]
     for r in rows:
         md.append("| " + " | ".join(_fmt(r.get(k)) for k, _ in TABLE_COLUMNS) + " |")
