@@ -29,6 +29,9 @@ class _NullSink:
     def write(self, topic: str, t: float, msg: dict) -> None:
         pass
 
+    def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None:
+        pass
+
 
 def _physics_only(cfg, setup) -> float:
     client = pb.connect(pb.DIRECT)

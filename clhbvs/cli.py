@@ -119,6 +119,37 @@ def metrics(
     typer.echo(json.dumps(metrics_for_run(run_dir), indent=2))
 
 
+@app.command()
+def calibrate(
+    config: Annotated[Path, typer.Argument(help="Experiment config (YAML).")],
+    set_: SetOpt = None,
+    poses: Annotated[int, typer.Option("--poses", "-m", min=3, help="Robot poses M.")] = 15,
+    out: Annotated[Path, typer.Option("--out", help="Where to write it.")] = Path(
+        "calibration.yaml"),
+    method: Annotated[str, typer.Option(help="shah or li (OpenCV robot-world/hand-eye).")] = "shah",
+) -> None:
+    """Eye-to-hand calibration in simulation: rendered images of the tag in M robot poses,
+    solvePnP (IPPE_SQUARE) and OpenCV's robot-world/hand-eye solver → calibration.yaml."""
+    import numpy as np
+
+    from clhbvs.calibration import METHODS, calibrate as do_calibrate, write_calibration
+
+    if method not in METHODS:
+        _fail(f"--method: {method!r} is not one of {sorted(METHODS)}")
+    cfg, setup = _load(config, set_)
+    try:
+        result = do_calibrate(cfg, poses, np.random.default_rng([cfg.seed, 31337]), method)
+    except RuntimeError as exc:
+        _fail(str(exc), 1)
+    truth = result.errors_against(setup.D_true)
+    write_calibration(out, result, cfg, truth)
+    typer.echo(f"{result.n_poses} poses, reprojection RMS "
+               f"{np.sqrt(np.mean(np.square(result.residuals_px))):.4f} px; against the "
+               f"simulator's truth: rotation {truth['rotation_error_deg']:.4f}°, translation "
+               f"{truth['translation_error_mm']:.2f} mm, d34 {truth['d34_error_mm']:+.2f} mm")
+    typer.echo(str(out))
+
+
 def _load_run_or_exit(path: Path):
     from clhbvs.report.rundata import RunDirError, load_run
 

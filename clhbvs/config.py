@@ -36,6 +36,15 @@ class _Model(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
 
+class SensorConfig(_Model):
+    """Sensor effects of the rendered camera (seeded by ``seed``)."""
+
+    noise_std_gray: NonNegFloat = 2.0  # Gaussian image noise, grey levels of 255
+    blur_sigma_px: NonNegFloat = 0.0
+    gain: PosFloat = 1.0  # exposure/gain multiplier
+    drop_probability: Annotated[float, Field(strict=True, ge=0, lt=1, allow_inf_nan=False)] = 0.0
+
+
 class CameraConfig(_Model):
     width_px: Annotated[int, Field(strict=True, gt=0)] = 640
     height_px: Annotated[int, Field(strict=True, gt=0)] = 480
@@ -47,7 +56,14 @@ class CameraConfig(_Model):
     ]
     position_m: Vec3  # true camera position in {B} (simulator only)
     look_at_m: Vec3  # a point on the optical axis, in {B}
+    # ideal: exact projection + pixel_noise_std_px; rendered: images synthesised and the
+    # features detected in them (pixel_noise_std_px is not used then: see sensor)
+    model: Literal["ideal", "rendered"] = "ideal"
     pixel_noise_std_px: NonNegFloat = 0.0
+    sensor: SensorConfig = SensorConfig()
+    supersample: Annotated[int, Field(strict=True, ge=1, le=8)] = 4
+    background_gray: Annotated[int, Field(strict=True, ge=0, le=255)] = 80
+    log_images_every: Annotated[int, Field(strict=True, ge=0)] = 5  # rendered: every n-th frame
 
     @field_validator("K")
     @classmethod
@@ -57,12 +73,25 @@ class CameraConfig(_Model):
         return K
 
 
+class TargetLostConfig(_Model):
+    """What the robot does while the tag is not seen: ``hold`` brakes (q̇_c = 0) until it is
+    re-detected; ``backoff`` holds for ``backoff_after_s`` and then returns, in joint space, to
+    the configuration it had ``lookback_s`` before the loss (where the tag was in view)."""
+
+    policy: Literal["hold", "backoff"] = "hold"
+    backoff_after_s: NonNegFloat = 0.5
+    lookback_s: PosFloat = 1.0
+
+
 class CalibrationConfig(_Model):
     """A seeded perturbation of the true extrinsics standing in for a ViSP calibration D̂_r."""
 
     rotation_error_deg: NonNegFloat = 1.0
     translation_error_m: NonNegFloat = 0.02
     seed: Annotated[int, Field(strict=True, ge=0)] = 0  # the perturbation's own seed
+    # a calibration.yaml written by `clhbvs calibrate` (path relative to the working directory);
+    # when set, it replaces the synthetic perturbation above
+    file: str | None = None
 
 
 class TagConfig(_Model):
@@ -131,6 +160,7 @@ class TrajectoryConfig(_Model):
     waypoints: Annotated[list[Waypoint], Field(min_length=1)]
     excitation: ExcitationConfig = ExcitationConfig()
     reference: Waypoint | None = None  # pose of ℵ_r (t_s ignored); default: the first waypoint
+    allow_leaving_view: Annotated[bool, Field(strict=True)] = False  # permit a desired trajectory that leaves the camera's view
 
     @field_validator("waypoints")
     @classmethod
@@ -150,6 +180,7 @@ class ExperimentConfig(_Model):
     calibration: CalibrationConfig = CalibrationConfig()
     robot: RobotConfig
     controller: ControllerConfig = ControllerConfig()
+    target_lost: TargetLostConfig = TargetLostConfig()
     estimator: EstimatorConfig
     trajectory: TrajectoryConfig
 

@@ -6,6 +6,7 @@ zero-order hold of q̇_c; every control tick is written to the sink.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable, Protocol
 
@@ -27,13 +28,13 @@ from clhbvs.errors import HomographyMeasurer, extended_errors
 from clhbvs.estimator import Estimator
 from clhbvs.frames import rotvec_to_matrix
 from clhbvs.robot import Panda, tag_mount
+from clhbvs.sensing import IdealCamera, RenderedCamera, encode_image, faces_camera, in_image
 from clhbvs.trajectory import TagTrajectory, desired_features
-
-IMAGE_MARGIN_PX = 2.0
-
 
 class Sink(Protocol):
     def write(self, topic: str, t: float, msg: dict) -> None: ...
+
+    def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -63,24 +64,6 @@ def calibrated_reference(D_true: np.ndarray, rot_deg: float, trans_m: float, see
     return np.hstack([R, t[:, None]])
 
 
-def _in_image(pix: np.ndarray, z: np.ndarray, cfg: ExperimentConfig) -> bool:
-    w, h, m = cfg.camera.width_px, cfg.camera.height_px, IMAGE_MARGIN_PX
-    return bool(
-        np.all(z > 0)
-        and np.all(pix[:, 0] >= m)
-        and np.all(pix[:, 0] <= w - 1 - m)
-        and np.all(pix[:, 1] >= m)
-        and np.all(pix[:, 1] <= h - 1 - m)
-    )
-
-
-def _faces_camera(D: np.ndarray, p_base: np.ndarray, R_base_tag: np.ndarray) -> bool:
-    """The tag's front (its +z normal) is turned towards the camera, by more than ≈ 6°."""
-    n_cam = D[:, :3] @ R_base_tag[:, 2]
-    X = D[:, :3] @ p_base + D[:, 3]
-    return bool(n_cam @ X < -0.1 * np.linalg.norm(X))
-
-
 def build_setup(cfg: ExperimentConfig) -> Setup:
     K = np.array(cfg.camera.K)
     try:
@@ -88,7 +71,17 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
     except ValueError as exc:
         raise ConfigError(f"camera: {exc}") from None
     cal = cfg.calibration
-    D_ref = calibrated_reference(D_true, cal.rotation_error_deg, cal.translation_error_m, cal.seed)
+    if cal.file is not None:
+        from clhbvs.calibration import load_calibration
+
+        try:
+            D_ref = load_calibration(cal.file)
+        except ValueError as exc:
+            raise ConfigError(f"calibration.file: {exc}") from None
+    else:
+        D_ref = calibrated_reference(
+            D_true, cal.rotation_error_deg, cal.translation_error_m, cal.seed
+        )
     est = cfg.estimator
     if est.d34 == "reference":
         d34 = float(D_ref[2, 3])
@@ -119,7 +112,7 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
     R_base_tag_ref = rotvec_to_matrix(np.deg2rad(ref.rotation_deg)) @ R0
     P_ref_base = np.asarray(ref.position_m) + P_tag @ R_base_tag_ref.T
     p_ref, z_all = project(K, D_true, P_ref_base)
-    if not _in_image(p_ref, z_all, cfg):
+    if not in_image(p_ref, z_all, cfg.camera.width_px, cfg.camera.height_px):
         raise ConfigError("trajectory.reference: the reference tag pose is not inside the image")
     R_cam_tag_ref = D_true[:, :3] @ R_base_tag_ref
 
@@ -129,9 +122,15 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
     for t in np.linspace(0.0, cfg.duration_s, 61):
         s = traj.sample(float(t))
         pix, z = project(K, D_true, s.p + P_tag @ s.R.T)
-        if not (_in_image(pix, z, cfg) and _faces_camera(D_true, s.p, s.R)):
-            raise ConfigError(f"trajectory: the desired tag leaves the image at t = {t:.1f} s")
-        frames.append(pix)
+        if in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px) and faces_camera(
+            D_true, s.p, s.R
+        ):
+            frames.append(pix)
+        elif not tr.allow_leaving_view:
+            raise ConfigError(
+                f"trajectory: the desired tag leaves the camera's view at t = {t:.1f} s "
+                "(set trajectory.allow_leaving_view: true if that is intended)"
+            )
     n_r = measurer.fix_normal(frames)
     _check_start(cfg, K, D_true, T_hand_tag, P_tag)
     return Setup(
@@ -156,7 +155,8 @@ def _check_start(cfg: ExperimentConfig, K, D_true, T_hand_tag, P_tag) -> None:
         robot.reset(q0)
         p, R = robot.tag_pose()
         pix, z = project(K, D_true, p + P_tag @ R.T)
-        if not (_in_image(pix, z, cfg) and _faces_camera(D_true, p, R)):
+        if not (in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px)
+                and faces_camera(D_true, p, R)):
             raise ConfigError(
                 "robot.q0: the tag is not in view of the camera at the start (it must lie "
                 f"inside the image and face the camera; its corners project to {np.round(pix, 1).tolist()} px, depths "
@@ -175,6 +175,49 @@ class RunResult:
     setup: Setup
 
 
+def make_camera(cfg: ExperimentConfig, S: Setup, rng: np.random.Generator):
+    c = cfg.camera
+    if c.model == "ideal":
+        return IdealCamera(S.K, S.D_true, S.P_tag, c.width_px, c.height_px,
+                           c.pixel_noise_std_px, rng)
+    from clhbvs.vision.detect import TagDetector
+    from clhbvs.vision.render import Renderer, SensorModel
+    from clhbvs.vision.tag import make_texture
+
+    renderer = Renderer(S.K, c.width_px, c.height_px, make_texture(cfg.robot.tag.size_m),
+                        c.supersample, c.background_gray)
+    s = c.sensor
+    sensor = SensorModel(s.noise_std_gray, s.blur_sigma_px, s.gain, s.drop_probability)
+    return RenderedCamera(S.K, S.D_true, S.P_tag, c.width_px, c.height_px, rng, renderer,
+                          TagDetector(), sensor)
+
+
+class TargetLostPolicy:
+    """q̇_c while the target is lost: hold, or hold then return to an earlier configuration."""
+
+    def __init__(self, cfg: ExperimentConfig, dt: float):
+        self.cfg = cfg.target_lost
+        self.history: deque[tuple[float, np.ndarray]] = deque(
+            maxlen=int(round((self.cfg.lookback_s + 1.0) / dt)) + 1
+        )
+        self.t_lost: float | None = None
+        self.q_back: np.ndarray | None = None
+
+    def seen(self, t: float, q: np.ndarray) -> None:
+        self.history.append((t, q.copy()))
+        self.t_lost, self.q_back = None, None
+
+    def command(self, t: float, q: np.ndarray) -> np.ndarray:
+        if self.t_lost is None:
+            self.t_lost = t
+            older = [qq for tt, qq in self.history if tt <= t - self.cfg.lookback_s]
+            self.q_back = older[-1] if older else (self.history[0][1] if self.history else None)
+        if (self.cfg.policy == "backoff" and self.q_back is not None
+                and t - self.t_lost >= self.cfg.backoff_after_s):
+            return 2.0 * (self.q_back - q)  # joint-space return, 2 s⁻¹
+        return np.zeros_like(q)
+
+
 def run_experiment(
     cfg: ExperimentConfig,
     sink: Sink,
@@ -188,7 +231,6 @@ def run_experiment(
     fps = cfg.camera.fps
     dt = 1.0 / fps
     n_ticks = int(round(cfg.duration_s * fps)) + 1
-    sigma = cfg.camera.pixel_noise_std_px
     c = cfg.controller
     gains = Gains(np.array(c.Kp), np.array(c.Komega), c.lambda_v, c.lambda_omega)
     e = cfg.estimator
@@ -199,72 +241,90 @@ def run_experiment(
     theta_ref, d34_ref = theta_from_D(S.D_ref), float(S.D_ref[2, 3])
     measurer = HomographyMeasurer(K, S.p_ref)
     measurer.n_r = S.n_r
+    camera = make_camera(cfg, S, rng)
+    lost = TargetLostPolicy(cfg, dt)
+    image_every = cfg.camera.log_images_every
+    last: dict | None = None  # the last valid measurement, logged while the target is lost
 
     client = pb.connect(pb.DIRECT)
     try:
         robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag, cfg.robot.velocity_gain)
         robot.reset(np.array(cfg.robot.q0))
-        status, reason, t = "completed", "", 0.0
+        status, reason, t, k = "completed", "", 0.0, 0
         for k in range(n_ticks):
             t = k * dt
             q9, qd9 = robot.joint_state()
             kin = robot.kinematics(q9)
-            P_base = kin.bx[:3] + S.P_tag @ kin.R_base_tag.T
-            pix_true, z_pts = project(K, S.D_true, P_base)
-            if not (_in_image(pix_true, z_pts, cfg) and _faces_camera(S.D_true, kin.bx[:3],
-                                                                       kin.R_base_tag)):
-                status, reason = "failed", f"the tag left the camera's view at t = {t:.3f} s"
-                break
-            pix = pix_true + rng.normal(0.0, sigma, pix_true.shape) if sigma > 0 else pix_true
-            meas = measurer.measure(pix)
+            obs = camera.observe(kin.bx[:3], kin.R_base_tag)
+            if obs.image is not None and image_every and k % image_every == 0:
+                sink.write_image("/camera/image", t, encode_image(obs.image), "jpeg")
             pose_d = S.trajectory.sample(t)
             des = desired_features(K, S.D_true, S.P_tag, pose_d, S.R_cam_tag_ref, S.z_ref)
-            e_v, e_w = extended_errors(pix[0], meas.alpha, meas.vartheta, des.p_ed, des.vartheta_d)
             theta_hat = est.theta_hat
-            D_hat = D_from_theta(theta_hat, S.d34_used)
-            law = hbvs_law(
-                K, D_hat, gains, pix[0], kin.bx, kin.J_v, kin.J_w, e_v, e_w, meas.vartheta,
-                des.pdot_ed, des.varthetadot_d,
-            )
-            qd_c = robot.limit_command(q9, law.qdot_c)
-            p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
-            # (34): composite learning from Q_e's measured pixel and known base position
-            Y1_qd = Y1(K, pix[0], e_v, kin.J_v, kin.J_w, law.eta1, law.eta2) @ qd9[:7]
-            Y2_Kpe = Y2(kin.bx, law.pdot_er) @ law.eta1
-            xi = est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, S.d34_used), Y1_qd, Y2_Kpe)
-            if not np.all(np.isfinite(est.theta_hat)):
-                status, reason = "failed", f"the estimate became non-finite at t = {t:.3f} s"
-                break
+            visible = obs.pixels is not None
+            if visible:
+                pix = obs.pixels
+                if lost.t_lost is not None:
+                    sink.write("/clhbvs/events", t, {"t": t, "event": "target_reacquired",
+                                                     "detail": f"lost for {t - lost.t_lost:.3f} s"})
+                lost.seen(t, q9[:7])
+                meas = measurer.measure(pix)
+                e_v, e_w = extended_errors(pix[0], meas.alpha, meas.vartheta, des.p_ed,
+                                           des.vartheta_d)
+                D_hat = D_from_theta(theta_hat, S.d34_used)
+                law = hbvs_law(
+                    K, D_hat, gains, pix[0], kin.bx, kin.J_v, kin.J_w, e_v, e_w, meas.vartheta,
+                    des.pdot_ed, des.varthetadot_d,
+                )
+                qd_c = robot.limit_command(q9, law.qdot_c)
+                p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
+                # (34): composite learning from Q_e's measured pixel and known base position
+                Y1_qd = Y1(K, pix[0], e_v, kin.J_v, kin.J_w, law.eta1, law.eta2) @ qd9[:7]
+                Y2_Kpe = Y2(kin.bx, law.pdot_er) @ law.eta1
+                xi = est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, S.d34_used), Y1_qd,
+                              Y2_Kpe)
+                if not np.all(np.isfinite(est.theta_hat)):
+                    status, reason = "failed", f"the estimate became non-finite at t = {t:.3f} s"
+                    break
+                last = {
+                    "p": pix.reshape(-1).tolist(), "e_v": e_v.tolist(), "e_w": e_w.tolist(),
+                    "vartheta": meas.vartheta.tolist(), "alpha": meas.alpha,
+                    "z_hat": law.z_hat, "jp_cond": law.cond,
+                    "eps_p": prediction_error(K, p_h, kin.bx, theta_hat, S.d34_used).tolist(),
+                    "eps_p_ref": prediction_error(K, p_h, kin.bx, theta_ref, d34_ref).tolist(),
+                }
+            else:
+                if lost.t_lost is None:
+                    sink.write("/clhbvs/events", t, {"t": t, "event": "target_lost",
+                                                     "detail": obs.reason})
+                if last is None:
+                    status, reason = "failed", f"the target is not seen at the start ({obs.reason})"
+                    break
+                qd_c = robot.limit_command(q9, lost.command(t, q9[:7]))
+                xi = est.xi()  # the estimator pauses
             sink.write("/clhbvs/tick", t, {
                 "t": t,
                 "q": q9[:7].tolist(),
                 "qd": qd9[:7].tolist(),
                 "qd_c": qd_c.tolist(),
                 "tau": robot.tau.tolist(),
-                "p": pix.reshape(-1).tolist(),
+                **last,
                 "p_d": des.p_d.reshape(-1).tolist(),
-                "e_v": e_v.tolist(),
-                "e_w": e_w.tolist(),
-                "vartheta": meas.vartheta.tolist(),
                 "vartheta_d": des.vartheta_d.tolist(),
-                "alpha": meas.alpha,
                 "alpha_d": des.alpha_d,
-                "z_hat": law.z_hat,
                 "z_d": des.z_d,
                 "theta_hat": theta_hat.tolist(),
                 "xi": xi.tolist(),
                 "psi_min_eig": est.psi_min_eig,
                 "window_frozen": float(est.window.frozen),
-                "eps_p": prediction_error(K, p_h, kin.bx, theta_hat, S.d34_used).tolist(),
-                "eps_p_ref": prediction_error(K, p_h, kin.bx, theta_ref, d34_ref).tolist(),
-                "jp_cond": law.cond,
+                "target_visible": float(visible),
             })
             sink.write("/clhbvs/ground_truth", t, {
                 "t": t,
                 "theta": theta_true.tolist(),
                 "d34": float(S.D_true[2, 3]),
-                "z": float(z_pts[0]),
-                "p_true": pix_true.reshape(-1).tolist(),
+                "z": float(obs.depths_true[0]),
+                "p_true": obs.pixels_true.reshape(-1).tolist(),
                 "x_base": kin.bx[:3].tolist(),
                 "x_d_base": pose_d.p.tolist(),
             })

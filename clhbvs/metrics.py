@@ -41,7 +41,8 @@ def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
     theta = gt["theta"]
     rel = theta_rel_error(tick["theta_hat"], theta)
     z, z_hat, z_d = gt["z"], tick["z_hat"], tick["z_d"]
-    steady = t >= STEADY_FROM_S - 1e-9
+    visible = tick["target_visible"] > 0.5
+    steady = (t >= STEADY_FROM_S - 1e-9) & visible  # measured ticks only
     pix_err = np.linalg.norm(tick["e_v"][:, :2], axis=1)
     rot_err = np.linalg.norm(tick["e_w"], axis=1)
 
@@ -83,5 +84,7 @@ def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
         "eps_p_ref_mean_after_te": float(
             np.mean(np.linalg.norm(tick["eps_p_ref"][eps_after], axis=1))
         ) if eps_after.any() else None,
+        "target_lost_time_s": float(np.sum(~visible) * (t[1] - t[0])) if len(t) > 1 else 0.0,
+        "target_lost_count": int(np.sum(np.diff(visible.astype(int)) == -1) + (not visible[0])),
         "table1": table1,
     }

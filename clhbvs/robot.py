@@ -177,3 +177,34 @@ def tag_mount(size_m: float, center_hand_m) -> tuple[np.ndarray, np.ndarray]:
     T[:3, 3] = np.asarray(center_hand_m, float) + R_hand_tag @ np.array([-s / 2, -s / 2, 0.0])
     P_tag = np.array([[0.0, 0.0, 0.0], [s, 0.0, 0.0], [s, s, 0.0], [0.0, s, 0.0]])
     return T, P_tag
+
+
+def solve_ik(
+    robot: Panda,
+    p_target: np.ndarray,
+    R_target: np.ndarray,
+    q_seed: np.ndarray,
+    iterations: int = 200,
+    tol: float = 1e-7,
+) -> tuple[np.ndarray, float]:
+    """Damped least-squares IK for the tag pose (Q_e position and R_base_tag), within the joint
+    limits, with a null-space pull towards mid-range. Leaves the robot at the solution.
+    Returns (q, final pose-error norm)."""
+    from clhbvs.frames import matrix_to_rotvec
+
+    mid = 0.5 * (robot.q_lower + robot.q_upper)
+    lo, hi = robot.q_lower + 0.05, robot.q_upper - 0.05
+    q = np.clip(np.asarray(q_seed, float), lo, hi)
+    err = np.inf
+    for _ in range(iterations):
+        robot.reset(q)
+        p, R = robot.tag_pose()
+        e = np.concatenate([p_target - p, matrix_to_rotvec(R_target @ R.T)])
+        err = float(np.linalg.norm(e))
+        if err < tol:
+            break
+        kin = robot.kinematics(np.concatenate([q, [FINGER_OPENING_M] * 2]))
+        J = np.vstack([kin.J_v[:3], kin.J_w])
+        J_pinv = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(6))
+        q = np.clip(q + J_pinv @ e + (np.eye(7) - J_pinv @ J) @ (0.05 * (mid - q)), lo, hi)
+    return q, err

@@ -10,7 +10,16 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from clhbvs.recording.schema import TOPICS, json_schema
+from clhbvs.recording.schema import EVENT_FIELDS, TOPICS, json_schema
+
+EVENTS_TOPIC = "/clhbvs/events"
+
+
+def _events_schema() -> bytes:
+    props = {k: {"type": "number" if k == "t" else "string", "description": v}
+             for k, v in EVENT_FIELDS.items()}
+    return json.dumps({"title": EVENTS_TOPIC, "type": "object", "properties": props,
+                       "required": list(EVENT_FIELDS)}, ensure_ascii=False).encode()
 
 
 class McapLog:
@@ -31,6 +40,30 @@ class McapLog:
                 topic=topic, message_encoding="json", schema_id=sid
             )
             self._seq[topic] = 0
+        sid = self._w.register_schema(name="clhbvs.events", encoding="jsonschema",
+                                      data=_events_schema())
+        self._channels[EVENTS_TOPIC] = self._w.register_channel(
+            topic=EVENTS_TOPIC, message_encoding="json", schema_id=sid)
+        self._seq[EVENTS_TOPIC] = 0
+        self._image_cls = None
+
+    def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None:
+        """A foxglove.CompressedImage (protobuf) in the camera frame ``camera``."""
+        if self._image_cls is None:
+            from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+            from mcap_protobuf.schema import register_schema
+
+            self._image_cls = CompressedImage
+            sid = register_schema(self._w, CompressedImage)
+            self._channels[topic] = self._w.register_channel(
+                topic=topic, message_encoding="protobuf", schema_id=sid)
+            self._seq[topic] = 0
+        stamp = int(round(t * 1e9))
+        msg = self._image_cls(frame_id="camera", data=data, format=fmt)
+        msg.timestamp.seconds, msg.timestamp.nanos = divmod(stamp, 1_000_000_000)
+        self._w.add_message(self._channels[topic], stamp, msg.SerializeToString(), stamp,
+                            self._seq[topic])
+        self._seq[topic] += 1
 
     def write(self, topic: str, t: float, msg: dict[str, Any]) -> None:
         stamp = int(round(t * 1e9))
@@ -58,6 +91,23 @@ def read_log(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
     for topic, fields in TOPICS.items():
         msgs = rows[topic]
         out[topic] = {name: np.array([m[name] for m in msgs], float) for name in fields}
+    return out
+
+
+def read_events(path: str | Path) -> list[dict]:
+    with open(path, "rb") as f:
+        return [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=[EVENTS_TOPIC])]
+
+
+def read_images(path: str | Path, every: int = 1) -> list[tuple[float, bytes]]:
+    """(sim time, encoded bytes) of the logged camera frames (every n-th)."""
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+
+    out = []
+    with open(path, "rb") as f:
+        for i, (_, _, m) in enumerate(make_reader(f).iter_messages(topics=["/camera/image"])):
+            if i % every == 0:
+                out.append((m.log_time * 1e-9, CompressedImage.FromString(m.data).data))
     return out
 
 

@@ -1,0 +1,177 @@
+"""Eye-to-hand calibration as in a lab: move the robot through M poses, image and detect the tag,
+estimate its pose from its known size (solvePnP, IPPE_SQUARE), solve the robot-world/hand-eye
+problem with OpenCV. The result plays the paper's ViSP-calibrated D̂_r.
+
+With the tag on the hand and the camera fixed: T_cam_tag,i = T_cam_base · T_base_hand,i ·
+T_hand_tag, i.e. OpenCV's A_i X = Z B_i with A_i = T_cam_tag,i ("world2cam"), B_i =
+T_base_hand,i ("base2gripper"), Z = T_cam_base ("gripper2cam") and X = T_tag_hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pybullet as pb
+import yaml
+
+from clhbvs.camera import project
+from clhbvs.config import ExperimentConfig
+from clhbvs.frames import matrix_to_rotvec, rotvec_to_matrix
+from clhbvs.robot import Panda, solve_ik
+
+METHODS = {"shah": cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH, "li": cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI}
+
+
+@dataclass
+class CalibrationResult:
+    D: np.ndarray  # estimated [R_cam_base, t_cam_base]
+    T_hand_tag: np.ndarray
+    residuals_px: list[float]  # per pose: RMS reprojection of the 4 corners
+    n_poses: int
+    method: str
+
+    def errors_against(self, D_true: np.ndarray) -> dict:
+        R_err = self.D[:, :3] @ D_true[:, :3].T
+        c_est = -self.D[:, :3].T @ self.D[:, 3]
+        c_true = -D_true[:, :3].T @ D_true[:, 3]
+        return {
+            "rotation_error_deg": float(np.rad2deg(np.linalg.norm(matrix_to_rotvec(R_err)))),
+            "translation_error_mm": float(1e3 * np.linalg.norm(self.D[:, 3] - D_true[:, 3])),
+            "camera_centre_error_mm": float(1e3 * np.linalg.norm(c_est - c_true)),
+            "d34_error_mm": float(1e3 * (self.D[2, 3] - D_true[2, 3])),
+        }
+
+
+def _object_points(size: float) -> np.ndarray:
+    """IPPE_SQUARE order (TL, TR, BR, BL, centred) ↔ our Q_4, Q_3, Q_2, Q_1 (tag frame)."""
+    h = size / 2
+    return np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], float)
+
+
+def calibrate(cfg: ExperimentConfig, n_poses: int, rng: np.random.Generator,
+              method: str = "shah", max_tries: int = 400) -> CalibrationResult:
+    from clhbvs.experiment import build_setup, make_camera
+
+    S = build_setup(cfg)
+    camera = make_camera(cfg.model_copy(update={"camera": cfg.camera.model_copy(
+        update={"model": "rendered"})}), S, rng)
+    size = cfg.robot.tag.size_m
+    obj = _object_points(size)
+    K = S.K
+    R0 = S.D_true[:, :3].T @ np.diag([1.0, -1.0, -1.0])
+    centre = np.asarray(cfg.trajectory.waypoints[0].position_m)
+    A_R, A_t, B_R, B_t, img_pts = [], [], [], [], []
+    client = pb.connect(pb.DIRECT)
+    try:
+        robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag)
+        q_seed = np.array(cfg.robot.q0)
+        for _ in range(max_tries):
+            if len(A_R) == n_poses:
+                break
+            p = centre + rng.uniform([-0.10, -0.15, -0.10], [0.10, 0.15, 0.10])
+            R = rotvec_to_matrix(rng.uniform(-1, 1, 3) * np.deg2rad(30.0)) @ R0
+            q, err = solve_ik(robot, p, R, q_seed)
+            if err > 1e-5:
+                continue
+            p_tag, R_base_tag = robot.tag_pose()
+            camera.detector._last = None  # static poses: search the whole frame
+            obs = camera.observe(p_tag, R_base_tag)
+            if obs.pixels is None:
+                continue
+            corners = obs.pixels[[3, 2, 1, 0]]  # Q4, Q3, Q2, Q1 = TL, TR, BR, BL
+            ok, rvec, tvec = cv2.solvePnP(obj, corners, K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+            if not ok:
+                continue
+            R_ct = cv2.Rodrigues(rvec)[0]
+            # the tag frame's origin is Q_1 = (−s/2, −s/2) of the centred PnP frame
+            t_ct = tvec.reshape(3) + R_ct @ np.array([-size / 2, -size / 2, 0.0])
+            p_hand, R_hand = robot._com_pose()  # any fixed hand-attached frame will do
+            A_R.append(R_ct)
+            A_t.append(t_ct)
+            B_R.append(R_hand)
+            B_t.append(p_hand)
+            img_pts.append(obs.pixels)
+            q_seed = q
+    finally:
+        pb.disconnect(client)
+    if len(A_R) < 3:
+        raise RuntimeError(f"only {len(A_R)} usable calibration poses (need ≥ 3)")
+    col = [np.asarray(t, float).reshape(3, 1) for t in A_t], [np.asarray(t, float).reshape(3, 1)
+                                                               for t in B_t]
+    R_tag_hand, t_tag_hand, R_cb, t_cb = cv2.calibrateRobotWorldHandEye(
+        A_R, col[0], B_R, col[1], method=METHODS[method])
+    D = np.hstack([R_cb, t_cb.reshape(3, 1)])
+    T_tag_hand = np.eye(4)
+    T_tag_hand[:3, :3], T_tag_hand[:3, 3] = R_tag_hand, t_tag_hand.reshape(3)
+    T_hand_tag = np.linalg.inv(T_tag_hand)
+    D, T_hand_tag = _refine(K, S.P_tag, B_R, B_t, img_pts, D, T_hand_tag)
+    residuals = [float(np.sqrt(np.mean(r.reshape(-1, 2) ** 2)))
+                 for r in _reprojection(K, S.P_tag, B_R, B_t, img_pts, D, T_hand_tag)]
+    return CalibrationResult(D, T_hand_tag, residuals, len(A_R),
+                             f"opencv-robot-world-hand-eye-{method}+reprojection-refinement")
+
+
+def _reprojection(K, P_tag, B_R, B_t, img_pts, D, T_hand_tag) -> list[np.ndarray]:
+    out = []
+    for Rb, tb, pix in zip(B_R, B_t, img_pts):
+        R_bt = Rb @ T_hand_tag[:3, :3]
+        p_bt = Rb @ T_hand_tag[:3, 3] + tb
+        pred, _ = project(K, D, p_bt + P_tag @ R_bt.T)
+        out.append((pred - pix).reshape(-1))
+    return out
+
+
+def _refine(K, P_tag, B_R, B_t, img_pts, D0, T0):
+    """Bundle adjustment of both unknown transforms on the corner reprojection error (what
+    ViSP's calibration does after its closed-form start), Levenberg–Marquardt."""
+    from scipy.optimize import least_squares
+
+    def unpack(x):
+        D = np.hstack([rotvec_to_matrix(x[0:3]), x[3:6, None]])
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = rotvec_to_matrix(x[6:9]), x[9:12]
+        return D, T
+
+    x0 = np.concatenate([matrix_to_rotvec(D0[:, :3]), D0[:, 3],
+                         matrix_to_rotvec(T0[:3, :3]), T0[:3, 3]])
+    sol = least_squares(lambda x: np.concatenate(_reprojection(K, P_tag, B_R, B_t, img_pts,
+                                                               *unpack(x))), x0, method="lm")
+    return unpack(sol.x)
+
+
+def write_calibration(path, result: CalibrationResult, cfg: ExperimentConfig, truth: dict) -> None:
+    doc = {
+        "method": result.method,
+        "n_poses": result.n_poses,
+        "D_ref": [[float(v) for v in row] for row in result.D],
+        "d34": float(result.D[2, 3]),
+        "residuals_px": result.residuals_px,
+        "residual_rms_px": float(np.sqrt(np.mean(np.square(result.residuals_px)))),
+        "camera_model": "rendered",
+        "sensor_noise_std_gray": cfg.camera.sensor.noise_std_gray,
+        "tag_size_m": cfg.robot.tag.size_m,
+        # known only because this is a simulation: the estimate against the simulator's truth
+        "simulation_check": truth,
+    }
+    from clhbvs.rundir import atomic_write_text
+
+    atomic_write_text(path, yaml.safe_dump(doc, sort_keys=False))
+
+
+def load_calibration(path) -> np.ndarray:
+    """D_ref (3, 4) from a calibration.yaml; ValueError names the file and the problem."""
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: calibration file not found")
+    try:
+        doc = yaml.safe_load(path.read_text())
+        D = np.array(doc["D_ref"], float)
+    except (yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: not a calibration file ({type(exc).__name__}: {exc})") from None
+    if D.shape != (3, 4) or not np.all(np.isfinite(D)):
+        raise ValueError(f"{path}: D_ref must be 3×4 finite numbers, got shape {D.shape}")
+    return D

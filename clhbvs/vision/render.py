@@ -1,0 +1,87 @@
+"""Synthesised camera frames: an exact projective warp of the plate texture, supersampled.
+
+Pixel convention (OpenCV's): the centre of pixel (i, j) is at u = i, v = j. With supersampling
+factor S, a fine pixel centre x_f maps to u = (x_f + ½)/S − ½, i.e. x_f = S(u + ½) − ½.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from clhbvs.vision.tag import TagTexture
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Seeded sensor effects applied to each frame."""
+
+    noise_std: float = 0.0  # Gaussian noise, grey levels (0–255)
+    blur_sigma_px: float = 0.0  # Gaussian blur
+    gain: float = 1.0  # exposure/gain multiplier
+    drop_probability: float = 0.0  # a frame is lost with this probability
+
+
+class Renderer:
+    def __init__(
+        self,
+        K: np.ndarray,
+        width: int,
+        height: int,
+        texture: TagTexture,
+        supersample: int = 4,
+        background: int = 80,
+    ):
+        self.K = np.asarray(K, float)
+        self.w, self.h, self.S = width, height, supersample
+        self.tex = texture
+        self.background = np.full((height, width), background, np.uint8)
+        N = texture.image.shape[0]
+        self._tex_corners = np.array([[-0.5, -0.5, 1], [N - 0.5, -0.5, 1],
+                                      [N - 0.5, N - 0.5, 1], [-0.5, N - 0.5, 1]]).T
+
+    def image_homography(self, R_cam_tag: np.ndarray, t_cam_tag: np.ndarray) -> np.ndarray:
+        """H mapping texel coordinates to image pixels: p ∝ K [r1 r2 t] A [c, r, 1]ᵀ."""
+        P = np.column_stack([R_cam_tag[:, 0], R_cam_tag[:, 1], t_cam_tag])
+        return self.K @ P @ self.tex.A_plate_texel
+
+    def render(self, R_cam_tag: np.ndarray, t_cam_tag: np.ndarray) -> np.ndarray:
+        """The noise-free frame (height, width) uint8."""
+        img = self.background.copy()
+        H = self.image_homography(R_cam_tag, t_cam_tag)
+        c = H @ self._tex_corners
+        if np.any(c[2] <= 1e-6):
+            return img  # the plate plane crosses behind the camera
+        uv = c[:2] / c[2]
+        x0, y0 = np.floor(uv.min(axis=1)).astype(int) - 1
+        x1, y1 = np.ceil(uv.max(axis=1)).astype(int) + 2
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, self.w), min(y1, self.h)
+        if x1 <= x0 or y1 <= y0:
+            return img
+        S = self.S
+        M = np.array([[S, 0.0, S * (0.5 - x0) - 0.5], [0.0, S, S * (0.5 - y0) - 0.5], [0, 0, 1]])
+        fine_bg = np.repeat(np.repeat(img[y0:y1, x0:x1], S, axis=0), S, axis=1)
+        fine = cv2.warpPerspective(
+            self.tex.image, M @ H, (fine_bg.shape[1], fine_bg.shape[0]), dst=fine_bg,
+            flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT,
+        )
+        img[y0:y1, x0:x1] = cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+        return img
+
+
+def apply_sensor(img: np.ndarray, sensor: SensorModel, rng: np.random.Generator) -> np.ndarray | None:
+    """Blur, gain and noise (in that order), or None for a dropped frame."""
+    if sensor.drop_probability > 0 and rng.random() < sensor.drop_probability:
+        return None
+    if sensor.blur_sigma_px == 0 and sensor.gain == 1.0 and sensor.noise_std == 0:
+        return img
+    out = img.astype(np.float32)
+    if sensor.blur_sigma_px > 0:
+        out = cv2.GaussianBlur(out, (0, 0), sensor.blur_sigma_px)
+    if sensor.gain != 1.0:
+        out *= sensor.gain
+    if sensor.noise_std > 0:
+        out += rng.standard_normal(out.shape, dtype=np.float32) * np.float32(sensor.noise_std)
+    return np.clip(out + 0.5, 0, 255).astype(np.uint8)

@@ -1,0 +1,163 @@
+"""Rendered camera: image geometry, detection accuracy, sensor effects, calibration, target lost."""
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from clhbvs.calibration import calibrate, load_calibration
+from clhbvs.cli import app
+from clhbvs.config import ConfigError, build_config
+from clhbvs.experiment import build_setup
+from clhbvs.frames import rotvec_to_matrix
+from clhbvs.recording.mcap_log import read_events, read_images, read_log
+from clhbvs.vision.detect import TagDetector
+from clhbvs.vision.render import Renderer, SensorModel, apply_sensor
+from clhbvs.vision.tag import make_texture
+
+from conftest import paper_dict, tiny_dict
+
+K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
+P_TAG = np.array([[0.0, 0, 0], [0.2, 0, 0], [0.2, 0.2, 0], [0, 0.2, 0]])
+TEX = make_texture(0.2)
+
+
+def random_pose(rng):
+    R = rotvec_to_matrix(rng.normal(scale=0.3, size=3)) @ np.diag([1.0, -1.0, -1.0])
+    t = np.array([rng.uniform(-0.3, 0.2), rng.uniform(-0.2, 0.1), rng.uniform(1.35, 1.6)])
+    X = P_TAG @ R.T + t
+    return R, t, (X @ K.T)[:, :2] / X[:, 2:3]
+
+
+def test_texture_homography_maps_marker_corners_to_projection(rng):
+    """The warp is the exact planar projective map: marker corners land on the ideal pixels."""
+    r = Renderer(K, 640, 480, TEX)
+    A_inv = np.linalg.inv(TEX.A_plate_texel)
+    for _ in range(20):
+        R, t, ideal = random_pose(rng)
+        H = r.image_homography(R, t)
+        texel = np.c_[P_TAG[:, :2], np.ones(4)] @ A_inv.T
+        uvw = texel @ H.T
+        assert np.allclose(uvw[:, :2] / uvw[:, 2:3], ideal, atol=1e-9)
+
+
+def test_rendered_intensities_follow_geometry(rng):
+    r = Renderer(K, 640, 480, TEX, background=80)
+    R, t, ideal = random_pose(rng)
+    img = r.render(R, t)
+    c = ideal.mean(axis=0)
+    for q in ideal:  # just inside each corner: black border; beyond the plate: background
+        inside = np.round(q + 0.12 * (c - q)).astype(int)
+        assert img[inside[1], inside[0]] < 30
+    far = np.round(c + 3.0 * (ideal[0] - c)).astype(int)
+    assert img[far[1], far[0]] == 80
+    assert img.shape == (480, 640) and img.dtype == np.uint8
+
+
+def test_detection_accuracy_bound(rng):
+    """Detected − true corners, ≈ 80 px tag: RMS ≤ 0.05 px noise-free, ≤ 0.1 px with noise."""
+    r, det = Renderer(K, 640, 480, TEX), TagDetector()
+    sensor = SensorModel(noise_std=4.0)
+    clean, noisy = [], []
+    for _ in range(40):
+        R, t, ideal = random_pose(rng)
+        img = r.render(R, t)
+        clean.append(det.detect(img) - ideal)
+        noisy.append(det.detect(apply_sensor(img, sensor, rng)) - ideal)
+    assert np.sqrt(np.mean(np.square(clean))) < 0.05
+    assert np.sqrt(np.mean(np.square(noisy))) < 0.1
+
+
+def test_detector_reports_lost_targets(rng):
+    r, det = Renderer(K, 640, 480, TEX), TagDetector()
+    R, t, ideal = random_pose(rng)
+    assert det.detect(r.render(R, t)) is not None
+    t_out = t + np.array([1.2, 0.0, 0.0])  # mostly outside the image on the right
+    assert det.detect(r.render(R, t_out)) is None
+    edge_on = rotvec_to_matrix(np.array([0.0, np.deg2rad(88), 0.0])) @ R
+    assert det.detect(r.render(edge_on, t)) is None
+
+
+def test_sensor_effects_are_seeded():
+    img = np.full((48, 64), 100, np.uint8)
+    s = SensorModel(noise_std=3.0, blur_sigma_px=1.0, gain=1.2, drop_probability=0.3)
+    a = [apply_sensor(img, s, np.random.default_rng(4)) for _ in range(2)]
+    assert np.array_equal(a[0], a[1])
+    outs = [apply_sensor(img, s, rng) for rng in [np.random.default_rng(9)] for _ in range(200)]
+    dropped = sum(o is None for o in outs)
+    assert 30 < dropped < 90
+    kept = [o for o in outs if o is not None]
+    assert abs(np.mean(kept[0]) - 120) < 2  # gain
+
+
+def test_calibration_recovers_extrinsics():
+    cfg = build_config(paper_dict(), "paper")
+    S = build_setup(cfg)
+    res = calibrate(cfg, 6, np.random.default_rng(1))
+    err = res.errors_against(S.D_true)
+    assert res.n_poses == 6
+    assert err["rotation_error_deg"] < 0.2 and err["translation_error_mm"] < 2.0
+    assert max(res.residuals_px) < 0.2
+
+
+def test_calibrate_command_and_calibration_file(tmp_path):
+    cfg_file = tmp_path / "p.yaml"
+    cfg_file.write_text(yaml.safe_dump(paper_dict()))
+    out = tmp_path / "cal.yaml"
+    res = CliRunner().invoke(app, ["calibrate", str(cfg_file), "--poses", "5", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    doc = yaml.safe_load(out.read_text())
+    assert doc["n_poses"] == 5 and len(doc["residuals_px"]) == 5 and "method" in doc
+    D = load_calibration(out)
+    d = paper_dict()
+    d["calibration"]["file"] = str(out)
+    S = build_setup(build_config(d, "x"))
+    assert np.array_equal(S.D_ref, D) and S.d34_used == pytest.approx(D[2, 3])
+    d["calibration"]["file"] = str(tmp_path / "missing.yaml")
+    with pytest.raises(ConfigError, match="calibration.file: .*not found"):
+        build_setup(build_config(d, "x"))
+
+
+def test_target_lost_hold_backoff_and_recovery(tmp_path):
+    d = tiny_dict()
+    d.update(duration_s=12.0)
+    d["camera"].update(model="rendered", log_images_every=10)
+    d["target_lost"] = {"policy": "backoff", "backoff_after_s": 0.3, "lookback_s": 1.0}
+    d["trajectory"] = {
+        "allow_leaving_view": True,
+        "waypoints": [
+            {"t_s": 0.0, "position_m": [0.35, -0.15, 0.50]},
+            {"t_s": 4.0, "position_m": [0.35, -0.15, 0.50], "rotation_deg": [0, 0, 100]},
+            {"t_s": 6.0, "position_m": [0.35, -0.15, 0.50], "rotation_deg": [0, 0, 100]},
+            {"t_s": 10.0, "position_m": [0.35, -0.15, 0.50]},
+        ],
+        "reference": {"t_s": 0.0, "position_m": [0.34, -0.12, 0.52]},
+    }
+    cfg = tmp_path / "lv.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+    res = CliRunner().invoke(app, ["run", str(cfg), "--runs-dir", str(tmp_path), "--quiet"])
+    assert res.exit_code == 0, res.output
+    run = tmp_path / res.output.strip().splitlines()[-1].split("/")[-1]
+    log = read_log(run / "log.mcap")
+    tick = log["/clhbvs/tick"]
+    assert len(tick["t"]) == 12 * 30 + 1
+    for arr in list(tick.values()) + list(log["/clhbvs/ground_truth"].values()):
+        assert np.all(np.isfinite(arr))
+    lost = tick["target_visible"] < 0.5
+    assert 0.5 < lost.sum() / 30 < 8.0  # lost for a while
+    events = read_events(run / "log.mcap")
+    kinds = [e["event"] for e in events]
+    assert kinds[0] == "target_lost" and kinds[-1] == "target_reacquired"
+    assert kinds.count("target_lost") == kinds.count("target_reacquired")
+    # while lost the estimate is frozen, and the robot is commanded to hold first
+    k0 = int(np.argmax(lost[:-1] & lost[1:]))  # θ̂ is logged before each tick's update
+    assert lost[k0] and np.array_equal(tick["theta_hat"][k0 + 1], tick["theta_hat"][k0])
+    assert np.allclose(tick["qd_c"][k0], 0.0)
+    # recovery: tracking converges again once the desired tag faces the camera
+    assert not lost[-30:].any()
+    assert np.linalg.norm(tick["e_v"][-1, :2]) < 1.0 and np.linalg.norm(tick["e_w"][-1]) < 0.05
+    images = read_images(run / "log.mcap")
+    assert len(images) == 12 * 30 // 10 + 1  # every 10th frame, seen or not
+    import cv2
+    frame = cv2.imdecode(np.frombuffer(images[0][1], np.uint8), cv2.IMREAD_GRAYSCALE)
+    assert frame.shape == (480, 640)
