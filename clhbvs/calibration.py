@@ -87,6 +87,9 @@ def calibrate(cfg: ExperimentConfig, n_poses: int, rng: np.random.Generator,
             R_ct = cv2.Rodrigues(rvec)[0]
             # the tag frame's origin is Q_1 = (−s/2, −s/2) of the centred PnP frame
             t_ct = tvec.reshape(3) + R_ct @ np.array([-size / 2, -size / 2, 0.0])
+            sigma_q = np.deg2rad(cfg.calibration.joint_noise_std_deg)
+            if sigma_q > 0:  # the robot is at q; its controller reports q + noise
+                robot.reset(q + rng.normal(0.0, sigma_q, 7))
             p_hand, R_hand = robot._com_pose()  # any fixed hand-attached frame will do
             A_R.append(R_ct)
             A_t.append(t_ct)

@@ -92,6 +92,9 @@ class CalibrationConfig(_Model):
     # a calibration.yaml written by `clhbvs calibrate` (path relative to the working directory);
     # when set, it replaces the synthetic perturbation above
     file: str | None = None
+    # `clhbvs calibrate` only: error of the joint readings used for the robot poses (encoder and
+    # kinematic-model error, what limits a lab calibration), degrees, seeded
+    joint_noise_std_deg: NonNegFloat = 0.0
 
 
 class TagConfig(_Model):

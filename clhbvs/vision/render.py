@@ -7,6 +7,7 @@ factor S, a fine pixel centre x_f maps to u = (x_f + ½)/S − ½, i.e. x_f = S(
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -71,6 +72,21 @@ class Renderer:
         return img
 
 
+@lru_cache(maxsize=1)
+def _normal_table() -> np.ndarray:
+    """Inverse normal CDF at the 65 536 mid-quantiles (a constant table, float32)."""
+    from scipy.special import ndtri
+
+    return ndtri((np.arange(65536) + 0.5) / 65536).astype(np.float32)
+
+
+def standard_normal_image(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
+    """Gaussian noise by inverse-CDF lookup of 16-bit uniforms: exact to the 1/65 536 quantile
+    (tails clipped at 4.3 σ), ≈ 3× faster than ``rng.standard_normal`` for a full frame."""
+    idx = np.frombuffer(rng.bytes(2 * shape[0] * shape[1]), dtype=np.uint16).reshape(shape)
+    return _normal_table()[idx]
+
+
 def apply_sensor(img: np.ndarray, sensor: SensorModel, rng: np.random.Generator) -> np.ndarray | None:
     """Blur, gain and noise (in that order), or None for a dropped frame."""
     if sensor.drop_probability > 0 and rng.random() < sensor.drop_probability:
@@ -83,5 +99,5 @@ def apply_sensor(img: np.ndarray, sensor: SensorModel, rng: np.random.Generator)
     if sensor.gain != 1.0:
         out *= sensor.gain
     if sensor.noise_std > 0:
-        out += rng.standard_normal(out.shape, dtype=np.float32) * np.float32(sensor.noise_std)
+        out += standard_normal_image(rng, out.shape) * np.float32(sensor.noise_std)
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)
