@@ -17,6 +17,9 @@ import pybullet as pb
 
 from clhbvs.config import load_config
 from clhbvs.experiment import build_setup, run_experiment
+from clhbvs.recording.mcap_log import McapLog
+from clhbvs.recording.rerun_log import RerunRecorder
+from clhbvs.recording.sink import FanOut, Sink
 from clhbvs.report.figures import write_figures
 from clhbvs.report.rundata import load_run
 from clhbvs.robot import Panda
@@ -25,12 +28,36 @@ from clhbvs.runner import run_to_dir
 ROOT = Path(__file__).resolve().parent.parent
 
 
-class _NullSink:
-    def write(self, topic: str, t: float, msg: dict) -> None:
-        pass
+class _NullSink(Sink):
+    """Discards everything: the loop's cost without logging."""
 
-    def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None:
-        pass
+
+class _TimedSink(Sink):
+    """Forwards to a sink and accumulates the time spent inside it (logging's own cost,
+    measured in the same run as the loop, so machine noise cancels)."""
+
+    def __init__(self, inner: Sink):
+        self.inner, self.seconds = inner, 0.0
+
+    def _timed(self, fn, *args):
+        t0 = time.perf_counter()
+        fn(*args)
+        self.seconds += time.perf_counter() - t0
+
+    def write(self, *a):
+        self._timed(self.inner.write, *a)
+
+    def write_image(self, *a):
+        self._timed(self.inner.write_image, *a)
+
+    def write_transforms(self, *a):
+        self._timed(self.inner.write_transforms, *a)
+
+    def write_calibration(self, *a):
+        self._timed(self.inner.write_calibration, *a)
+
+    def close(self):
+        self._timed(self.inner.close)
 
 
 def _physics_only(cfg, setup) -> float:
@@ -98,10 +125,12 @@ def main(repeats: int = 3) -> dict:
     cfg = load_config(ROOT / "configs" / "paper.yaml")
     setup = build_setup(cfg)
     sim = cfg.duration_s
-    walls = {"physics only": [], "closed loop, no logging": [], "closed loop + MCAP (clhbvs run)": [],
-             "rendered camera + MCAP": []}
+    walls = {"physics only": [], "closed loop, no logging": [], "closed loop + MCAP": [],
+             "closed loop + MCAP + Rerun": [], "clhbvs run (set-up, loop, logs, metrics)": [],
+             "rendered camera: clhbvs run": []}
     cfg_r = cfg.model_copy(update={"camera": cfg.camera.model_copy(update={"model": "rendered"})})
     plot_walls: list[float] = []
+    in_sink: dict[str, list[float]] = {"closed loop + MCAP": [], "closed loop + MCAP + Rerun": []}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeats):
             print(f"repeat {i + 1}/{repeats} …", file=sys.stderr, flush=True)
@@ -109,18 +138,31 @@ def main(repeats: int = 3) -> dict:
             t0 = time.perf_counter()
             run_experiment(cfg, _NullSink(), setup)
             walls["closed loop, no logging"].append(time.perf_counter() - t0)
+            for key, rerun in (("closed loop + MCAP", False), ("closed loop + MCAP + Rerun", True)):
+                t0 = time.perf_counter()
+                sinks = [McapLog(Path(tmp) / f"b{i}.mcap", "bench")]
+                if rerun:
+                    sinks.append(RerunRecorder(Path(tmp) / f"b{i}.rrd", cfg, setup, f"b{i}"))
+                timed = _TimedSink(FanOut(sinks))
+                timed.seconds = time.perf_counter() - t0  # opening the outputs counts too
+                run_experiment(cfg, timed, setup)
+                timed.close()
+                walls[key].append(time.perf_counter() - t0)
+                in_sink[key].append(timed.seconds / (walls[key][-1] - timed.seconds))
             t0 = time.perf_counter()
             run_dir, _ = run_to_dir(cfg, tmp)
-            walls["closed loop + MCAP (clhbvs run)"].append(time.perf_counter() - t0)
+            walls["clhbvs run (set-up, loop, logs, metrics)"].append(time.perf_counter() - t0)
             t0 = time.perf_counter()
             write_figures(load_run(run_dir), run_dir / "figures")
             plot_walls.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
             run_to_dir(cfg_r, tmp)
-            walls["rendered camera + MCAP"].append(time.perf_counter() - t0)
+            walls["rendered camera: clhbvs run"].append(time.perf_counter() - t0)
     rows = {k: {"wall_s_median": statistics.median(v), "wall_s_all": v,
                 "real_time_factor": sim / statistics.median(v)} for k, v in walls.items()}
     steps = int(round(sim * cfg.physics_hz))
+    # logging overhead: time inside the sinks relative to the rest of the same run
+    overhead = {k: statistics.median(v) for k, v in in_sink.items()}
     result = {
         "sim_duration_s": sim,
         "physics_hz": cfg.physics_hz,
@@ -129,16 +171,20 @@ def main(repeats: int = 3) -> dict:
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                     "processor": platform.processor() or platform.machine()},
         "results": rows,
+        "logging_overhead_fraction": overhead,
         "vision": vision_bench(),
         "plot_wall_s_median": statistics.median(plot_walls),
         "plot_wall_s_all": plot_walls,
     }
     print(f"\npaper run: {sim:g} s simulated at {cfg.physics_hz:g} Hz physics, "
           f"{cfg.camera.fps:g} Hz control; median of {repeats}")
-    print(f"{'':34s} {'wall (s)':>9s} {'× real time':>12s}")
+    print(f"{'':42s} {'wall (s)':>9s} {'× real time':>12s}")
     for k, r in rows.items():
-        print(f"{k:34s} {r['wall_s_median']:9.2f} {r['real_time_factor']:12.1f}")
+        print(f"{k:42s} {r['wall_s_median']:9.2f} {r['real_time_factor']:12.1f}")
     print(f"physics: {result['physics_us_per_step']:.1f} µs per step")
+    for k, v in overhead.items():
+        print(f"logging overhead, {k}: {100 * v:.1f} % (time inside the writers / rest of the "
+              "loop, same run)")
     v = result["vision"]
     print(f"rendered frame (synthesis + detection): {v['frame_ms_median']:.2f} ms median; "
           f"corner RMS {v['corner_rms_px_noise_free']:.4f} px noise-free, "

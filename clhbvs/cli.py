@@ -60,6 +60,7 @@ def run(
     set_: SetOpt = None,
     runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Where run dirs go.")] = Path("runs"),
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress, no summary.")] = False,
+    no_rerun: Annotated[bool, typer.Option("--no-rerun", help="Skip recording.rrd.")] = False,
 ) -> None:
     """Simulate CONFIG and write a run directory; its path is the last line printed."""
     from clhbvs.runner import run_to_dir
@@ -82,7 +83,8 @@ def run(
             bar.update(task, completed=t)
 
     try:
-        run_dir, metrics = run_to_dir(cfg, runs_dir, str(config), set_ or [], progress)
+        run_dir, metrics = run_to_dir(cfg, runs_dir, str(config), set_ or [], progress,
+                                      rerun=not no_rerun)
     except ConfigError as exc:
         _fail(str(exc))
     finally:
@@ -91,6 +93,9 @@ def run(
     if not quiet:
         typer.echo(_summary(metrics))
     typer.echo(str(run_dir))
+    if metrics["status"] == "interrupted":
+        typer.echo(f"run interrupted ({metrics.get('reason', '')}); its data is kept", err=True)
+        raise typer.Exit(130)
     if metrics["status"] != "completed":
         typer.echo(f"error: run {metrics['status']}: {metrics.get('reason', '')}", err=True)
         raise typer.Exit(1)
@@ -148,6 +153,27 @@ def calibrate(
                f"simulator's truth: rotation {truth['rotation_error_deg']:.4f}°, translation "
                f"{truth['translation_error_mm']:.2f} mm, d34 {truth['d34_error_mm']:+.2f} mm")
     typer.echo(str(out))
+
+
+@app.command()
+def view(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> None:
+    """Open RUN_DIR/recording.rrd in the Rerun viewer (where there is a display)."""
+    import os
+    import shutil
+    import subprocess
+
+    from clhbvs.runner import RRD_NAME
+
+    rrd = run_dir / RRD_NAME
+    if not rrd.is_file():
+        _fail(f"{rrd}: missing (was the run made with --no-rerun?)")
+    viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        typer.echo(f"no display here. On a machine with one: `rerun {rrd}` (pip install "
+                   f"rerun-sdk), or open {run_dir / 'log.mcap'} in Foxglove.")
+        return
+    subprocess.Popen([viewer, str(rrd)])
+    typer.echo(f"opened {rrd} in the Rerun viewer")
 
 
 def _load_run_or_exit(path: Path):

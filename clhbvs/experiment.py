@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Callable
 
 import numpy as np
 import pybullet as pb
@@ -26,16 +26,11 @@ from clhbvs.config import ConfigError, ExperimentConfig
 from clhbvs.control import Gains, Y1, Y2, hbvs_law
 from clhbvs.errors import HomographyMeasurer, extended_errors
 from clhbvs.estimator import Estimator
-from clhbvs.frames import rotvec_to_matrix
+from clhbvs.frames import matrix_to_quat_xyzw, project_to_so3, rotvec_to_matrix
+from clhbvs.recording.sink import Sink
 from clhbvs.robot import Panda, tag_mount
 from clhbvs.sensing import IdealCamera, RenderedCamera, encode_image, faces_camera, in_image
 from clhbvs.trajectory import TagTrajectory, desired_features
-
-class Sink(Protocol):
-    def write(self, topic: str, t: float, msg: dict) -> None: ...
-
-    def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None: ...
-
 
 @dataclass(frozen=True)
 class Setup:
@@ -53,6 +48,9 @@ class Setup:
     z_ref: float
     p_ref: np.ndarray  # (4, 2) reference pixels p_ri
     n_r: np.ndarray  # reference-plane normal inferred from the desired image trajectory
+
+
+LINK_TF_EVERY = 3  # robot link frames are logged at 10 Hz (for viewers); the rest every tick
 
 
 def calibrated_reference(D_true: np.ndarray, rot_deg: float, trans_m: float, seed: int):
@@ -223,8 +221,10 @@ def run_experiment(
     sink: Sink,
     setup: Setup | None = None,
     progress: Callable[[float], None] | None = None,
+    stop: Callable[[], str | None] | None = None,
 ) -> RunResult:
-    """Simulate the closed loop of (25) + (34) and write every control tick to ``sink``."""
+    """Simulate the closed loop of (25) + (34) and write every control tick to ``sink``.
+    ``stop()`` returning a reason ends the run after the current tick (status interrupted)."""
     S = setup or build_setup(cfg)
     K = S.K
     rng = np.random.default_rng(cfg.seed)
@@ -251,10 +251,22 @@ def run_experiment(
         robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag, cfg.robot.velocity_gain)
         robot.reset(np.array(cfg.robot.q0))
         status, reason, t, k = "completed", "", 0.0, 0
+        sink.write_calibration(0.0, K, cfg.camera.width_px, cfg.camera.height_px)
+        cam_tf = ("base", "camera", -S.D_true[:, :3].T @ S.D_true[:, 3],
+                  matrix_to_quat_xyzw(S.D_true[:, :3].T))
         for k in range(n_ticks):
             t = k * dt
             q9, qd9 = robot.joint_state()
             kin = robot.kinematics(q9)
+            R_est = project_to_so3(D_from_theta(est.theta_hat, S.d34_used)[:, :3]).T
+            t_est = D_from_theta(est.theta_hat, S.d34_used)[:, 3]
+            links = robot.link_poses() if k % LINK_TF_EVERY == 0 else []
+            sink.write_transforms(t, [
+                cam_tf,
+                ("base", "camera_estimate", -R_est @ t_est, matrix_to_quat_xyzw(R_est)),
+                ("base", "tag", kin.bx[:3], matrix_to_quat_xyzw(kin.R_base_tag)),
+                *(("base", name, p, q) for name, p, q in links),
+            ])
             obs = camera.observe(kin.bx[:3], kin.R_base_tag)
             if obs.image is not None and image_every and k % image_every == 0:
                 sink.write_image("/camera/image", t, encode_image(obs.image), "jpeg")
@@ -330,6 +342,9 @@ def run_experiment(
             })
             if progress is not None and k % 30 == 0:
                 progress(t)
+            if stop is not None and (why := stop()):
+                status, reason = "interrupted", f"{why} at t = {t:.3f} s"
+                break
             if k < n_ticks - 1:
                 robot.qdot_c = qd_c
                 robot.step(cfg.substeps)

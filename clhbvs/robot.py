@@ -87,6 +87,14 @@ class Panda:
         self._T_inertial_tag[:3, 3] = R_hand_inertial.T @ (self.T_hand_tag[:3, 3] - dyn[3])
         self.qdot_c = np.zeros(7)
         self.tau = np.zeros(7)
+        n_links = pb.getNumJoints(self.body, physicsClientId=client)
+        self._links = list(range(n_links))
+        self.link_names = [pb.getJointInfo(self.body, j, physicsClientId=client)[12].decode()
+                           for j in self._links]
+        self._inertial_inv = [
+            pb.invertTransform(*pb.getDynamicsInfo(self.body, j, physicsClientId=client)[3:5])
+            for j in self._links
+        ]
 
     # ---- state ---------------------------------------------------------------------------
     def reset(self, q0: np.ndarray) -> None:
@@ -127,6 +135,15 @@ class Panda:
         J_v = np.zeros((4, 7))
         J_v[:3] = np.asarray(Jt)[:, :7] - skew(p - c) @ J_w  # v_x = v_c + ω × (x − c)
         return Kinematics(np.append(p, 1.0), J_v, J_w, R_c @ self._T_inertial_tag[:3, :3])
+
+    def link_poses(self) -> list[tuple[str, tuple, tuple]]:
+        """(link name, position, quaternion xyzw) of every link's URDF frame in {B}, from the
+        centre-of-mass frames (double precision): T_link = T_com · T_inertial⁻¹."""
+        c = self.client
+        states = pb.getLinkStates(self.body, self._links, computeForwardKinematics=True,
+                                  physicsClientId=c)
+        return [(name, *pb.multiplyTransforms(s[0], s[1], *inv, physicsClientId=c))
+                for name, s, inv in zip(self.link_names, states, self._inertial_inv)]
 
     # ---- low-level control ---------------------------------------------------------------
     def limit_command(self, q: np.ndarray, qdot_c: np.ndarray) -> np.ndarray:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import signal
+import threading
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -12,9 +14,11 @@ from clhbvs.config import ExperimentConfig, config_to_yaml
 from clhbvs.experiment import build_setup, run_experiment
 from clhbvs.metrics import compute_metrics
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
+from clhbvs.recording.sink import FanOut, Sink
 from clhbvs.rundir import atomic_write_json, atomic_write_text, create_run_dir, new_manifest
 
 LOG_NAME = "log.mcap"
+RRD_NAME = "recording.rrd"
 
 
 def run_to_dir(
@@ -23,6 +27,7 @@ def run_to_dir(
     config_path: str = "",
     overrides: list[str] | None = None,
     progress: Callable[[float], None] | None = None,
+    rerun: bool = True,
 ) -> tuple[Path, dict]:
     """Validate, create the run directory, simulate, write metrics. Returns (dir, metrics)."""
     setup = build_setup(cfg)  # every static check before anything is written
@@ -33,6 +38,11 @@ def run_to_dir(
     from clhbvs import __version__
 
     log = McapLog(run_dir / LOG_NAME, library=f"clhbvs/{__version__}")
+    sinks: list[Sink] = [log]
+    if rerun:
+        from clhbvs.recording.rerun_log import RerunRecorder
+
+        sinks.append(RerunRecorder(run_dir / RRD_NAME, cfg, setup, run_dir.name))
     log.add_metadata("config", {"yaml": config_to_yaml(cfg)})
     log.add_metadata("setup", {
         "d34_used": repr(setup.d34_used),
@@ -42,21 +52,48 @@ def run_to_dir(
         "K": json.dumps(setup.K.tolist()),
     })
     wall0 = time.perf_counter()
-    status, reason = "failed", "interrupted before the first tick"
+    status, reason = "failed", "the run did not start"
     try:
-        result = run_experiment(cfg, log, setup, progress)
+        with StopOnSignals() as stop:
+            result = run_experiment(cfg, FanOut(sinks), setup, progress, stop.requested)
         status, reason = result.status, result.reason
-    except KeyboardInterrupt:
-        status, reason = "interrupted", "KeyboardInterrupt"
+    except Exception as exc:
+        status, reason = "failed", f"{type(exc).__name__}: {exc}"
         raise
     finally:
-        log.close()
         wall = time.perf_counter() - wall0
         manifest.update(status=status, reason=reason, wall_time_s=wall,
                         finished_utc=datetime.now(timezone.utc).isoformat())
+        log.add_metadata("manifest", {"json": json.dumps(manifest)})
+        FanOut(sinks).close()
         atomic_write_json(run_dir / "manifest.json", manifest)
     metrics = metrics_for_run(run_dir)
     return run_dir, metrics
+
+
+class StopOnSignals:
+    """SIGINT / SIGTERM set a flag that the loop checks every tick (so the log is finished
+    cleanly) instead of raising at an arbitrary point. Only in the main thread."""
+
+    def __init__(self):
+        self.signal: int | None = None
+        self._old: dict = {}
+
+    def requested(self) -> str | None:
+        return None if self.signal is None else signal.Signals(self.signal).name
+
+    def _handler(self, signum, frame) -> None:
+        self.signal = signum
+
+    def __enter__(self) -> StopOnSignals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
 
 
 def metrics_for_run(run_dir: str | Path) -> dict:

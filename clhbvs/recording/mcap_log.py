@@ -1,75 +1,113 @@
-"""MCAP writer and reader for run logs (JSON messages with JSON Schemas, sim-time stamps)."""
+"""MCAP writer and reader for run logs: protobuf throughout, readable by Foxglove and Rerun.
+
+Channels (log and publish times are sim time in ns):
+
+* ``/clhbvs/tick``, ``/clhbvs/ground_truth``, ``/clhbvs/events``: clhbvs.Tick / GroundTruth /
+  Event (self-describing protobuf, see protobuf_schema.py);
+* ``/tf``: foxglove.FrameTransforms — base → camera (true), base → camera_estimate (where θ̂ puts
+  it), base → tag, base → the robot's link frames;
+* ``/camera/calibration``: foxglove.CameraCalibration (K, P) in frame ``camera``;
+* ``/camera/image``: foxglove.CompressedImage (rendered camera);
+* ``/tag/pose``: foxglove.PoseInFrame of the tag in ``base``.
+
+The resolved config, the set-up and the final manifest are MCAP metadata records.
+"""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
+from mcap_protobuf.decoder import DecoderFactory
+from mcap_protobuf.schema import register_schema
 
-from clhbvs.recording.schema import EVENT_FIELDS, TOPICS, json_schema
+from clhbvs.recording.protobuf_schema import PACKAGE, descriptor_set_bytes, message_classes
+from clhbvs.recording.schema import TOPICS
+from clhbvs.recording.sink import Sink
 
 EVENTS_TOPIC = "/clhbvs/events"
+IMAGE_TOPIC = "/camera/image"
+_OWN = {"/clhbvs/tick": "Tick", "/clhbvs/ground_truth": "GroundTruth", EVENTS_TOPIC: "Event"}
+_FOXGLOVE = {"/tf": FrameTransforms, "/camera/calibration": CameraCalibration,
+             IMAGE_TOPIC: CompressedImage, "/tag/pose": PoseInFrame}
 
 
-def _events_schema() -> bytes:
-    props = {k: {"type": "number" if k == "t" else "string", "description": v}
-             for k, v in EVENT_FIELDS.items()}
-    return json.dumps({"title": EVENTS_TOPIC, "type": "object", "properties": props,
-                       "required": list(EVENT_FIELDS)}, ensure_ascii=False).encode()
+def _stamp(msg, ns: int) -> None:
+    msg.seconds, msg.nanos = divmod(ns, 1_000_000_000)
 
 
-class McapLog:
-    """Append-only MCAP log. ``write`` takes a dict of numbers / arrays at sim time ``t``."""
+def _pose(dst, p, q_xyzw) -> None:
+    dst.position.x, dst.position.y, dst.position.z = map(float, p)
+    dst.orientation.x, dst.orientation.y, dst.orientation.z, dst.orientation.w = map(float, q_xyzw)
+
+
+class McapLog(Sink):
+    """Append-only MCAP log with the channels above."""
 
     def __init__(self, path: str | Path, library: str, chunk_size: int = 256 * 1024):
         self._file = open(path, "wb")
         self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._w.start(profile="", library=library)
+        self._classes = message_classes()
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
-        for topic, fields in TOPICS.items():
-            sid = self._w.register_schema(
-                name=topic.strip("/").replace("/", "."), encoding="jsonschema",
-                data=json_schema(topic, fields),
-            )
-            self._channels[topic] = self._w.register_channel(
-                topic=topic, message_encoding="json", schema_id=sid
-            )
-            self._seq[topic] = 0
-        sid = self._w.register_schema(name="clhbvs.events", encoding="jsonschema",
-                                      data=_events_schema())
-        self._channels[EVENTS_TOPIC] = self._w.register_channel(
-            topic=EVENTS_TOPIC, message_encoding="json", schema_id=sid)
-        self._seq[EVENTS_TOPIC] = 0
-        self._image_cls = None
+        for topic, name in _OWN.items():
+            # one FileDescriptorSet holds all three messages; the schema name picks the type
+            sid = self._w.register_schema(name=f"{PACKAGE}.{name}", encoding="protobuf",
+                                          data=descriptor_set_bytes())
+            self._add_channel(topic, sid)
+        for topic, cls in _FOXGLOVE.items():
+            self._add_channel(topic, register_schema(self._w, cls))
 
-    def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None:
-        """A foxglove.CompressedImage (protobuf) in the camera frame ``camera``."""
-        if self._image_cls is None:
-            from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-            from mcap_protobuf.schema import register_schema
+    def _add_channel(self, topic: str, schema_id: int) -> None:
+        self._channels[topic] = self._w.register_channel(
+            topic=topic, message_encoding="protobuf", schema_id=schema_id)
+        self._seq[topic] = 0
 
-            self._image_cls = CompressedImage
-            sid = register_schema(self._w, CompressedImage)
-            self._channels[topic] = self._w.register_channel(
-                topic=topic, message_encoding="protobuf", schema_id=sid)
-            self._seq[topic] = 0
-        stamp = int(round(t * 1e9))
-        msg = self._image_cls(frame_id="camera", data=data, format=fmt)
-        msg.timestamp.seconds, msg.timestamp.nanos = divmod(stamp, 1_000_000_000)
-        self._w.add_message(self._channels[topic], stamp, msg.SerializeToString(), stamp,
-                            self._seq[topic])
+    def _add(self, topic: str, t: float, data: bytes) -> None:
+        ns = int(round(t * 1e9))
+        self._w.add_message(self._channels[topic], ns, data, ns, self._seq[topic])
         self._seq[topic] += 1
 
     def write(self, topic: str, t: float, msg: dict[str, Any]) -> None:
-        stamp = int(round(t * 1e9))
-        data = json.dumps(msg, separators=(",", ":")).encode()
-        self._w.add_message(self._channels[topic], stamp, data, stamp, self._seq[topic])
-        self._seq[topic] += 1
+        self._add(topic, t, self._classes[_OWN[topic]](**msg).SerializeToString())
+
+    def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None:
+        msg = CompressedImage(frame_id="camera", data=data, format=fmt)
+        _stamp(msg.timestamp, int(round(t * 1e9)))
+        self._add(topic, t, msg.SerializeToString())
+
+    def write_transforms(self, t: float, transforms: list[tuple[str, str, Any, Any]]) -> None:
+        """(parent, child, translation (3,), quaternion xyzw (4,)) each."""
+        ns = int(round(t * 1e9))
+        msg = FrameTransforms()
+        for parent, child, p, q in transforms:
+            tf = msg.transforms.add(parent_frame_id=parent, child_frame_id=child)
+            _stamp(tf.timestamp, ns)
+            tf.translation.x, tf.translation.y, tf.translation.z = map(float, p)
+            tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = map(float, q)
+            if child == "tag":
+                pose = PoseInFrame(frame_id=parent)
+                _stamp(pose.timestamp, ns)
+                _pose(pose.pose, p, q)
+                self._add("/tag/pose", t, pose.SerializeToString())
+        self._add("/tf", t, msg.SerializeToString())
+
+    def write_calibration(self, t: float, K: np.ndarray, width: int, height: int) -> None:
+        msg = CameraCalibration(frame_id="camera", width=width, height=height,
+                                distortion_model="plumb_bob", D=[0.0] * 5,
+                                K=np.asarray(K, float).reshape(-1).tolist(),
+                                R=np.eye(3).reshape(-1).tolist(),
+                                P=np.hstack([K, np.zeros((3, 1))]).reshape(-1).tolist())
+        _stamp(msg.timestamp, int(round(t * 1e9)))
+        self._add("/camera/calibration", t, msg.SerializeToString())
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._w.add_metadata(name, data)
@@ -79,36 +117,37 @@ class McapLog:
         self._file.close()
 
 
+def _decoded(path: str | Path, topics: list[str]):
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        yield from reader.iter_decoded_messages(topics=topics)
+
+
 def read_log(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
     """topic → field → array stacked over ticks (scalars (T,), vectors (T, n))."""
-    path = Path(path)
-    rows: dict[str, list[dict]] = {t: [] for t in TOPICS}
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        for _, channel, message in reader.iter_messages(topics=list(TOPICS)):
-            rows[channel.topic].append(json.loads(message.data))
+    rows: dict[str, list] = {t: [] for t in TOPICS}
+    for _, channel, _, msg in _decoded(path, list(TOPICS)):
+        rows[channel.topic].append(msg)
     out: dict[str, dict[str, np.ndarray]] = {}
     for topic, fields in TOPICS.items():
         msgs = rows[topic]
-        out[topic] = {name: np.array([m[name] for m in msgs], float) for name in fields}
+        out[topic] = {
+            name: np.array([list(getattr(m, name)) if n else getattr(m, name) for m in msgs],
+                           float).reshape((len(msgs), n) if n else (len(msgs),))
+            for name, (n, _) in fields.items()
+        }
     return out
 
 
 def read_events(path: str | Path) -> list[dict]:
-    with open(path, "rb") as f:
-        return [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=[EVENTS_TOPIC])]
+    return [{"t": m.t, "event": m.event, "detail": m.detail}
+            for *_, m in _decoded(path, [EVENTS_TOPIC])]
 
 
 def read_images(path: str | Path, every: int = 1) -> list[tuple[float, bytes]]:
     """(sim time, encoded bytes) of the logged camera frames (every n-th)."""
-    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-
-    out = []
-    with open(path, "rb") as f:
-        for i, (_, _, m) in enumerate(make_reader(f).iter_messages(topics=["/camera/image"])):
-            if i % every == 0:
-                out.append((m.log_time * 1e-9, CompressedImage.FromString(m.data).data))
-    return out
+    return [(m.log_time * 1e-9, msg.data)
+            for i, (_, _, m, msg) in enumerate(_decoded(path, [IMAGE_TOPIC])) if i % every == 0]
 
 
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:

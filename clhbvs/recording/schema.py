@@ -1,12 +1,10 @@
-"""The log's channels and their fields: one JSON message per control tick per channel.
+"""The log's own channels and their fields: one message per control tick per channel.
 
-Each field is a number or a flat array of numbers; the JSON Schemas below are written into the
-MCAP so that any MCAP tool (Foxglove, ``mcap cat``) can decode the messages.
+Each field is a number or a flat array of numbers (its length here, 0 for a scalar); the
+protobuf types written into the MCAP are generated from these tables (protobuf_schema.py).
 """
 
 from __future__ import annotations
-
-import json
 
 # field name → (length or 0 for a scalar, description)
 TICK_FIELDS: dict[str, tuple[int, str]] = {
@@ -50,26 +48,3 @@ TRUTH_FIELDS: dict[str, tuple[int, str]] = {
 }
 
 TOPICS = {"/clhbvs/tick": TICK_FIELDS, "/clhbvs/ground_truth": TRUTH_FIELDS}
-
-
-def json_schema(title: str, fields: dict[str, tuple[int, str]]) -> bytes:
-    props = {}
-    for name, (n, desc) in fields.items():
-        if n:
-            props[name] = {
-                "type": "array",
-                "items": {"type": "number"},
-                "minItems": n,
-                "maxItems": n,
-                "description": desc,
-            }
-        else:
-            props[name] = {"type": "number", "description": desc}
-    schema = {
-        "title": title,
-        "type": "object",
-        "properties": props,
-        "required": list(fields),
-        "additionalProperties": False,
-    }
-    return json.dumps(schema, ensure_ascii=False).encode()
