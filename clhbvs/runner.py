@@ -19,6 +19,7 @@ from clhbvs.rundir import atomic_write_json, atomic_write_text, create_run_dir, 
 
 LOG_NAME = "log.mcap"
 RRD_NAME = "recording.rrd"
+WALL_CLOCK_FIELDS = ("started_utc", "started_unix", "finished_utc", "wall_time_s", "host")
 
 
 def run_to_dir(
@@ -64,7 +65,9 @@ def run_to_dir(
         wall = time.perf_counter() - wall0
         manifest.update(status=status, reason=reason, wall_time_s=wall,
                         finished_utc=datetime.now(timezone.utc).isoformat())
-        log.add_metadata("manifest", {"json": json.dumps(manifest)})
+        # wall-clock and host fields stay out of the log so that it is byte-reproducible
+        log.add_metadata("manifest", {"json": json.dumps(
+            {k: v for k, v in manifest.items() if k not in WALL_CLOCK_FIELDS})})
         FanOut(sinks).close()
         atomic_write_json(run_dir / "manifest.json", manifest)
     metrics = metrics_for_run(run_dir)
