@@ -61,14 +61,22 @@ def run(
     runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Where run dirs go.")] = Path("runs"),
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress, no summary.")] = False,
     no_rerun: Annotated[bool, typer.Option("--no-rerun", help="Skip recording.rrd.")] = False,
+    progress_mode: Annotated[str, typer.Option(
+        "--progress", help="auto (a bar on a terminal), bar, plain (a line per simulated "
+                           "second on stderr) or none.")] = "auto",
 ) -> None:
     """Simulate CONFIG and write a run directory; its path is the last line printed."""
     from clhbvs.runner import run_to_dir
 
+    if progress_mode not in ("auto", "bar", "plain", "none"):
+        _fail(f"--progress: {progress_mode!r} is not one of auto, bar, plain, none")
     cfg, _ = _load(config, set_)
     progress = None
     bar = None
-    if not quiet and sys.stderr.isatty():
+    if progress_mode == "plain":
+        def progress(t: float) -> None:
+            print(f"sim t = {t:.3f} s", file=sys.stderr, flush=True)
+    elif not quiet and progress_mode != "none" and (progress_mode == "bar" or sys.stderr.isatty()):
         from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
         bar = Progress(
@@ -99,6 +107,18 @@ def run(
     if metrics["status"] != "completed":
         typer.echo(f"error: run {metrics['status']}: {metrics.get('reason', '')}", err=True)
         raise typer.Exit(1)
+
+
+config_app = typer.Typer(no_args_is_help=True, help="Configuration helpers.")
+app.add_typer(config_app, name="config")
+
+
+@config_app.command("schema")
+def config_schema() -> None:
+    """Print the JSON Schema of experiment configs (for editors and validators)."""
+    from clhbvs.config import ExperimentConfig
+
+    typer.echo(json.dumps(ExperimentConfig.model_json_schema(), indent=2, ensure_ascii=False))
 
 
 @app.command()
@@ -176,6 +196,41 @@ def view(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> N
     typer.echo(f"opened {rrd} in the Rerun viewer")
 
 
+@app.command()
+def salvage(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> None:
+    """Recover a killed or damaged run: keep log.mcap as log.damaged.mcap, write every intact
+    chunk into a new, indexed log.mcap, mark the manifest and recompute metrics.json."""
+    from clhbvs.recording.salvage import salvage as do_salvage
+    from clhbvs.rundir import atomic_write_json
+    from clhbvs.runner import LOG_NAME, metrics_for_run
+
+    log = run_dir / LOG_NAME
+    if not log.is_file() or not (run_dir / "manifest.json").is_file():
+        _fail(f"{run_dir}: not a run directory (needs manifest.json and {LOG_NAME})")
+    damaged = run_dir / "log.damaged.mcap"
+    tmp = run_dir / ".log.salvage.tmp"
+    report = do_salvage(log, tmp)
+    if report.complete and not report.chunks_bad:
+        tmp.unlink()
+        typer.echo(report.summary() + ": nothing to do")
+        return
+    if report.messages == 0:
+        tmp.unlink()
+        _fail(f"{log}: nothing could be recovered ({report.stopped_at})", 1)
+    log.replace(damaged)
+    tmp.replace(log)
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    if manifest.get("status") == "running":
+        manifest["status"], manifest["reason"] = "killed", "the process ended without finishing"
+    manifest["salvage"] = {"messages": report.messages, "chunks_ok": report.chunks_ok,
+                           "chunks_bad": report.chunks_bad, "stopped_at": report.stopped_at,
+                           "last_time_s": report.last_time_s, "original": damaged.name}
+    atomic_write_json(run_dir / "manifest.json", manifest)
+    metrics_for_run(run_dir)
+    typer.echo(report.summary())
+    typer.echo(f"wrote {log} (the original is {damaged}) and metrics.json")
+
+
 def _load_run_or_exit(path: Path):
     from clhbvs.report.rundata import RunDirError, load_run
 
@@ -195,11 +250,16 @@ def plot(
 
     from clhbvs.report.figures import write_figures
     from clhbvs.report.table1 import write_table1
-    from clhbvs.runner import metrics_for_run
-
     t0 = time.perf_counter()
     run = _load_run_or_exit(run_dir)
-    metrics = run.metrics or metrics_for_run(run_dir)
+    for note in run.notes:
+        typer.echo(f"warning: {note}", err=True)
+    if run.notes or not run.metrics:
+        from clhbvs.metrics import compute_metrics
+
+        metrics = compute_metrics({"/clhbvs/tick": run.tick, "/clhbvs/ground_truth": run.truth})
+    else:
+        metrics = run.metrics
     out = run_dir / "figures"
     files = write_figures(run, out, workers) + write_table1(metrics, out)
     typer.echo(f"{len(files)} files in {out} ({time.perf_counter() - t0:.1f} s)")

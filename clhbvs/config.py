@@ -163,7 +163,8 @@ class TrajectoryConfig(_Model):
     waypoints: Annotated[list[Waypoint], Field(min_length=1)]
     excitation: ExcitationConfig = ExcitationConfig()
     reference: Waypoint | None = None  # pose of ℵ_r (t_s ignored); default: the first waypoint
-    allow_leaving_view: Annotated[bool, Field(strict=True)] = False  # permit a desired trajectory that leaves the camera's view
+    allow_leaving_view: Annotated[bool, Field(strict=True)] = False
+    check_reachability: Annotated[bool, Field(strict=True)] = True  # IK along the trajectory  # permit a desired trajectory that leaves the camera's view
 
     @field_validator("waypoints")
     @classmethod

@@ -20,6 +20,24 @@ from clhbvs.homography import (
 )
 
 
+MIN_TRIANGLE_AREA_PX2 = 25.0  # below this, four points no longer define a homography well
+
+
+class DegenerateMeasurement(ValueError):
+    """The features do not determine a pose (near-collinear points, tag edge-on)."""
+
+
+def min_triangle_area(p: np.ndarray) -> float:
+    """Smallest area of the triangles formed by three of the points.  p: (N, 2) pixels."""
+    n, best = len(p), np.inf
+    for i in range(n):
+        for j in range(i + 1, n):
+            for k in range(j + 1, n):
+                a, b = p[j] - p[i], p[k] - p[i]
+                best = min(best, 0.5 * abs(a[0] * b[1] - a[1] * b[0]))
+    return float(best)
+
+
 @dataclass(frozen=True)
 class PoseMeasurement:
     R_tilde: np.ndarray  # R̃ = R Rᵣᵀ (3, 3)
@@ -48,9 +66,16 @@ class HomographyMeasurer:
         return self.n_r
 
     def measure(self, p: np.ndarray) -> PoseMeasurement:
+        """Raises DegenerateMeasurement for near-collinear points (a tag seen edge-on)."""
         if self.n_r is None:
             raise RuntimeError("the reference-plane normal is not fixed yet (call fix_normal)")
+        area = min_triangle_area(p)
+        if area < MIN_TRIANGLE_AREA_PX2:
+            raise DegenerateMeasurement(
+                f"near-collinear features (smallest triangle {area:.1f} px²)")
         H, alpha = self.H_alpha(p)
+        if not (np.all(np.isfinite(H)) and 0 < alpha < np.inf):
+            raise DegenerateMeasurement("the homography is degenerate")
         R = rotation_given_normal(H, self.n_r)
         return PoseMeasurement(R, alpha, matrix_to_rotvec(R))
 

@@ -24,12 +24,19 @@ from clhbvs.camera import (
 )
 from clhbvs.config import ConfigError, ExperimentConfig
 from clhbvs.control import Gains, Y1, Y2, hbvs_law
-from clhbvs.errors import HomographyMeasurer, extended_errors
+from clhbvs.errors import DegenerateMeasurement, HomographyMeasurer, extended_errors
 from clhbvs.estimator import Estimator
 from clhbvs.frames import matrix_to_quat_xyzw, project_to_so3, rotvec_to_matrix
 from clhbvs.recording.sink import Sink
 from clhbvs.robot import Panda, tag_mount
-from clhbvs.sensing import IdealCamera, RenderedCamera, encode_image, faces_camera, in_image
+from clhbvs.sensing import (
+    IdealCamera,
+    Observation,
+    RenderedCamera,
+    encode_image,
+    faces_camera,
+    in_image,
+)
 from clhbvs.trajectory import TagTrajectory, desired_features
 
 @dataclass(frozen=True)
@@ -130,14 +137,36 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
                 "(set trajectory.allow_leaving_view: true if that is intended)"
             )
     n_r = measurer.fix_normal(frames)
-    _check_start(cfg, K, D_true, T_hand_tag, P_tag)
+    _check_start(cfg, K, D_true, T_hand_tag, P_tag, traj)
     return Setup(
         K, D_true, D_ref, d34, theta0, P_tag, T_hand_tag, traj, R_cam_tag_ref,
         float(z_all[0]), p_ref, n_r,
     )
 
 
-def _check_start(cfg: ExperimentConfig, K, D_true, T_hand_tag, P_tag) -> None:
+REACH_SAMPLE_S = 0.5
+REACH_TOL = 2e-3  # ‖(position error m, rotation error rad)‖ accepted from the IK
+
+
+def _check_reachable(cfg: ExperimentConfig, robot: Panda, traj: TagTrajectory, q0) -> None:
+    """Every desired tag pose (sampled every 0.5 s) has an IK solution within the joint limits
+    (continuation from q0), so an unreachable trajectory is refused before running."""
+    from clhbvs.robot import solve_ik
+
+    q = np.array(q0, float)
+    for t in np.arange(0.0, cfg.duration_s + 1e-9, REACH_SAMPLE_S):
+        s = traj.sample(float(t))
+        q, err = solve_ik(robot, s.p, s.R, q)
+        if err > REACH_TOL:
+            raise ConfigError(
+                f"trajectory: the desired pose at t = {t:.1f} s (Q_e at "
+                f"{np.round(s.p, 3).tolist()} m) is out of the Panda's reach within its joint "
+                f"limits (best IK error {err:.3g}); set trajectory.check_reachability: false "
+                "to run anyway"
+            )
+
+
+def _check_start(cfg: ExperimentConfig, K, D_true, T_hand_tag, P_tag, traj) -> None:
     """robot.q0 within the joint limits and the tag in view of the camera at the start."""
     client = pb.connect(pb.DIRECT)
     try:
@@ -153,6 +182,8 @@ def _check_start(cfg: ExperimentConfig, K, D_true, T_hand_tag, P_tag) -> None:
         robot.reset(q0)
         p, R = robot.tag_pose()
         pix, z = project(K, D_true, p + P_tag @ R.T)
+        if cfg.trajectory.check_reachability:
+            _check_reachable(cfg, robot, traj, q0)
         if not (in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px)
                 and faces_camera(D_true, p, R)):
             raise ConfigError(
@@ -188,6 +219,26 @@ def make_camera(cfg: ExperimentConfig, S: Setup, rng: np.random.Generator):
     sensor = SensorModel(s.noise_std_gray, s.blur_sigma_px, s.gain, s.drop_probability)
     return RenderedCamera(S.K, S.D_true, S.P_tag, c.width_px, c.height_px, rng, renderer,
                           TagDetector(), sensor)
+
+
+COND_WARN = 1e4  # cond(Ĵ_p) above which the event log says the Jacobian is ill-conditioned
+DIVERGED = 50.0  # ‖θ̂ − θ̂(0)‖ beyond 50·max(1, ‖θ̂(0)‖) stops the run
+
+
+class FaultLog:
+    """Writes an event when a fault condition starts and when it ends (not every tick)."""
+
+    def __init__(self):
+        self.active: dict[str, bool] = {}
+
+    def update(self, t: float, name: str, state: bool | str, sink: Sink, detail: str = "") -> None:
+        """``state``: whether the fault holds now (a non-empty string holds, as its detail)."""
+        on = bool(state)
+        if on != self.active.get(name, False):
+            self.active[name] = on
+            text = state if isinstance(state, str) and state else detail
+            sink.write("/clhbvs/events", t, {"t": t, "event": name if on else f"{name}_cleared",
+                                             "detail": text if on else ""})
 
 
 class TargetLostPolicy:
@@ -245,6 +296,8 @@ def run_experiment(
     lost = TargetLostPolicy(cfg, dt)
     image_every = cfg.camera.log_images_every
     last: dict | None = None  # the last valid measurement, logged while the target is lost
+    faults = FaultLog()
+    norm_theta0 = float(np.linalg.norm(S.theta0))
 
     client = pb.connect(pb.DIRECT)
     try:
@@ -273,14 +326,19 @@ def run_experiment(
             pose_d = S.trajectory.sample(t)
             des = desired_features(K, S.D_true, S.P_tag, pose_d, S.R_cam_tag_ref, S.z_ref)
             theta_hat = est.theta_hat
-            visible = obs.pixels is not None
+            meas = None
+            if obs.pixels is not None:
+                try:
+                    meas = measurer.measure(obs.pixels)
+                except DegenerateMeasurement as exc:
+                    obs = Observation(None, obs.pixels_true, obs.depths_true, obs.image, str(exc))
+            visible = meas is not None
             if visible:
                 pix = obs.pixels
                 if lost.t_lost is not None:
                     sink.write("/clhbvs/events", t, {"t": t, "event": "target_reacquired",
                                                      "detail": f"lost for {t - lost.t_lost:.3f} s"})
                 lost.seen(t, q9[:7])
-                meas = measurer.measure(pix)
                 e_v, e_w = extended_errors(pix[0], meas.alpha, meas.vartheta, des.p_ed,
                                            des.vartheta_d)
                 D_hat = D_from_theta(theta_hat, S.d34_used)
@@ -289,14 +347,23 @@ def run_experiment(
                     des.pdot_ed, des.varthetadot_d,
                 )
                 qd_c = robot.limit_command(q9, law.qdot_c)
+                faults.update(t, "joint_limit", robot.at_limit(q9), sink)
+                faults.update(t, "ill_conditioned_jacobian", law.cond > COND_WARN, sink,
+                              f"cond(Ĵ_p) = {law.cond:.3g}")
                 p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
                 # (34): composite learning from Q_e's measured pixel and known base position
                 Y1_qd = Y1(K, pix[0], e_v, kin.J_v, kin.J_w, law.eta1, law.eta2) @ qd9[:7]
                 Y2_Kpe = Y2(kin.bx, law.pdot_er) @ law.eta1
                 xi = est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, S.d34_used), Y1_qd,
                               Y2_Kpe)
-                if not np.all(np.isfinite(est.theta_hat)):
-                    status, reason = "failed", f"the estimate became non-finite at t = {t:.3f} s"
+                if not np.all(np.isfinite(est.theta_hat)) or (
+                    np.linalg.norm(est.theta_hat - S.theta0) > DIVERGED * max(1.0, norm_theta0)
+                ):
+                    status, reason = "failed", (
+                        f"the estimate diverged at t = {t:.3f} s (‖θ̂‖ = "
+                        f"{np.linalg.norm(est.theta_hat):.3g}); stopped by the divergence guard")
+                    sink.write("/clhbvs/events", t, {"t": t, "event": "estimate_diverged",
+                                                     "detail": reason})
                     break
                 last = {
                     "p": pix.reshape(-1).tolist(), "e_v": e_v.tolist(), "e_w": e_w.tolist(),

@@ -155,6 +155,12 @@ class Panda:
         ratio = np.max(np.abs(qd) / self.qd_max)
         return qd / ratio if ratio > 1.0 else qd
 
+    def at_limit(self, q: np.ndarray) -> str:
+        """'' or a description of the joints within their position-limit margin."""
+        near = np.nonzero((q[:7] <= self.q_lower + self.limit_margin)
+                          | (q[:7] >= self.q_upper - self.limit_margin))[0]
+        return ", ".join(f"joint {j + 1} at {q[j]:.3f} rad" for j in near)
+
     def step(self, n_steps: int) -> None:
         """Advance n physics steps tracking ``self.qdot_c`` (zero-order hold)."""
         c, body = self.client, self.body
@@ -223,5 +229,7 @@ def solve_ik(
         kin = robot.kinematics(np.concatenate([q, [FINGER_OPENING_M] * 2]))
         J = np.vstack([kin.J_v[:3], kin.J_w])
         J_pinv = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(6))
-        q = np.clip(q + J_pinv @ e + (np.eye(7) - J_pinv @ J) @ (0.05 * (mid - q)), lo, hi)
+        # null-space pull towards mid-range only far from the goal, so the last steps converge
+        pull = 0.05 if err > 1e-4 else 0.0
+        q = np.clip(q + J_pinv @ e + (np.eye(7) - J_pinv @ J) @ (pull * (mid - q)), lo, hi)
     return q, err

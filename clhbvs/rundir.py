@@ -14,6 +14,7 @@ from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
 
+MAX_DIFF_CHARS = 200_000
 PACKAGES = ("clhbvs", "numpy", "scipy", "pybullet", "mcap", "pydantic", "typer", "rerun-sdk",
             "opencv-python-headless")
 
@@ -58,7 +59,11 @@ def _git_info() -> dict:
             ["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo,
             capture_output=True, text=True, timeout=5,
         ).stdout.strip()
-        return {"commit": commit or None, "dirty": bool(dirty)}
+        diff = subprocess.run(["git", "diff", "HEAD"], cwd=repo, capture_output=True, text=True,
+                              timeout=10).stdout if dirty else ""
+        if len(diff) > MAX_DIFF_CHARS:
+            diff = diff[:MAX_DIFF_CHARS] + f"\n… (cut at {MAX_DIFF_CHARS} characters)\n"
+        return {"commit": commit or None, "dirty": bool(dirty), "diff": diff}
     except (OSError, subprocess.SubprocessError):
         return {"commit": None, "dirty": None}
 

@@ -51,11 +51,14 @@ def _pose(dst, p, q_xyzw) -> None:
 class McapLog(Sink):
     """Append-only MCAP log with the channels above."""
 
-    def __init__(self, path: str | Path, library: str, chunk_size: int = 256 * 1024):
+    def __init__(self, path: str | Path, library: str, chunk_size: int = 1024 * 1024,
+                 flush_every_s: float = 1.0):
         self._file = open(path, "wb")
         self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._w.start(profile="", library=library)
         self._classes = message_classes()
+        self._flush_every = flush_every_s
+        self._next_flush = flush_every_s
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
         for topic, name in _OWN.items():
@@ -78,6 +81,9 @@ class McapLog(Sink):
 
     def write(self, topic: str, t: float, msg: dict[str, Any]) -> None:
         self._add(topic, t, self._classes[_OWN[topic]](**msg).SerializeToString())
+        if t >= self._next_flush:  # a killed run loses at most about this much sim time
+            self._w.flush()
+            self._next_flush = t + self._flush_every
 
     def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None:
         msg = CompressedImage(frame_id="camera", data=data, format=fmt)
@@ -119,7 +125,7 @@ class McapLog(Sink):
 
 def _decoded(path: str | Path, topics: list[str]):
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
         yield from reader.iter_decoded_messages(topics=topics)
 
 

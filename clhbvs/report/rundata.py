@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +13,7 @@ from clhbvs.config import ConfigError, ExperimentConfig, build_config
 from clhbvs.recording.mcap_log import read_log, read_metadata
 
 LOG_NAME = "log.mcap"
+SALVAGED_NAME = "log.salvaged.mcap"
 
 
 class RunDirError(ValueError):
@@ -28,6 +29,7 @@ class RunData:
     tick: dict[str, np.ndarray]
     truth: dict[str, np.ndarray]
     setup: dict[str, str]
+    notes: list[str] = field(default_factory=list)  # e.g. what salvaging a damaged log lost
 
     @property
     def label(self) -> str:
@@ -61,14 +63,27 @@ def load_run(path: str | Path) -> RunData:
         manifest = json.loads(files["manifest.json"].read_text())
     except json.JSONDecodeError as exc:
         raise RunDirError(f"{files['manifest.json']}: not valid JSON ({exc})") from None
+    notes: list[str] = []
+    log_path = files[LOG_NAME]
     try:
-        log = read_log(files[LOG_NAME])
-        meta = read_metadata(files[LOG_NAME])
-    except Exception as exc:  # mcap raises several types for damaged files
-        raise RunDirError(f"{files[LOG_NAME]}: cannot be read ({type(exc).__name__}: {exc})") from None
+        log, meta = read_log(log_path), read_metadata(log_path)
+    except Exception as exc:  # mcap raises several types for damaged or unfinished files
+        from clhbvs.recording.salvage import salvage
+
+        salvaged = path / SALVAGED_NAME
+        try:
+            report = salvage(log_path, salvaged)
+            log, meta = read_log(salvaged), read_metadata(salvaged)
+        except Exception as exc2:
+            raise RunDirError(f"{log_path}: cannot be read ({type(exc).__name__}: {exc}) and "
+                              f"nothing could be salvaged ({type(exc2).__name__}: {exc2})") from None
+        notes.append(f"{report.summary()}; using the salvaged copy {salvaged}")
     metrics_file = path / "metrics.json"
     metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
     tick, truth = log["/clhbvs/tick"], log["/clhbvs/ground_truth"]
     if len(tick["t"]) == 0:
         raise RunDirError(f"{files[LOG_NAME]}: holds no control tick")
-    return RunData(path, cfg, manifest, metrics, tick, truth, meta.get("setup", {}))
+    n = min(len(tick["t"]), len(truth["t"]))  # a cut log may end between the two channels
+    tick = {k: v[:n] for k, v in tick.items()}
+    truth = {k: v[:n] for k, v in truth.items()}
+    return RunData(path, cfg, manifest, metrics, tick, truth, meta.get("setup", {}), notes)
