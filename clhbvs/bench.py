@@ -125,9 +125,14 @@ def main(repeats: int = 3) -> dict:
     cfg = load_config(ROOT / "configs" / "paper.yaml")
     setup = build_setup(cfg)
     sim = cfg.duration_s
-    walls = {"physics only": [], "closed loop, no logging": [], "closed loop + MCAP": [],
-             "closed loop + MCAP + Rerun": [], "clhbvs run (set-up, loop, logs, metrics)": [],
-             "rendered camera: clhbvs run": []}
+    walls = {
+        "physics only": [],
+        "closed loop, no logging": [],
+        "closed loop + MCAP": [],
+        "closed loop + MCAP + Rerun": [],
+        "clhbvs run (set-up, loop, logs, metrics)": [],
+        "rendered camera: clhbvs run": [],
+    }
     cfg_r = cfg.model_copy(update={"camera": cfg.camera.model_copy(update={"model": "rendered"})})
     plot_walls: list[float] = []
     in_sink: dict[str, list[float]] = {"closed loop + MCAP": [], "closed loop + MCAP + Rerun": []}
@@ -158,8 +163,14 @@ def main(repeats: int = 3) -> dict:
             t0 = time.perf_counter()
             run_to_dir(cfg_r, tmp)
             walls["rendered camera: clhbvs run"].append(time.perf_counter() - t0)
-    rows = {k: {"wall_s_median": statistics.median(v), "wall_s_all": v,
-                "real_time_factor": sim / statistics.median(v)} for k, v in walls.items()}
+    rows = {
+        k: {
+            "wall_s_median": statistics.median(v),
+            "wall_s_all": v,
+            "real_time_factor": sim / statistics.median(v),
+        }
+        for k, v in walls.items()
+    }
     steps = int(round(sim * cfg.physics_hz))
     # logging overhead: time inside the sinks relative to the rest of the same run
     overhead = {k: statistics.median(v) for k, v in in_sink.items()}
@@ -168,30 +179,38 @@ def main(repeats: int = 3) -> dict:
         "physics_hz": cfg.physics_hz,
         "physics_us_per_step": 1e6 * rows["physics only"]["wall_s_median"] / steps,
         "repeats": repeats,
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                    "processor": platform.processor() or platform.machine()},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(),
+        },
         "results": rows,
         "logging_overhead_fraction": overhead,
         "vision": vision_bench(),
         "plot_wall_s_median": statistics.median(plot_walls),
         "plot_wall_s_all": plot_walls,
     }
-    print(f"\npaper run: {sim:g} s simulated at {cfg.physics_hz:g} Hz physics, "
-          f"{cfg.camera.fps:g} Hz control; median of {repeats}")
+    print(
+        f"\npaper run: {sim:g} s simulated at {cfg.physics_hz:g} Hz physics, "
+        f"{cfg.camera.fps:g} Hz control; median of {repeats}"
+    )
     print(f"{'':42s} {'wall (s)':>9s} {'× real time':>12s}")
     for k, r in rows.items():
         print(f"{k:42s} {r['wall_s_median']:9.2f} {r['real_time_factor']:12.1f}")
     print(f"physics: {result['physics_us_per_step']:.1f} µs per step")
     for k, v in overhead.items():
-        print(f"logging overhead, {k}: {100 * v:.1f} % (time inside the writers / rest of the "
-              "loop, same run)")
+        print(
+            f"logging overhead, {k}: {100 * v:.1f} % (time inside the writers / rest of the "
+            "loop, same run)"
+        )
     v = result["vision"]
-    print(f"rendered frame (synthesis + detection): {v['frame_ms_median']:.2f} ms median; "
-          f"corner RMS {v['corner_rms_px_noise_free']:.4f} px noise-free, "
-          f"{v['corner_rms_px_default_noise']:.4f} px at {v['default_noise_std_gray']:g} grey "
-          f"levels ({v['frames']} poses)")
-    print(f"clhbvs plot (load log + all figures, 2 workers): "
-          f"{result['plot_wall_s_median']:.2f} s")
+    print(
+        f"rendered frame (synthesis + detection): {v['frame_ms_median']:.2f} ms median; "
+        f"corner RMS {v['corner_rms_px_noise_free']:.4f} px noise-free, "
+        f"{v['corner_rms_px_default_noise']:.4f} px at {v['default_noise_std_gray']:g} grey "
+        f"levels ({v['frames']} poses)"
+    )
+    print(f"clhbvs plot (load log + all figures, 2 workers): {result['plot_wall_s_median']:.2f} s")
     (ROOT / "bench.json").write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {ROOT / 'bench.json'}")
     return result

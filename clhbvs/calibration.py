@@ -50,13 +50,21 @@ def _object_points(size: float) -> np.ndarray:
     return np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], float)
 
 
-def calibrate(cfg: ExperimentConfig, n_poses: int, rng: np.random.Generator,
-              method: str = "shah", max_tries: int = 400) -> CalibrationResult:
+def calibrate(
+    cfg: ExperimentConfig,
+    n_poses: int,
+    rng: np.random.Generator,
+    method: str = "shah",
+    max_tries: int = 400,
+) -> CalibrationResult:
     from clhbvs.experiment import build_setup, make_camera
 
     S = build_setup(cfg)
-    camera = make_camera(cfg.model_copy(update={"camera": cfg.camera.model_copy(
-        update={"model": "rendered"})}), S, rng)
+    camera = make_camera(
+        cfg.model_copy(update={"camera": cfg.camera.model_copy(update={"model": "rendered"})}),
+        S,
+        rng,
+    )
     size = cfg.robot.tag.size_m
     obj = _object_points(size)
     K = S.K
@@ -101,19 +109,29 @@ def calibrate(cfg: ExperimentConfig, n_poses: int, rng: np.random.Generator,
         pb.disconnect(client)
     if len(A_R) < 3:
         raise RuntimeError(f"only {len(A_R)} usable calibration poses (need ≥ 3)")
-    col = [np.asarray(t, float).reshape(3, 1) for t in A_t], [np.asarray(t, float).reshape(3, 1)
-                                                               for t in B_t]
+    col = (
+        [np.asarray(t, float).reshape(3, 1) for t in A_t],
+        [np.asarray(t, float).reshape(3, 1) for t in B_t],
+    )
     R_tag_hand, t_tag_hand, R_cb, t_cb = cv2.calibrateRobotWorldHandEye(
-        A_R, col[0], B_R, col[1], method=METHODS[method])
+        A_R, col[0], B_R, col[1], method=METHODS[method]
+    )
     D = np.hstack([R_cb, t_cb.reshape(3, 1)])
     T_tag_hand = np.eye(4)
     T_tag_hand[:3, :3], T_tag_hand[:3, 3] = R_tag_hand, t_tag_hand.reshape(3)
     T_hand_tag = np.linalg.inv(T_tag_hand)
     D, T_hand_tag = _refine(K, S.P_tag, B_R, B_t, img_pts, D, T_hand_tag)
-    residuals = [float(np.sqrt(np.mean(r.reshape(-1, 2) ** 2)))
-                 for r in _reprojection(K, S.P_tag, B_R, B_t, img_pts, D, T_hand_tag)]
-    return CalibrationResult(D, T_hand_tag, residuals, len(A_R),
-                             f"opencv-robot-world-hand-eye-{method}+reprojection-refinement")
+    residuals = [
+        float(np.sqrt(np.mean(r.reshape(-1, 2) ** 2)))
+        for r in _reprojection(K, S.P_tag, B_R, B_t, img_pts, D, T_hand_tag)
+    ]
+    return CalibrationResult(
+        D,
+        T_hand_tag,
+        residuals,
+        len(A_R),
+        f"opencv-robot-world-hand-eye-{method}+reprojection-refinement",
+    )
 
 
 def _reprojection(K, P_tag, B_R, B_t, img_pts, D, T_hand_tag) -> list[np.ndarray]:
@@ -137,10 +155,14 @@ def _refine(K, P_tag, B_R, B_t, img_pts, D0, T0):
         T[:3, :3], T[:3, 3] = rotvec_to_matrix(x[6:9]), x[9:12]
         return D, T
 
-    x0 = np.concatenate([matrix_to_rotvec(D0[:, :3]), D0[:, 3],
-                         matrix_to_rotvec(T0[:3, :3]), T0[:3, 3]])
-    sol = least_squares(lambda x: np.concatenate(_reprojection(K, P_tag, B_R, B_t, img_pts,
-                                                               *unpack(x))), x0, method="lm")
+    x0 = np.concatenate(
+        [matrix_to_rotvec(D0[:, :3]), D0[:, 3], matrix_to_rotvec(T0[:3, :3]), T0[:3, 3]]
+    )
+    sol = least_squares(
+        lambda x: np.concatenate(_reprojection(K, P_tag, B_R, B_t, img_pts, *unpack(x))),
+        x0,
+        method="lm",
+    )
     return unpack(sol.x)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -18,7 +18,7 @@ app = typer.Typer(
 )
 
 SetOpt = Annotated[
-    Optional[list[str]],
+    list[str] | None,
     typer.Option("--set", help="Override a config field: dotted.path=value (value is YAML)."),
 ]
 
@@ -39,10 +39,19 @@ def _load(config: Path, overrides: list[str] | None):
 
 
 SUMMARY_KEYS = (
-    "status", "sim_duration_s", "wall_time_s", "real_time_factor", "theta_rel_error_final",
-    "theta_convergence_time_s", "pixel_error_rms_steady", "rotation_error_mean_steady",
-    "depth_tracking_error_max_steady_m", "depth_estimation_error_max_steady_m",
-    "psi_min_eig_frozen", "d34_true", "d34_used",
+    "status",
+    "sim_duration_s",
+    "wall_time_s",
+    "real_time_factor",
+    "theta_rel_error_final",
+    "theta_convergence_time_s",
+    "pixel_error_rms_steady",
+    "rotation_error_mean_steady",
+    "depth_tracking_error_max_steady_m",
+    "depth_estimation_error_max_steady_m",
+    "psi_min_eig_frozen",
+    "d34_true",
+    "d34_used",
 )
 
 
@@ -61,9 +70,14 @@ def run(
     runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Where run dirs go.")] = Path("runs"),
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress, no summary.")] = False,
     no_rerun: Annotated[bool, typer.Option("--no-rerun", help="Skip recording.rrd.")] = False,
-    progress_mode: Annotated[str, typer.Option(
-        "--progress", help="auto (a bar on a terminal), bar, plain (a line per simulated "
-                           "second on stderr) or none.")] = "auto",
+    progress_mode: Annotated[
+        str,
+        typer.Option(
+            "--progress",
+            help="auto (a bar on a terminal), bar, plain (a line per simulated "
+            "second on stderr) or none.",
+        ),
+    ] = "auto",
 ) -> None:
     """Simulate CONFIG and write a run directory; its path is the last line printed."""
     from clhbvs.runner import run_to_dir
@@ -74,14 +88,17 @@ def run(
     progress = None
     bar = None
     if progress_mode == "plain":
+
         def progress(t: float) -> None:
             print(f"sim t = {t:.3f} s", file=sys.stderr, flush=True)
     elif not quiet and progress_mode != "none" and (progress_mode == "bar" or sys.stderr.isatty()):
         from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
         bar = Progress(
-            TextColumn(f"[bold]{cfg.name}"), BarColumn(),
-            TextColumn("{task.completed:.0f}/{task.total:.0f} s sim"), TimeRemainingColumn(),
+            TextColumn(f"[bold]{cfg.name}"),
+            BarColumn(),
+            TextColumn("{task.completed:.0f}/{task.total:.0f} s sim"),
+            TimeRemainingColumn(),
             transient=True,
         )
         task = bar.add_task("run", total=cfg.duration_s)
@@ -91,8 +108,9 @@ def run(
             bar.update(task, completed=t)
 
     try:
-        run_dir, metrics = run_to_dir(cfg, runs_dir, str(config), set_ or [], progress,
-                                      rerun=not no_rerun)
+        run_dir, metrics = run_to_dir(
+            cfg, runs_dir, str(config), set_ or [], progress, rerun=not no_rerun
+        )
     except ConfigError as exc:
         _fail(str(exc))
     finally:
@@ -128,8 +146,10 @@ def validate(
 ) -> None:
     """Run every check on CONFIG without simulating."""
     cfg, setup = _load(config, set_)
-    typer.echo(f"{config}: ok ({cfg.duration_s:g} s, {cfg.estimator.kind}, d34 used "
-               f"{setup.d34_used:.4f}, true {setup.D_true[2, 3]:.4f})")
+    typer.echo(
+        f"{config}: ok ({cfg.duration_s:g} s, {cfg.estimator.kind}, d34 used "
+        f"{setup.d34_used:.4f}, true {setup.D_true[2, 3]:.4f})"
+    )
 
 
 @app.command()
@@ -150,14 +170,16 @@ def calibrate(
     set_: SetOpt = None,
     poses: Annotated[int, typer.Option("--poses", "-m", min=3, help="Robot poses M.")] = 15,
     out: Annotated[Path, typer.Option("--out", help="Where to write it.")] = Path(
-        "calibration.yaml"),
+        "calibration.yaml"
+    ),
     method: Annotated[str, typer.Option(help="shah or li (OpenCV robot-world/hand-eye).")] = "shah",
 ) -> None:
     """Eye-to-hand calibration in simulation: rendered images of the tag in M robot poses,
     solvePnP (IPPE_SQUARE) and OpenCV's robot-world/hand-eye solver → calibration.yaml."""
     import numpy as np
 
-    from clhbvs.calibration import METHODS, calibrate as do_calibrate, write_calibration
+    from clhbvs.calibration import METHODS, write_calibration
+    from clhbvs.calibration import calibrate as do_calibrate
 
     if method not in METHODS:
         _fail(f"--method: {method!r} is not one of {sorted(METHODS)}")
@@ -168,10 +190,12 @@ def calibrate(
         _fail(str(exc), 1)
     truth = result.errors_against(setup.D_true)
     write_calibration(out, result, cfg, truth)
-    typer.echo(f"{result.n_poses} poses, reprojection RMS "
-               f"{np.sqrt(np.mean(np.square(result.residuals_px))):.4f} px; against the "
-               f"simulator's truth: rotation {truth['rotation_error_deg']:.4f}°, translation "
-               f"{truth['translation_error_mm']:.2f} mm, d34 {truth['d34_error_mm']:+.2f} mm")
+    typer.echo(
+        f"{result.n_poses} poses, reprojection RMS "
+        f"{np.sqrt(np.mean(np.square(result.residuals_px))):.4f} px; against the "
+        f"simulator's truth: rotation {truth['rotation_error_deg']:.4f}°, translation "
+        f"{truth['translation_error_mm']:.2f} mm, d34 {truth['d34_error_mm']:+.2f} mm"
+    )
     typer.echo(str(out))
 
 
@@ -189,8 +213,10 @@ def view(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> N
         _fail(f"{rrd}: missing (was the run made with --no-rerun?)")
     viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        typer.echo(f"no display here. On a machine with one: `rerun {rrd}` (pip install "
-                   f"rerun-sdk), or open {run_dir / 'log.mcap'} in Foxglove.")
+        typer.echo(
+            f"no display here. On a machine with one: `rerun {rrd}` (pip install "
+            f"rerun-sdk), or open {run_dir / 'log.mcap'} in Foxglove."
+        )
         return
     subprocess.Popen([viewer, str(rrd)])
     typer.echo(f"opened {rrd} in the Rerun viewer")
@@ -222,9 +248,14 @@ def salvage(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -
     manifest = json.loads((run_dir / "manifest.json").read_text())
     if manifest.get("status") == "running":
         manifest["status"], manifest["reason"] = "killed", "the process ended without finishing"
-    manifest["salvage"] = {"messages": report.messages, "chunks_ok": report.chunks_ok,
-                           "chunks_bad": report.chunks_bad, "stopped_at": report.stopped_at,
-                           "last_time_s": report.last_time_s, "original": damaged.name}
+    manifest["salvage"] = {
+        "messages": report.messages,
+        "chunks_ok": report.chunks_ok,
+        "chunks_bad": report.chunks_bad,
+        "stopped_at": report.stopped_at,
+        "last_time_s": report.last_time_s,
+        "original": damaged.name,
+    }
     atomic_write_json(run_dir / "manifest.json", manifest)
     metrics_for_run(run_dir)
     typer.echo(report.summary())
@@ -250,6 +281,7 @@ def plot(
 
     from clhbvs.report.figures import write_figures
     from clhbvs.report.table1 import write_table1
+
     t0 = time.perf_counter()
     run = _load_run_or_exit(run_dir)
     for note in run.notes:
@@ -268,7 +300,7 @@ def plot(
 @app.command()
 def compare(
     run_dirs: Annotated[list[Path], typer.Argument(help="Run directories of one experiment.")],
-    out: Annotated[Optional[Path], typer.Option("--out", help="Output directory.")] = None,
+    out: Annotated[Path | None, typer.Option("--out", help="Output directory.")] = None,
 ) -> None:
     """Compare runs; with one run, also run (or reuse) its fixed and gradient baselines."""
     from clhbvs.report.compare import compare as do_compare

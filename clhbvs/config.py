@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import (
@@ -130,7 +130,7 @@ class EstimatorConfig(_Model):
     t_e_s: PosFloat = 25.0
     tau_d_s: PosFloat = 25.0
     theta0: Annotated[list[FiniteFloat], Field(min_length=11, max_length=11)]
-    d34: Union[Literal["reference", "truth"], PosFloat] = "reference"
+    d34: Literal["reference", "truth"] | PosFloat = "reference"
     d34_scale: PosFloat = 1.0  # multiplies the chosen d34 (a deliberate prior error)
     # low-pass filter of the regressor (Φ, y) before it enters Ψ_e; 0 = the paper's raw law
     regressor_filter_s: NonNegFloat = 0.0
@@ -164,7 +164,9 @@ class TrajectoryConfig(_Model):
     excitation: ExcitationConfig = ExcitationConfig()
     reference: Waypoint | None = None  # pose of ℵ_r (t_s ignored); default: the first waypoint
     allow_leaving_view: Annotated[bool, Field(strict=True)] = False
-    check_reachability: Annotated[bool, Field(strict=True)] = True  # IK along the trajectory  # permit a desired trajectory that leaves the camera's view
+    check_reachability: Annotated[bool, Field(strict=True)] = (
+        True  # IK along the trajectory  # permit a desired trajectory that leaves the camera's view
+    )
 
     @field_validator("waypoints")
     @classmethod
@@ -233,7 +235,20 @@ def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = Fal
     return loader.construct_mapping(node, deep=deep)
 
 
+def _construct_int(loader: _Loader, node: yaml.ScalarNode) -> int:
+    text = str(node.value).replace("_", "")
+    digits = text.lstrip("+-")
+    if len(digits) > 1 and digits.startswith("0") and digits[1:2].isdigit():
+        raise ConfigError(
+            f"line {node.start_mark.line + 1}: {node.value!r} is read by YAML 1.1 as an octal "
+            f"number ({int(digits, 8) if set(digits) <= set('01234567') else 'invalid'}); "
+            f"write it without the leading zero, or quote it"
+        )
+    return yaml.SafeLoader.construct_yaml_int(loader, node)
+
+
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 
 
 def parse_yaml(text: str, source: str) -> Any:

@@ -19,7 +19,6 @@ from clhbvs.homography import (
     rotation_given_normal,
 )
 
-
 MIN_TRIANGLE_AREA_PX2 = 25.0  # below this, four points no longer define a homography well
 
 
@@ -72,7 +71,8 @@ class HomographyMeasurer:
         area = min_triangle_area(p)
         if area < MIN_TRIANGLE_AREA_PX2:
             raise DegenerateMeasurement(
-                f"near-collinear features (smallest triangle {area:.1f} px²)")
+                f"near-collinear features (smallest triangle {area:.1f} px²)"
+            )
         H, alpha = self.H_alpha(p)
         if not (np.all(np.isfinite(H)) and 0 < alpha < np.inf):
             raise DegenerateMeasurement("the homography is degenerate")

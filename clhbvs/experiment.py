@@ -7,8 +7,8 @@ zero-order hold of q̇_c; every control tick is written to the sink.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import pybullet as pb
@@ -23,7 +23,7 @@ from clhbvs.camera import (
     y,
 )
 from clhbvs.config import ConfigError, ExperimentConfig
-from clhbvs.control import Gains, Y1, Y2, hbvs_law
+from clhbvs.control import Y1, Y2, Gains, hbvs_law
 from clhbvs.errors import DegenerateMeasurement, HomographyMeasurer, extended_errors
 from clhbvs.estimator import Estimator
 from clhbvs.frames import matrix_to_quat_xyzw, project_to_so3, rotvec_to_matrix
@@ -38,6 +38,7 @@ from clhbvs.sensing import (
     in_image,
 )
 from clhbvs.trajectory import TagTrajectory, desired_features
+
 
 @dataclass(frozen=True)
 class Setup:
@@ -139,8 +140,18 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
     n_r = measurer.fix_normal(frames)
     _check_start(cfg, K, D_true, T_hand_tag, P_tag, traj)
     return Setup(
-        K, D_true, D_ref, d34, theta0, P_tag, T_hand_tag, traj, R_cam_tag_ref,
-        float(z_all[0]), p_ref, n_r,
+        K,
+        D_true,
+        D_ref,
+        d34,
+        theta0,
+        P_tag,
+        T_hand_tag,
+        traj,
+        R_cam_tag_ref,
+        float(z_all[0]),
+        p_ref,
+        n_r,
     )
 
 
@@ -184,12 +195,15 @@ def _check_start(cfg: ExperimentConfig, K, D_true, T_hand_tag, P_tag, traj) -> N
         pix, z = project(K, D_true, p + P_tag @ R.T)
         if cfg.trajectory.check_reachability:
             _check_reachable(cfg, robot, traj, q0)
-        if not (in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px)
-                and faces_camera(D_true, p, R)):
+        if not (
+            in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px)
+            and faces_camera(D_true, p, R)
+        ):
             raise ConfigError(
                 "robot.q0: the tag is not in view of the camera at the start (it must lie "
-                f"inside the image and face the camera; its corners project to {np.round(pix, 1).tolist()} px, depths "
-                f"{np.round(z, 3).tolist()} m, image {cfg.camera.width_px}×{cfg.camera.height_px})"
+                "inside the image and face the camera; its corners project to "
+                f"{np.round(pix, 1).tolist()} px, depths {np.round(z, 3).tolist()} m, image "
+                f"{cfg.camera.width_px}×{cfg.camera.height_px})"
             )
     finally:
         pb.disconnect(client)
@@ -207,18 +221,26 @@ class RunResult:
 def make_camera(cfg: ExperimentConfig, S: Setup, rng: np.random.Generator):
     c = cfg.camera
     if c.model == "ideal":
-        return IdealCamera(S.K, S.D_true, S.P_tag, c.width_px, c.height_px,
-                           c.pixel_noise_std_px, rng)
+        return IdealCamera(
+            S.K, S.D_true, S.P_tag, c.width_px, c.height_px, c.pixel_noise_std_px, rng
+        )
     from clhbvs.vision.detect import TagDetector
     from clhbvs.vision.render import Renderer, SensorModel
     from clhbvs.vision.tag import make_texture
 
-    renderer = Renderer(S.K, c.width_px, c.height_px, make_texture(cfg.robot.tag.size_m),
-                        c.supersample, c.background_gray)
+    renderer = Renderer(
+        S.K,
+        c.width_px,
+        c.height_px,
+        make_texture(cfg.robot.tag.size_m),
+        c.supersample,
+        c.background_gray,
+    )
     s = c.sensor
     sensor = SensorModel(s.noise_std_gray, s.blur_sigma_px, s.gain, s.drop_probability)
-    return RenderedCamera(S.K, S.D_true, S.P_tag, c.width_px, c.height_px, rng, renderer,
-                          TagDetector(), sensor)
+    return RenderedCamera(
+        S.K, S.D_true, S.P_tag, c.width_px, c.height_px, rng, renderer, TagDetector(), sensor
+    )
 
 
 COND_WARN = 1e4  # cond(Ĵ_p) above which the event log says the Jacobian is ill-conditioned
@@ -237,8 +259,11 @@ class FaultLog:
         if on != self.active.get(name, False):
             self.active[name] = on
             text = state if isinstance(state, str) and state else detail
-            sink.write("/clhbvs/events", t, {"t": t, "event": name if on else f"{name}_cleared",
-                                             "detail": text if on else ""})
+            sink.write(
+                "/clhbvs/events",
+                t,
+                {"t": t, "event": name if on else f"{name}_cleared", "detail": text if on else ""},
+            )
 
 
 class TargetLostPolicy:
@@ -261,8 +286,11 @@ class TargetLostPolicy:
             self.t_lost = t
             older = [qq for tt, qq in self.history if tt <= t - self.cfg.lookback_s]
             self.q_back = older[-1] if older else (self.history[0][1] if self.history else None)
-        if (self.cfg.policy == "backoff" and self.q_back is not None
-                and t - self.t_lost >= self.cfg.backoff_after_s):
+        if (
+            self.cfg.policy == "backoff"
+            and self.q_back is not None
+            and t - self.t_lost >= self.cfg.backoff_after_s
+        ):
             return 2.0 * (self.q_back - q)  # joint-space return, 2 s⁻¹
         return np.zeros_like(q)
 
@@ -305,8 +333,12 @@ def run_experiment(
         robot.reset(np.array(cfg.robot.q0))
         status, reason, t, k = "completed", "", 0.0, 0
         sink.write_calibration(0.0, K, cfg.camera.width_px, cfg.camera.height_px)
-        cam_tf = ("base", "camera", -S.D_true[:, :3].T @ S.D_true[:, 3],
-                  matrix_to_quat_xyzw(S.D_true[:, :3].T))
+        cam_tf = (
+            "base",
+            "camera",
+            -S.D_true[:, :3].T @ S.D_true[:, 3],
+            matrix_to_quat_xyzw(S.D_true[:, :3].T),
+        )
         for k in range(n_ticks):
             t = k * dt
             q9, qd9 = robot.joint_state()
@@ -314,12 +346,15 @@ def run_experiment(
             R_est = project_to_so3(D_from_theta(est.theta_hat, S.d34_used)[:, :3]).T
             t_est = D_from_theta(est.theta_hat, S.d34_used)[:, 3]
             links = robot.link_poses() if k % LINK_TF_EVERY == 0 else []
-            sink.write_transforms(t, [
-                cam_tf,
-                ("base", "camera_estimate", -R_est @ t_est, matrix_to_quat_xyzw(R_est)),
-                ("base", "tag", kin.bx[:3], matrix_to_quat_xyzw(kin.R_base_tag)),
-                *(("base", name, p, q) for name, p, q in links),
-            ])
+            sink.write_transforms(
+                t,
+                [
+                    cam_tf,
+                    ("base", "camera_estimate", -R_est @ t_est, matrix_to_quat_xyzw(R_est)),
+                    ("base", "tag", kin.bx[:3], matrix_to_quat_xyzw(kin.R_base_tag)),
+                    *(("base", name, p, q) for name, p, q in links),
+                ],
+            )
             obs = camera.observe(kin.bx[:3], kin.R_base_tag)
             if obs.image is not None and image_every and k % image_every == 0:
                 sink.write_image("/camera/image", t, encode_image(obs.image), "jpeg")
@@ -336,77 +371,119 @@ def run_experiment(
             if visible:
                 pix = obs.pixels
                 if lost.t_lost is not None:
-                    sink.write("/clhbvs/events", t, {"t": t, "event": "target_reacquired",
-                                                     "detail": f"lost for {t - lost.t_lost:.3f} s"})
+                    sink.write(
+                        "/clhbvs/events",
+                        t,
+                        {
+                            "t": t,
+                            "event": "target_reacquired",
+                            "detail": f"lost for {t - lost.t_lost:.3f} s",
+                        },
+                    )
                 lost.seen(t, q9[:7])
-                e_v, e_w = extended_errors(pix[0], meas.alpha, meas.vartheta, des.p_ed,
-                                           des.vartheta_d)
+                e_v, e_w = extended_errors(
+                    pix[0], meas.alpha, meas.vartheta, des.p_ed, des.vartheta_d
+                )
                 D_hat = D_from_theta(theta_hat, S.d34_used)
                 law = hbvs_law(
-                    K, D_hat, gains, pix[0], kin.bx, kin.J_v, kin.J_w, e_v, e_w, meas.vartheta,
-                    des.pdot_ed, des.varthetadot_d,
+                    K,
+                    D_hat,
+                    gains,
+                    pix[0],
+                    kin.bx,
+                    kin.J_v,
+                    kin.J_w,
+                    e_v,
+                    e_w,
+                    meas.vartheta,
+                    des.pdot_ed,
+                    des.varthetadot_d,
                 )
                 qd_c = robot.limit_command(q9, law.qdot_c)
                 faults.update(t, "joint_limit", robot.at_limit(q9), sink)
-                faults.update(t, "ill_conditioned_jacobian", law.cond > COND_WARN, sink,
-                              f"cond(Ĵ_p) = {law.cond:.3g}")
+                faults.update(
+                    t,
+                    "ill_conditioned_jacobian",
+                    law.cond > COND_WARN,
+                    sink,
+                    f"cond(Ĵ_p) = {law.cond:.3g}",
+                )
                 p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
                 # (34): composite learning from Q_e's measured pixel and known base position
                 Y1_qd = Y1(K, pix[0], e_v, kin.J_v, kin.J_w, law.eta1, law.eta2) @ qd9[:7]
                 Y2_Kpe = Y2(kin.bx, law.pdot_er) @ law.eta1
-                xi = est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, S.d34_used), Y1_qd,
-                              Y2_Kpe)
+                xi = est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, S.d34_used), Y1_qd, Y2_Kpe)
                 if not np.all(np.isfinite(est.theta_hat)) or (
                     np.linalg.norm(est.theta_hat - S.theta0) > DIVERGED * max(1.0, norm_theta0)
                 ):
-                    status, reason = "failed", (
-                        f"the estimate diverged at t = {t:.3f} s (‖θ̂‖ = "
-                        f"{np.linalg.norm(est.theta_hat):.3g}); stopped by the divergence guard")
-                    sink.write("/clhbvs/events", t, {"t": t, "event": "estimate_diverged",
-                                                     "detail": reason})
+                    status, reason = (
+                        "failed",
+                        (
+                            f"the estimate diverged at t = {t:.3f} s (‖θ̂‖ = "
+                            f"{np.linalg.norm(est.theta_hat):.3g}); stopped by the divergence guard"
+                        ),
+                    )
+                    sink.write(
+                        "/clhbvs/events",
+                        t,
+                        {"t": t, "event": "estimate_diverged", "detail": reason},
+                    )
                     break
                 last = {
-                    "p": pix.reshape(-1).tolist(), "e_v": e_v.tolist(), "e_w": e_w.tolist(),
-                    "vartheta": meas.vartheta.tolist(), "alpha": meas.alpha,
-                    "z_hat": law.z_hat, "jp_cond": law.cond,
+                    "p": pix.reshape(-1).tolist(),
+                    "e_v": e_v.tolist(),
+                    "e_w": e_w.tolist(),
+                    "vartheta": meas.vartheta.tolist(),
+                    "alpha": meas.alpha,
+                    "z_hat": law.z_hat,
+                    "jp_cond": law.cond,
                     "eps_p": prediction_error(K, p_h, kin.bx, theta_hat, S.d34_used).tolist(),
                     "eps_p_ref": prediction_error(K, p_h, kin.bx, theta_ref, d34_ref).tolist(),
                 }
             else:
                 if lost.t_lost is None:
-                    sink.write("/clhbvs/events", t, {"t": t, "event": "target_lost",
-                                                     "detail": obs.reason})
+                    sink.write(
+                        "/clhbvs/events", t, {"t": t, "event": "target_lost", "detail": obs.reason}
+                    )
                 if last is None:
                     status, reason = "failed", f"the target is not seen at the start ({obs.reason})"
                     break
                 qd_c = robot.limit_command(q9, lost.command(t, q9[:7]))
                 xi = est.xi()  # the estimator pauses
-            sink.write("/clhbvs/tick", t, {
-                "t": t,
-                "q": q9[:7].tolist(),
-                "qd": qd9[:7].tolist(),
-                "qd_c": qd_c.tolist(),
-                "tau": robot.tau.tolist(),
-                **last,
-                "p_d": des.p_d.reshape(-1).tolist(),
-                "vartheta_d": des.vartheta_d.tolist(),
-                "alpha_d": des.alpha_d,
-                "z_d": des.z_d,
-                "theta_hat": theta_hat.tolist(),
-                "xi": xi.tolist(),
-                "psi_min_eig": est.psi_min_eig,
-                "window_frozen": float(est.window.frozen),
-                "target_visible": float(visible),
-            })
-            sink.write("/clhbvs/ground_truth", t, {
-                "t": t,
-                "theta": theta_true.tolist(),
-                "d34": float(S.D_true[2, 3]),
-                "z": float(obs.depths_true[0]),
-                "p_true": obs.pixels_true.reshape(-1).tolist(),
-                "x_base": kin.bx[:3].tolist(),
-                "x_d_base": pose_d.p.tolist(),
-            })
+            sink.write(
+                "/clhbvs/tick",
+                t,
+                {
+                    "t": t,
+                    "q": q9[:7].tolist(),
+                    "qd": qd9[:7].tolist(),
+                    "qd_c": qd_c.tolist(),
+                    "tau": robot.tau.tolist(),
+                    **last,
+                    "p_d": des.p_d.reshape(-1).tolist(),
+                    "vartheta_d": des.vartheta_d.tolist(),
+                    "alpha_d": des.alpha_d,
+                    "z_d": des.z_d,
+                    "theta_hat": theta_hat.tolist(),
+                    "xi": xi.tolist(),
+                    "psi_min_eig": est.psi_min_eig,
+                    "window_frozen": float(est.window.frozen),
+                    "target_visible": float(visible),
+                },
+            )
+            sink.write(
+                "/clhbvs/ground_truth",
+                t,
+                {
+                    "t": t,
+                    "theta": theta_true.tolist(),
+                    "d34": float(S.D_true[2, 3]),
+                    "z": float(obs.depths_true[0]),
+                    "p_true": obs.pixels_true.reshape(-1).tolist(),
+                    "x_base": kin.bx[:3].tolist(),
+                    "x_d_base": pose_d.p.tolist(),
+                },
+            )
             if progress is not None and k % 30 == 0:
                 progress(t)
             if stop is not None and (why := stop()):

@@ -81,11 +81,7 @@ def left_jacobian(rv: np.ndarray) -> np.ndarray:
     S = skew(rv)
     if phi < 1e-6:
         return np.eye(3) + 0.5 * S + S @ S / 6.0
-    return (
-        np.eye(3)
-        + ((1.0 - np.cos(phi)) / phi**2) * S
-        + ((phi - np.sin(phi)) / phi**3) * S @ S
-    )
+    return np.eye(3) + ((1.0 - np.cos(phi)) / phi**2) * S + ((phi - np.sin(phi)) / phi**3) * S @ S
 
 
 def project_to_so3(M: np.ndarray) -> np.ndarray:

@@ -113,7 +113,9 @@ def infer_plane_normal(solution_sets: list[list[HomographySolution]]) -> np.ndar
         raise ValueError("need at least two non-degenerate homographies to infer the plane normal")
     best, best_cost = None, np.inf
     for cand in sets[0]:
-        cost = sum(min(np.arccos(np.clip(cand.n @ o.n, -1, 1)) for o in other) for other in sets[1:])
+        cost = sum(
+            min(np.arccos(np.clip(cand.n @ o.n, -1, 1)) for o in other) for other in sets[1:]
+        )
         if cost < best_cost:
             best, best_cost = cand.n, cost
     return best / np.linalg.norm(best)

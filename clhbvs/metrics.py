@@ -35,9 +35,11 @@ def _scale_fit(theta_hat: np.ndarray, theta: np.ndarray) -> dict:
 
 def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
     tick, gt = log["/clhbvs/tick"], log["/clhbvs/ground_truth"]
+    n = min(len(tick["t"]), len(gt["t"]))  # a cut log may end between a tick's messages
+    tick, gt = {k: v[:n] for k, v in tick.items()}, {k: v[:n] for k, v in gt.items()}
     t = tick["t"]
-    if len(t) == 0:
-        raise ValueError("the log holds no control tick")
+    if len(t) == 0:  # e.g. a run stopped by a guard at its first tick
+        return {"sim_duration_s": 0.0, "n_ticks": 0, "table1": []}
     theta = gt["theta"]
     rel = theta_rel_error(tick["theta_hat"], theta)
     z, z_hat, z_d = gt["z"], tick["z_hat"], tick["z_d"]
@@ -55,17 +57,19 @@ def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
         if ts > t[-1] + 1e-9:
             continue
         k = int(np.argmin(np.abs(t - ts)))
-        table1.append({
-            "t_s": ts,
-            "z_hat_m": float(z_hat[k]),
-            "z_m": float(z[k]),
-            "z_d_m": float(z_d[k]),
-            "theta_rel_error_pct": float(100.0 * rel[k]),
-        })
+        table1.append(
+            {
+                "t_s": ts,
+                "z_hat_m": float(z_hat[k]),
+                "z_m": float(z[k]),
+                "z_d_m": float(z_d[k]),
+                "theta_rel_error_pct": float(100.0 * rel[k]),
+            }
+        )
     eps_after = t >= (float(t[frozen[0]]) if len(frozen) else np.inf)
     return {
         "sim_duration_s": float(t[-1]),
-        "n_ticks": int(len(t)),
+        "n_ticks": len(t),
         "theta_true": theta[-1].tolist(),
         "theta_hat_final": tick["theta_hat"][-1].tolist(),
         "theta_rel_error_initial": float(rel[0]),
@@ -80,10 +84,13 @@ def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
         "depth_estimation_error_max_steady_m": steady_stat(np.abs(z_hat - z), np.max),
         "psi_min_eig_frozen": float(tick["psi_min_eig"][frozen[0]]) if len(frozen) else None,
         "eps_p_mean_after_te": float(np.mean(np.linalg.norm(tick["eps_p"][eps_after], axis=1)))
-        if eps_after.any() else None,
+        if eps_after.any()
+        else None,
         "eps_p_ref_mean_after_te": float(
             np.mean(np.linalg.norm(tick["eps_p_ref"][eps_after], axis=1))
-        ) if eps_after.any() else None,
+        )
+        if eps_after.any()
+        else None,
         "target_lost_time_s": float(np.sum(~visible) * (t[1] - t[0])) if len(t) > 1 else 0.0,
         "target_lost_count": int(np.sum(np.diff(visible.astype(int)) == -1) + (not visible[0])),
         "table1": table1,

@@ -71,7 +71,10 @@ class Panda:
         self.qd_max = np.array([i[11] for i in info[:7]])
         # default velocity motors would fight the torques: disable them
         pb.setJointMotorControlArray(
-            self.body, MOVABLE, pb.VELOCITY_CONTROL, forces=[0.0] * len(MOVABLE),
+            self.body,
+            MOVABLE,
+            pb.VELOCITY_CONTROL,
+            forces=[0.0] * len(MOVABLE),
             physicsClientId=client,
         )
         self.T_hand_tag = np.asarray(T_hand_tag, float)
@@ -89,8 +92,9 @@ class Panda:
         self.tau = np.zeros(7)
         n_links = pb.getNumJoints(self.body, physicsClientId=client)
         self._links = list(range(n_links))
-        self.link_names = [pb.getJointInfo(self.body, j, physicsClientId=client)[12].decode()
-                           for j in self._links]
+        self.link_names = [
+            pb.getJointInfo(self.body, j, physicsClientId=client)[12].decode() for j in self._links
+        ]
         self._inertial_inv = [
             pb.invertTransform(*pb.getDynamicsInfo(self.body, j, physicsClientId=client)[3:5])
             for j in self._links
@@ -128,7 +132,12 @@ class Panda:
         p = c + R_c @ self._T_inertial_tag[:3, 3]
         zeros = [0.0] * len(MOVABLE)
         Jt, Jr = pb.calculateJacobian(
-            self.body, HAND_LINK, self._com_local, q9.tolist(), zeros, zeros,
+            self.body,
+            HAND_LINK,
+            self._com_local,
+            q9.tolist(),
+            zeros,
+            zeros,
             physicsClientId=self.client,
         )
         J_w = np.asarray(Jr)[:, :7]
@@ -140,10 +149,13 @@ class Panda:
         """(link name, position, quaternion xyzw) of every link's URDF frame in {B}, from the
         centre-of-mass frames (double precision): T_link = T_com · T_inertial⁻¹."""
         c = self.client
-        states = pb.getLinkStates(self.body, self._links, computeForwardKinematics=True,
-                                  physicsClientId=c)
-        return [(name, *pb.multiplyTransforms(s[0], s[1], *inv, physicsClientId=c))
-                for name, s, inv in zip(self.link_names, states, self._inertial_inv)]
+        states = pb.getLinkStates(
+            self.body, self._links, computeForwardKinematics=True, physicsClientId=c
+        )
+        return [
+            (name, *pb.multiplyTransforms(s[0], s[1], *inv, physicsClientId=c))
+            for name, s, inv in zip(self.link_names, states, self._inertial_inv)
+        ]
 
     # ---- low-level control ---------------------------------------------------------------
     def limit_command(self, q: np.ndarray, qdot_c: np.ndarray) -> np.ndarray:
@@ -157,8 +169,10 @@ class Panda:
 
     def at_limit(self, q: np.ndarray) -> str:
         """'' or a description of the joints within their position-limit margin."""
-        near = np.nonzero((q[:7] <= self.q_lower + self.limit_margin)
-                          | (q[:7] >= self.q_upper - self.limit_margin))[0]
+        near = np.nonzero(
+            (q[:7] <= self.q_lower + self.limit_margin)
+            | (q[:7] >= self.q_upper - self.limit_margin)
+        )[0]
         return ", ".join(f"joint {j + 1} at {q[j]:.3f} rad" for j in near)
 
     def step(self, n_steps: int) -> None:

@@ -10,20 +10,29 @@ import socket
 import subprocess
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
 MAX_DIFF_CHARS = 200_000
-PACKAGES = ("clhbvs", "numpy", "scipy", "pybullet", "mcap", "pydantic", "typer", "rerun-sdk",
-            "opencv-python-headless")
+PACKAGES = (
+    "clhbvs",
+    "numpy",
+    "scipy",
+    "pybullet",
+    "mcap",
+    "pydantic",
+    "typer",
+    "rerun-sdk",
+    "opencv-python-headless",
+)
 
 
 def create_run_dir(root: str | Path, name: str) -> Path:
     """runs/<name>-<UTC timestamp>-<random suffix>/, created exclusively (never reused)."""
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     for _ in range(100):
         path = root / f"{name}-{stamp}-{secrets.token_hex(3)}"
         try:
@@ -56,11 +65,19 @@ def _git_info() -> dict:
             ["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=5
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo,
-            capture_output=True, text=True, timeout=5,
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=repo,
+            capture_output=True,
+            text=True,
+            timeout=5,
         ).stdout.strip()
-        diff = subprocess.run(["git", "diff", "HEAD"], cwd=repo, capture_output=True, text=True,
-                              timeout=10).stdout if dirty else ""
+        diff = (
+            subprocess.run(
+                ["git", "diff", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=10
+            ).stdout
+            if dirty
+            else ""
+        )
         if len(diff) > MAX_DIFF_CHARS:
             diff = diff[:MAX_DIFF_CHARS] + f"\n… (cut at {MAX_DIFF_CHARS} characters)\n"
         return {"commit": commit or None, "dirty": bool(dirty), "diff": diff}
@@ -87,8 +104,11 @@ def new_manifest(config_path: str, overrides: list[str], seed: int) -> dict:
         "seed": seed,
         "git": _git_info(),
         "packages": package_versions(),
-        "host": {"name": socket.gethostname(), "platform": platform.platform(),
-                 "cpus": os.cpu_count()},
-        "started_utc": datetime.now(timezone.utc).isoformat(),
+        "host": {
+            "name": socket.gethostname(),
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+        },
+        "started_utc": datetime.now(UTC).isoformat(),
         "started_unix": time.time(),
     }

@@ -6,9 +6,9 @@ import json
 import signal
 import threading
 import time
-from datetime import datetime, timezone
+from collections.abc import Callable
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Callable
 
 from clhbvs.config import ExperimentConfig, config_to_yaml
 from clhbvs.experiment import build_setup, run_experiment
@@ -45,13 +45,16 @@ def run_to_dir(
 
         sinks.append(RerunRecorder(run_dir / RRD_NAME, cfg, setup, run_dir.name))
     log.add_metadata("config", {"yaml": config_to_yaml(cfg)})
-    log.add_metadata("setup", {
-        "d34_used": repr(setup.d34_used),
-        "D_ref": json.dumps(setup.D_ref.tolist()),
-        "p_ref": json.dumps(setup.p_ref.tolist()),
-        "n_r": json.dumps(setup.n_r.tolist()),
-        "K": json.dumps(setup.K.tolist()),
-    })
+    log.add_metadata(
+        "setup",
+        {
+            "d34_used": repr(setup.d34_used),
+            "D_ref": json.dumps(setup.D_ref.tolist()),
+            "p_ref": json.dumps(setup.p_ref.tolist()),
+            "n_r": json.dumps(setup.n_r.tolist()),
+            "K": json.dumps(setup.K.tolist()),
+        },
+    )
     wall0 = time.perf_counter()
     status, reason = "failed", "the run did not start"
     try:
@@ -63,11 +66,17 @@ def run_to_dir(
         raise
     finally:
         wall = time.perf_counter() - wall0
-        manifest.update(status=status, reason=reason, wall_time_s=wall,
-                        finished_utc=datetime.now(timezone.utc).isoformat())
+        manifest.update(
+            status=status,
+            reason=reason,
+            wall_time_s=wall,
+            finished_utc=datetime.now(UTC).isoformat(),
+        )
         # wall-clock and host fields stay out of the log so that it is byte-reproducible
-        log.add_metadata("manifest", {"json": json.dumps(
-            {k: v for k, v in manifest.items() if k not in WALL_CLOCK_FIELDS})})
+        log.add_metadata(
+            "manifest",
+            {"json": json.dumps({k: v for k, v in manifest.items() if k not in WALL_CLOCK_FIELDS})},
+        )
         FanOut(sinks).close()
         atomic_write_json(run_dir / "manifest.json", manifest)
     metrics = metrics_for_run(run_dir)
@@ -128,8 +137,11 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
 
     run_dir = Path(run_dir)
     base = yaml.safe_load((run_dir / "config.yaml").read_text())
-    variant = {**base, "name": f"{base['name']}-{kind}",
-               "estimator": {**base["estimator"], "kind": kind}}
+    variant = {
+        **base,
+        "name": f"{base['name']}-{kind}",
+        "estimator": {**base["estimator"], "kind": kind},
+    }
     wanted = {k: v for k, v in variant.items() if k != "name"}
     for other in sorted(run_dir.parent.iterdir()):
         cfg_file, man_file = other / "config.yaml", other / "manifest.json"
@@ -140,10 +152,15 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
             status = json.loads(man_file.read_text()).get("status")
         except (yaml.YAMLError, json.JSONDecodeError, OSError):
             continue
-        if (isinstance(data, dict) and status == "completed" and (other / "metrics.json").is_file()
-                and {k: v for k, v in data.items() if k != "name"} == wanted):
+        if (
+            isinstance(data, dict)
+            and status == "completed"
+            and (other / "metrics.json").is_file()
+            and {k: v for k, v in data.items() if k != "name"} == wanted
+        ):
             return other, True
     cfg = build_config(variant, f"{run_dir / 'config.yaml'} with estimator.kind={kind}")
-    new_dir, _ = run_to_dir(cfg, run_dir.parent, str(run_dir / "config.yaml"),
-                            [f"estimator.kind={kind}"], progress)
+    new_dir, _ = run_to_dir(
+        cfg, run_dir.parent, str(run_dir / "config.yaml"), [f"estimator.kind={kind}"], progress
+    )
     return new_dir, False

@@ -24,9 +24,12 @@ class Observation:
 
 
 def in_image(pix: np.ndarray, z: np.ndarray, width: int, height: int, margin: float = 2.0) -> bool:
-    return bool(np.all(z > 0) and np.all(pix >= margin)
-                and np.all(pix[:, 0] <= width - 1 - margin)
-                and np.all(pix[:, 1] <= height - 1 - margin))
+    return bool(
+        np.all(z > 0)
+        and np.all(pix >= margin)
+        and np.all(pix[:, 0] <= width - 1 - margin)
+        and np.all(pix[:, 1] <= height - 1 - margin)
+    )
 
 
 def faces_camera(D: np.ndarray, p_base: np.ndarray, R_base_tag: np.ndarray) -> bool:

@@ -2,11 +2,10 @@ import copy
 
 import pytest
 import yaml
+from conftest import PAPER, paper_dict
 
 from clhbvs.config import ConfigError, apply_override, build_config, load_config
 from clhbvs.experiment import build_setup
-
-from conftest import PAPER, paper_dict
 
 
 def load_with(tmp_path, text: str):
@@ -27,30 +26,41 @@ def test_paper_config_loads_and_matches_section_iv():
 
 
 def test_overrides_parse_values_as_yaml():
-    cfg = load_config(PAPER, ["estimator.kappa=0", "seed=3", "estimator.d34=truth",
-                              "camera.position_m=[1.9, 0.1, 0.7]", "estimator.theta0.3=0.5"])
+    cfg = load_config(
+        PAPER,
+        [
+            "estimator.kappa=0",
+            "seed=3",
+            "estimator.d34=truth",
+            "camera.position_m=[1.9, 0.1, 0.7]",
+            "estimator.theta0.3=0.5",
+        ],
+    )
     assert cfg.estimator.kappa == 0 and cfg.seed == 3 and cfg.estimator.d34 == "truth"
     assert cfg.camera.position_m == [1.9, 0.1, 0.7] and cfg.estimator.theta0[3] == 0.5
     assert load_config(PAPER, ["estimator.d34=1.9"]).estimator.d34 == 1.9
 
 
-@pytest.mark.parametrize("override, needle", [
-    ("estimator.kapa=1", "estimator.kapa: unknown field"),
-    ("estimator.theta0=[1, 2, 3]", "estimator.theta0"),
-    ("estimator.d34=true", "estimator.d34"),
-    ("estimator.d34=yes", "estimator.d34"),
-    ("duration_s=-1", "duration_s"),
-    ("duration_s=0", "duration_s"),
-    ("duration_s=.nan", "duration_s"),
-    ("camera.fps=.inf", "camera.fps"),
-    ("estimator.gamma=1e-3", "estimator.gamma"),  # YAML 1.1 reads 1e-3 as a string
-    ("camera.pixel_noise_std_px=on", "camera.pixel_noise_std_px"),
-    ("physics_hz=1000", "physics_hz"),
-    ("controller.Kp=[1, 0, 1]", "controller.Kp"),
-    ("estimator.kind=magic", "estimator.kind"),
-    ("camera.K=[[1, 0, 0], [0, 1, 0]]", "camera.K"),
-    ("seed=1.5", "seed"),
-])
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("estimator.kapa=1", "estimator.kapa: unknown field"),
+        ("estimator.theta0=[1, 2, 3]", "estimator.theta0"),
+        ("estimator.d34=true", "estimator.d34"),
+        ("estimator.d34=yes", "estimator.d34"),
+        ("duration_s=-1", "duration_s"),
+        ("duration_s=0", "duration_s"),
+        ("duration_s=.nan", "duration_s"),
+        ("camera.fps=.inf", "camera.fps"),
+        ("estimator.gamma=1e-3", "estimator.gamma"),  # YAML 1.1 reads 1e-3 as a string
+        ("camera.pixel_noise_std_px=on", "camera.pixel_noise_std_px"),
+        ("physics_hz=1000", "physics_hz"),
+        ("controller.Kp=[1, 0, 1]", "controller.Kp"),
+        ("estimator.kind=magic", "estimator.kind"),
+        ("camera.K=[[1, 0, 0], [0, 1, 0]]", "camera.K"),
+        ("seed=1.5", "seed"),
+    ],
+)
 def test_bad_values_name_the_field(override, needle):
     with pytest.raises(ConfigError) as exc:
         load_config(PAPER, [override])

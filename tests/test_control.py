@@ -3,7 +3,7 @@ import pybullet as pb
 import pytest
 
 from clhbvs.camera import look_at_extrinsics, project, theta_from_D
-from clhbvs.control import A_e, J_p, Q_matrix, Y1, Y2, damped_pinv
+from clhbvs.control import Y1, Y2, A_e, J_p, Q_matrix, damped_pinv
 from clhbvs.frames import L_omega, matrix_to_rotvec, rotvec_to_matrix
 from clhbvs.robot import Panda, tag_mount
 

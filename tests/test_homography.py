@@ -74,8 +74,10 @@ def test_measurer_noise_is_graceful(rng):
     m.fix_normal([pixels(*tag_pose(rng))[0] for _ in range(10)])
     R, t = tag_pose(rng)
     p, _ = pixels(R, t)
-    err = [np.linalg.norm(m.measure(p + rng.normal(0, 0.5, p.shape)).vartheta
-                          - m.measure(p).vartheta) for _ in range(100)]
+    err = [
+        np.linalg.norm(m.measure(p + rng.normal(0, 0.5, p.shape)).vartheta - m.measure(p).vartheta)
+        for _ in range(100)
+    ]
     assert np.median(err) < 0.2  # rad, for a ≈ 80 px tag and 0.5 px noise
     with pytest.raises(RuntimeError, match="normal"):
         HomographyMeasurer(K, p_ref).measure(p)

@@ -8,13 +8,12 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import tiny_dict
 from mcap.reader import make_reader
 from typer.testing import CliRunner
 
 from clhbvs.cli import app
 from clhbvs.recording.rerun_log import blueprint_views
-
-from conftest import tiny_dict
 
 RERUN = str(Path(sys.executable).with_name("rerun"))
 runner = CliRunner()
@@ -34,8 +33,13 @@ def rendered_run(tmp_path_factory):
 
 
 def entities(rrd: Path) -> set[str]:
-    out = subprocess.run([RERUN, "rrd", "print", str(rrd)], capture_output=True, text=True,
-                         check=True, env={"RERUN_ANALYTICS": "0"}).stdout
+    out = subprocess.run(
+        [RERUN, "rrd", "print", str(rrd)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={"RERUN_ANALYTICS": "0"},
+    ).stdout
     return set(re.findall(r" - (/\S+) - ", out)), out
 
 
@@ -51,8 +55,14 @@ def test_blueprint_views_point_at_logged_entities(rendered_run):
     assert {k for k, _, _ in views} == {"3d", "2d", "series"}
     for _, name, origin in views:
         assert any(e == "/" + origin or e.startswith("/" + origin + "/") for e in ents), name
-    for must in ("/world/camera/image", "/world/camera_estimate", "/world/tag",
-                 "/world/robot/panda_hand", "/world/paths/desired", "/plots/torque/tau_7"):
+    for must in (
+        "/world/camera/image",
+        "/world/camera_estimate",
+        "/world/tag",
+        "/world/robot/panda_hand",
+        "/world/paths/desired",
+        "/plots/torque/tau_7",
+    ):
         assert must in ents, must
     assert any(e.startswith("/view/") for e in ents)  # the blueprint travels with the data
     assert "EncodedImage" in out and "Pinhole" in out and "Asset3D" in out
@@ -60,8 +70,11 @@ def test_blueprint_views_point_at_logged_entities(rendered_run):
 
 def test_mcap_converts_with_rerun(rendered_run, tmp_path):
     out = tmp_path / "conv.rrd"
-    res = subprocess.run([RERUN, "mcap", "convert", str(rendered_run / "log.mcap"), "-o", str(out)],
-                         capture_output=True, text=True)
+    res = subprocess.run(
+        [RERUN, "mcap", "convert", str(rendered_run / "log.mcap"), "-o", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 0, res.stderr
     _, text = entities(out)
     lines = text.splitlines()
@@ -94,7 +107,6 @@ def test_mcap_schemas_are_foxglove_and_self_describing(rendered_run):
 
 def test_manifest_metadata_matches_file(rendered_run):
     from clhbvs.recording.mcap_log import read_metadata
-
     from clhbvs.runner import WALL_CLOCK_FIELDS
 
     meta = json.loads(read_metadata(rendered_run / "log.mcap")["manifest"]["json"])

@@ -7,6 +7,7 @@ import shutil
 import numpy as np
 import pytest
 import yaml
+from conftest import tiny_dict
 from typer.testing import CliRunner
 
 from clhbvs.cli import app
@@ -14,8 +15,6 @@ from clhbvs.recording.mcap_log import read_log
 from clhbvs.report.figures import FIG4_PANELS, OTHER_FIGURES, panel_depths, panel_pixels
 from clhbvs.report.rundata import load_run
 from clhbvs.report.table1 import PAPER_TABLE1
-
-from conftest import tiny_dict
 
 runner = CliRunner()
 
@@ -81,11 +80,15 @@ def test_compare_one_run_runs_then_reuses_baselines(run_dir, tmp_path):
     for f in ("compare.md", "compare.csv", "compare.png", "compare.pdf"):
         assert (out / f).is_file()
     rows = list(csv.DictReader((out / "compare.csv").open()))
-    assert [r["method"] for r in rows] == ["CL-HBVS", "calibrated (ViSP-style)",
-                                           "adaptive HBVS (gradient)"]
+    assert [r["method"] for r in rows] == [
+        "CL-HBVS",
+        "calibrated (ViSP-style)",
+        "adaptive HBVS (gradient)",
+    ]
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert float(rows[0]["theta_rel_error_final"]) == pytest.approx(
-        metrics["theta_rel_error_final"])
+        metrics["theta_rel_error_final"]
+    )
     # the composite law learns, the gradient law does not
     assert float(rows[0]["theta_rel_error_final"]) < 0.1 * float(rows[2]["theta_rel_error_final"])
     res = runner.invoke(app, ["compare", str(run_dir), "--out", str(out)])
@@ -106,6 +109,8 @@ def test_compare_refuses_missing_and_mismatched(run_dir, tmp_path):
     cfg["duration_s"] = 31.0
     (other / "config.yaml").write_text(yaml.safe_dump(cfg))
     res = runner.invoke(app, ["compare", str(run_dir), str(other)])
-    assert res.exit_code == 2 and "not runs of the same experiment (duration_s differs)" in res.output
+    assert (
+        res.exit_code == 2 and "not runs of the same experiment (duration_s differs)" in res.output
+    )
     res = runner.invoke(app, ["plot", str(tmp_path / "nope")])
     assert res.exit_code == 2 and "no such run directory" in res.output

@@ -5,14 +5,13 @@ import json
 import numpy as np
 import pytest
 import yaml
+from conftest import tiny_dict
 from typer.testing import CliRunner
 
 from clhbvs.cli import app
 from clhbvs.metrics import compute_metrics, theta_rel_error
 from clhbvs.recording.mcap_log import read_log, read_metadata
 from clhbvs.recording.schema import TICK_FIELDS, TRUTH_FIELDS
-
-from conftest import tiny_dict
 
 runner = CliRunner()
 
@@ -44,11 +43,24 @@ def test_run_directory_contents(tiny_run):
     assert manifest["status"] == "completed" and manifest["seed"] == 0
     assert manifest["packages"]["pybullet"] and "commit" in manifest["git"]
     metrics = json.loads((run_dir / "metrics.json").read_text())
-    for key in ("status", "sim_duration_s", "wall_time_s", "theta_true", "theta_hat_final",
-                "theta_rel_error_final", "d34_true", "d34_used", "theta_convergence_time_s",
-                "pixel_error_rms_steady", "pixel_error_max_steady", "rotation_error_mean_steady",
-                "depth_tracking_error_max_steady_m", "depth_estimation_error_max_steady_m",
-                "psi_min_eig_frozen", "table1"):
+    for key in (
+        "status",
+        "sim_duration_s",
+        "wall_time_s",
+        "theta_true",
+        "theta_hat_final",
+        "theta_rel_error_final",
+        "d34_true",
+        "d34_used",
+        "theta_convergence_time_s",
+        "pixel_error_rms_steady",
+        "pixel_error_max_steady",
+        "rotation_error_mean_steady",
+        "depth_tracking_error_max_steady_m",
+        "depth_estimation_error_max_steady_m",
+        "psi_min_eig_frozen",
+        "table1",
+    ):
         assert key in metrics, key
     assert metrics["sim_duration_s"] == pytest.approx(6.0)
 

@@ -15,7 +15,11 @@ def make():
         [0, 30, 60, 100],
         [[0.35, -0.15, 0.5], [0.3, -0.05, 0.56], [0.4, -0.2, 0.44], [0.33, -0.1, 0.52]],
         np.deg2rad([[0, 0, 0], [0, 6, 8], [5, -6, 0], [0, 0, -5]]),
-        R0, 25.0, [0.12, 0.15, 0.12], np.deg2rad([6, 6, 6]), [0.13, 0.21, 0.17],
+        R0,
+        25.0,
+        [0.12, 0.15, 0.12],
+        np.deg2rad([6, 6, 6]),
+        [0.13, 0.21, 0.17],
     )
 
 
@@ -31,7 +35,9 @@ def test_velocities_are_exact_derivatives():
 def test_c2_at_segment_and_window_boundaries():
     tr, h = make(), 1e-4
     for tb in (25.0, 30.0, 60.0):
-        acc = [(tr.sample(t + h).v - tr.sample(t - h).v) / (2 * h) for t in (tb - 2 * h, tb + 2 * h)]
+        acc = [
+            (tr.sample(t + h).v - tr.sample(t - h).v) / (2 * h) for t in (tb - 2 * h, tb + 2 * h)
+        ]
         assert np.allclose(acc[0], acc[1], atol=1e-3)
         assert np.allclose(tr.sample(tb - 1e-9).v, tr.sample(tb + 1e-9).v, atol=1e-6)
 
@@ -51,7 +57,5 @@ def test_desired_feature_derivatives():
         fp = desired_features(K, D, P_TAG, tr.sample(t + h), R_ref, 1.5)
         fm = desired_features(K, D, P_TAG, tr.sample(t - h), R_ref, 1.5)
         assert np.allclose((fp.p_ed - fm.p_ed) / (2 * h), f.pdot_ed, rtol=1e-5, atol=1e-5)
-        assert np.allclose(
-            (fp.vartheta_d - fm.vartheta_d) / (2 * h), f.varthetadot_d, atol=1e-6
-        )
+        assert np.allclose((fp.vartheta_d - fm.vartheta_d) / (2 * h), f.varthetadot_d, atol=1e-6)
         assert np.isclose(f.alpha_d, 1.5 / f.z_d)

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import yaml
+from conftest import paper_dict, tiny_dict
 from typer.testing import CliRunner
 
 from clhbvs.calibration import calibrate, load_calibration
@@ -14,8 +15,6 @@ from clhbvs.recording.mcap_log import read_events, read_images, read_log
 from clhbvs.vision.detect import TagDetector
 from clhbvs.vision.render import Renderer, SensorModel, apply_sensor
 from clhbvs.vision.tag import make_texture
-
-from conftest import paper_dict, tiny_dict
 
 K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
 P_TAG = np.array([[0.0, 0, 0], [0.2, 0, 0], [0.2, 0.2, 0], [0, 0.2, 0]])
@@ -159,5 +158,6 @@ def test_target_lost_hold_backoff_and_recovery(tmp_path):
     images = read_images(run / "log.mcap")
     assert len(images) == 12 * 30 // 10 + 1  # every 10th frame, seen or not
     import cv2
+
     frame = cv2.imdecode(np.frombuffer(images[0][1], np.uint8), cv2.IMREAD_GRAYSCALE)
     assert frame.shape == (480, 640)

@@ -35,8 +35,12 @@ from clhbvs.recording.sink import Sink
 EVENTS_TOPIC = "/clhbvs/events"
 IMAGE_TOPIC = "/camera/image"
 _OWN = {"/clhbvs/tick": "Tick", "/clhbvs/ground_truth": "GroundTruth", EVENTS_TOPIC: "Event"}
-_FOXGLOVE = {"/tf": FrameTransforms, "/camera/calibration": CameraCalibration,
-             IMAGE_TOPIC: CompressedImage, "/tag/pose": PoseInFrame}
+_FOXGLOVE = {
+    "/tf": FrameTransforms,
+    "/camera/calibration": CameraCalibration,
+    IMAGE_TOPIC: CompressedImage,
+    "/tag/pose": PoseInFrame,
+}
 
 
 def _stamp(msg, ns: int) -> None:
@@ -51,8 +55,13 @@ def _pose(dst, p, q_xyzw) -> None:
 class McapLog(Sink):
     """Append-only MCAP log with the channels above."""
 
-    def __init__(self, path: str | Path, library: str, chunk_size: int = 1024 * 1024,
-                 flush_every_s: float = 1.0):
+    def __init__(
+        self,
+        path: str | Path,
+        library: str,
+        chunk_size: int = 1024 * 1024,
+        flush_every_s: float = 1.0,
+    ):
         self._file = open(path, "wb")
         self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._w.start(profile="", library=library)
@@ -63,15 +72,17 @@ class McapLog(Sink):
         self._seq: dict[str, int] = {}
         for topic, name in _OWN.items():
             # one FileDescriptorSet holds all three messages; the schema name picks the type
-            sid = self._w.register_schema(name=f"{PACKAGE}.{name}", encoding="protobuf",
-                                          data=descriptor_set_bytes())
+            sid = self._w.register_schema(
+                name=f"{PACKAGE}.{name}", encoding="protobuf", data=descriptor_set_bytes()
+            )
             self._add_channel(topic, sid)
         for topic, cls in _FOXGLOVE.items():
             self._add_channel(topic, register_schema(self._w, cls))
 
     def _add_channel(self, topic: str, schema_id: int) -> None:
         self._channels[topic] = self._w.register_channel(
-            topic=topic, message_encoding="protobuf", schema_id=schema_id)
+            topic=topic, message_encoding="protobuf", schema_id=schema_id
+        )
         self._seq[topic] = 0
 
     def _add(self, topic: str, t: float, data: bytes) -> None:
@@ -81,7 +92,9 @@ class McapLog(Sink):
 
     def write(self, topic: str, t: float, msg: dict[str, Any]) -> None:
         self._add(topic, t, self._classes[_OWN[topic]](**msg).SerializeToString())
-        if t >= self._next_flush:  # a killed run loses at most about this much sim time
+        # the ground truth is a tick's last message: flush there, so chunks hold whole ticks
+        # and a killed run loses at most about flush_every_s of sim time
+        if topic == "/clhbvs/ground_truth" and t >= self._next_flush:
             self._w.flush()
             self._next_flush = t + self._flush_every
 
@@ -107,11 +120,16 @@ class McapLog(Sink):
         self._add("/tf", t, msg.SerializeToString())
 
     def write_calibration(self, t: float, K: np.ndarray, width: int, height: int) -> None:
-        msg = CameraCalibration(frame_id="camera", width=width, height=height,
-                                distortion_model="plumb_bob", D=[0.0] * 5,
-                                K=np.asarray(K, float).reshape(-1).tolist(),
-                                R=np.eye(3).reshape(-1).tolist(),
-                                P=np.hstack([K, np.zeros((3, 1))]).reshape(-1).tolist())
+        msg = CameraCalibration(
+            frame_id="camera",
+            width=width,
+            height=height,
+            distortion_model="plumb_bob",
+            D=[0.0] * 5,
+            K=np.asarray(K, float).reshape(-1).tolist(),
+            R=np.eye(3).reshape(-1).tolist(),
+            P=np.hstack([K, np.zeros((3, 1))]).reshape(-1).tolist(),
+        )
         _stamp(msg.timestamp, int(round(t * 1e9)))
         self._add("/camera/calibration", t, msg.SerializeToString())
 
@@ -138,22 +156,27 @@ def read_log(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
     for topic, fields in TOPICS.items():
         msgs = rows[topic]
         out[topic] = {
-            name: np.array([list(getattr(m, name)) if n else getattr(m, name) for m in msgs],
-                           float).reshape((len(msgs), n) if n else (len(msgs),))
+            name: np.array(
+                [list(getattr(m, name)) if n else getattr(m, name) for m in msgs], float
+            ).reshape((len(msgs), n) if n else (len(msgs),))
             for name, (n, _) in fields.items()
         }
     return out
 
 
 def read_events(path: str | Path) -> list[dict]:
-    return [{"t": m.t, "event": m.event, "detail": m.detail}
-            for *_, m in _decoded(path, [EVENTS_TOPIC])]
+    return [
+        {"t": m.t, "event": m.event, "detail": m.detail} for *_, m in _decoded(path, [EVENTS_TOPIC])
+    ]
 
 
 def read_images(path: str | Path, every: int = 1) -> list[tuple[float, bytes]]:
     """(sim time, encoded bytes) of the logged camera frames (every n-th)."""
-    return [(m.log_time * 1e-9, msg.data)
-            for i, (_, _, m, msg) in enumerate(_decoded(path, [IMAGE_TOPIC])) if i % every == 0]
+    return [
+        (m.log_time * 1e-9, msg.data)
+        for i, (_, _, m, msg) in enumerate(_decoded(path, [IMAGE_TOPIC]))
+        if i % every == 0
+    ]
 
 
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:

@@ -26,12 +26,20 @@ def file_descriptor() -> descriptor_pb2.FileDescriptorProto:
     for name, fields in MESSAGES.items():
         m = fdp.message_type.add(name=name)
         for i, (fname, (n, _)) in enumerate(fields.items(), start=1):
-            m.field.add(name=fname, number=i, type=_F.TYPE_DOUBLE,
-                        label=_F.LABEL_REPEATED if n else _F.LABEL_OPTIONAL)
+            m.field.add(
+                name=fname,
+                number=i,
+                type=_F.TYPE_DOUBLE,
+                label=_F.LABEL_REPEATED if n else _F.LABEL_OPTIONAL,
+            )
     ev = fdp.message_type.add(name="Event")
     for i, fname in enumerate(EVENT_FIELDS, start=1):
-        ev.field.add(name=fname, number=i, label=_F.LABEL_OPTIONAL,
-                     type=_F.TYPE_DOUBLE if fname == "t" else _F.TYPE_STRING)
+        ev.field.add(
+            name=fname,
+            number=i,
+            label=_F.LABEL_OPTIONAL,
+            type=_F.TYPE_DOUBLE if fname == "t" else _F.TYPE_STRING,
+        )
     return fdp
 
 
@@ -39,8 +47,10 @@ def file_descriptor() -> descriptor_pb2.FileDescriptorProto:
 def message_classes() -> dict[str, type]:
     pool = descriptor_pool.DescriptorPool()
     pool.Add(file_descriptor())
-    return {name: message_factory.GetMessageClass(pool.FindMessageTypeByName(f"{PACKAGE}.{name}"))
-            for name in (*MESSAGES, "Event")}
+    return {
+        name: message_factory.GetMessageClass(pool.FindMessageTypeByName(f"{PACKAGE}.{name}"))
+        for name in (*MESSAGES, "Event")
+    }
 
 
 def descriptor_set_bytes() -> bytes:

@@ -53,11 +53,14 @@ def robot_visuals() -> list[tuple[str, str]]:
     try:
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
         body = pb.loadURDF("franka_panda/panda.urdf", useFixedBase=True, physicsClientId=c)
-        names = {j: pb.getJointInfo(body, j, physicsClientId=c)[12].decode()
-                 for j in range(pb.getNumJoints(body, physicsClientId=c))}
+        names = {
+            j: pb.getJointInfo(body, j, physicsClientId=c)[12].decode()
+            for j in range(pb.getNumJoints(body, physicsClientId=c))
+        }
         names[-1] = pb.getBodyInfo(body, physicsClientId=c)[0].decode()
-        return [(names[v[1]], v[4].decode())
-                for v in pb.getVisualShapeData(body, physicsClientId=c)]
+        return [
+            (names[v[1]], v[4].decode()) for v in pb.getVisualShapeData(body, physicsClientId=c)
+        ]
     finally:
         pb.disconnect(c)
 
@@ -71,8 +74,11 @@ def blueprint_views() -> list[tuple[str, str, str]]:
 
 def make_blueprint() -> rrb.Blueprint:
     views = blueprint_views()
-    spatial = [rrb.Spatial3DView(origin=o, name=n) if k == "3d" else rrb.Spatial2DView(origin=o, name=n)
-               for k, n, o in views if k != "series"]
+    spatial = [
+        rrb.Spatial3DView(origin=o, name=n) if k == "3d" else rrb.Spatial2DView(origin=o, name=n)
+        for k, n, o in views
+        if k != "series"
+    ]
     series = [rrb.TimeSeriesView(origin=o, name=n) for k, n, o in views if k == "series"]
     return rrb.Blueprint(
         rrb.Horizontal(
@@ -102,28 +108,60 @@ class RerunRecorder(Sink):
         for link, mesh in robot_visuals():
             rec.log(f"world/robot/{link}/mesh", rr.Asset3D(path=mesh), static=True)
         R_base_cam = S.D_true[:, :3].T
-        rec.log("world/camera", rr.Transform3D(translation=-R_base_cam @ S.D_true[:, 3],
-                                               mat3x3=R_base_cam), static=True)
-        pinhole = rr.Pinhole(image_from_camera=S.K, width=cfg.camera.width_px,
-                             height=cfg.camera.height_px, camera_xyz=rr.ViewCoordinates.RDF,
-                             image_plane_distance=0.3)
+        rec.log(
+            "world/camera",
+            rr.Transform3D(translation=-R_base_cam @ S.D_true[:, 3], mat3x3=R_base_cam),
+            static=True,
+        )
+        pinhole = rr.Pinhole(
+            image_from_camera=S.K,
+            width=cfg.camera.width_px,
+            height=cfg.camera.height_px,
+            camera_xyz=rr.ViewCoordinates.RDF,
+            image_plane_distance=0.3,
+        )
         rec.log("world/camera/image", pinhole, static=True)
-        rec.log("world/camera_estimate/image",
-                rr.Pinhole(image_from_camera=S.K, width=cfg.camera.width_px,
-                           height=cfg.camera.height_px, camera_xyz=rr.ViewCoordinates.RDF,
-                           image_plane_distance=0.3, color=[255, 160, 0, 160]), static=True)
-        rec.log("world/camera/image/reference",
-                rr.Points2D(S.p_ref, radii=2.0, colors=[120, 120, 255],
-                            labels=[f"Q_r{i + 1}" for i in range(len(S.p_ref))]), static=True)
+        rec.log(
+            "world/camera_estimate/image",
+            rr.Pinhole(
+                image_from_camera=S.K,
+                width=cfg.camera.width_px,
+                height=cfg.camera.height_px,
+                camera_xyz=rr.ViewCoordinates.RDF,
+                image_plane_distance=0.3,
+                color=[255, 160, 0, 160],
+            ),
+            static=True,
+        )
+        rec.log(
+            "world/camera/image/reference",
+            rr.Points2D(
+                S.p_ref,
+                radii=2.0,
+                colors=[120, 120, 255],
+                labels=[f"Q_r{i + 1}" for i in range(len(S.p_ref))],
+            ),
+            static=True,
+        )
         s = cfg.robot.tag.size_m
         m = 0.15 * s
-        rec.log("world/tag/plate", rr.Boxes3D(centers=[[s / 2, s / 2, -0.002]],
-                                              half_sizes=[[s / 2 + m, s / 2 + m, 0.002]],
-                                              colors=[235, 235, 235], fill_mode="solid"),
-                static=True)
-        rec.log("world/tag/features", rr.Points3D(S.P_tag, radii=0.006, colors=[255, 40, 40],
-                                                  labels=[f"Q_{i + 1}" for i in range(4)]),
-                static=True)
+        rec.log(
+            "world/tag/plate",
+            rr.Boxes3D(
+                centers=[[s / 2, s / 2, -0.002]],
+                half_sizes=[[s / 2 + m, s / 2 + m, 0.002]],
+                colors=[235, 235, 235],
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+        rec.log(
+            "world/tag/features",
+            rr.Points3D(
+                S.P_tag, radii=0.006, colors=[255, 40, 40], labels=[f"Q_{i + 1}" for i in range(4)]
+            ),
+            static=True,
+        )
         self._send_blueprint()
 
     def _send_blueprint(self) -> None:
@@ -140,23 +178,31 @@ class RerunRecorder(Sink):
                 self.truth[k].append(v)
         elif topic == "/clhbvs/events":
             self.rec.set_time(TIMELINE, duration=t)
-            self.rec.log("events", rr.TextLog(f"{msg['event']}: {msg['detail']}",
-                                              level="WARN" if msg["event"] == "target_lost"
-                                              else "INFO"))
+            self.rec.log(
+                "events",
+                rr.TextLog(
+                    f"{msg['event']}: {msg['detail']}",
+                    level="WARN" if msg["event"] == "target_lost" else "INFO",
+                ),
+            )
 
     def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None:
         self.rec.set_time(TIMELINE, duration=t)
-        self.rec.log("world/camera/image", rr.EncodedImage(contents=data,
-                                                           media_type=f"image/{fmt}"))
+        self.rec.log(
+            "world/camera/image", rr.EncodedImage(contents=data, media_type=f"image/{fmt}")
+        )
 
     def write_transforms(self, t: float, transforms) -> None:
-        for parent, child, p, q in transforms:
+        for _parent, child, p, q in transforms:
             self.tf[child].append((t, p, q))
 
     # ---- flush everything as columns ----------------------------------------------------
     def _scalars(self, entity: str, values) -> None:
-        self.rec.send_columns(entity, indexes=[self._time],
-                              columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+        self.rec.send_columns(
+            entity,
+            indexes=[self._time],
+            columns=rr.Scalars.columns(scalars=np.asarray(values, float)),
+        )
 
     def close(self) -> None:
         if self.t:
@@ -199,18 +245,29 @@ class RerunRecorder(Sink):
             for i in range(tk[name].shape[1]):
                 sc(f"signals/{name}/{i + 1}", tk[name][:, i])
         # image-plane points: measured (all four), desired, as 4-point batches per tick
-        for entity, key, color in (("features", "p", [255, 40, 40]),
-                                   ("desired", "p_d", [40, 220, 40])):
+        for entity, key, color in (
+            ("features", "p", [255, 40, 40]),
+            ("desired", "p_d", [40, 220, 40]),
+        ):
             self.rec.send_columns(
-                f"world/camera/image/{entity}", indexes=[self._time],
-                columns=rr.Points2D.columns(positions=tk[key].reshape(-1, 2),
-                                            colors=np.tile(color, (4 * n, 1)),
-                                            radii=np.full(4 * n, 2.5)).partition([4] * n),
+                f"world/camera/image/{entity}",
+                indexes=[self._time],
+                columns=rr.Points2D.columns(
+                    positions=tk[key].reshape(-1, 2),
+                    colors=np.tile(color, (4 * n, 1)),
+                    radii=np.full(4 * n, 2.5),
+                ).partition([4] * n),
             )
-        self.rec.log("world/paths/actual", rr.LineStrips3D([gt["x_base"]], colors=[255, 60, 60],
-                                                           radii=0.002), static=True)
-        self.rec.log("world/paths/desired", rr.LineStrips3D([gt["x_d_base"]], colors=[60, 200, 60],
-                                                            radii=0.002), static=True)
+        self.rec.log(
+            "world/paths/actual",
+            rr.LineStrips3D([gt["x_base"]], colors=[255, 60, 60], radii=0.002),
+            static=True,
+        )
+        self.rec.log(
+            "world/paths/desired",
+            rr.LineStrips3D([gt["x_d_base"]], colors=[60, 200, 60], radii=0.002),
+            static=True,
+        )
 
     def _flush_transforms(self) -> None:
         entities = {"tag": "world/tag", "camera_estimate": "world/camera_estimate"}
@@ -221,5 +278,6 @@ class RerunRecorder(Sink):
             time = rr.TimeColumn(TIMELINE, duration=np.array([x[0] for x in poses]))
             p = np.array([x[1] for x in poses], float)
             q = np.array([x[2] for x in poses], float)
-            self.rec.send_columns(entity, indexes=[time],
-                                  columns=rr.Transform3D.columns(translation=p, quaternion=q))
+            self.rec.send_columns(
+                entity, indexes=[time], columns=rr.Transform3D.columns(translation=p, quaternion=q)
+            )

@@ -38,8 +38,10 @@ class SalvageReport:
         if not self.complete:
             lost.append(f"the rest is unreadable ({self.stopped_at})")
         t = f"{self.last_time_s:.3f} s" if self.last_time_s is not None else "—"
-        return (f"{self.path}: damaged — recovered {self.messages} messages in "
-                f"{self.chunks_ok} intact chunk(s), up to sim time {t}; " + "; ".join(lost))
+        return (
+            f"{self.path}: damaged — recovered {self.messages} messages in "
+            f"{self.chunks_ok} intact chunk(s), up to sim time {t}; " + "; ".join(lost)
+        )
 
 
 def scan(path: str | Path):
@@ -55,7 +57,9 @@ def scan(path: str | Path):
                 report.complete = True
                 break
             except Exception as exc:  # truncated file or a broken record header
-                report.stopped_at = f"{type(exc).__name__} at byte {f.tell()} of {report.file_bytes}"
+                report.stopped_at = (
+                    f"{type(exc).__name__} at byte {f.tell()} of {report.file_bytes}"
+                )
                 break
             if isinstance(record, Chunk):
                 try:
@@ -105,10 +109,14 @@ def salvage(src: str | Path, dst: str | Path) -> SalvageReport:
                     continue
                 if rec.channel_id not in channels:
                     channels[rec.channel_id] = w.register_channel(
-                        ch.topic, ch.message_encoding, schemas.get(ch.schema_id, 0),
-                        dict(ch.metadata))
-                w.add_message(channels[rec.channel_id], rec.log_time, rec.data,
-                              rec.publish_time, rec.sequence)
+                        ch.topic,
+                        ch.message_encoding,
+                        schemas.get(ch.schema_id, 0),
+                        dict(ch.metadata),
+                    )
+                w.add_message(
+                    channels[rec.channel_id], rec.log_time, rec.data, rec.publish_time, rec.sequence
+                )
                 counts[ch.topic] = counts.get(ch.topic, 0) + 1
                 last_ns = rec.log_time if last_ns is None else max(last_ns, rec.log_time)
                 n += 1

@@ -30,12 +30,18 @@ TICK_FIELDS: dict[str, tuple[int, str]] = {
     "eps_p": (3, "prediction error ε_p with θ̂"),
     "eps_p_ref": (3, "prediction error ε_p with the calibrated reference θ̂_r"),
     "jp_cond": (0, "condition number of the row-scaled Ĵ_p"),
-    "target_visible": (0, "1 when the features were measured this tick; 0 while the target is "
-                          "lost (measured fields then repeat the last valid values)"),
+    "target_visible": (
+        0,
+        "1 when the features were measured this tick; 0 while the target is "
+        "lost (measured fields then repeat the last valid values)",
+    ),
 }
 
-EVENT_FIELDS = {"t": "sim time (s)", "event": "target_lost | target_reacquired",
-                "detail": "why, or for how long"}
+EVENT_FIELDS = {
+    "t": "sim time (s)",
+    "event": "target_lost | target_reacquired",
+    "detail": "why, or for how long",
+}
 
 TRUTH_FIELDS: dict[str, tuple[int, str]] = {
     "t": (0, "sim time (s)"),

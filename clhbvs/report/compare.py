@@ -65,8 +65,10 @@ def _fmt(v) -> str:
 
 
 def write_table(rows: list[dict], out: Path) -> list[Path]:
-    md = ["| " + " | ".join(h.replace("|", "\\|") for _, h in TABLE_COLUMNS) + " |",
-          "|" + "---|" * len(TABLE_COLUMNS)]
+    md = [
+        "| " + " | ".join(h.replace("|", "\\|") for _, h in TABLE_COLUMNS) + " |",
+        "|" + "---|" * len(TABLE_COLUMNS),
+    ]
     for r in rows:
         md.append("| " + " | ".join(_fmt(r.get(k)) for k, _ in TABLE_COLUMNS) + " |")
     (out / "compare.md").write_text("\n".join(md) + "\n")
@@ -85,8 +87,11 @@ def write_overlays(runs: list[RunData], out: Path) -> list[Path]:
     from clhbvs.report.figures import STYLE, _mark_subtasks
 
     series = [
-        ("pixel error $\\|(e_{v1}, e_{v2})\\|$ (px)", False,
-         lambda r: np.linalg.norm(r.tick["e_v"][:, :2], axis=1)),
+        (
+            "pixel error $\\|(e_{v1}, e_{v2})\\|$ (px)",
+            False,
+            lambda r: np.linalg.norm(r.tick["e_v"][:, :2], axis=1),
+        ),
         ("$\\|e_\\omega\\|$ (rad)", False, lambda r: np.linalg.norm(r.tick["e_w"], axis=1)),
         ("$\\hat z - z$ (m)", False, lambda r: r.tick["z_hat"] - r.truth["z"]),
         ("$\\|\\tilde\\theta\\| / \\|\\theta\\|$", True, lambda r: r.theta_rel_error),

@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
 
-from clhbvs.report.rundata import RunData  # noqa: E402
+from clhbvs.report.rundata import RunData
 
 STYLE = {
     "font.size": 9,
@@ -88,11 +88,13 @@ def _theta_panel(ax: Axes, run: RunData, idx: range, title: str) -> None:
 
 
 def panel_theta_a(ax: Axes, run: RunData) -> None:
-    _theta_panel(ax, run, range(0, 6), r"(e) parameter errors $\tilde\theta_1 \ldots \tilde\theta_6$")
+    _theta_panel(ax, run, range(6), r"(e) parameter errors $\tilde\theta_1 \ldots \tilde\theta_6$")
 
 
 def panel_theta_b(ax: Axes, run: RunData) -> None:
-    _theta_panel(ax, run, range(6, 11), r"(f) parameter errors $\tilde\theta_7 \ldots \tilde\theta_{11}$")
+    _theta_panel(
+        ax, run, range(6, 11), r"(f) parameter errors $\tilde\theta_7 \ldots \tilde\theta_{11}$"
+    )
 
 
 def panel_depths(ax: Axes, run: RunData) -> None:
@@ -168,16 +170,29 @@ def fig3_path(run: RunData) -> plt.Figure:
 def fig5_prediction_error(run: RunData) -> plt.Figure:
     fig, axs = plt.subplots(3, 1, figsize=(6.5, 6.0), sharex=True)
     e, er = run.tick["eps_p"], run.tick["eps_p_ref"]
-    axs[0].semilogy(run.t, np.linalg.norm(er, axis=1), color="tab:orange",
-                    label=r"calibrated $\hat\theta_r$ (ViSP-style)")
-    axs[0].semilogy(run.t, np.maximum(np.linalg.norm(e, axis=1), 1e-12), color="tab:blue",
-                    label=r"CL-HBVS $\hat\theta$" if run.config.estimator.kind == "composite"
-                    else rf"$\hat\theta$ ({run.label})")
+    axs[0].semilogy(
+        run.t,
+        np.linalg.norm(er, axis=1),
+        color="tab:orange",
+        label=r"calibrated $\hat\theta_r$ (ViSP-style)",
+    )
+    axs[0].semilogy(
+        run.t,
+        np.maximum(np.linalg.norm(e, axis=1), 1e-12),
+        color="tab:blue",
+        label=r"CL-HBVS $\hat\theta$"
+        if run.config.estimator.kind == "composite"
+        else rf"$\hat\theta$ ({run.label})",
+    )
     axs[0].set_ylabel(r"$\|\epsilon_p\|$")
-    axs[0].set_title(r"Fig. 5: prediction error $\epsilon_p = y(p, {}^bx) - \Phi^T(p, {}^bx)\hat\theta$")
+    axs[0].set_title(
+        r"Fig. 5: prediction error $\epsilon_p = y(p, {}^bx) - \Phi^T(p, {}^bx)\hat\theta$"
+    )
     axs[0].legend()
     for i, ax in enumerate(axs[1:]):
-        ax.plot(run.t, er[:, i], color="tab:orange", label=rf"$\epsilon_{{p{i + 1}}}$, $\hat\theta_r$")
+        ax.plot(
+            run.t, er[:, i], color="tab:orange", label=rf"$\epsilon_{{p{i + 1}}}$, $\hat\theta_r$"
+        )
         ax.plot(run.t, e[:, i], color="tab:blue", label=rf"$\epsilon_{{p{i + 1}}}$, $\hat\theta$")
         ax.set_ylabel(rf"$\epsilon_{{p{i + 1}}}$")
         _zoom(ax, run, er[:, i], e[:, i])

@@ -34,8 +34,11 @@ class RunData:
     @property
     def label(self) -> str:
         e = self.config.estimator
-        return {"composite": "CL-HBVS", "gradient": "adaptive HBVS (gradient)",
-                "fixed": "calibrated (ViSP-style)"}[e.kind]
+        return {
+            "composite": "CL-HBVS",
+            "gradient": "adaptive HBVS (gradient)",
+            "fixed": "calibrated (ViSP-style)",
+        }[e.kind]
 
     @property
     def t(self) -> np.ndarray:
@@ -52,11 +55,13 @@ def load_run(path: str | Path) -> RunData:
     if not path.is_dir():
         raise RunDirError(f"{path}: no such run directory")
     files = {n: path / n for n in ("config.yaml", "manifest.json", LOG_NAME)}
-    for name, f in files.items():
+    for f in files.values():
         if not f.is_file():
             raise RunDirError(f"{f}: missing ({path} is not a complete run directory)")
     try:
-        cfg = build_config(yaml.safe_load(files["config.yaml"].read_text()), str(files["config.yaml"]))
+        cfg = build_config(
+            yaml.safe_load(files["config.yaml"].read_text()), str(files["config.yaml"])
+        )
     except (ConfigError, yaml.YAMLError) as exc:
         raise RunDirError(f"{files['config.yaml']}: {exc}") from None
     try:
@@ -75,8 +80,10 @@ def load_run(path: str | Path) -> RunData:
             report = salvage(log_path, salvaged)
             log, meta = read_log(salvaged), read_metadata(salvaged)
         except Exception as exc2:
-            raise RunDirError(f"{log_path}: cannot be read ({type(exc).__name__}: {exc}) and "
-                              f"nothing could be salvaged ({type(exc2).__name__}: {exc2})") from None
+            raise RunDirError(
+                f"{log_path}: cannot be read ({type(exc).__name__}: {exc}) and "
+                f"nothing could be salvaged ({type(exc2).__name__}: {exc2})"
+            ) from None
         notes.append(f"{report.summary()}; using the salvaged copy {salvaged}")
     metrics_file = path / "metrics.json"
     metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}

@@ -9,12 +9,26 @@ import io
 from pathlib import Path
 
 PAPER_TABLE1 = {  # t (s): (ẑ, z, z_d in m, ‖θ̃‖/‖θ‖ in %)
-    31: (1.48, 1.49, 1.50, 4.88), 42: (1.51, 1.52, 1.53, 4.87), 53: (1.53, 1.54, 1.54, 4.88),
-    64: (1.51, 1.52, 1.51, 4.88), 75: (1.47, 1.48, 1.46, 4.88), 86: (1.40, 1.41, 1.40, 4.88),
-    95: (1.46, 1.47, 1.45, 4.88), 100: (1.40, 1.42, 1.43, 4.88),
+    31: (1.48, 1.49, 1.50, 4.88),
+    42: (1.51, 1.52, 1.53, 4.87),
+    53: (1.53, 1.54, 1.54, 4.88),
+    64: (1.51, 1.52, 1.51, 4.88),
+    75: (1.47, 1.48, 1.46, 4.88),
+    86: (1.40, 1.41, 1.40, 4.88),
+    95: (1.46, 1.47, 1.45, 4.88),
+    100: (1.40, 1.42, 1.43, 4.88),
 }
-COLUMNS = ["t_s", "z_hat_m", "z_m", "z_d_m", "theta_rel_error_pct",
-           "paper_z_hat_m", "paper_z_m", "paper_z_d_m", "paper_theta_rel_error_pct"]
+COLUMNS = [
+    "t_s",
+    "z_hat_m",
+    "z_m",
+    "z_d_m",
+    "theta_rel_error_pct",
+    "paper_z_hat_m",
+    "paper_z_m",
+    "paper_z_d_m",
+    "paper_theta_rel_error_pct",
+]
 
 
 def table1_rows(metrics: dict) -> list[dict]:
@@ -33,13 +47,17 @@ def write_table1(metrics: dict, out: Path) -> list[Path]:
     rows = table1_rows(metrics)
     ts = [f"{r['t_s']:g}" for r in rows]
     lines = [
-        ("ẑ (m)", "z_hat_m", 3), ("z (m)", "z_m", 3), ("z_d (m)", "z_d_m", 3),
+        ("ẑ (m)", "z_hat_m", 3),
+        ("z (m)", "z_m", 3),
+        ("z_d (m)", "z_d_m", 3),
         ("‖θ̃‖/‖θ‖ (%)", "theta_rel_error_pct", 3),
     ]
     md = ["| t (s) | " + " | ".join(ts) + " |", "|---|" + "---|" * len(ts)]
     for name, key, d in lines:
         md.append(f"| {name} | " + " | ".join(_fmt(r[key], d) for r in rows) + " |")
-        md.append(f"| {name}, paper | " + " | ".join(_fmt(r["paper_" + key], 2) for r in rows) + " |")
+        md.append(
+            f"| {name}, paper | " + " | ".join(_fmt(r["paper_" + key], 2) for r in rows) + " |"
+        )
     (out / "table1.md").write_text(
         "Table I: estimated, current and desired depths of Q_e and the relative parameter error "
         "(this run, and the paper's values)\n\n" + "\n".join(md) + "\n"
@@ -49,14 +67,26 @@ def write_table1(metrics: dict, out: Path) -> list[Path]:
     w.writeheader()
     w.writerows({k: r[k] for k in COLUMNS} for r in rows)
     (out / "table1.csv").write_text(buf.getvalue())
-    tex_names = {"z_hat_m": r"$\hat z$ (m)", "z_m": r"$z$ (m)", "z_d_m": r"$z_d$ (m)",
-                 "theta_rel_error_pct": r"$\|\tilde\theta\|/\|\theta\|$ (\%)"}
-    tex = [r"\begin{tabular}{l" + "r" * len(ts) + "}", r"\hline",
-           "Time (s) & " + " & ".join(ts) + r" \\", r"\hline"]
+    tex_names = {
+        "z_hat_m": r"$\hat z$ (m)",
+        "z_m": r"$z$ (m)",
+        "z_d_m": r"$z_d$ (m)",
+        "theta_rel_error_pct": r"$\|\tilde\theta\|/\|\theta\|$ (\%)",
+    }
+    tex = [
+        r"\begin{tabular}{l" + "r" * len(ts) + "}",
+        r"\hline",
+        "Time (s) & " + " & ".join(ts) + r" \\",
+        r"\hline",
+    ]
     for _, key, d in lines:
         tex.append(tex_names[key] + " & " + " & ".join(_fmt(r[key], d) for r in rows) + r" \\")
-        tex.append(tex_names[key] + ", paper & "
-                   + " & ".join(_fmt(r["paper_" + key], 2) for r in rows) + r" \\")
+        tex.append(
+            tex_names[key]
+            + ", paper & "
+            + " & ".join(_fmt(r["paper_" + key], 2) for r in rows)
+            + r" \\"
+        )
     tex += [r"\hline", r"\end{tabular}"]
     (out / "table1.tex").write_text("\n".join(tex).replace("—", "--") + "\n")
     return [out / "table1.md", out / "table1.csv", out / "table1.tex"]

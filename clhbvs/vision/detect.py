@@ -12,8 +12,9 @@ import numpy as np
 from clhbvs.vision.tag import DICTIONARY, MARKER_ID, corners_to_features
 
 
-def refine_corners(img: np.ndarray, Q: np.ndarray, half_width_px: float = 3.0,
-                   n_samples: int = 24) -> np.ndarray:
+def refine_corners(
+    img: np.ndarray, Q: np.ndarray, half_width_px: float = 3.0, n_samples: int = 24
+) -> np.ndarray:
     """Corners as intersections of the marker's four outer edges, each edge a line fitted to
     subpixel edge points. An edge point is found on a profile across the edge by the area
     method: the distance from the dark end to the edge is ∫ (I_bright − I)/(I_bright − I_dark),
@@ -32,8 +33,13 @@ def refine_corners(img: np.ndarray, Q: np.ndarray, half_width_px: float = 3.0,
         s = np.linspace(0.12, 0.88, n_samples)
         base = a + s[:, None] * (b - a)  # (S, 2)
         pts = base[:, None, :] + offsets[None, :, None] * n  # (S, O, 2)
-        prof = cv2.remap(img, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
-                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)  # (S, O)
+        prof = cv2.remap(
+            img,
+            pts[..., 0].astype(np.float32),
+            pts[..., 1].astype(np.float32),
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )  # (S, O)
         dark, bright = np.median(prof[:, :3]), np.median(prof[:, -3:])
         if bright - dark < 10.0:
             return Q  # no usable contrast: keep the detector's corners
@@ -81,7 +87,7 @@ class TagDetector:
             h, w = img.shape
             lo = np.maximum(np.floor(self._last.min(axis=0)) - self.roi_margin, 0).astype(int)
             hi = np.minimum(np.ceil(self._last.max(axis=0)) + self.roi_margin, [w, h]).astype(int)
-            found = self._detect(img[lo[1]:hi[1], lo[0]:hi[0]], lo[0], lo[1])
+            found = self._detect(img[lo[1] : hi[1], lo[0] : hi[0]], lo[0], lo[1])
             if found is not None:
                 self._last = found
                 return found

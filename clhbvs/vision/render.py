@@ -40,8 +40,9 @@ class Renderer:
         self.tex = texture
         self.background = np.full((height, width), background, np.uint8)
         N = texture.image.shape[0]
-        self._tex_corners = np.array([[-0.5, -0.5, 1], [N - 0.5, -0.5, 1],
-                                      [N - 0.5, N - 0.5, 1], [-0.5, N - 0.5, 1]]).T
+        self._tex_corners = np.array(
+            [[-0.5, -0.5, 1], [N - 0.5, -0.5, 1], [N - 0.5, N - 0.5, 1], [-0.5, N - 0.5, 1]]
+        ).T
 
     def image_homography(self, R_cam_tag: np.ndarray, t_cam_tag: np.ndarray) -> np.ndarray:
         """H mapping texel coordinates to image pixels: p ∝ K [r1 r2 t] A [c, r, 1]ᵀ."""
@@ -65,8 +66,12 @@ class Renderer:
         M = np.array([[S, 0.0, S * (0.5 - x0) - 0.5], [0.0, S, S * (0.5 - y0) - 0.5], [0, 0, 1]])
         fine_bg = np.repeat(np.repeat(img[y0:y1, x0:x1], S, axis=0), S, axis=1)
         fine = cv2.warpPerspective(
-            self.tex.image, M @ H, (fine_bg.shape[1], fine_bg.shape[0]), dst=fine_bg,
-            flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT,
+            self.tex.image,
+            M @ H,
+            (fine_bg.shape[1], fine_bg.shape[0]),
+            dst=fine_bg,
+            flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_TRANSPARENT,
         )
         img[y0:y1, x0:x1] = cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
         return img
@@ -87,7 +92,9 @@ def standard_normal_image(rng: np.random.Generator, shape: tuple[int, int]) -> n
     return _normal_table()[idx]
 
 
-def apply_sensor(img: np.ndarray, sensor: SensorModel, rng: np.random.Generator) -> np.ndarray | None:
+def apply_sensor(
+    img: np.ndarray, sensor: SensorModel, rng: np.random.Generator
+) -> np.ndarray | None:
     """Blur, gain and noise (in that order), or None for a dropped frame."""
     if sensor.drop_probability > 0 and rng.random() < sensor.drop_probability:
         return None

@@ -25,7 +25,9 @@ class TagTexture:
     margin_m: float
 
 
-def make_texture(size_m: float, margin_m: float | None = None, texels_per_cell: int = 64) -> TagTexture:
+def make_texture(
+    size_m: float, margin_m: float | None = None, texels_per_cell: int = 64
+) -> TagTexture:
     """A plate of side s + 2·margin with the marker in the middle (black = 0, white = 255)."""
     margin_m = 0.15 * size_m if margin_m is None else margin_m
     dictionary = cv2.aruco.getPredefinedDictionary(DICTIONARY)

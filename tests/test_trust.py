@@ -1,0 +1,287 @@
+"""Trustworthy runs: bad input, damaged logs, faults, signals, SIGKILL recovery, determinism."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from conftest import PAPER, tiny_dict
+from typer.testing import CliRunner
+
+from clhbvs.cli import app
+from clhbvs.config import ConfigError, load_config
+from clhbvs.errors import DegenerateMeasurement, HomographyMeasurer
+from clhbvs.recording.mcap_log import read_events, read_log
+from clhbvs.rundir import atomic_write_json, create_run_dir
+
+runner = CliRunner()
+CLHBVS = str(Path(sys.executable).with_name("clhbvs"))
+K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
+
+
+def write_cfg(tmp_path, d, name="c.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(d))
+    return p
+
+
+# ---- bad input ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "line, replacement, needle",
+    [
+        ("seed: 0", "seed: 0755", "octal"),
+        ("duration_s: 100.0", "duration_s: 1e-3", "duration_s"),  # YAML 1.1: a string
+        ("  fps: 30.0", "  fps: 0", "camera.fps"),
+        ("physics_hz: 990.0", "physics_hz: -990", "physics_hz"),
+        ("name: paper", "name: on", "name"),  # YAML 1.1: a boolean
+        ("  rho: 3.0", "  rho: .nan", "estimator.rho"),
+        ("  kappa: 15.0", "  kappa: .inf", "estimator.kappa"),
+        ("  d34: reference", "  d34: true", "estimator.d34"),
+    ],
+)
+def test_yaml_traps_name_the_field(tmp_path, line, replacement, needle):
+    lines = PAPER.read_text().splitlines()
+    hits = [i for i, ln in enumerate(lines) if ln.split("#")[0].rstrip() == line]
+    assert len(hits) == 1, line
+    lines[hits[0]] = replacement
+    p = tmp_path / "c.yaml"
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ConfigError) as exc:
+        load_config(p)
+    assert needle in str(exc.value)
+    res = runner.invoke(app, ["run", str(p), "--runs-dir", str(tmp_path / "runs"), "-q"])
+    assert res.exit_code == 2 and needle in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "runs").exists()
+
+
+def test_unreachable_trajectory_is_refused_before_running(tmp_path):
+    d = tiny_dict()
+    d["trajectory"]["waypoints"][1]["position_m"] = [0.95, -0.1, 0.5]
+    d["trajectory"]["allow_leaving_view"] = True
+    res = runner.invoke(
+        app, ["run", str(write_cfg(tmp_path, d)), "--runs-dir", str(tmp_path / "runs"), "-q"]
+    )
+    assert res.exit_code == 2 and "out of the Panda's reach" in res.output
+    assert not (tmp_path / "runs").exists()
+
+
+def test_config_schema_and_validate(tmp_path):
+    res = runner.invoke(app, ["config", "schema"])
+    assert res.exit_code == 0
+    schema = json.loads(res.output)
+    assert "estimator" in schema["properties"] and schema["additionalProperties"] is False
+    res = runner.invoke(app, ["validate", str(PAPER), "--set", "camera.look_at_m=[0, 2, 0.7]"])
+    assert res.exit_code == 2 and "error:" in res.output
+
+
+# ---- damaged logs ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def run20(tmp_path_factory):
+    base = tmp_path_factory.mktemp("r20")
+    d = tiny_dict()
+    d["duration_s"] = 10.0
+    res = runner.invoke(
+        app, ["run", str(write_cfg(base, d)), "--runs-dir", str(base), "-q", "--no-rerun"]
+    )
+    assert res.exit_code == 0, res.output
+    return base / res.output.strip().splitlines()[-1].split("/")[-1]
+
+
+@pytest.mark.parametrize("damage", ["cut30", "cut50", "cut90", "flip"])
+def test_plot_salvages_damaged_logs(run20, tmp_path, damage):
+    run = tmp_path / "run"
+    shutil.copytree(run20, run)
+    data = bytearray((run / "log.mcap").read_bytes())
+    if damage == "flip":
+        data[len(data) // 2] ^= 0xFF
+    else:
+        data = data[: int(len(data) * int(damage[3:]) / 100)]
+    (run / "log.mcap").write_bytes(bytes(data))
+    res = runner.invoke(app, ["plot", str(run), "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    assert "damaged — recovered" in res.output
+    assert (run / "figures" / "fig4.png").is_file()
+    tick = read_log(run / "log.salvaged.mcap")["/clhbvs/tick"]
+    ref = read_log(run20 / "log.mcap")["/clhbvs/tick"]
+    n = len(tick["t"])
+    assert 0 < n < len(ref["t"])
+    if damage != "flip":  # a cut keeps a prefix, exactly
+        assert np.array_equal(tick["theta_hat"], ref["theta_hat"][:n])
+        frac = int(damage[3:]) / 100
+        assert n >= frac * len(ref["t"]) - 2 * 30  # at most ≈ 1 s more than the cut is lost
+
+
+def test_plot_on_garbage_fails_clearly(run20, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(run20, run)
+    (run / "log.mcap").write_bytes(os.urandom(5000))
+    res = runner.invoke(app, ["plot", str(run)])
+    assert res.exit_code == 2 and "log.mcap" in res.output and "Traceback" not in res.output
+
+
+# ---- faults ---------------------------------------------------------------------------------
+
+
+def test_degenerate_homography_is_refused():
+    p_ref = np.array([[189, 241], [268, 241], [266, 163], [185, 163]], float)
+    m = HomographyMeasurer(K, p_ref)
+    m.n_r = np.array([0.0, 0.0, 1.0])
+    collinear = np.array([[100, 100], [150, 101], [200, 102], [250, 103]], float)
+    with pytest.raises(DegenerateMeasurement, match="collinear"):
+        m.measure(collinear)
+
+
+def test_divergence_guard_stops_the_run(tmp_path):
+    d = tiny_dict(gamma=5.0e4, kappa=15.0)
+    res = runner.invoke(
+        app, ["run", str(write_cfg(tmp_path, d)), "--runs-dir", str(tmp_path), "-q", "--no-rerun"]
+    )
+    assert res.exit_code == 1 and "diverged" in res.output
+    run = tmp_path / res.output.strip().splitlines()[0].split("/")[-1]
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["status"] == "failed" and "divergence guard" in metrics["reason"]
+    assert any(e["event"] == "estimate_diverged" for e in read_events(run / "log.mcap"))
+    log = read_log(run / "log.mcap")
+    for arr in list(log["/clhbvs/tick"].values()) + list(log["/clhbvs/ground_truth"].values()):
+        assert np.all(np.isfinite(arr))
+
+
+def test_joint_limits_are_respected():
+    import pybullet as pb
+
+    from clhbvs.robot import Panda, tag_mount
+
+    c = pb.connect(pb.DIRECT)
+    try:
+        r = Panda(c, 1 / 990, tag_mount(0.2, [0.07, 0, 0.06])[0])
+        q = (r.q_lower + r.q_upper) / 2
+        q[3] = r.q_upper[3] - 0.01  # inside the margin
+        qd = r.limit_command(np.r_[q, 0, 0], np.full(7, 10.0))
+        assert qd[3] <= 0.0  # may not push further out
+        assert np.all(np.abs(qd) <= r.qd_max + 1e-12)  # velocity limits
+        assert "joint 4" in r.at_limit(np.r_[q, 0, 0])
+    finally:
+        pb.disconnect(c)
+
+
+# ---- signals and crashes --------------------------------------------------------------------
+
+
+def start_run(tmp_path, duration=60.0):
+    d = tiny_dict()
+    d["duration_s"] = duration
+    cfg = write_cfg(tmp_path, d)
+    return subprocess.Popen(
+        [CLHBVS, "run", str(cfg), "--runs-dir", str(tmp_path / "runs"), "--progress", "plain"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def wait_for_sim_time(proc, t_min):
+    last = None
+    while True:
+        line = proc.stderr.readline()
+        if not line:
+            raise AssertionError("the run ended early")
+        if line.startswith("sim t = "):
+            last = float(line.split()[3])
+            if last >= t_min:
+                return last
+
+
+def test_sigterm_finishes_the_run_cleanly(tmp_path):
+    proc = start_run(tmp_path)
+    wait_for_sim_time(proc, 3.0)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    run = Path(out.strip().splitlines()[-1])
+    manifest = json.loads((run / "manifest.json").read_text())
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert manifest["status"] == metrics["status"] == "interrupted"
+    assert "SIGTERM" in manifest["reason"]
+    assert 3.0 <= metrics["sim_duration_s"] < 60.0
+    log = read_log(run / "log.mcap")  # complete and indexed: no salvage needed
+    assert len(log["/clhbvs/tick"]["t"]) == metrics["n_ticks"]
+    rerun = str(Path(sys.executable).with_name("rerun"))
+    assert (
+        subprocess.run(
+            [rerun, "rrd", "verify", str(run / "recording.rrd")], capture_output=True
+        ).returncode
+        == 0
+    )
+
+
+def test_sigkill_loses_at_most_about_a_second(tmp_path):
+    proc = start_run(tmp_path)
+    t_seen = wait_for_sim_time(proc, 4.0)
+    proc.kill()
+    proc.wait(timeout=30)
+    runs = list((tmp_path / "runs").iterdir())
+    assert len(runs) == 1
+    run = runs[0]
+    assert json.loads((run / "manifest.json").read_text())["status"] == "running"
+    res = runner.invoke(app, ["salvage", str(run)])
+    assert res.exit_code == 0, res.output
+    manifest = json.loads((run / "manifest.json").read_text())
+    assert manifest["status"] == "killed"
+    tick = read_log(run / "log.mcap")["/clhbvs/tick"]
+    recovered = tick["t"][-1]
+    assert recovered >= t_seen - 1.0 - 1e-9  # flushed every simulated second
+    assert len(tick["t"]) == int(round(recovered * 30)) + 1  # no gap inside
+    assert (run / "log.damaged.mcap").is_file() and (run / "metrics.json").is_file()
+    assert manifest["salvage"]["messages"] > 0
+
+
+# ---- reproducibility ------------------------------------------------------------------------
+
+
+def test_parallel_runs_are_byte_identical(tmp_path):
+    d = tiny_dict()
+    d["duration_s"] = 3.0
+    d["camera"]["pixel_noise_std_px"] = 0.4
+    cfg = write_cfg(tmp_path, d)
+    procs = [
+        subprocess.Popen(
+            [
+                CLHBVS,
+                "run",
+                str(cfg),
+                "--runs-dir",
+                str(tmp_path / "runs"),
+                "-q",
+                "--set",
+                "seed=11",
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(2)
+    ]
+    dirs = [Path(p.communicate(timeout=120)[0].strip().splitlines()[-1]) for p in procs]
+    assert all(p.returncode == 0 for p in procs) and dirs[0] != dirs[1]
+    assert (dirs[0] / "log.mcap").read_bytes() == (dirs[1] / "log.mcap").read_bytes()
+    m = [json.loads((x / "metrics.json").read_text()) for x in dirs]
+    for k in ("wall_time_s", "real_time_factor"):
+        m[0].pop(k), m[1].pop(k)
+    assert m[0] == m[1]
+
+
+def test_run_dirs_are_unique_and_writes_atomic(tmp_path):
+    a, b = create_run_dir(tmp_path, "x"), create_run_dir(tmp_path, "x")
+    assert a != b and a.is_dir() and b.is_dir()
+    atomic_write_json(a / "m.json", {"k": 1})
+    assert json.loads((a / "m.json").read_text()) == {"k": 1}
+    assert [p.name for p in a.iterdir()] == ["m.json"]  # no temp file left behind
