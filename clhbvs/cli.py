@@ -223,6 +223,46 @@ def view(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> N
 
 
 @app.command()
+def sweep(
+    sweep_file: Annotated[Path, typer.Argument(help="Sweep file (YAML).")],
+    workers: Annotated[int, typer.Option("--workers", "-j", min=1, help="Parallel jobs.")] = 2,
+    backend: Annotated[str, typer.Option(help="process (local) or ray.")] = "process",
+    address: Annotated[str | None, typer.Option(help="Ray cluster address.")] = None,
+    out: Annotated[Path | None, typer.Option("--out", help="Sweep directory.")] = None,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the plots.")] = False,
+) -> None:
+    """Run every unfinished job of a sweep (resumable), then write sweep.csv, summary.md and
+    plots into the sweep directory (default runs/sweeps/<name>/)."""
+    from clhbvs.report.sweep_report import aggregate
+    from clhbvs.sweep import load_sweep, run_sweep
+
+    if backend not in ("process", "ray"):
+        _fail(f"--backend: {backend!r} is not one of process, ray")
+    try:
+        spec, jobs = load_sweep(sweep_file)
+    except ConfigError as exc:
+        _fail(str(exc))
+    out = out or Path("runs") / "sweeps" / str(spec.get("name", sweep_file.stem))
+    count = {"n": 0}
+
+    def on_done(job, metrics) -> None:
+        count["n"] += 1
+        err = metrics.get("theta_rel_error_final")
+        err = f"{100 * err:.3g} %" if isinstance(err, float) else "—"
+        typer.echo(f"[{count['n']}] job {job.id} {metrics.get('status')}: final ‖θ̃‖/‖θ‖ {err}",
+                   err=True)
+
+    try:
+        jobs, ran = run_sweep(sweep_file, out, workers, backend, address, on_done)
+    except ConfigError as exc:
+        _fail(str(exc))
+    typer.echo(f"{len(jobs)} jobs, {len(ran)} run now, {len(jobs) - len(ran)} already done")
+    aggregate(out, plots=not no_plots)
+    typer.echo((out / "summary.md").read_text())
+    typer.echo(str(out))
+
+
+@app.command()
 def salvage(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> None:
     """Recover a killed or damaged run: keep log.mcap as log.damaged.mcap, write every intact
     chunk into a new, indexed log.mcap, mark the manifest and recompute metrics.json."""

@@ -95,10 +95,11 @@ def package_versions() -> dict:
     return out
 
 
-def new_manifest(config_path: str, overrides: list[str], seed: int) -> dict:
+def new_manifest(config_path: str, overrides: list[str], seed: int,
+                 command: list[str] | None = None) -> dict:
     return {
         "status": "running",
-        "command": sys.argv,
+        "command": list(sys.argv if command is None else command),
         "config_file": str(config_path),
         "overrides": list(overrides),
         "seed": seed,

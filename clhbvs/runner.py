@@ -33,7 +33,24 @@ def run_to_dir(
     """Validate, create the run directory, simulate, write metrics. Returns (dir, metrics)."""
     setup = build_setup(cfg)  # every static check before anything is written
     run_dir = create_run_dir(runs_root, cfg.name)
-    manifest = new_manifest(config_path, overrides or [], cfg.seed)
+    return run_dir, _simulate_into(cfg, setup, run_dir, config_path, overrides, progress, rerun)
+
+
+def run_into_dir(cfg: ExperimentConfig, run_dir: Path, rerun: bool = False) -> dict:
+    """Like run_to_dir into a given directory (a sweep job's), replacing any partial content."""
+    import shutil
+
+    setup = build_setup(cfg)
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
+    return _simulate_into(cfg, setup, run_dir, "", [], None, rerun,
+                          command=["clhbvs", "sweep", "job", run_dir.name])
+
+
+def _simulate_into(cfg, setup, run_dir, config_path, overrides, progress, rerun,
+                   command=None) -> dict:
+    manifest = new_manifest(config_path, overrides or [], cfg.seed, command)
     atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
     atomic_write_json(run_dir / "manifest.json", manifest)
     from clhbvs import __version__
@@ -79,8 +96,7 @@ def run_to_dir(
         )
         FanOut(sinks).close()
         atomic_write_json(run_dir / "manifest.json", manifest)
-    metrics = metrics_for_run(run_dir)
-    return run_dir, metrics
+    return metrics_for_run(run_dir)
 
 
 class StopOnSignals:

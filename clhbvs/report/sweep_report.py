@@ -1,0 +1,181 @@
+"""Aggregates of a sweep: sweep.csv, a per-axis summary, and plots. Reads job directories only."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+SUCCESS_REL_ERROR = 0.01  # a job succeeds when ‖θ̃‖/‖θ‖ < 1 % at the end
+METRIC_COLUMNS = [
+    "status", "theta_rel_error_initial", "theta_rel_error_final", "theta_convergence_time_s",
+    "pixel_error_rms_steady", "rotation_error_mean_steady", "depth_estimation_error_max_steady_m",
+    "psi_min_eig_frozen",
+]
+
+
+def _cell(v):
+    if isinstance(v, list):
+        return json.dumps(v)
+    return "" if v is None else v
+
+
+def collect(out: Path) -> tuple[list[dict], list[str]]:
+    """One row per job (overrides + metrics) and the grid axes, from sweep.json and the jobs."""
+    sweep = json.loads((out / "sweep.json").read_text())
+    axes = list((sweep["spec"].get("grid") or {}))
+    rows = []
+    for job in sweep["jobs"]:
+        mfile = out / "jobs" / job["id"] / "metrics.json"
+        metrics = json.loads(mfile.read_text()) if mfile.is_file() else {"status": "pending"}
+        ok = (metrics.get("status") == "completed"
+              and (metrics.get("theta_rel_error_final") or np.inf) < SUCCESS_REL_ERROR)
+        rows.append({"job_id": job["id"], **{a: job["overrides"].get(a) for a in axes},
+                     **{k: metrics.get(k) for k in METRIC_COLUMNS}, "success": ok})
+    return rows, axes
+
+
+def write_csv(rows: list[dict], axes: list[str], path: Path) -> None:
+    cols = ["job_id", *axes, *METRIC_COLUMNS, "success"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for r in sorted(rows, key=lambda r: r["job_id"]):
+        w.writerow([_cell(r.get(c)) for c in cols])
+    path.write_text(buf.getvalue())
+
+
+def _q(x: list[float]) -> tuple[float, float, float]:
+    a = np.asarray([v for v in x if v is not None], float)
+    if len(a) == 0:
+        return (np.nan, np.nan, np.nan)
+    return tuple(float(v) for v in np.percentile(a, [25, 50, 75]))
+
+
+def summary(rows: list[dict], axes: list[str]) -> list[dict]:
+    """Per value of each grid axis: jobs, success rate, median and IQR of the final error and
+    of the convergence time."""
+    out = []
+    for axis in axes or [None]:
+        values = sorted({json.dumps(r[axis]) for r in rows}) if axis else ["all"]
+        for v in values:
+            sel = [r for r in rows if axis is None or json.dumps(r[axis]) == v]
+            done = [r for r in sel if r["status"] in ("completed", "failed")]
+            e25, e50, e75 = _q([r["theta_rel_error_final"] for r in done])
+            c25, c50, c75 = _q([r["theta_convergence_time_s"] for r in done])
+            out.append({
+                "axis": axis or "(all)", "value": v, "jobs": len(sel), "finished": len(done),
+                "success_rate": (sum(r["success"] for r in done) / len(done)) if done else None,
+                "theta_rel_error_final_median": e50, "theta_rel_error_final_iqr": (e25, e75),
+                "convergence_time_median_s": c50, "convergence_time_iqr_s": (c25, c75),
+            })
+    return out
+
+
+def write_summary(summ: list[dict], path: Path) -> None:
+    lines = ["| axis | value | jobs | success (θ err < 1 % at end) | final ‖θ̃‖/‖θ‖ median [IQR] "
+             "| convergence time median [IQR] (s) |", "|---|---|---|---|---|---|"]
+    for s in summ:
+        rate = "—" if s["success_rate"] is None else f"{100 * s['success_rate']:.0f} %"
+        e, (e1, e2) = s["theta_rel_error_final_median"], s["theta_rel_error_final_iqr"]
+        c, (c1, c2) = s["convergence_time_median_s"], s["convergence_time_iqr_s"]
+        lines.append(f"| {s['axis']} | {s['value']} | {s['finished']}/{s['jobs']} | {rate} | "
+                     f"{100 * e:.3g} % [{100 * e1:.3g}, {100 * e2:.3g}] | "
+                     f"{c:.3g} [{c1:.3g}, {c2:.3g}] |")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def error_curves(out: Path, rows: list[dict], every: int = 15):
+    """t (T,) and ‖θ̃‖/‖θ‖ (jobs, T) decimated to 2 Hz, from each finished job's log."""
+    from clhbvs.recording.mcap_log import read_log
+
+    curves, t_ref = [], None
+    for r in rows:
+        log_path = out / "jobs" / r["job_id"] / "log.mcap"
+        if r["status"] != "completed" or not log_path.is_file():
+            curves.append(None)
+            continue
+        log = read_log(log_path)
+        th_hat, th = log["/clhbvs/tick"]["theta_hat"], log["/clhbvs/ground_truth"]["theta"]
+        rel = np.linalg.norm(th_hat - th, axis=1) / np.linalg.norm(th, axis=1)
+        t = log["/clhbvs/tick"]["t"][::every]
+        t_ref = t if t_ref is None or len(t) > len(t_ref) else t_ref
+        curves.append(rel[::every])
+    return t_ref, curves
+
+
+def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from clhbvs.report.figures import STYLE
+
+    group_axis = axes[0] if axes else None
+    groups = sorted({json.dumps(r[group_axis]) for r in rows}) if group_axis else ["all"]
+    t, curves = error_curves(out, rows)
+    written = []
+    with plt.rc_context(STYLE):
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for g in groups:
+            sel = [c for r, c in zip(rows, curves) if c is not None and len(c) == len(t)
+                   and (group_axis is None or json.dumps(r[group_axis]) == g)]
+            if not sel:
+                continue
+            arr = 100 * np.maximum(np.array(sel), 1e-12)
+            q10, q25, q50, q75, q90 = np.percentile(arr, [10, 25, 50, 75, 90], axis=0)
+            line, = ax.semilogy(t, q50, label=f"{group_axis} = {g} (median, n = {len(sel)})"
+                                if group_axis else f"median, n = {len(sel)}")
+            ax.fill_between(t, q25, q75, color=line.get_color(), alpha=0.3, lw=0)
+            ax.fill_between(t, q10, q90, color=line.get_color(), alpha=0.12, lw=0)
+        ax.axhline(100 * SUCCESS_REL_ERROR, color="0.4", ls="--", lw=0.8)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(r"$\|\tilde\theta\| / \|\theta\|$ (%)")
+        ax.set_title("parameter error over time: median, IQR and 10–90 % band")
+        ax.legend()
+        for ext in ("png", "pdf"):
+            fig.savefig(out / f"theta_error_bands.{ext}")
+            written.append(out / f"theta_error_bands.{ext}")
+        plt.close(fig)
+
+        fig, axs = plt.subplots(1, 2, figsize=(10, 4))
+        for gi, g in enumerate(groups):
+            sel = [r for r in rows if r["status"] == "completed"
+                   and (group_axis is None or json.dumps(r[group_axis]) == g)]
+            final = [100 * r["theta_rel_error_final"] for r in sel]
+            axs[0].scatter(np.full(len(final), gi) + np.linspace(-0.15, 0.15, len(final)), final,
+                           s=10, alpha=0.7)
+            conv = [(100 * r["theta_rel_error_initial"], r["theta_convergence_time_s"])
+                    for r in sel if r["theta_convergence_time_s"] is not None]
+            if conv:
+                axs[1].scatter(*zip(*conv), s=12, alpha=0.7, label=f"{group_axis} = {g}")
+        axs[0].set_yscale("log")
+        axs[0].set_xticks(range(len(groups)), groups)
+        axs[0].set_xlabel(group_axis or "")
+        axs[0].set_ylabel(r"final $\|\tilde\theta\| / \|\theta\|$ (%)")
+        axs[0].axhline(100 * SUCCESS_REL_ERROR, color="0.4", ls="--", lw=0.8)
+        axs[1].set_xlabel(r"initial $\|\tilde\theta\| / \|\theta\|$ (%)")
+        axs[1].set_ylabel("convergence time to < 1 % (s)")
+        if axs[1].has_data():
+            axs[1].legend()
+        fig.tight_layout()
+        for ext in ("png", "pdf"):
+            fig.savefig(out / f"final_error_and_convergence.{ext}")
+            written.append(out / f"final_error_and_convergence.{ext}")
+        plt.close(fig)
+    return written
+
+
+def aggregate(out: Path, plots: bool = True) -> tuple[list[dict], list[dict]]:
+    rows, axes = collect(out)
+    write_csv(rows, axes, out / "sweep.csv")
+    summ = summary(rows, axes)
+    write_summary(summ, out / "summary.md")
+    (out / "summary.json").write_text(json.dumps(summ, indent=2) + "\n")
+    if plots:
+        write_plots(out, rows, axes)
+    return rows, summ

@@ -1,0 +1,224 @@
+"""Sweeps: many runs of one base config over a grid and/or random draws, resumable.
+
+A sweep file (YAML)::
+
+    base: ../paper.yaml          # relative to the sweep file
+    name: monte-carlo
+    seed: 0                      # seeds the random draws
+    set: [duration_s=100]        # overrides applied to every job
+    grid:                        # every combination of the listed values
+      camera.pixel_noise_std_px: [0.0, 0.5, 1.0]
+    random:                      # n draws, each combined with every grid point
+      n: 50
+      draws:
+        estimator.theta0: {kind: theta_relative_error, low: 0.2, high: 1.0}
+        seed: {kind: integer, low: 0, high: 1000000}
+
+Draw kinds: ``uniform`` / ``normal`` (low/high or mean/std; ``size`` for vectors), ``integer``
+(low ≤ x < high), ``choice`` (values), ``theta_relative_error`` (θ + ‖θ‖·e·u with e ~ U(low,
+high) and u a random unit vector: θ̂(0) at a relative error e from the truth).
+
+Each job's id is a content hash of its resolved config, so a restarted sweep skips finished jobs
+and never renumbers; jobs run as pure functions (config in, metrics out) on local processes or
+on Ray.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import yaml
+
+from clhbvs.config import ConfigError, apply_override, build_config, config_to_yaml, parse_yaml
+
+JOBS_DIR = "jobs"
+
+
+@dataclass(frozen=True)
+class Job:
+    id: str
+    overrides: dict[str, Any]  # the swept values (dotted path → value)
+    config: dict  # the resolved config as plain data
+
+
+def _yaml_value(v: Any) -> str:
+    return yaml.safe_dump(v, default_flow_style=True, width=10**6).strip().removesuffix("...")
+
+
+def _draw(spec: dict, rng: np.random.Generator, theta_true: np.ndarray, path: str) -> Any:
+    kind = spec.get("kind")
+    size = spec.get("size")
+    if kind == "uniform":
+        x = rng.uniform(spec["low"], spec["high"], size)
+    elif kind == "normal":
+        x = rng.normal(spec["mean"], spec["std"], size)
+    elif kind == "integer":
+        return int(rng.integers(spec["low"], spec["high"]))
+    elif kind == "choice":
+        return spec["values"][int(rng.integers(len(spec["values"])))]
+    elif kind == "theta_relative_error":
+        e = rng.uniform(spec["low"], spec["high"])
+        u = rng.normal(size=11)
+        x = theta_true + np.linalg.norm(theta_true) * e * u / np.linalg.norm(u)
+    else:
+        raise ConfigError(f"random.draws.{path}.kind: unknown kind {kind!r}")
+    return x.tolist() if isinstance(x, np.ndarray) else float(x)
+
+
+def load_sweep(path: str | Path) -> tuple[dict, list[Job]]:
+    """The sweep spec and its jobs (deterministic: the same file gives the same jobs)."""
+    from clhbvs.camera import theta_from_D
+    from clhbvs.experiment import build_setup
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: sweep file not found")
+    spec = parse_yaml(path.read_text(), str(path))
+    if not isinstance(spec, dict) or "base" not in spec:
+        raise ConfigError(f"{path}: a sweep needs `base:` (the config it varies)")
+    unknown = set(spec) - {"base", "name", "seed", "set", "grid", "random"}
+    if unknown:
+        raise ConfigError(f"{path}: unknown field(s) {sorted(unknown)}")
+    base_path = (path.parent / spec["base"]).resolve()
+    if not base_path.is_file():
+        raise ConfigError(f"{path}: base: {base_path} not found")
+    base = parse_yaml(base_path.read_text(), str(base_path))
+    for ov in spec.get("set", []):
+        base = apply_override(base, ov)
+    base_cfg = build_config(base, str(base_path))
+    theta_true = theta_from_D(build_setup(base_cfg).D_true)
+    grid = spec.get("grid") or {}
+    axes = list(grid)
+    points = [dict(zip(axes, combo)) for combo in itertools.product(*(grid[a] for a in axes))]
+    rand = spec.get("random") or {}
+    rng = np.random.default_rng(spec.get("seed", 0))
+    draws = [
+        {p: _draw(d, rng, theta_true, p) for p, d in (rand.get("draws") or {}).items()}
+        for _ in range(int(rand.get("n", 0)))
+    ] or [{}]
+    jobs, seen = [], set()
+    for point in points:
+        for draw in draws:
+            overrides = {**point, **draw}
+            data = base
+            for k, v in overrides.items():
+                data = apply_override(data, f"{k}={_yaml_value(v)}")
+            name = spec.get("name", base_cfg.name)
+            data = {**data, "name": name}
+            cfg = build_config(data, f"{path} (job {overrides})")
+            text = config_to_yaml(cfg)
+            job_id = hashlib.sha256(text.encode()).hexdigest()[:12]
+            if job_id in seen:
+                continue
+            seen.add(job_id)
+            jobs.append(Job(job_id, overrides, cfg.model_dump(mode="json")))
+    return spec, jobs
+
+
+def run_job(config: dict, job_dir: str) -> dict:
+    """The job function (pure: its result depends on ``config`` only), for any backend."""
+    from clhbvs.runner import run_into_dir
+
+    cfg = build_config(config, job_dir)
+    try:
+        metrics = run_into_dir(cfg, Path(job_dir))
+    except Exception as exc:  # recorded, the sweep goes on
+        metrics = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}"}
+    return metrics
+
+
+def job_done(job_dir: Path) -> bool:
+    m = job_dir / "metrics.json"
+    if not m.is_file():
+        return False
+    try:
+        return json.loads(m.read_text()).get("status") in ("completed", "failed")
+    except json.JSONDecodeError:
+        return False
+
+
+def run_sweep(
+    sweep_file: str | Path,
+    out: str | Path,
+    workers: int = 1,
+    backend: str = "process",
+    address: str | None = None,
+    on_done: Callable[[Job, dict], None] | None = None,
+) -> tuple[list[Job], list[str]]:
+    """Run every unfinished job of the sweep into ``out/jobs/<id>/``. Returns (jobs, ids run)."""
+    from clhbvs.rundir import atomic_write_json
+
+    spec, jobs = load_sweep(sweep_file)
+    out = Path(out)
+    (out / JOBS_DIR).mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / "sweep.json", {
+        "sweep_file": str(sweep_file), "spec": spec,
+        "jobs": [{"id": j.id, "overrides": j.overrides} for j in jobs],
+    })
+    todo = [j for j in jobs if not job_done(out / JOBS_DIR / j.id)]
+    if backend == "ray":
+        results = _run_ray(todo, out, workers, address, on_done)
+    elif backend == "process":
+        results = _run_processes(todo, out, workers, on_done)
+    else:
+        raise ConfigError(f"--backend: {backend!r} is not one of process, ray")
+    ran = [j.id for j in results]
+    return jobs, ran
+
+
+def _run_processes(todo, out, workers, on_done):
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    done = []
+    if workers <= 1:
+        for j in todo:
+            m = run_job(j.config, str(out / JOBS_DIR / j.id))
+            done.append(j)
+            if on_done:
+                on_done(j, m)
+        return done
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(run_job, j.config, str(out / JOBS_DIR / j.id)): j for j in todo}
+        for f in as_completed(futures):
+            j = futures[f]
+            done.append(j)
+            if on_done:
+                on_done(j, f.result())
+    return done
+
+
+def _run_ray(todo, out, workers, address, on_done):
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--backend ray needs Ray: pip install '.[ray]'") from None
+    started = False
+    if not ray.is_initialized():
+        if address:
+            ray.init(address=address)
+        else:
+            ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1)(run_job)
+        refs = {remote.remote(j.config, str(out / JOBS_DIR / j.id)): j for j in todo}
+        done = []
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            j = refs[ready[0]]
+            m = ray.get(ready[0])
+            done.append(j)
+            if on_done:
+                on_done(j, m)
+        return done
+    finally:
+        if started:
+            ray.shutdown()

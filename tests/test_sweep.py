@@ -1,0 +1,118 @@
+"""Sweeps: job expansion, content-hash ids, resume after a kill, failures, Ray = processes."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from clhbvs.camera import theta_from_D
+from clhbvs.config import ConfigError, load_config
+from clhbvs.experiment import build_setup
+from clhbvs.report.sweep_report import aggregate
+from clhbvs.sweep import load_sweep, run_sweep
+
+from conftest import PAPER
+
+CLHBVS = str(Path(sys.executable).with_name("clhbvs"))
+
+
+def sweep_file(tmp_path, n=2, grid=(0.0, 0.5), extra=None, duration=2.0) -> Path:
+    spec = {
+        "base": str(PAPER),
+        "name": "t",
+        "seed": 3,
+        "set": [f"duration_s={duration}", "estimator.t_e_s=1.5", "estimator.tau_d_s=1.5"],
+        "grid": {"camera.pixel_noise_std_px": list(grid), **(extra or {})},
+        "random": {"n": n, "draws": {
+            "estimator.theta0": {"kind": "theta_relative_error", "low": 0.2, "high": 0.6},
+            "seed": {"kind": "integer", "low": 0, "high": 1000}}},
+    }
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump(spec))
+    return p
+
+
+def test_expansion_is_deterministic_with_content_ids(tmp_path):
+    p = sweep_file(tmp_path, n=3)
+    _, jobs = load_sweep(p)
+    _, again = load_sweep(p)
+    assert len(jobs) == 2 * 3 and [j.id for j in jobs] == [j.id for j in again]
+    assert len({j.id for j in jobs}) == 6
+    theta = theta_from_D(build_setup(load_config(PAPER)).D_true)
+    for j in jobs:
+        rel = np.linalg.norm(np.array(j.overrides["estimator.theta0"]) - theta) / np.linalg.norm(theta)
+        assert 0.2 - 1e-9 <= rel <= 0.6 + 1e-9
+        assert j.config["camera"]["pixel_noise_std_px"] == j.overrides["camera.pixel_noise_std_px"]
+
+
+def test_bad_sweep_files(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        load_sweep(tmp_path / "nope.yaml")
+    p = tmp_path / "b.yaml"
+    p.write_text(yaml.safe_dump({"base": str(PAPER), "grid": {"estimator.kapa": [1]}}))
+    with pytest.raises(ConfigError, match="estimator.kapa: unknown field"):
+        load_sweep(p)
+    p.write_text(yaml.safe_dump({"base": str(PAPER), "random": {"n": 1, "draws": {
+        "seed": {"kind": "gaussian"}}}}))
+    with pytest.raises(ConfigError, match="unknown kind"):
+        load_sweep(p)
+
+
+def test_resume_after_kill_runs_only_unfinished_jobs(tmp_path):
+    p = sweep_file(tmp_path, n=3)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([CLHBVS, "sweep", str(p), "--out", str(out), "--workers", "1",
+                             "--no-plots"], stderr=subprocess.PIPE, text=True)
+    finished = 0
+    for line in proc.stderr:
+        if line.startswith("["):
+            finished += 1
+            if finished == 2:
+                break
+    proc.kill()
+    proc.wait(timeout=30)
+    _, jobs = load_sweep(p)
+    done_before = {j.id for j in jobs if (out / "jobs" / j.id / "metrics.json").is_file()}
+    assert 2 <= len(done_before) < len(jobs)
+    stamps = {i: (out / "jobs" / i / "metrics.json").stat().st_mtime_ns for i in done_before}
+    _, ran = run_sweep(p, out, workers=2)
+    assert set(ran) == {j.id for j in jobs} - done_before
+    for i, st in stamps.items():  # finished jobs are neither rerun nor overwritten
+        assert (out / "jobs" / i / "metrics.json").stat().st_mtime_ns == st
+    _, ran = run_sweep(p, out, workers=2)
+    assert ran == []
+    rows, summ = aggregate(out)
+    assert len(rows) == len(jobs) and all(r["status"] == "completed" for r in rows)
+    assert {s["value"] for s in summ} == {"0.0", "0.5"}
+    for f in ("sweep.csv", "summary.md", "theta_error_bands.png", "final_error_and_convergence.png"):
+        assert (out / f).is_file()
+
+
+def test_a_failed_job_is_recorded_and_does_not_stop_the_others(tmp_path):
+    p = sweep_file(tmp_path, n=1, grid=(0.0,), extra={"estimator.gamma": [0.4, 1.0e5]})
+    out = tmp_path / "out"
+    jobs, ran = run_sweep(p, out, workers=2)
+    assert len(ran) == 2
+    rows, _ = aggregate(out, plots=False)
+    status = sorted(r["status"] for r in rows)
+    assert status == ["completed", "failed"]
+
+
+def test_ray_backend_matches_processes(tmp_path):
+    pytest.importorskip("ray")
+    p = sweep_file(tmp_path, n=2, duration=1.0)
+    run_sweep(p, tmp_path / "proc", workers=2)
+    run_sweep(p, tmp_path / "ray", workers=2, backend="ray")
+    aggregate(tmp_path / "proc", plots=False)
+    aggregate(tmp_path / "ray", plots=False)
+    a = (tmp_path / "proc" / "sweep.csv").read_text()
+    b = (tmp_path / "ray" / "sweep.csv").read_text()
+    assert a == b and len(list(csv.reader(a.splitlines()))) == 1 + 4
+    for job in json.loads((tmp_path / "proc" / "sweep.json").read_text())["jobs"]:
+        assert ((tmp_path / "proc" / "jobs" / job["id"] / "log.mcap").read_bytes()
+                == (tmp_path / "ray" / "jobs" / job["id"] / "log.mcap").read_bytes())
