@@ -121,6 +121,98 @@ def vision_bench(n: int = 200) -> dict:
     }
 
 
+def tick_bench(n: int = 3000) -> dict:
+    """µs per control tick of the controller (image → errors → (25)) and of the estimator
+    ((27), (28), (11) and one step of (34) inside the learning window), pybullet excluded."""
+    from clhbvs.camera import D_from_theta, Phi, project, y
+    from clhbvs.control import Y1, Y2, Gains, hbvs_law
+    from clhbvs.errors import HomographyMeasurer, extended_errors
+    from clhbvs.estimator import Estimator
+    from clhbvs.trajectory import desired_features
+
+    cfg = load_config(ROOT / "configs" / "paper.yaml")
+    S = build_setup(cfg)
+    client = pb.connect(pb.DIRECT)
+    try:
+        robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag)
+        robot.reset(np.array(cfg.robot.q0))
+        q9, qd9 = robot.joint_state()
+        kin = robot.kinematics(q9)
+    finally:
+        pb.disconnect(client)
+    K, c, e = S.K, cfg.controller, cfg.estimator
+    gains = Gains(np.array(c.Kp), np.array(c.Komega), c.lambda_v, c.lambda_omega)
+    est = Estimator(
+        e.kind, S.theta0, e.gamma, e.kappa, e.rho, 1e9, e.tau_d_s, 1 / 30, e.regressor_filter_s
+    )  # T_e never reached: the window stays live
+    meas = HomographyMeasurer(K, S.p_ref)
+    meas.n_r = S.n_r
+    pix0, _ = project(K, S.D_true, kin.bx[:3] + S.P_tag @ kin.R_base_tag.T)
+    rng = np.random.default_rng(0)
+    t_ctrl, t_est = [], []
+    qd = rng.normal(0, 0.1, 7)
+    for k in range(n):
+        pix = pix0 + rng.normal(0, 0.2, pix0.shape)
+        t0 = time.perf_counter()
+        m = meas.measure(pix)
+        des = desired_features(
+            K, S.D_true, S.P_tag, S.trajectory.sample(k / 30), S.R_cam_tag_ref, S.z_ref
+        )
+        e_v, e_w = extended_errors(pix[0], m.alpha, m.vartheta, des.p_ed, des.vartheta_d)
+        law = hbvs_law(
+            K,
+            D_from_theta(est.theta_hat, S.d34_used),
+            gains,
+            pix[0],
+            kin.bx,
+            kin.J_v,
+            kin.J_w,
+            e_v,
+            e_w,
+            m.vartheta,
+            des.pdot_ed,
+            des.varthetadot_d,
+        )
+        t1 = time.perf_counter()
+        p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
+        Y1q = Y1(K, pix[0], e_v, kin.J_v, kin.J_w, law.eta1, law.eta2) @ qd
+        Y2e = Y2(kin.bx, law.pdot_er) @ law.eta1
+        est.step(k / 30, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, S.d34_used), Y1q, Y2e)
+        t2 = time.perf_counter()
+        t_ctrl.append(t1 - t0)
+        t_est.append(t2 - t1)
+    return {
+        "controller_us": 1e6 * statistics.median(t_ctrl),
+        "estimator_us": 1e6 * statistics.median(t_est),
+        "controller_plus_estimator_us": 1e6
+        * (statistics.median(t_ctrl) + statistics.median(t_est)),
+    }
+
+
+def sweep_bench(jobs: int = 4, duration_s: float = 20.0) -> dict:
+    """Throughput of ``clhbvs sweep`` with 1 and 2 local worker processes."""
+    from clhbvs.sweep import run_sweep
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = {
+            "base": str(ROOT / "configs" / "paper.yaml"),
+            "name": "bench",
+            "set": [f"duration_s={duration_s}"],
+            "grid": {"seed": list(range(jobs))},
+        }
+        p = Path(tmp) / "s.yaml"
+        p.write_text(json.dumps(spec))
+        for w in (1, 2):
+            t0 = time.perf_counter()
+            run_sweep(p, Path(tmp) / f"w{w}", workers=w)
+            wall = time.perf_counter() - t0
+            out[f"workers_{w}"] = {"wall_s": wall, "jobs_per_min": 60 * jobs / wall}
+    out["speedup_2_vs_1"] = out["workers_1"]["wall_s"] / out["workers_2"]["wall_s"]
+    out["jobs"], out["job_sim_s"] = jobs, duration_s
+    return out
+
+
 def main(repeats: int = 3) -> dict:
     cfg = load_config(ROOT / "configs" / "paper.yaml")
     setup = build_setup(cfg)
@@ -161,6 +253,9 @@ def main(repeats: int = 3) -> dict:
             write_figures(load_run(run_dir), run_dir / "figures")
             plot_walls.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
+            run_experiment(cfg_r, _NullSink(), build_setup(cfg_r))
+            walls["rendered camera, no logging"].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
             run_to_dir(cfg_r, tmp)
             walls["rendered camera: clhbvs run"].append(time.perf_counter() - t0)
     rows = {
@@ -187,6 +282,8 @@ def main(repeats: int = 3) -> dict:
         "results": rows,
         "logging_overhead_fraction": overhead,
         "vision": vision_bench(),
+        "tick": tick_bench(),
+        "sweep": sweep_bench(),
         "plot_wall_s_median": statistics.median(plot_walls),
         "plot_wall_s_all": plot_walls,
     }

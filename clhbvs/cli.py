@@ -249,8 +249,9 @@ def sweep(
         count["n"] += 1
         err = metrics.get("theta_rel_error_final")
         err = f"{100 * err:.3g} %" if isinstance(err, float) else "—"
-        typer.echo(f"[{count['n']}] job {job.id} {metrics.get('status')}: final ‖θ̃‖/‖θ‖ {err}",
-                   err=True)
+        typer.echo(
+            f"[{count['n']}] job {job.id} {metrics.get('status')}: final ‖θ̃‖/‖θ‖ {err}", err=True
+        )
 
     try:
         jobs, ran = run_sweep(sweep_file, out, workers, backend, address, on_done)

@@ -16,6 +16,7 @@ from clhbvs.homography import (
     estimate_homography,
     euclidean_homography,
     infer_plane_normal,
+    plane_basis,
     rotation_given_normal,
 )
 
@@ -52,7 +53,17 @@ class HomographyMeasurer:
         self.K_inv = np.linalg.inv(self.K)
         self.p_ref = np.asarray(p_ref, float)  # (N, 2)
         self.x_ref = np.c_[self.p_ref, np.ones(len(self.p_ref))] @ self.K_inv.T  # (N, 3)
-        self.n_r: np.ndarray | None = None
+        self._n_r: np.ndarray | None = None
+        self._basis: np.ndarray | None = None
+
+    @property
+    def n_r(self) -> np.ndarray | None:
+        return self._n_r
+
+    @n_r.setter
+    def n_r(self, n: np.ndarray) -> None:
+        self._n_r = np.asarray(n, float)
+        self._basis = plane_basis(self._n_r)
 
     def H_alpha(self, p: np.ndarray) -> tuple[np.ndarray, float]:
         G = estimate_homography(self.p_ref, p)
@@ -76,7 +87,7 @@ class HomographyMeasurer:
         H, alpha = self.H_alpha(p)
         if not (np.all(np.isfinite(H)) and 0 < alpha < np.inf):
             raise DegenerateMeasurement("the homography is degenerate")
-        R = rotation_given_normal(H, self.n_r)
+        R = rotation_given_normal(H, self.n_r, self._basis)
         return PoseMeasurement(R, alpha, matrix_to_rotvec(R))
 
 

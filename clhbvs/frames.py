@@ -25,6 +25,13 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
+def cross3(a, b) -> np.ndarray:
+    """a × b for 3-vectors (np.cross costs ≈ 20× more on such small inputs)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 def rotvec_to_matrix(rv: np.ndarray) -> np.ndarray:
     """Rodrigues' formula: exp([rv]×).  rv: (3,) → (3, 3)."""
     phi = float(np.linalg.norm(rv))

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from clhbvs.frames import project_to_so3, skew
+from clhbvs.frames import cross3, project_to_so3, skew
 
 
 def _normalising_transform(pts: np.ndarray) -> np.ndarray:
@@ -35,16 +35,27 @@ def estimate_homography(p_ref: np.ndarray, p_cur: np.ndarray) -> np.ndarray:
     if n < 4:
         raise ValueError(f"a homography needs at least 4 correspondences, got {n}")
     T1, T2 = _normalising_transform(p_ref), _normalising_transform(p_cur)
-    a = np.c_[p_ref, np.ones(n)] @ T1.T
-    b = np.c_[p_cur, np.ones(n)] @ T2.T
+    a = np.ones((n, 3))
+    a[:, :2] = p_ref * T1[0, 0] + T1[:2, 2]
+    b = np.ones((n, 3))
+    b[:, :2] = p_cur * T2[0, 0] + T2[:2, 2]
     A = np.zeros((2 * n, 9))
     A[0::2, 3:6] = -a
     A[0::2, 6:9] = b[:, 1:2] * a
     A[1::2, 0:3] = a
     A[1::2, 6:9] = -b[:, 0:1] * a
-    _, _, Vt = np.linalg.svd(A)
-    Gn = Vt[-1].reshape(3, 3)
-    G = np.linalg.solve(T2, Gn @ T1)
+    Gn = None
+    if n == 4:  # exactly determined: fix the last entry (≠ 0 in normalised coordinates)
+        try:
+            Gn = np.append(np.linalg.solve(A[:, :8], -A[:, 8]), 1.0).reshape(3, 3)
+        except np.linalg.LinAlgError:
+            Gn = None
+    if Gn is None:
+        _, _, Vt = np.linalg.svd(A)  # least squares: the right singular vector of σ_min
+        Gn = Vt[-1].reshape(3, 3)
+    s2, c2 = T2[0, 0], T2[:2, 2]
+    T2_inv = np.array([[1 / s2, 0.0, -c2[0] / s2], [0.0, 1 / s2, -c2[1] / s2], [0.0, 0.0, 1.0]])
+    G = T2_inv @ Gn @ T1
     return G / np.linalg.norm(G)
 
 
@@ -121,15 +132,21 @@ def infer_plane_normal(solution_sets: list[list[HomographySolution]]) -> np.ndar
     return best / np.linalg.norm(best)
 
 
-def rotation_given_normal(H: np.ndarray, n_r: np.ndarray) -> np.ndarray:
+def plane_basis(n_r: np.ndarray) -> np.ndarray:
+    """Rows w1, w2, n_r: an orthonormal basis with w1, w2 spanning the plane ⊥ n_r.  (3, 3)"""
+    w1 = cross3(n_r, [1.0, 0.0, 0.0] if abs(n_r[0]) < 0.9 else [0.0, 1.0, 0.0])
+    w1 /= np.linalg.norm(w1)
+    return np.vstack([w1, cross3(n_r, w1), n_r])
+
+
+def rotation_given_normal(H: np.ndarray, n_r: np.ndarray, basis: np.ndarray | None = None):
     """R̃ from a normalised H and the known plane normal n_r.
 
     For w ⊥ n_r, H w = R̃ w exactly, so R̃ [w1 w2 n_r] = [Hw1 Hw2 Hw1×Hw2]; the nearest rotation
     (Procrustes) is robust to noise and continuous — no switching between solutions.
+    ``basis``: plane_basis(n_r), if already known.
     """
-    w1 = np.cross(n_r, [1.0, 0.0, 0.0] if abs(n_r[0]) < 0.9 else [0.0, 1.0, 0.0])
-    w1 /= np.linalg.norm(w1)
-    w2 = np.cross(n_r, w1)
-    a, b = H @ w1, H @ w2
-    M = np.column_stack([a, b, np.cross(a, b)]) @ np.vstack([w1, w2, n_r])
+    W = plane_basis(n_r) if basis is None else basis
+    a, b = H @ W[0], H @ W[1]
+    M = np.column_stack([a, b, cross3(a, b)]) @ W
     return project_to_so3(M)

@@ -95,8 +95,9 @@ def package_versions() -> dict:
     return out
 
 
-def new_manifest(config_path: str, overrides: list[str], seed: int,
-                 command: list[str] | None = None) -> dict:
+def new_manifest(
+    config_path: str, overrides: list[str], seed: int, command: list[str] | None = None
+) -> dict:
     return {
         "status": "running",
         "command": list(sys.argv if command is None else command),

@@ -44,12 +44,14 @@ def run_into_dir(cfg: ExperimentConfig, run_dir: Path, rerun: bool = False) -> d
     if run_dir.exists():
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)
-    return _simulate_into(cfg, setup, run_dir, "", [], None, rerun,
-                          command=["clhbvs", "sweep", "job", run_dir.name])
+    return _simulate_into(
+        cfg, setup, run_dir, "", [], None, rerun, command=["clhbvs", "sweep", "job", run_dir.name]
+    )
 
 
-def _simulate_into(cfg, setup, run_dir, config_path, overrides, progress, rerun,
-                   command=None) -> dict:
+def _simulate_into(
+    cfg, setup, run_dir, config_path, overrides, progress, rerun, command=None
+) -> dict:
     manifest = new_manifest(config_path, overrides or [], cfg.seed, command)
     atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
     atomic_write_json(run_dir / "manifest.json", manifest)

@@ -157,10 +157,14 @@ def run_sweep(
     spec, jobs = load_sweep(sweep_file)
     out = Path(out)
     (out / JOBS_DIR).mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out / "sweep.json", {
-        "sweep_file": str(sweep_file), "spec": spec,
-        "jobs": [{"id": j.id, "overrides": j.overrides} for j in jobs],
-    })
+    atomic_write_json(
+        out / "sweep.json",
+        {
+            "sweep_file": str(sweep_file),
+            "spec": spec,
+            "jobs": [{"id": j.id, "overrides": j.overrides} for j in jobs],
+        },
+    )
     todo = [j for j in jobs if not job_done(out / JOBS_DIR / j.id)]
     if backend == "ray":
         results = _run_ray(todo, out, workers, address, on_done)

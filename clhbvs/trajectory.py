@@ -53,6 +53,8 @@ class TagTrajectory:
         self.exc_pos_amp = np.asarray(exc_pos_amp, float)
         self.exc_rot_amp = np.asarray(exc_rot_amp, float)
         self.exc_freq = np.asarray(exc_freq, float)
+        self._om = 2 * np.pi * self.exc_freq
+        self._om_r = np.roll(self._om, -1)  # rotation axis i uses the next frequency
 
     def _waypoints(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         ts = self.times
@@ -74,9 +76,8 @@ class TagTrajectory:
         a = np.pi / self.exc_until
         sn, cs = np.sin(a * t), np.cos(a * t)
         w, dw = sn**3, 3 * sn * sn * cs * a
-        om = 2 * np.pi * self.exc_freq
+        om, om_r = self._om, self._om_r
         sp, dsp = np.sin(om * t), om * np.cos(om * t)
-        om_r = np.roll(om, -1)
         sr, dsr = np.sin(om_r * t + 1.0), om_r * np.cos(om_r * t + 1.0)
         return (
             w * self.exc_pos_amp * sp,

@@ -9,14 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import PAPER
 
 from clhbvs.camera import theta_from_D
 from clhbvs.config import ConfigError, load_config
 from clhbvs.experiment import build_setup
 from clhbvs.report.sweep_report import aggregate
 from clhbvs.sweep import load_sweep, run_sweep
-
-from conftest import PAPER
 
 CLHBVS = str(Path(sys.executable).with_name("clhbvs"))
 
@@ -28,9 +27,13 @@ def sweep_file(tmp_path, n=2, grid=(0.0, 0.5), extra=None, duration=2.0) -> Path
         "seed": 3,
         "set": [f"duration_s={duration}", "estimator.t_e_s=1.5", "estimator.tau_d_s=1.5"],
         "grid": {"camera.pixel_noise_std_px": list(grid), **(extra or {})},
-        "random": {"n": n, "draws": {
-            "estimator.theta0": {"kind": "theta_relative_error", "low": 0.2, "high": 0.6},
-            "seed": {"kind": "integer", "low": 0, "high": 1000}}},
+        "random": {
+            "n": n,
+            "draws": {
+                "estimator.theta0": {"kind": "theta_relative_error", "low": 0.2, "high": 0.6},
+                "seed": {"kind": "integer", "low": 0, "high": 1000},
+            },
+        },
     }
     p = tmp_path / "s.yaml"
     p.write_text(yaml.safe_dump(spec))
@@ -45,7 +48,9 @@ def test_expansion_is_deterministic_with_content_ids(tmp_path):
     assert len({j.id for j in jobs}) == 6
     theta = theta_from_D(build_setup(load_config(PAPER)).D_true)
     for j in jobs:
-        rel = np.linalg.norm(np.array(j.overrides["estimator.theta0"]) - theta) / np.linalg.norm(theta)
+        rel = np.linalg.norm(np.array(j.overrides["estimator.theta0"]) - theta) / np.linalg.norm(
+            theta
+        )
         assert 0.2 - 1e-9 <= rel <= 0.6 + 1e-9
         assert j.config["camera"]["pixel_noise_std_px"] == j.overrides["camera.pixel_noise_std_px"]
 
@@ -57,8 +62,11 @@ def test_bad_sweep_files(tmp_path):
     p.write_text(yaml.safe_dump({"base": str(PAPER), "grid": {"estimator.kapa": [1]}}))
     with pytest.raises(ConfigError, match="estimator.kapa: unknown field"):
         load_sweep(p)
-    p.write_text(yaml.safe_dump({"base": str(PAPER), "random": {"n": 1, "draws": {
-        "seed": {"kind": "gaussian"}}}}))
+    p.write_text(
+        yaml.safe_dump(
+            {"base": str(PAPER), "random": {"n": 1, "draws": {"seed": {"kind": "gaussian"}}}}
+        )
+    )
     with pytest.raises(ConfigError, match="unknown kind"):
         load_sweep(p)
 
@@ -66,8 +74,11 @@ def test_bad_sweep_files(tmp_path):
 def test_resume_after_kill_runs_only_unfinished_jobs(tmp_path):
     p = sweep_file(tmp_path, n=3)
     out = tmp_path / "out"
-    proc = subprocess.Popen([CLHBVS, "sweep", str(p), "--out", str(out), "--workers", "1",
-                             "--no-plots"], stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [CLHBVS, "sweep", str(p), "--out", str(out), "--workers", "1", "--no-plots"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     finished = 0
     for line in proc.stderr:
         if line.startswith("["):
@@ -89,7 +100,12 @@ def test_resume_after_kill_runs_only_unfinished_jobs(tmp_path):
     rows, summ = aggregate(out)
     assert len(rows) == len(jobs) and all(r["status"] == "completed" for r in rows)
     assert {s["value"] for s in summ} == {"0.0", "0.5"}
-    for f in ("sweep.csv", "summary.md", "theta_error_bands.png", "final_error_and_convergence.png"):
+    for f in (
+        "sweep.csv",
+        "summary.md",
+        "theta_error_bands.png",
+        "final_error_and_convergence.png",
+    ):
         assert (out / f).is_file()
 
 
@@ -114,5 +130,6 @@ def test_ray_backend_matches_processes(tmp_path):
     b = (tmp_path / "ray" / "sweep.csv").read_text()
     assert a == b and len(list(csv.reader(a.splitlines()))) == 1 + 4
     for job in json.loads((tmp_path / "proc" / "sweep.json").read_text())["jobs"]:
-        assert ((tmp_path / "proc" / "jobs" / job["id"] / "log.mcap").read_bytes()
-                == (tmp_path / "ray" / "jobs" / job["id"] / "log.mcap").read_bytes())
+        assert (tmp_path / "proc" / "jobs" / job["id"] / "log.mcap").read_bytes() == (
+            tmp_path / "ray" / "jobs" / job["id"] / "log.mcap"
+        ).read_bytes()

@@ -11,8 +11,13 @@ import numpy as np
 
 SUCCESS_REL_ERROR = 0.01  # a job succeeds when ‖θ̃‖/‖θ‖ < 1 % at the end
 METRIC_COLUMNS = [
-    "status", "theta_rel_error_initial", "theta_rel_error_final", "theta_convergence_time_s",
-    "pixel_error_rms_steady", "rotation_error_mean_steady", "depth_estimation_error_max_steady_m",
+    "status",
+    "theta_rel_error_initial",
+    "theta_rel_error_final",
+    "theta_convergence_time_s",
+    "pixel_error_rms_steady",
+    "rotation_error_mean_steady",
+    "depth_estimation_error_max_steady_m",
     "psi_min_eig_frozen",
 ]
 
@@ -31,10 +36,18 @@ def collect(out: Path) -> tuple[list[dict], list[str]]:
     for job in sweep["jobs"]:
         mfile = out / "jobs" / job["id"] / "metrics.json"
         metrics = json.loads(mfile.read_text()) if mfile.is_file() else {"status": "pending"}
-        ok = (metrics.get("status") == "completed"
-              and (metrics.get("theta_rel_error_final") or np.inf) < SUCCESS_REL_ERROR)
-        rows.append({"job_id": job["id"], **{a: job["overrides"].get(a) for a in axes},
-                     **{k: metrics.get(k) for k in METRIC_COLUMNS}, "success": ok})
+        ok = (
+            metrics.get("status") == "completed"
+            and (metrics.get("theta_rel_error_final") or np.inf) < SUCCESS_REL_ERROR
+        )
+        rows.append(
+            {
+                "job_id": job["id"],
+                **{a: job["overrides"].get(a) for a in axes},
+                **{k: metrics.get(k) for k in METRIC_COLUMNS},
+                "success": ok,
+            }
+        )
     return rows, axes
 
 
@@ -66,25 +79,37 @@ def summary(rows: list[dict], axes: list[str]) -> list[dict]:
             done = [r for r in sel if r["status"] in ("completed", "failed")]
             e25, e50, e75 = _q([r["theta_rel_error_final"] for r in done])
             c25, c50, c75 = _q([r["theta_convergence_time_s"] for r in done])
-            out.append({
-                "axis": axis or "(all)", "value": v, "jobs": len(sel), "finished": len(done),
-                "success_rate": (sum(r["success"] for r in done) / len(done)) if done else None,
-                "theta_rel_error_final_median": e50, "theta_rel_error_final_iqr": (e25, e75),
-                "convergence_time_median_s": c50, "convergence_time_iqr_s": (c25, c75),
-            })
+            out.append(
+                {
+                    "axis": axis or "(all)",
+                    "value": v,
+                    "jobs": len(sel),
+                    "finished": len(done),
+                    "success_rate": (sum(r["success"] for r in done) / len(done)) if done else None,
+                    "theta_rel_error_final_median": e50,
+                    "theta_rel_error_final_iqr": (e25, e75),
+                    "convergence_time_median_s": c50,
+                    "convergence_time_iqr_s": (c25, c75),
+                }
+            )
     return out
 
 
 def write_summary(summ: list[dict], path: Path) -> None:
-    lines = ["| axis | value | jobs | success (θ err < 1 % at end) | final ‖θ̃‖/‖θ‖ median [IQR] "
-             "| convergence time median [IQR] (s) |", "|---|---|---|---|---|---|"]
+    lines = [
+        "| axis | value | jobs | success (θ err < 1 % at end) | final ‖θ̃‖/‖θ‖ median [IQR] "
+        "| convergence time median [IQR] (s) |",
+        "|---|---|---|---|---|---|",
+    ]
     for s in summ:
         rate = "—" if s["success_rate"] is None else f"{100 * s['success_rate']:.0f} %"
         e, (e1, e2) = s["theta_rel_error_final_median"], s["theta_rel_error_final_iqr"]
         c, (c1, c2) = s["convergence_time_median_s"], s["convergence_time_iqr_s"]
-        lines.append(f"| {s['axis']} | {s['value']} | {s['finished']}/{s['jobs']} | {rate} | "
-                     f"{100 * e:.3g} % [{100 * e1:.3g}, {100 * e2:.3g}] | "
-                     f"{c:.3g} [{c1:.3g}, {c2:.3g}] |")
+        lines.append(
+            f"| {s['axis']} | {s['value']} | {s['finished']}/{s['jobs']} | {rate} | "
+            f"{100 * e:.3g} % [{100 * e1:.3g}, {100 * e2:.3g}] | "
+            f"{c:.3g} [{c1:.3g}, {c2:.3g}] |"
+        )
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -122,14 +147,24 @@ def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(7, 4))
         for g in groups:
-            sel = [c for r, c in zip(rows, curves) if c is not None and len(c) == len(t)
-                   and (group_axis is None or json.dumps(r[group_axis]) == g)]
+            sel = [
+                c
+                for r, c in zip(rows, curves)
+                if c is not None
+                and len(c) == len(t)
+                and (group_axis is None or json.dumps(r[group_axis]) == g)
+            ]
             if not sel:
                 continue
             arr = 100 * np.maximum(np.array(sel), 1e-12)
             q10, q25, q50, q75, q90 = np.percentile(arr, [10, 25, 50, 75, 90], axis=0)
-            line, = ax.semilogy(t, q50, label=f"{group_axis} = {g} (median, n = {len(sel)})"
-                                if group_axis else f"median, n = {len(sel)}")
+            (line,) = ax.semilogy(
+                t,
+                q50,
+                label=f"{group_axis} = {g} (median, n = {len(sel)})"
+                if group_axis
+                else f"median, n = {len(sel)}",
+            )
             ax.fill_between(t, q25, q75, color=line.get_color(), alpha=0.3, lw=0)
             ax.fill_between(t, q10, q90, color=line.get_color(), alpha=0.12, lw=0)
         ax.axhline(100 * SUCCESS_REL_ERROR, color="0.4", ls="--", lw=0.8)
@@ -144,13 +179,24 @@ def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
 
         fig, axs = plt.subplots(1, 2, figsize=(10, 4))
         for gi, g in enumerate(groups):
-            sel = [r for r in rows if r["status"] == "completed"
-                   and (group_axis is None or json.dumps(r[group_axis]) == g)]
+            sel = [
+                r
+                for r in rows
+                if r["status"] == "completed"
+                and (group_axis is None or json.dumps(r[group_axis]) == g)
+            ]
             final = [100 * r["theta_rel_error_final"] for r in sel]
-            axs[0].scatter(np.full(len(final), gi) + np.linspace(-0.15, 0.15, len(final)), final,
-                           s=10, alpha=0.7)
-            conv = [(100 * r["theta_rel_error_initial"], r["theta_convergence_time_s"])
-                    for r in sel if r["theta_convergence_time_s"] is not None]
+            axs[0].scatter(
+                np.full(len(final), gi) + np.linspace(-0.15, 0.15, len(final)),
+                final,
+                s=10,
+                alpha=0.7,
+            )
+            conv = [
+                (100 * r["theta_rel_error_initial"], r["theta_convergence_time_s"])
+                for r in sel
+                if r["theta_convergence_time_s"] is not None
+            ]
             if conv:
                 axs[1].scatter(*zip(*conv), s=12, alpha=0.7, label=f"{group_axis} = {g}")
         axs[0].set_yscale("log")
