@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: help install test paper bench lint clean
+.PHONY: help install test paper beyond sweep bench lint clean
 
 help:  ## list the targets
 	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-8s %s\n", $$1, $$2}'
@@ -26,6 +26,18 @@ paper: $(STAMP)  ## run the paper experiment, draw its figures and Table I, comp
 	$(BIN)/clhbvs plot "$$(tail -n 1 runs/.paper-last.txt)"
 	$(BIN)/clhbvs compare "$$(tail -n 1 runs/.paper-last.txt)"
 	@echo "paper run: $$(tail -n 1 runs/.paper-last.txt) (figures/, compare/ inside)"
+
+beyond: $(STAMP)  ## beyond the paper: excitation window, scale recovery, bumped camera, each vs the paper's law
+	@set -e; for spec in "late-excitation estimator.window=fixed" "scale-recovery estimator.scale_recovery=false" \
+	    "camera-bump estimator.change_detection=false estimator.scale_recovery=false"; do \
+	  set -- $$spec; name=$$1; shift; sets=""; for s in "$$@"; do sets="$$sets --set $$s"; done; \
+	  a=$$($(BIN)/clhbvs run configs/$$name.yaml -q --no-rerun | tail -n 1); \
+	  b=$$($(BIN)/clhbvs run configs/$$name.yaml -q --no-rerun $$sets | tail -n 1); \
+	  $(BIN)/clhbvs compare $$a $$b --out runs/beyond/$$name; \
+	done
+
+sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s) on 2 workers
+	$(BIN)/clhbvs sweep configs/sweeps/monte-carlo.yaml --workers 2
 
 bench: $(STAMP)  ## time the paper run (100 s simulated) and print the real-time factor
 	$(BIN)/python -m clhbvs.bench

@@ -45,6 +45,14 @@ class SensorConfig(_Model):
     drop_probability: Annotated[float, Field(strict=True, ge=0, lt=1, allow_inf_nan=False)] = 0.0
 
 
+class BumpConfig(_Model):
+    """The camera is knocked at ``t_s``: its pose changes by a rotation and a translation."""
+
+    t_s: NonNegFloat
+    rotation_deg: Vec3 = [0.0, 0.0, 0.0]  # rotation vector, applied in the base frame
+    translation_m: Vec3 = [0.0, 0.0, 0.0]  # of the camera centre, in the base frame
+
+
 class CameraConfig(_Model):
     width_px: Annotated[int, Field(strict=True, gt=0)] = 640
     height_px: Annotated[int, Field(strict=True, gt=0)] = 480
@@ -64,6 +72,7 @@ class CameraConfig(_Model):
     supersample: Annotated[int, Field(strict=True, ge=1, le=8)] = 4
     background_gray: Annotated[int, Field(strict=True, ge=0, le=255)] = 80
     log_images_every: Annotated[int, Field(strict=True, ge=0)] = 5  # rendered: every n-th frame
+    bump: BumpConfig | None = None  # beyond the paper: the camera moves during the run
 
     @field_validator("K")
     @classmethod
@@ -134,6 +143,16 @@ class EstimatorConfig(_Model):
     d34_scale: PosFloat = 1.0  # multiplies the chosen d34 (a deliberate prior error)
     # low-pass filter of the regressor (Φ, y) before it enters Ψ_e; 0 = the paper's raw law
     regressor_filter_s: NonNegFloat = 0.0
+    # beyond the paper: freeze Ψ_e when λ_min(Ψ_e) ≥ sigma (default ϱ) instead of at T_e
+    window: Literal["fixed", "excitation"] = "fixed"
+    sigma: PosFloat | None = None
+    window_timeout_s: PosFloat | None = None  # excitation window: freeze anyway after this
+    # beyond the paper: recover d34 (metric scale) from the orthonormality of R̂
+    scale_recovery: Annotated[bool, Field(strict=True)] = False
+    scale_delay_s: NonNegFloat = 5.0
+    # beyond the paper: restart learning when the prediction error ε_p says the camera moved
+    change_detection: Annotated[bool, Field(strict=True)] = False
+    change_threshold: PosFloat = 6.0
 
     @field_validator("d34", mode="before")
     @classmethod
@@ -153,6 +172,7 @@ class Waypoint(_Model):
 
 
 class ExcitationConfig(_Model):
+    from_s: NonNegFloat = 0.0
     until_s: NonNegFloat = 25.0
     position_amplitude_m: Vec3 = [0.0, 0.0, 0.0]
     rotation_amplitude_deg: Vec3 = [0.0, 0.0, 0.0]
@@ -161,7 +181,8 @@ class ExcitationConfig(_Model):
 
 class TrajectoryConfig(_Model):
     waypoints: Annotated[list[Waypoint], Field(min_length=1)]
-    excitation: ExcitationConfig = ExcitationConfig()
+    # one excitation interval, or a list of them
+    excitation: ExcitationConfig | list[ExcitationConfig] = ExcitationConfig()
     reference: Waypoint | None = None  # pose of ℵ_r (t_s ignored); default: the first waypoint
     allow_leaving_view: Annotated[bool, Field(strict=True)] = False
     check_reachability: Annotated[bool, Field(strict=True)] = (

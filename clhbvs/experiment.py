@@ -22,6 +22,7 @@ from clhbvs.camera import (
     theta_from_D,
     y,
 )
+from clhbvs.change import ChangeDetector
 from clhbvs.config import ConfigError, ExperimentConfig
 from clhbvs.control import Y1, Y2, Gains, hbvs_law
 from clhbvs.errors import DegenerateMeasurement, HomographyMeasurer, extended_errors
@@ -37,7 +38,7 @@ from clhbvs.sensing import (
     faces_camera,
     in_image,
 )
-from clhbvs.trajectory import TagTrajectory, desired_features
+from clhbvs.trajectory import Excitation, TagTrajectory, desired_features
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,14 @@ class Setup:
 
 
 LINK_TF_EVERY = 3  # robot link frames are logged at 10 Hz (for viewers); the rest every tick
+
+
+def bumped_extrinsics(D: np.ndarray, rotation_deg, translation_m) -> np.ndarray:
+    """D after the camera is rotated (rotation vector in {B}, about its centre) and moved."""
+    R_base_cam = D[:, :3].T
+    c = -R_base_cam @ D[:, 3] + np.asarray(translation_m, float)
+    R_base_cam = rotvec_to_matrix(np.deg2rad(rotation_deg)) @ R_base_cam
+    return np.hstack([R_base_cam.T, (-R_base_cam.T @ c)[:, None]])
 
 
 def calibrated_reference(D_true: np.ndarray, rot_deg: float, trans_m: float, seed: int):
@@ -103,16 +112,22 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
     R0 = D_true[:, :3].T @ np.diag([1.0, -1.0, -1.0])
     tr = cfg.trajectory
     wps = tr.waypoints
-    exc = tr.excitation
+    excs = tr.excitation if isinstance(tr.excitation, list) else [tr.excitation]
     traj = TagTrajectory(
         times=[w.t_s for w in wps],
         positions=[w.position_m for w in wps],
         rotvecs=[np.deg2rad(w.rotation_deg) for w in wps],
         R0=R0,
-        exc_until=exc.until_s,
-        exc_pos_amp=exc.position_amplitude_m,
-        exc_rot_amp=np.deg2rad(exc.rotation_amplitude_deg),
-        exc_freq=exc.frequency_hz,
+        excitations=[
+            Excitation(
+                x.from_s,
+                x.until_s,
+                np.asarray(x.position_amplitude_m),
+                np.deg2rad(x.rotation_amplitude_deg),
+                np.asarray(x.frequency_hz),
+            )
+            for x in excs
+        ],
     )
     ref = tr.reference or wps[0]
     R_base_tag_ref = rotvec_to_matrix(np.deg2rad(ref.rotation_deg)) @ R0
@@ -314,7 +329,21 @@ def run_experiment(
     gains = Gains(np.array(c.Kp), np.array(c.Komega), c.lambda_v, c.lambda_omega)
     e = cfg.estimator
     est = Estimator(
-        e.kind, S.theta0, e.gamma, e.kappa, e.rho, e.t_e_s, e.tau_d_s, dt, e.regressor_filter_s
+        e.kind,
+        S.theta0,
+        e.gamma,
+        e.kappa,
+        e.rho,
+        e.t_e_s,
+        e.tau_d_s,
+        dt,
+        e.regressor_filter_s,
+        d34=S.d34_used,
+        window=e.window,
+        sigma=e.sigma,
+        window_timeout_s=e.window_timeout_s,
+        scale_recovery=e.scale_recovery,
+        scale_delay_s=e.scale_delay_s,
     )
     theta_true = theta_from_D(S.D_true)
     theta_ref, d34_ref = theta_from_D(S.D_ref), float(S.D_ref[2, 3])
@@ -323,6 +352,8 @@ def run_experiment(
     camera = make_camera(cfg, S, rng)
     lost = TargetLostPolicy(cfg, dt)
     image_every = cfg.camera.log_images_every
+    bump = cfg.camera.bump
+    detector = ChangeDetector(dt, threshold=e.change_threshold) if e.change_detection else None
     last: dict | None = None  # the last valid measurement, logged while the target is lost
     faults = FaultLog()
     norm_theta0 = float(np.linalg.norm(S.theta0))
@@ -341,10 +372,29 @@ def run_experiment(
         )
         for k in range(n_ticks):
             t = k * dt
+            if bump is not None and t >= bump.t_s - 1e-9 and camera.D is S.D_true:
+                camera.D = bumped_extrinsics(S.D_true, bump.rotation_deg, bump.translation_m)
+                theta_true = theta_from_D(camera.D)
+                cam_tf = (
+                    "base",
+                    "camera",
+                    -camera.D[:, :3].T @ camera.D[:, 3],
+                    matrix_to_quat_xyzw(camera.D[:, :3].T),
+                )
+                sink.write(
+                    "/clhbvs/events",
+                    t,
+                    {
+                        "t": t,
+                        "event": "camera_bumped",
+                        "detail": f"rotation {bump.rotation_deg} deg, "
+                        f"translation {bump.translation_m} m",
+                    },
+                )
             q9, qd9 = robot.joint_state()
             kin = robot.kinematics(q9)
-            R_est = project_to_so3(D_from_theta(est.theta_hat, S.d34_used)[:, :3]).T
-            t_est = D_from_theta(est.theta_hat, S.d34_used)[:, 3]
+            R_est = project_to_so3(D_from_theta(est.theta_hat, est.d34)[:, :3]).T
+            t_est = D_from_theta(est.theta_hat, est.d34)[:, 3]
             links = robot.link_poses() if k % LINK_TF_EVERY == 0 else []
             sink.write_transforms(
                 t,
@@ -360,7 +410,7 @@ def run_experiment(
                 sink.write_image("/camera/image", t, encode_image(obs.image), "jpeg")
             pose_d = S.trajectory.sample(t)
             des = desired_features(K, S.D_true, S.P_tag, pose_d, S.R_cam_tag_ref, S.z_ref)
-            theta_hat = est.theta_hat
+            theta_hat, d34_tick = est.theta_hat, est.d34
             meas = None
             if obs.pixels is not None:
                 try:
@@ -384,7 +434,7 @@ def run_experiment(
                 e_v, e_w = extended_errors(
                     pix[0], meas.alpha, meas.vartheta, des.p_ed, des.vartheta_d
                 )
-                D_hat = D_from_theta(theta_hat, S.d34_used)
+                D_hat = D_from_theta(theta_hat, est.d34)
                 law = hbvs_law(
                     K,
                     D_hat,
@@ -412,7 +462,7 @@ def run_experiment(
                 # (34): composite learning from Q_e's measured pixel and known base position
                 Y1_qd = Y1(K, pix[0], e_v, kin.J_v, kin.J_w, law.eta1, law.eta2) @ qd9[:7]
                 Y2_Kpe = Y2(kin.bx, law.pdot_er) @ law.eta1
-                xi = est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, S.d34_used), Y1_qd, Y2_Kpe)
+                xi = est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, est.d34), Y1_qd, Y2_Kpe)
                 if not np.all(np.isfinite(est.theta_hat)) or (
                     np.linalg.norm(est.theta_hat - S.theta0) > DIVERGED * max(1.0, norm_theta0)
                 ):
@@ -429,6 +479,14 @@ def run_experiment(
                         {"t": t, "event": "estimate_diverged", "detail": reason},
                     )
                     break
+                if detector is not None:
+                    eps = prediction_error(K, p_h, kin.bx, theta_hat, d34_tick)
+                    if detector.update(t, est.window.t_frozen, float(eps @ eps)):
+                        est.restart_learning(
+                            t,
+                            f"‖ε_p‖² rose {detector.ratio:.1f}× above its level after convergence",
+                        )
+                        detector.reset()
                 last = {
                     "p": pix.reshape(-1).tolist(),
                     "e_v": e_v.tolist(),
@@ -437,7 +495,7 @@ def run_experiment(
                     "alpha": meas.alpha,
                     "z_hat": law.z_hat,
                     "jp_cond": law.cond,
-                    "eps_p": prediction_error(K, p_h, kin.bx, theta_hat, S.d34_used).tolist(),
+                    "eps_p": prediction_error(K, p_h, kin.bx, theta_hat, d34_tick).tolist(),
                     "eps_p_ref": prediction_error(K, p_h, kin.bx, theta_ref, d34_ref).tolist(),
                 }
             else:
@@ -465,6 +523,7 @@ def run_experiment(
                     "alpha_d": des.alpha_d,
                     "z_d": des.z_d,
                     "theta_hat": theta_hat.tolist(),
+                    "d34_hat": d34_tick,
                     "xi": xi.tolist(),
                     "psi_min_eig": est.psi_min_eig,
                     "window_frozen": float(est.window.frozen),
@@ -477,13 +536,16 @@ def run_experiment(
                 {
                     "t": t,
                     "theta": theta_true.tolist(),
-                    "d34": float(S.D_true[2, 3]),
+                    "d34": float(camera.D[2, 3]),
                     "z": float(obs.depths_true[0]),
                     "p_true": obs.pixels_true.reshape(-1).tolist(),
                     "x_base": kin.bx[:3].tolist(),
                     "x_d_base": pose_d.p.tolist(),
                 },
             )
+            for te, name, detail in est.events:
+                sink.write("/clhbvs/events", te, {"t": te, "event": name, "detail": detail})
+            est.events.clear()
             if progress is not None and k % 30 == 0:
                 progress(t)
             if stop is not None and (why := stop()):

@@ -1,10 +1,10 @@
 """The desired tag-pose trajectory (the desired plane ℵ_d) and the desired features it produces.
 
 The pose of the tag frame in {B} is a C² function of time:
-position  p(t) = minimum-jerk interpolation of the waypoints + w(t)·excitation(t),
+position  p(t) = minimum-jerk interpolation of the waypoints + Σ w_k(t)·excitation_k(t),
 rotation  R(t) = exp([r(t)]×) R0,  r(t) likewise,
-with w(t) = sin³(π t / T_x) on [0, T_x] (zero with its first two derivatives at both ends) and
-excitation a sum of sinusoids, so that Q_e moves through genuinely 3-D positions inside the
+with w_k = sin³ over its interval [t0, t1] (zero with its first two derivatives at both ends) and
+each excitation a sum of sinusoids, so that Q_e moves through genuinely 3-D positions inside the
 learning window and interval excitation (Definition 1) can hold. Velocities are analytic.
 """
 
@@ -30,31 +30,45 @@ def _min_jerk(s: float) -> tuple[float, float]:
     return s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2
 
 
+@dataclass(frozen=True)
+class Excitation:
+    """w(t)·Σ sinusoids on [from_s, until_s], w = sin³(π (t − from_s)/(until_s − from_s))."""
+
+    from_s: float
+    until_s: float
+    pos_amp: np.ndarray  # (3,) m
+    rot_amp: np.ndarray  # (3,) rad
+    freq: np.ndarray  # (3,) Hz: position axis i uses f_i, rotation axis i uses f_(i+1 mod 3)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(position, velocity, rotation vector, its rate) offsets at t."""
+        if not (self.from_s < t < self.until_s):
+            z = np.zeros(3)
+            return z, z, z, z
+        a = np.pi / (self.until_s - self.from_s)
+        tau = t - self.from_s
+        sn, cs = np.sin(a * tau), np.cos(a * tau)
+        w, dw = sn**3, 3 * sn * sn * cs * a
+        om = 2 * np.pi * np.asarray(self.freq, float)
+        om_r = om[[1, 2, 0]]
+        sp, dsp = np.sin(om * t), om * np.cos(om * t)
+        sr, dsr = np.sin(om_r * t + 1.0), om_r * np.cos(om_r * t + 1.0)
+        return (
+            w * self.pos_amp * sp,
+            self.pos_amp * (dw * sp + w * dsp),
+            w * self.rot_amp * sr,
+            self.rot_amp * (dw * sr + w * dsr),
+        )
+
+
 class TagTrajectory:
-    def __init__(
-        self,
-        times: np.ndarray,
-        positions: np.ndarray,
-        rotvecs: np.ndarray,
-        R0: np.ndarray,
-        exc_until: float,
-        exc_pos_amp: np.ndarray,
-        exc_rot_amp: np.ndarray,
-        exc_freq: np.ndarray,
-    ):
-        """times (M,), positions (M, 3), rotvecs (M, 3) [rad, applied on the left of R0],
-        excitation: position amplitudes (3,) m, rotation amplitudes (3,) rad, frequencies (3,) Hz
-        (axis i of position uses f_i, of rotation f_(i+1 mod 3))."""
+    def __init__(self, times, positions, rotvecs, R0, excitations: list[Excitation] = ()):
+        """times (M,), positions (M, 3), rotvecs (M, 3) [rad, applied on the left of R0]."""
         self.times = np.asarray(times, float)
         self.positions = np.asarray(positions, float)
         self.rotvecs = np.asarray(rotvecs, float)
         self.R0 = np.asarray(R0, float)
-        self.exc_until = float(exc_until)
-        self.exc_pos_amp = np.asarray(exc_pos_amp, float)
-        self.exc_rot_amp = np.asarray(exc_rot_amp, float)
-        self.exc_freq = np.asarray(exc_freq, float)
-        self._om = 2 * np.pi * self.exc_freq
-        self._om_r = np.roll(self._om, -1)  # rotation axis i uses the next frequency
+        self.excitations = list(excitations)
 
     def _waypoints(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         ts = self.times
@@ -69,28 +83,12 @@ class TagTrajectory:
         dr = self.rotvecs[k + 1] - self.rotvecs[k]
         return self.positions[k] + s * dp, ds / T * dp, self.rotvecs[k] + s * dr, ds / T * dr
 
-    def _excitation(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        if not (0.0 < t < self.exc_until):
-            z = np.zeros(3)
-            return z, z, z, z
-        a = np.pi / self.exc_until
-        sn, cs = np.sin(a * t), np.cos(a * t)
-        w, dw = sn**3, 3 * sn * sn * cs * a
-        om, om_r = self._om, self._om_r
-        sp, dsp = np.sin(om * t), om * np.cos(om * t)
-        sr, dsr = np.sin(om_r * t + 1.0), om_r * np.cos(om_r * t + 1.0)
-        return (
-            w * self.exc_pos_amp * sp,
-            self.exc_pos_amp * (dw * sp + w * dsp),
-            w * self.exc_rot_amp * sr,
-            self.exc_rot_amp * (dw * sr + w * dsr),
-        )
-
     def sample(self, t: float) -> PoseSample:
         p, v, r, dr = self._waypoints(t)
-        ep, ev, er, edr = self._excitation(t)
-        r, dr = r + er, dr + edr
-        return PoseSample(p + ep, v + ev, rotvec_to_matrix(r) @ self.R0, left_jacobian(r) @ dr)
+        for exc in self.excitations:
+            ep, ev, er, edr = exc(t)
+            p, v, r, dr = p + ep, v + ev, r + er, dr + edr
+        return PoseSample(p, v, rotvec_to_matrix(r) @ self.R0, left_jacobian(r) @ dr)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@ import numpy as np
 
 from clhbvs.camera import look_at_extrinsics
 from clhbvs.frames import matrix_to_rotvec
-from clhbvs.trajectory import TagTrajectory, desired_features
+from clhbvs.trajectory import Excitation, TagTrajectory, desired_features
 
 K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
 D = look_at_extrinsics([1.808, 0.131, 0.726], [0.32, -0.05, 0.675])
@@ -16,10 +16,15 @@ def make():
         [[0.35, -0.15, 0.5], [0.3, -0.05, 0.56], [0.4, -0.2, 0.44], [0.33, -0.1, 0.52]],
         np.deg2rad([[0, 0, 0], [0, 6, 8], [5, -6, 0], [0, 0, -5]]),
         R0,
-        25.0,
-        [0.12, 0.15, 0.12],
-        np.deg2rad([6, 6, 6]),
-        [0.13, 0.21, 0.17],
+        [
+            Excitation(
+                0.0,
+                25.0,
+                np.array([0.12, 0.15, 0.12]),
+                np.deg2rad([6, 6, 6]),
+                np.array([0.13, 0.21, 0.17]),
+            )
+        ],
     )
 
 

@@ -24,6 +24,7 @@ TICK_FIELDS: dict[str, tuple[int, str]] = {
     "z_hat": (0, "estimated depth ẑ of Q_e (m)"),
     "z_d": (0, "desired depth z_d of Q_e (m)"),
     "theta_hat": (11, "estimate θ̂"),
+    "d34_hat": (0, "d34 used with θ̂ (changes only with estimator.scale_recovery)"),
     "xi": (11, "generalised prediction error ξ (32)"),
     "psi_min_eig": (0, "λ_min(Ψ_e)"),
     "window_frozen": (0, "1 once Ψ_e is frozen at T_e, else 0"),
