@@ -76,7 +76,7 @@ def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
         "theta_rel_error_final": float(rel[-1]),
         **_scale_fit(tick["theta_hat"][-1], theta[-1]),
         "d34_true": float(gt["d34"][-1]),
-        "d34_final": float(tick["d34_hat"][-1]),
+        "d34_final": float(tick["d34_hat"][-1]) if "d34_hat" in tick else None,
         "theta_convergence_time_s": convergence_time(t, rel),
         "pixel_error_rms_steady": steady_stat(pix_err, lambda x: np.sqrt(np.mean(x**2))),
         "pixel_error_max_steady": steady_stat(pix_err, np.max),

@@ -155,6 +155,9 @@ def read_log(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
     out: dict[str, dict[str, np.ndarray]] = {}
     for topic, fields in TOPICS.items():
         msgs = rows[topic]
+        if msgs:  # a log written before a field existed simply lacks it
+            known = set(msgs[0].DESCRIPTOR.fields_by_name)
+            fields = {k: v for k, v in fields.items() if k in known}
         out[topic] = {
             name: np.array(
                 [list(getattr(m, name)) if n else getattr(m, name) for m in msgs], float

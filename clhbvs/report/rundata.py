@@ -34,11 +34,21 @@ class RunData:
     @property
     def label(self) -> str:
         e = self.config.estimator
-        return {
+        base = {
             "composite": "CL-HBVS",
             "gradient": "adaptive HBVS (gradient)",
             "fixed": "calibrated (ViSP-style)",
         }[e.kind]
+        extras = [
+            name
+            for on, name in (
+                (e.window == "excitation", "excitation window"),
+                (e.scale_recovery, "scale recovery"),
+                (e.change_detection, "change detection"),
+            )
+            if on
+        ]
+        return base + "".join(f" + {x}" for x in extras)
 
     @property
     def t(self) -> np.ndarray:
