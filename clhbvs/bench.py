@@ -189,7 +189,7 @@ def tick_bench(n: int = 3000) -> dict:
     }
 
 
-def sweep_bench(jobs: int = 4, duration_s: float = 20.0) -> dict:
+def sweep_bench(jobs: int = 6, duration_s: float = 60.0) -> dict:
     """Throughput of ``clhbvs sweep`` with 1 and 2 local worker processes."""
     from clhbvs.sweep import run_sweep
 
@@ -223,6 +223,7 @@ def main(repeats: int = 3) -> dict:
         "closed loop + MCAP": [],
         "closed loop + MCAP + Rerun": [],
         "clhbvs run (set-up, loop, logs, metrics)": [],
+        "rendered camera, no logging": [],
         "rendered camera: clhbvs run": [],
     }
     cfg_r = cfg.model_copy(update={"camera": cfg.camera.model_copy(update={"model": "rendered"})})
@@ -306,6 +307,17 @@ def main(repeats: int = 3) -> dict:
         f"corner RMS {v['corner_rms_px_noise_free']:.4f} px noise-free, "
         f"{v['corner_rms_px_default_noise']:.4f} px at {v['default_noise_std_gray']:g} grey "
         f"levels ({v['frames']} poses)"
+    )
+    tk = result["tick"]
+    print(
+        f"control tick: controller {tk['controller_us']:.0f} µs + estimator "
+        f"{tk['estimator_us']:.0f} µs = {tk['controller_plus_estimator_us']:.0f} µs (median)"
+    )
+    sw = result["sweep"]
+    print(
+        f"sweep of {sw['jobs']} × {sw['job_sim_s']:g} s jobs: 1 worker "
+        f"{sw['workers_1']['wall_s']:.1f} s, 2 workers {sw['workers_2']['wall_s']:.1f} s "
+        f"(speed-up {sw['speedup_2_vs_1']:.2f}×)"
     )
     print(f"clhbvs plot (load log + all figures, 2 workers): {result['plot_wall_s_median']:.2f} s")
     (ROOT / "bench.json").write_text(json.dumps(result, indent=2) + "\n")

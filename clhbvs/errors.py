@@ -29,13 +29,16 @@ class DegenerateMeasurement(ValueError):
 
 def min_triangle_area(p: np.ndarray) -> float:
     """Smallest area of the triangles formed by three of the points.  p: (N, 2) pixels."""
-    n, best = len(p), np.inf
+    pts = p.tolist()  # plain floats: far cheaper than numpy scalars for a handful of points
+    n, best = len(pts), float("inf")
     for i in range(n):
+        xi, yi = pts[i]
         for j in range(i + 1, n):
+            ax, ay = pts[j][0] - xi, pts[j][1] - yi
             for k in range(j + 1, n):
-                a, b = p[j] - p[i], p[k] - p[i]
-                best = min(best, 0.5 * abs(a[0] * b[1] - a[1] * b[0]))
-    return float(best)
+                bx, by = pts[k][0] - xi, pts[k][1] - yi
+                best = min(best, 0.5 * abs(ax * by - ay * bx))
+    return best
 
 
 @dataclass(frozen=True)
