@@ -61,8 +61,17 @@ def B(gamma: np.ndarray) -> np.ndarray:
 
 
 def Phi(K: np.ndarray, eta: np.ndarray, gamma: np.ndarray) -> np.ndarray:
-    """(9): Φ(η, γ) = B(γ)(k ηᵀ − Kᵀ)  (11, 3).  η: (3,), γ: (4,)."""
-    return B(gamma) @ (np.outer(K_AXIS, eta) - K.T)
+    """(9): Φ(η, γ) = B(γ)(k ηᵀ − Kᵀ)  (11, 3).  η: (3,), γ: (4,).
+
+    Row block i of B(γ)M is γ ⊗ M_i (γ[0:3] for the last), M = k ηᵀ − Kᵀ.
+    """
+    M = -K.T
+    M[2] += eta
+    out = np.empty((11, 3))
+    out[0:4] = np.multiply.outer(gamma, M[0])
+    out[4:8] = np.multiply.outer(gamma, M[1])
+    out[8:11] = np.multiply.outer(gamma[:3], M[2])
+    return out
 
 
 def y(K: np.ndarray, eta: np.ndarray, gamma: np.ndarray, d34: float) -> np.ndarray:

@@ -81,6 +81,36 @@ def Y1(
     return out
 
 
+def Y1_times_qdot(
+    K: np.ndarray,
+    p: np.ndarray,
+    e_v: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    eta1: np.ndarray,
+    eta2: np.ndarray,
+) -> np.ndarray:
+    """Y1 q̇ of (34) without forming Y1: with v = J_v q̇ (4,) and ω = J_ω q̇ (3,), block k of
+    Y1 q̇ is [ω; 0] η2_k − v c_k (the last block keeps 3 rows), c as in Y1.  (11,)"""
+    eta = np.array([p[0], p[1], 0.0]) - 0.5 * e_v
+    c = -K.T @ eta1
+    c[2] += eta @ eta1
+    out = np.empty(11)
+    out[0:3] = w * eta2[0] - v[0:3] * c[0]
+    out[3] = -v[3] * c[0]
+    out[4:7] = w * eta2[1] - v[0:3] * c[1]
+    out[7] = -v[3] * c[1]
+    out[8:11] = w * eta2[2] - v[0:3] * c[2]
+    return out
+
+
+def Y2_times(bx: np.ndarray, eta: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Y2(q, η) x = B(bx) k (ηᵀx) without forming Y2.  (11,)"""
+    out = np.zeros(11)
+    out[8:11] = bx[:3] * float(eta @ x)
+    return out
+
+
 def Y2(bx: np.ndarray, eta: np.ndarray) -> np.ndarray:
     """Property 3, (28): Y2(q, η) = B(bx) k ηᵀ  (11, 3), so ẑ η = Y2ᵀ θ̂ + d34 η."""
     out = np.zeros((11, 3))

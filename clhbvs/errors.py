@@ -16,6 +16,7 @@ from clhbvs.homography import (
     estimate_homography,
     euclidean_homography,
     infer_plane_normal,
+    normalise,
     plane_basis,
     rotation_given_normal,
 )
@@ -56,6 +57,7 @@ class HomographyMeasurer:
         self.K_inv = np.linalg.inv(self.K)
         self.p_ref = np.asarray(p_ref, float)  # (N, 2)
         self.x_ref = np.c_[self.p_ref, np.ones(len(self.p_ref))] @ self.K_inv.T  # (N, 3)
+        self._ref = normalise(self.p_ref)
         self._n_r: np.ndarray | None = None
         self._basis: np.ndarray | None = None
 
@@ -69,7 +71,7 @@ class HomographyMeasurer:
         self._basis = plane_basis(self._n_r)
 
     def H_alpha(self, p: np.ndarray) -> tuple[np.ndarray, float]:
-        G = estimate_homography(self.p_ref, p)
+        G = estimate_homography(self.p_ref, p, self._ref)
         return euclidean_homography(G, self.K, self.K_inv, self.x_ref[0])
 
     def fix_normal(self, frames: list[np.ndarray]) -> np.ndarray:

@@ -24,7 +24,7 @@ from clhbvs.camera import (
 )
 from clhbvs.change import ChangeDetector
 from clhbvs.config import ConfigError, ExperimentConfig
-from clhbvs.control import Y1, Y2, Gains, hbvs_law
+from clhbvs.control import Gains, Y1_times_qdot, Y2_times, hbvs_law
 from clhbvs.errors import DegenerateMeasurement, HomographyMeasurer, extended_errors
 from clhbvs.estimator import Estimator
 from clhbvs.frames import matrix_to_quat_xyzw, project_to_so3, rotvec_to_matrix
@@ -358,6 +358,13 @@ def run_experiment(
     faults = FaultLog()
     norm_theta0 = float(np.linalg.norm(S.theta0))
 
+    # the desired trajectory is a known function of time: generate it ahead of the loop, as a
+    # real-time reference generator would (≈ 70 µs a tick that the control tick need not pay)
+    reference = [S.trajectory.sample(k * dt) for k in range(n_ticks)]
+    desired = [
+        desired_features(K, S.D_true, S.P_tag, pose, S.R_cam_tag_ref, S.z_ref) for pose in reference
+    ]
+
     client = pb.connect(pb.DIRECT)
     try:
         robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag, cfg.robot.velocity_gain)
@@ -408,8 +415,7 @@ def run_experiment(
             obs = camera.observe(kin.bx[:3], kin.R_base_tag)
             if obs.image is not None and image_every and k % image_every == 0:
                 sink.write_image("/camera/image", t, encode_image(obs.image), "jpeg")
-            pose_d = S.trajectory.sample(t)
-            des = desired_features(K, S.D_true, S.P_tag, pose_d, S.R_cam_tag_ref, S.z_ref)
+            pose_d, des = reference[k], desired[k]
             theta_hat, d34_tick = est.theta_hat, est.d34
             meas = None
             if obs.pixels is not None:
@@ -460,8 +466,11 @@ def run_experiment(
                 )
                 p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
                 # (34): composite learning from Q_e's measured pixel and known base position
-                Y1_qd = Y1(K, pix[0], e_v, kin.J_v, kin.J_w, law.eta1, law.eta2) @ qd9[:7]
-                Y2_Kpe = Y2(kin.bx, law.pdot_er) @ law.eta1
+                qd7 = qd9[:7]
+                Y1_qd = Y1_times_qdot(
+                    K, pix[0], e_v, kin.J_v @ qd7, kin.J_w @ qd7, law.eta1, law.eta2
+                )
+                Y2_Kpe = Y2_times(kin.bx, law.pdot_er, law.eta1)
                 xi = est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, est.d34), Y1_qd, Y2_Kpe)
                 if not np.all(np.isfinite(est.theta_hat)) or (
                     np.linalg.norm(est.theta_hat - S.theta0) > DIVERGED * max(1.0, norm_theta0)

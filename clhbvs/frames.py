@@ -15,6 +15,8 @@ Frame convention (used everywhere in clhbvs):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _EPS = 1e-9
@@ -46,13 +48,20 @@ def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
 
     Numerically robust near φ = 0 (first-order) and φ = π (axis from the symmetric part).
     """
-    cos_phi = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
-    phi = float(np.arccos(cos_phi))
-    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # sin φ · μ
+    r = R.tolist()
+    cos_phi = min(1.0, max(-1.0, 0.5 * (r[0][0] + r[1][1] + r[2][2] - 1.0)))
+    phi = math.acos(cos_phi)
+    wx, wy, wz = (
+        0.5 * (r[2][1] - r[1][2]),
+        0.5 * (r[0][2] - r[2][0]),
+        0.5 * (r[1][0] - r[0][1]),
+    )  # sin φ · μ
     if phi < 1e-6:
-        return w  # sin φ ≈ φ
+        return np.array([wx, wy, wz])  # sin φ ≈ φ
     if phi < np.pi - 1e-4:
-        return w * (phi / np.sin(phi))  # (15): [μ]× = (R − Rᵀ) / (2 sin φ)
+        f = phi / math.sin(phi)  # (15): [μ]× = (R − Rᵀ) / (2 sin φ)
+        return np.array([wx * f, wy * f, wz * f])
+    w = np.array([wx, wy, wz])
     # near π: R ≈ 2μμᵀ − I, take the largest column of (R + I)/2 for the axis
     M = 0.5 * (R + np.eye(3))
     k = int(np.argmax(np.diag(M)))
@@ -63,7 +72,7 @@ def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
 
 
 def _sinc(x: float) -> float:
-    return 1.0 if abs(x) < 1e-12 else float(np.sin(x) / x)
+    return 1.0 if abs(x) < 1e-12 else math.sin(x) / x
 
 
 def L_omega(rv: np.ndarray) -> np.ndarray:
@@ -71,12 +80,19 @@ def L_omega(rv: np.ndarray) -> np.ndarray:
 
     L_ω = I − (φ/2)[μ]× + (1 − sinc(φ)/sinc²(φ/2)) [μ]×².   rv: (3,) → (3, 3)
     """
-    phi = float(np.linalg.norm(rv))
+    x, y, z = float(rv[0]), float(rv[1]), float(rv[2])
+    phi = math.sqrt(x * x + y * y + z * z)
     if phi < 1e-9:
         return np.eye(3) - 0.5 * skew(rv)
-    S = skew(rv / phi)
-    c = 1.0 - _sinc(phi) / _sinc(0.5 * phi) ** 2
-    return np.eye(3) - 0.5 * phi * S + c * S @ S
+    c = (1.0 - _sinc(phi) / _sinc(0.5 * phi) ** 2) / (phi * phi)  # on [ϑ]×² = φ² [μ]×²
+    h = -0.5
+    return np.array(
+        [  # I + h [ϑ]× + c [ϑ]×²
+            [1.0 - c * (y * y + z * z), -h * z + c * x * y, h * y + c * x * z],
+            [h * z + c * x * y, 1.0 - c * (x * x + z * z), -h * x + c * y * z],
+            [-h * y + c * x * z, h * x + c * y * z, 1.0 - c * (x * x + y * y)],
+        ]
+    )
 
 
 def left_jacobian(rv: np.ndarray) -> np.ndarray:
@@ -94,8 +110,11 @@ def left_jacobian(rv: np.ndarray) -> np.ndarray:
 def project_to_so3(M: np.ndarray) -> np.ndarray:
     """Nearest rotation matrix (orthogonal Procrustes, det = +1).  M: (3, 3) → (3, 3)."""
     U, _, Vt = np.linalg.svd(M)
-    S = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return U @ S @ Vt
+    R = U @ Vt
+    if np.dot(R[0], cross3(R[1], R[2])) < 0:  # det −1: flip the least significant axis
+        U[:, 2] = -U[:, 2]
+        R = U @ Vt
+    return R
 
 
 def quat_xyzw_to_matrix(q) -> np.ndarray:

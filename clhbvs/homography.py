@@ -7,6 +7,7 @@ unit normal of the reference plane ℵ_r in {C} with n_rᵀ X = d_r for points X
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,18 +15,27 @@ import numpy as np
 from clhbvs.frames import cross3, project_to_so3, skew
 
 
-def _normalising_transform(pts: np.ndarray) -> np.ndarray:
-    """Hartley normalisation: centroid to 0, mean distance √2.  pts: (N, 2) → T (3, 3)."""
-    c = pts.mean(axis=0)
-    d = np.mean(np.linalg.norm(pts - c, axis=1))
-    s = np.sqrt(2.0) / max(d, 1e-12)
-    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+def normalise(pts: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Hartley normalisation: centroid to 0, mean distance √2.
+
+    pts: (N, 2) → (scale s, centroid c (2,), homogeneous normalised points (N, 3)).
+    """
+    xy = pts.tolist()  # a handful of points: plain floats beat numpy's per-call overhead
+    n = len(xy)
+    cx, cy = sum(p[0] for p in xy) / n, sum(p[1] for p in xy) / n
+    d = sum(math.hypot(p[0] - cx, p[1] - cy) for p in xy) / n
+    s = math.sqrt(2.0) / max(d, 1e-12)
+    a = np.array([[(p[0] - cx) * s, (p[1] - cy) * s, 1.0] for p in xy])
+    return s, np.array([cx, cy]), a
 
 
-def estimate_homography(p_ref: np.ndarray, p_cur: np.ndarray) -> np.ndarray:
+def estimate_homography(
+    p_ref: np.ndarray, p_cur: np.ndarray, ref: tuple | None = None
+) -> np.ndarray:
     """Projective homography G of (4), p_cur ∝ G p_ref, by the normalised DLT.
 
     p_ref, p_cur: (N, 2) pixel coordinates, N ≥ 4 → G (3, 3) with ‖G‖_F = 1.
+    ``ref``: normalise(p_ref), when the reference points are fixed (it is then reused).
     """
     p_ref = np.asarray(p_ref, float)
     p_cur = np.asarray(p_cur, float)
@@ -34,11 +44,8 @@ def estimate_homography(p_ref: np.ndarray, p_cur: np.ndarray) -> np.ndarray:
     n = p_ref.shape[0]
     if n < 4:
         raise ValueError(f"a homography needs at least 4 correspondences, got {n}")
-    T1, T2 = _normalising_transform(p_ref), _normalising_transform(p_cur)
-    a = np.ones((n, 3))
-    a[:, :2] = p_ref * T1[0, 0] + T1[:2, 2]
-    b = np.ones((n, 3))
-    b[:, :2] = p_cur * T2[0, 0] + T2[:2, 2]
+    s1, c1, a = normalise(p_ref) if ref is None else ref
+    s2, c2, b = normalise(p_cur)
     A = np.zeros((2 * n, 9))
     A[0::2, 3:6] = -a
     A[0::2, 6:9] = b[:, 1:2] * a
@@ -53,8 +60,8 @@ def estimate_homography(p_ref: np.ndarray, p_cur: np.ndarray) -> np.ndarray:
     if Gn is None:
         _, _, Vt = np.linalg.svd(A)  # least squares: the right singular vector of σ_min
         Gn = Vt[-1].reshape(3, 3)
-    s2, c2 = T2[0, 0], T2[:2, 2]
-    T2_inv = np.array([[1 / s2, 0.0, -c2[0] / s2], [0.0, 1 / s2, -c2[1] / s2], [0.0, 0.0, 1.0]])
+    T1 = np.array([[s1, 0.0, -s1 * c1[0]], [0.0, s1, -s1 * c1[1]], [0.0, 0.0, 1.0]])
+    T2_inv = np.array([[1 / s2, 0.0, c2[0]], [0.0, 1 / s2, c2[1]], [0.0, 0.0, 1.0]])
     G = T2_inv @ Gn @ T1
     return G / np.linalg.norm(G)
 

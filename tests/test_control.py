@@ -27,6 +27,21 @@ def test_property2_Y1(rng):
         assert np.allclose(Y1(K, p, e_v, J_v, J_w, eta1, eta2).T @ theta_from_D(D), lhs)
 
 
+def test_products_without_forming_Y1_Y2(rng):
+    """Y1 q̇ and Y2 x computed from J_v q̇, J_ω q̇ equal the products with the matrices."""
+    from clhbvs.control import Y1_times_qdot, Y2_times
+
+    for _ in range(100):
+        p, e_v = rng.normal(scale=300, size=2), rng.normal(size=3)
+        J_v = np.vstack([rng.normal(size=(3, 7)), np.zeros((1, 7))])
+        J_w = rng.normal(size=(3, 7))
+        eta1, eta2, qd = rng.normal(size=3), rng.normal(size=3), rng.normal(size=7)
+        full = Y1(K, p, e_v, J_v, J_w, eta1, eta2) @ qd
+        assert np.allclose(Y1_times_qdot(K, p, e_v, J_v @ qd, J_w @ qd, eta1, eta2), full)
+        bx, eta, x = np.append(rng.normal(size=3), 1.0), rng.normal(size=3), rng.normal(size=3)
+        assert np.allclose(Y2_times(bx, eta, x), Y2(bx, eta) @ x)
+
+
 def test_property3_Y2(rng):
     """(28): ẑ η = Y2ᵀ θ̂ + d34 η with ẑ = d̂3ᵀ bx."""
     for _ in range(100):
