@@ -196,7 +196,7 @@ def tick_bench(n: int = 3000) -> dict:
     }
 
 
-def sweep_bench(jobs: int = 6, duration_s: float = 60.0) -> dict:
+def sweep_bench(jobs: int = 6, duration_s: float = 100.0) -> dict:
     """Throughput of ``clhbvs sweep`` with 1 and 2 local worker processes."""
     from clhbvs.sweep import run_sweep
 

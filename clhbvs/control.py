@@ -126,7 +126,7 @@ class Gains:
     lambda_w: float
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class LawOutput:
     qdot_c: np.ndarray  # (n,)
     eta1: np.ndarray  # K_p e_v

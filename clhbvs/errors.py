@@ -42,7 +42,7 @@ def min_triangle_area(p: np.ndarray) -> float:
     return best
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class PoseMeasurement:
     R_tilde: np.ndarray  # R̃ = R Rᵣᵀ (3, 3)
     alpha: float  # α = z_r / z of Q_e

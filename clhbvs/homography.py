@@ -37,10 +37,13 @@ def estimate_homography(
     p_ref, p_cur: (N, 2) pixel coordinates, N ≥ 4 → G (3, 3) with ‖G‖_F = 1.
     ``ref``: normalise(p_ref), when the reference points are fixed (it is then reused).
     """
-    p_ref = np.asarray(p_ref, float)
-    p_cur = np.asarray(p_cur, float)
-    if p_ref.shape != p_cur.shape or p_ref.ndim != 2 or p_ref.shape[1] != 2:
-        raise ValueError(f"point arrays must both be (N, 2), got {p_ref.shape} and {p_cur.shape}")
+    if ref is None or p_cur.shape != p_ref.shape:  # the per-tick path has checked shapes once
+        p_ref = np.asarray(p_ref, float)
+        p_cur = np.asarray(p_cur, float)
+        if p_ref.shape != p_cur.shape or p_ref.ndim != 2 or p_ref.shape[1] != 2:
+            raise ValueError(
+                f"point arrays must both be (N, 2), got {p_ref.shape} and {p_cur.shape}"
+            )
     n = p_ref.shape[0]
     if n < 4:
         raise ValueError(f"a homography needs at least 4 correspondences, got {n}")
@@ -66,6 +69,27 @@ def estimate_homography(
     return G / np.linalg.norm(G)
 
 
+def middle_singular_value(M: np.ndarray) -> float:
+    """σ2 of a 3×3 matrix: √ of the middle eigenvalue of MᵀM by the closed-form (trigonometric)
+    solution of its characteristic cubic — a few µs, against ≈ 15 µs for a general SVD."""
+    A = (M.T @ M).tolist()
+    a, b, c = A[0][0], A[1][1], A[2][2]
+    d, e, f = A[0][1], A[1][2], A[0][2]
+    q = (a + b + c) / 3.0
+    p1 = d * d + e * e + f * f
+    p2 = (a - q) ** 2 + (b - q) ** 2 + (c - q) ** 2 + 2.0 * p1
+    if p2 < 1e-30 * max(q * q, 1e-300):  # a multiple of the identity
+        return math.sqrt(max(q, 0.0))
+    p = math.sqrt(p2 / 6.0)
+    ba, bb, bc = (a - q) / p, (b - q) / p, (c - q) / p
+    bd, be, bf = d / p, e / p, f / p
+    r = 0.5 * (ba * (bb * bc - be * be) - bd * (bd * bc - be * bf) + bf * (bd * be - bb * bf))
+    phi = math.acos(min(1.0, max(-1.0, r))) / 3.0
+    l1 = q + 2.0 * p * math.cos(phi)
+    l3 = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    return math.sqrt(max(3.0 * q - l1 - l3, 0.0))
+
+
 def euclidean_homography(
     G: np.ndarray, K: np.ndarray, K_inv: np.ndarray, x_r1: np.ndarray
 ) -> tuple[np.ndarray, float]:
@@ -74,7 +98,7 @@ def euclidean_homography(
     Returns (H, α) with α = z_r/z = 1 / (e3ᵀ H x_r1) the depth ratio of Q_e (1), (4).
     """
     H = K_inv @ G @ K
-    H = H / np.linalg.svd(H, compute_uv=False)[1]
+    H = H / middle_singular_value(H)
     s = H[2] @ x_r1
     if s < 0:
         H, s = -H, -s

@@ -38,6 +38,18 @@ def test_dlt_exact_and_overdetermined(rng):
         assert np.allclose(Ge / Ge[2, 2], G / G[2, 2], rtol=1e-6, atol=1e-8)
 
 
+def test_middle_singular_value(rng):
+    from clhbvs.homography import middle_singular_value
+
+    for _ in range(500):
+        M = rng.normal(size=(3, 3)) * rng.uniform(0.01, 100)
+        assert np.isclose(
+            middle_singular_value(M), np.linalg.svd(M, compute_uv=False)[1], rtol=1e-9
+        )
+    assert np.isclose(middle_singular_value(2 * np.eye(3)), 2.0)
+    assert np.isclose(middle_singular_value(np.diag([3.0, 1.0, 1.0])), 1.0)
+
+
 def test_dlt_rejects_bad_input():
     with pytest.raises(ValueError, match="at least 4"):
         estimate_homography(np.zeros((3, 2)), np.zeros((3, 2)))
