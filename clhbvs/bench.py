@@ -17,11 +17,7 @@ import pybullet as pb
 
 from clhbvs.config import load_config
 from clhbvs.experiment import build_setup, run_experiment
-from clhbvs.recording.mcap_log import McapLog
-from clhbvs.recording.rerun_log import RerunRecorder
 from clhbvs.recording.sink import FanOut, Sink
-from clhbvs.report.figures import write_figures
-from clhbvs.report.rundata import load_run
 from clhbvs.robot import Panda
 from clhbvs.runner import run_to_dir
 
@@ -221,6 +217,12 @@ def sweep_bench(jobs: int = 6, duration_s: float = 100.0) -> dict:
 
 
 def main(repeats: int = 3) -> dict:
+    # heavy imports here, not at module level: spawned sweep workers re-import this module
+    from clhbvs.recording.mcap_log import McapLog
+    from clhbvs.recording.rerun_log import RerunRecorder
+    from clhbvs.report.figures import write_figures
+    from clhbvs.report.rundata import load_run
+
     cfg = load_config(ROOT / "configs" / "paper.yaml")
     setup = build_setup(cfg)
     sim = cfg.duration_s
