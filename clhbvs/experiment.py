@@ -400,8 +400,9 @@ def run_experiment(
                 )
             q9, qd9 = robot.joint_state()
             kin = robot.kinematics(q9)
-            R_est = project_to_so3(D_from_theta(est.theta_hat, est.d34)[:, :3]).T
-            t_est = D_from_theta(est.theta_hat, est.d34)[:, 3]
+            D_est = D_from_theta(est.theta_hat, est.d34)  # where θ̂ puts the camera (viewers)
+            R_est = project_to_so3(D_est[:, :3]).T
+            t_est = D_est[:, 3]
             links = robot.link_poses() if k % LINK_TF_EVERY == 0 else []
             sink.write_transforms(
                 t,

@@ -84,7 +84,7 @@ def write_table(rows: list[dict], out: Path) -> list[Path]:
 def write_overlays(runs: list[RunData], out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
-    from clhbvs.report.figures import STYLE, _mark_subtasks
+    from clhbvs.report.figures import STYLE, _mark_subtasks, save_figure
 
     series = [
         (
@@ -114,10 +114,7 @@ def write_overlays(runs: list[RunData], out: Path) -> list[Path]:
         axs[0].legend(fontsize=7)
         axs[0].set_title("comparison of runs of the same experiment")
         fig.tight_layout()
-        for ext in ("png", "pdf"):
-            fig.savefig(out / f"compare.{ext}")
-            written.append(out / f"compare.{ext}")
-        plt.close(fig)
+        save_figure(fig, out, "compare", written)
     return written
 
 

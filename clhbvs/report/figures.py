@@ -227,7 +227,8 @@ def fig_excitation(run: RunData) -> plt.Figure:
     return fig
 
 
-def _save(fig: plt.Figure, out: Path, stem: str, written: list[Path]) -> None:
+def save_figure(fig: plt.Figure, out: Path, stem: str, written: list[Path]) -> None:
+    """Write ``fig`` as out/stem.png and out/stem.pdf, append both paths, close it."""
     for ext in ("png", "pdf"):
         path = out / f"{stem}.{ext}"
         fig.savefig(path)
@@ -252,7 +253,7 @@ def _render(task: str, run: RunData, out: Path) -> list[Path]:
             _mark_subtasks(ax, run)
         else:
             fig = OTHER_FIGURES[task](run)
-        _save(fig, out, task, written)
+        save_figure(fig, out, task, written)
     return written
 
 

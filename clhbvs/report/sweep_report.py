@@ -138,7 +138,7 @@ def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from clhbvs.report.figures import STYLE
+    from clhbvs.report.figures import STYLE, save_figure
 
     group_axis = axes[0] if axes else None
     groups = sorted({json.dumps(r[group_axis]) for r in rows}) if group_axis else ["all"]
@@ -172,10 +172,7 @@ def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
         ax.set_ylabel(r"$\|\tilde\theta\| / \|\theta\|$ (%)")
         ax.set_title("parameter error over time: median, IQR and 10–90 % band")
         ax.legend()
-        for ext in ("png", "pdf"):
-            fig.savefig(out / f"theta_error_bands.{ext}")
-            written.append(out / f"theta_error_bands.{ext}")
-        plt.close(fig)
+        save_figure(fig, out, "theta_error_bands", written)
 
         fig, axs = plt.subplots(1, 2, figsize=(10, 4))
         for gi, g in enumerate(groups):
@@ -209,10 +206,7 @@ def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
         if axs[1].has_data():
             axs[1].legend()
         fig.tight_layout()
-        for ext in ("png", "pdf"):
-            fig.savefig(out / f"final_error_and_convergence.{ext}")
-            written.append(out / f"final_error_and_convergence.{ext}")
-        plt.close(fig)
+        save_figure(fig, out, "final_error_and_convergence", written)
     return written
 
 
