@@ -120,10 +120,11 @@ def vision_bench(n: int = 200) -> dict:
 def tick_bench(n: int = 3000) -> dict:
     """µs per control tick of the controller (image → errors → (25)) and of the estimator
     ((27), (28), (11) and one step of (34) inside the learning window), pybullet excluded."""
-    from clhbvs.camera import D_from_theta, Phi, project, y
-    from clhbvs.control import Gains, Y1_times_qdot, Y2_times, hbvs_law
-    from clhbvs.errors import HomographyMeasurer, extended_errors
+    from clhbvs.camera import project
+    from clhbvs.control import Gains
+    from clhbvs.errors import HomographyMeasurer
     from clhbvs.estimator import Estimator
+    from clhbvs.experiment import control_law_tick, learning_tick
     from clhbvs.trajectory import desired_features
 
     cfg = load_config(ROOT / "configs" / "paper.yaml")
@@ -139,7 +140,16 @@ def tick_bench(n: int = 3000) -> dict:
     K, c, e = S.K, cfg.controller, cfg.estimator
     gains = Gains(np.array(c.Kp), np.array(c.Komega), c.lambda_v, c.lambda_omega)
     est = Estimator(
-        e.kind, S.theta0, e.gamma, e.kappa, e.rho, 1e9, e.tau_d_s, 1 / 30, e.regressor_filter_s
+        e.kind,
+        S.theta0,
+        e.gamma,
+        e.kappa,
+        e.rho,
+        1e9,
+        e.tau_d_s,
+        1 / 30,
+        e.regressor_filter_s,
+        d34=S.d34_used,
     )  # T_e never reached: the window stays live
     meas = HomographyMeasurer(K, S.p_ref)
     meas.n_r = S.n_r
@@ -159,27 +169,9 @@ def tick_bench(n: int = 3000) -> dict:
         pix = pix0 + rng.normal(0, 0.2, pix0.shape)
         t0 = time.perf_counter()
         m = meas.measure(pix)
-        des = desired[k]
-        e_v, e_w = extended_errors(pix[0], m.alpha, m.vartheta, des.p_ed, des.vartheta_d)
-        law = hbvs_law(
-            K,
-            D_from_theta(est.theta_hat, S.d34_used),
-            gains,
-            pix[0],
-            kin.bx,
-            kin.J_v,
-            kin.J_w,
-            e_v,
-            e_w,
-            m.vartheta,
-            des.pdot_ed,
-            des.varthetadot_d,
-        )
+        e_v, _, law = control_law_tick(K, gains, est.theta_hat, est.d34, pix, m, kin, desired[k])
         t1 = time.perf_counter()
-        p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
-        Y1q = Y1_times_qdot(K, pix[0], e_v, kin.J_v @ qd, kin.J_w @ qd, law.eta1, law.eta2)
-        Y2e = Y2_times(kin.bx, law.pdot_er, law.eta1)
-        est.step(k / 30, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, S.d34_used), Y1q, Y2e)
+        learning_tick(K, est, k / 30, pix, e_v, kin, qd, law)
         t2 = time.perf_counter()
         t_ctrl.append(t1 - t0)
         t_est.append(t2 - t1)

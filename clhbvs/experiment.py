@@ -233,6 +233,34 @@ class RunResult:
     setup: Setup
 
 
+def control_law_tick(K, gains: Gains, theta_hat, d34: float, pix, meas, kin, des):
+    """Errors (13), (18) and the HBVS law (24)–(25) for one measured tick → (e_v, e_ω, law)."""
+    e_v, e_w = extended_errors(pix[0], meas.alpha, meas.vartheta, des.p_ed, des.vartheta_d)
+    law = hbvs_law(
+        K,
+        D_from_theta(theta_hat, d34),
+        gains,
+        pix[0],
+        kin.bx,
+        kin.J_v,
+        kin.J_w,
+        e_v,
+        e_w,
+        meas.vartheta,
+        des.pdot_ed,
+        des.varthetadot_d,
+    )
+    return e_v, e_w, law
+
+
+def learning_tick(K, est: Estimator, t: float, pix, e_v, kin, qd7, law) -> np.ndarray:
+    """One step of (34) from Q_e's measured pixel and its known base position → ξ (32)."""
+    p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
+    Y1_qd = Y1_times_qdot(K, pix[0], e_v, kin.J_v @ qd7, kin.J_w @ qd7, law.eta1, law.eta2)
+    Y2_Kpe = Y2_times(kin.bx, law.pdot_er, law.eta1)
+    return est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, est.d34), Y1_qd, Y2_Kpe)
+
+
 def make_camera(cfg: ExperimentConfig, S: Setup, rng: np.random.Generator):
     c = cfg.camera
     if c.model == "ideal":
@@ -438,24 +466,7 @@ def run_experiment(
                         },
                     )
                 lost.seen(t, q9[:7])
-                e_v, e_w = extended_errors(
-                    pix[0], meas.alpha, meas.vartheta, des.p_ed, des.vartheta_d
-                )
-                D_hat = D_from_theta(theta_hat, est.d34)
-                law = hbvs_law(
-                    K,
-                    D_hat,
-                    gains,
-                    pix[0],
-                    kin.bx,
-                    kin.J_v,
-                    kin.J_w,
-                    e_v,
-                    e_w,
-                    meas.vartheta,
-                    des.pdot_ed,
-                    des.varthetadot_d,
-                )
+                e_v, e_w, law = control_law_tick(K, gains, theta_hat, d34_tick, pix, meas, kin, des)
                 qd_c = robot.limit_command(q9, law.qdot_c)
                 faults.update(t, "joint_limit", robot.at_limit(q9), sink)
                 faults.update(
@@ -466,13 +477,7 @@ def run_experiment(
                     f"cond(Ĵ_p) = {law.cond:.3g}",
                 )
                 p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
-                # (34): composite learning from Q_e's measured pixel and known base position
-                qd7 = qd9[:7]
-                Y1_qd = Y1_times_qdot(
-                    K, pix[0], e_v, kin.J_v @ qd7, kin.J_w @ qd7, law.eta1, law.eta2
-                )
-                Y2_Kpe = Y2_times(kin.bx, law.pdot_er, law.eta1)
-                xi = est.step(t, Phi(K, p_h, kin.bx), y(K, p_h, kin.bx, est.d34), Y1_qd, Y2_Kpe)
+                xi = learning_tick(K, est, t, pix, e_v, kin, qd9[:7], law)
                 if not np.all(np.isfinite(est.theta_hat)) or (
                     np.linalg.norm(est.theta_hat - S.theta0) > DIVERGED * max(1.0, norm_theta0)
                 ):
