@@ -22,6 +22,15 @@ RRD_NAME = "recording.rrd"
 WALL_CLOCK_FIELDS = ("started_utc", "started_unix", "finished_utc", "wall_time_s", "host")
 
 
+def log_manifest(manifest: dict) -> dict:
+    """The manifest as stored in the MCAP: no wall-clock or host fields (the log stays
+    byte-reproducible) and no dirty diff (it can be large; manifest.json keeps it)."""
+    out = {k: v for k, v in manifest.items() if k not in WALL_CLOCK_FIELDS}
+    if isinstance(out.get("git"), dict):
+        out["git"] = {k: v for k, v in out["git"].items() if k != "diff"}
+    return out
+
+
 def run_to_dir(
     cfg: ExperimentConfig,
     runs_root: str | Path,
@@ -94,7 +103,7 @@ def _simulate_into(
         # wall-clock and host fields stay out of the log so that it is byte-reproducible
         log.add_metadata(
             "manifest",
-            {"json": json.dumps({k: v for k, v in manifest.items() if k not in WALL_CLOCK_FIELDS})},
+            {"json": json.dumps(log_manifest(manifest))},
         )
         FanOut(sinks).close()
         atomic_write_json(run_dir / "manifest.json", manifest)

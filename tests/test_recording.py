@@ -107,11 +107,12 @@ def test_mcap_schemas_are_foxglove_and_self_describing(rendered_run):
 
 def test_manifest_metadata_matches_file(rendered_run):
     from clhbvs.recording.mcap_log import read_metadata
-    from clhbvs.runner import WALL_CLOCK_FIELDS
+    from clhbvs.runner import log_manifest
 
     meta = json.loads(read_metadata(rendered_run / "log.mcap")["manifest"]["json"])
     on_disk = json.loads((rendered_run / "manifest.json").read_text())
-    assert meta == {k: v for k, v in on_disk.items() if k not in WALL_CLOCK_FIELDS}
+    assert meta == log_manifest(on_disk) and "started_utc" not in meta
+    assert "diff" not in meta["git"] and "diff" in on_disk["git"]
     assert meta["status"] == "completed" and meta["seed"] == 0
 
 

@@ -101,11 +101,16 @@ def run20(tmp_path_factory):
 def test_plot_salvages_damaged_logs(run20, tmp_path, damage):
     run = tmp_path / "run"
     shutil.copytree(run20, run)
+    from mcap.reader import make_reader
+
     data = bytearray((run / "log.mcap").read_bytes())
+    with open(run / "log.mcap", "rb") as f:  # cut within the data, not the (variable) summary
+        chunks = make_reader(f).get_summary().chunk_indexes
+    data_end = max(c.chunk_start_offset + c.chunk_length for c in chunks)
     if damage == "flip":
-        data[len(data) // 2] ^= 0xFF
+        data[data_end // 2] ^= 0xFF
     else:
-        data = data[: int(len(data) * int(damage[3:]) / 100)]
+        data = data[: int(data_end * int(damage[3:]) / 100)]
     (run / "log.mcap").write_bytes(bytes(data))
     res = runner.invoke(app, ["plot", str(run), "--workers", "1"])
     assert res.exit_code == 0, res.output
