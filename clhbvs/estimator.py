@@ -69,9 +69,6 @@ class ExcitationWindow:
             self.Psi_y -= old_y
         return True
 
-    def min_eig(self) -> float:
-        return float(np.linalg.eigvalsh(self.Psi)[0])
-
 
 class RegressorFilter:
     """Two cascaded first-order low-pass filters applied to Φ and y alike.
@@ -140,6 +137,7 @@ class Estimator:
         self._Psi_rho_inv, _ = regularized_inverse(self.window.Psi, rho)
         self._lam_min = 0.0
         self.events: list[tuple[float, str, str]] = []  # drained by the experiment loop
+        self._scale_done = False  # the scale-recovered event is written once
 
     def restart_learning(self, t: float, why: str) -> None:
         """Forget Ψ_e and learn again from t (e.g. after the camera moved)."""
@@ -182,7 +180,7 @@ class Estimator:
         c = float(np.mean(np.linalg.svd(R_hat, compute_uv=False)))
         if not np.isfinite(c) or c <= 0 or abs(c - 1.0) < 1e-12:
             return
-        first = not getattr(self, "_scale_done", False)
+        first = not self._scale_done
         self.theta_hat = self.theta_hat / c
         self.d34 /= c
         w.Psi_y = w.Psi_y / c  # Ψ_e θ with y ∝ d34
