@@ -22,8 +22,9 @@ def A_e(K: np.ndarray, D: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def Q_matrix(K: np.ndarray, D: np.ndarray, p: np.ndarray, e_v: np.ndarray) -> np.ndarray:
-    """(22): Q(p, e_v) = A_e(p) + ½ e_v d3ᵀ  (3, 4)."""
-    return A_e(K, D, p) + 0.5 * np.outer(e_v, D[2])
+    """(22): Q(p, e_v) = A_e(p) + ½ e_v d3ᵀ = K D − (p0 − ½ e_v) d3ᵀ  (3, 4)."""
+    eta = np.array([p[0] - 0.5 * e_v[0], p[1] - 0.5 * e_v[1], -0.5 * e_v[2]])
+    return K @ D - np.outer(eta, D[2])
 
 
 def J_p(
@@ -48,9 +49,25 @@ def damped_pinv(
     Returns (J⁺, singular values).
     """
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    smin = s[-1]
-    lam2 = (1.0 - (smin / eps) ** 2) * lam_max**2 if smin < eps else 0.0
-    return Vt.T @ ((s / (s**2 + lam2))[:, None] * U.T), s
+    lam2 = _damping(float(s[-1]), eps, lam_max)
+    return Vt.T @ ((s / (s * s + lam2))[:, None] * U.T), s
+
+
+def damped_solve(
+    J: np.ndarray, r: np.ndarray, eps: float = 0.02, lam_max: float = 0.05
+) -> tuple[np.ndarray, np.ndarray]:
+    """damped_pinv(J)[0] @ r for a wide J (m ≤ n) without forming the pseudo-inverse, through
+    J Jᵀ = U diag(σ²) Uᵀ: V diag(σ/(σ² + λ²)) Uᵀ r = Jᵀ U diag(1/(σ² + λ²)) Uᵀ r.
+    Returns (J⁺ r, σ descending; σ below ≈ 1e-8 σ_max come out ≈ 1e-8 σ_max, not 0)."""
+    s2, U = np.linalg.eigh(J @ J.T)  # ascending
+    s = np.sqrt(np.maximum(s2[::-1], 0.0))
+    lam2 = _damping(float(s[-1]), eps, lam_max)
+    return J.T @ (U @ ((U.T @ r) / (np.maximum(s2, 0.0) + lam2))), s
+
+
+def _damping(smin: float, eps: float, lam_max: float) -> float:
+    """λ² of damped_pinv: 0 while σ_min ≥ eps, rising to lam_max² as σ_min → 0."""
+    return (1.0 - (smin / eps) ** 2) * lam_max**2 if smin < eps else 0.0
 
 
 def Y1(
@@ -91,17 +108,34 @@ def Y1_times_qdot(
     eta2: np.ndarray,
 ) -> np.ndarray:
     """Y1 q̇ of (34) without forming Y1: with v = J_v q̇ (4,) and ω = J_ω q̇ (3,), block k of
-    Y1 q̇ is [ω; 0] η2_k − v c_k (the last block keeps 3 rows), c as in Y1.  (11,)"""
-    eta = np.array([p[0], p[1], 0.0]) - 0.5 * e_v
-    c = -K.T @ eta1
-    c[2] += eta @ eta1
-    out = np.empty(11)
-    out[0:3] = w * eta2[0] - v[0:3] * c[0]
-    out[3] = -v[3] * c[0]
-    out[4:7] = w * eta2[1] - v[0:3] * c[1]
-    out[7] = -v[3] * c[1]
-    out[8:11] = w * eta2[2] - v[0:3] * c[2]
-    return out
+    Y1 q̇ is [ω; 0] η2_k − v c_k (the last block keeps 3 rows), c as in Y1.  (11,)
+    K must be an intrinsic matrix (upper triangular, last row [0, 0, 1])."""
+    # plain floats: a dozen numpy calls on 3-vectors cost more than the arithmetic
+    (k00, k01, k02), (_, k11, k12), _ = K.tolist()
+    n0, n1, n2 = eta1.tolist()
+    g0, g1, g2 = eta2.tolist()
+    e0, e1, e2 = e_v.tolist()
+    v0, v1, v2, v3 = v.tolist()
+    w0, w1, w2 = w.tolist()
+    c0 = -k00 * n0  # c = k (ηᵀη1) − Kᵀη1 with K upper triangular
+    c1 = -k01 * n0 - k11 * n1
+    c2 = (p[0] - 0.5 * e0) * n0 + (p[1] - 0.5 * e1) * n1 - 0.5 * e2 * n2
+    c2 -= k02 * n0 + k12 * n1 + n2
+    return np.array(
+        [
+            w0 * g0 - v0 * c0,
+            w1 * g0 - v1 * c0,
+            w2 * g0 - v2 * c0,
+            -v3 * c0,
+            w0 * g1 - v0 * c1,
+            w1 * g1 - v1 * c1,
+            w2 * g1 - v2 * c1,
+            -v3 * c1,
+            w0 * g2 - v0 * c2,
+            w1 * g2 - v1 * c2,
+            w2 * g2 - v2 * c2,
+        ]
+    )
 
 
 def Y2_times(bx: np.ndarray, eta: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -157,18 +191,21 @@ def hbvs_law(
     Lw = L_omega(vartheta)
     Qh = Q_matrix(K, D_hat, p, e_v)
     R_hat = D_hat[:, :3]
-    Jp = np.vstack([Qh @ J_v, Lw @ R_hat @ J_w])
     # The pseudo-inverse of a full-row-rank J_p does not depend on row scaling; scaling the pixel
-    # rows by 1/f only makes the damping threshold dimensionless.
-    scale = np.array([1.0 / K[0, 0], 1.0 / K[1, 1], 1.0, 1.0, 1.0, 1.0])
-    Js = scale[:, None] * Jp
-    Js_pinv, s = damped_pinv(Js)
-    Jp_pinv = Js_pinv * scale[None, :]
+    # rows by 1/f only makes the damping threshold dimensionless: J_p⁺ r = J_s⁺ (S r), J_s = S J_p.
+    Js = np.empty((6, J_w.shape[1]))
+    Js[:3] = Qh @ J_v
+    Js[3:] = (Lw @ R_hat) @ J_w
+    r = np.empty(6)
+    r[:3] = z_hat * pdot_er
+    r[3:] = varthetadot_r
+    fx, fy = 1.0 / float(K[0, 0]), 1.0 / float(K[1, 1])
+    Js[0] *= fx
+    Js[1] *= fy
+    r[0] *= fx
+    r[1] *= fy
+    feedforward, s = damped_solve(Js, r)
     eta1 = gains.Kp * e_v
     eta2 = Lw.T @ (gains.Kw * e_w)
-    qdot_c = (
-        Jp_pinv @ np.concatenate([z_hat * pdot_er, varthetadot_r])
-        - J_v.T @ (Qh.T @ eta1)
-        - J_w.T @ (R_hat.T @ eta2)
-    )
+    qdot_c = feedforward - J_v.T @ (Qh.T @ eta1) - J_w.T @ (R_hat.T @ eta2)
     return LawOutput(qdot_c, eta1, eta2, pdot_er, z_hat, float(s[0] / max(s[-1], 1e-300)))

@@ -12,11 +12,11 @@ import numpy as np
 
 from clhbvs.frames import matrix_to_rotvec
 from clhbvs.homography import (
+    ReferencePoints,
     decompose,
     estimate_homography,
     euclidean_homography,
     infer_plane_normal,
-    normalise,
     plane_basis,
     rotation_given_normal,
 )
@@ -57,7 +57,7 @@ class HomographyMeasurer:
         self.K_inv = np.linalg.inv(self.K)
         self.p_ref = np.asarray(p_ref, float)  # (N, 2)
         self.x_ref = np.c_[self.p_ref, np.ones(len(self.p_ref))] @ self.K_inv.T  # (N, 3)
-        self._ref = normalise(self.p_ref)
+        self._ref = ReferencePoints.of(self.p_ref)
         self._n_r: np.ndarray | None = None
         self._basis: np.ndarray | None = None
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from clhbvs.frames import cross3, project_to_so3, skew
+from clhbvs.frames import cross3, skew
 
 
 def normalise(pts: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
@@ -29,14 +29,60 @@ def normalise(pts: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     return s, np.array([cx, cy]), a
 
 
-def estimate_homography(
-    p_ref: np.ndarray, p_cur: np.ndarray, ref: tuple | None = None
-) -> np.ndarray:
-    """Projective homography G of (4), p_cur ∝ G p_ref, by the normalised DLT.
+def square_to_quad(pts) -> np.ndarray | None:
+    """The homography taking the unit square's corners (0,0), (1,0), (1,1), (0,1) to the four
+    points, in closed form (Heckbert 1989); None if three of the points are collinear.
 
-    p_ref, p_cur: (N, 2) pixel coordinates, N ≥ 4 → G (3, 3) with ‖G‖_F = 1.
-    ``ref``: normalise(p_ref), when the reference points are fixed (it is then reused).
+    pts: (4, 2) → (3, 3), last entry 1.
     """
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts.tolist()
+    sx, sy = x0 - x1 + x2 - x3, y0 - y1 + y2 - y3
+    dx1, dx2, dy1, dy2 = x1 - x2, x3 - x2, y1 - y2, y3 - y2
+    den = dx1 * dy2 - dx2 * dy1
+    scale = abs(x1 - x0) + abs(y1 - y0) + abs(x3 - x0) + abs(y3 - y0)
+    if abs(den) <= 1e-12 * scale * scale:
+        return None
+    g = (sx * dy2 - dx2 * sy) / den
+    h = (dx1 * sy - sx * dy1) / den
+    return np.array(
+        [
+            [x1 - x0 + g * x1, x3 - x0 + h * x3, x0],
+            [y1 - y0 + g * y1, y3 - y0 + h * y3, y0],
+            [g, h, 1.0],
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class ReferencePoints:
+    """What estimate_homography reuses when the reference points are fixed."""
+
+    pts: np.ndarray  # (N, 2)
+    normalised: tuple  # normalise(pts)
+    square_inv: np.ndarray | None  # square_to_quad(pts)⁻¹ for N = 4
+
+    @classmethod
+    def of(cls, pts: np.ndarray) -> ReferencePoints:
+        pts = np.asarray(pts, float)
+        S = square_to_quad(pts) if pts.shape == (4, 2) else None
+        return cls(pts, normalise(pts), None if S is None else np.linalg.inv(S))
+
+
+def estimate_homography(
+    p_ref: np.ndarray, p_cur: np.ndarray, ref: ReferencePoints | None = None
+) -> np.ndarray:
+    """Projective homography G of (4), p_cur ∝ G p_ref.  p_ref, p_cur: (N, 2) pixels, N ≥ 4
+    → G (3, 3) with ‖G‖_F = 1.
+
+    Four points determine G exactly: G = S_cur S_ref⁻¹ through the unit square (square_to_quad).
+    More points (or a collinear triple): the normalised DLT, least squares by SVD.
+    ``ref``: ReferencePoints.of(p_ref), when the reference points are fixed (it is reused).
+    """
+    if ref is not None and ref.square_inv is not None and p_cur.shape == (4, 2):
+        S = square_to_quad(p_cur)
+        if S is not None:
+            G = S @ ref.square_inv
+            return G / math.sqrt(float(np.einsum("ij,ij->", G, G)))
     if ref is None or p_cur.shape != p_ref.shape:  # the per-tick path has checked shapes once
         p_ref = np.asarray(p_ref, float)
         p_cur = np.asarray(p_cur, float)
@@ -47,7 +93,7 @@ def estimate_homography(
     n = p_ref.shape[0]
     if n < 4:
         raise ValueError(f"a homography needs at least 4 correspondences, got {n}")
-    s1, c1, a = normalise(p_ref) if ref is None else ref
+    s1, c1, a = normalise(p_ref) if ref is None else ref.normalised
     s2, c2, b = normalise(p_cur)
     A = np.zeros((2 * n, 9))
     A[0::2, 3:6] = -a
@@ -173,11 +219,40 @@ def plane_basis(n_r: np.ndarray) -> np.ndarray:
 def rotation_given_normal(H: np.ndarray, n_r: np.ndarray, basis: np.ndarray | None = None):
     """R̃ from a normalised H and the known plane normal n_r.
 
-    For w ⊥ n_r, H w = R̃ w exactly, so R̃ [w1 w2 n_r] = [Hw1 Hw2 Hw1×Hw2]; the nearest rotation
-    (Procrustes) is robust to noise and continuous — no switching between solutions.
-    ``basis``: plane_basis(n_r), if already known.
+    For w ⊥ n_r, H w = R̃ w exactly, so R̃ [w1 w2 n_r] = [a b a×b] with a = Hw1, b = Hw2; the
+    nearest rotation (Procrustes) is robust to noise and continuous — no switching between
+    solutions. ``basis``: plane_basis(n_r), if already known.
+
+    Procrustes in closed form: with e1 = a/‖a‖, e2 ⊥ e1 in span(a, b), e3 = e1 × e2, the matrix
+    [a b a×b] is [e1 e2 e3] diag(A2, ‖a×b‖) with A2 = [[‖a‖, e1ᵀb], [0, e2ᵀb]]; its polar factor
+    is a rotation by θ = atan2(−e1ᵀb, ‖a‖ + e2ᵀb) in that plane (the 2-D polar factor of A2).
     """
     W = plane_basis(n_r) if basis is None else basis
-    a, b = H @ W[0], H @ W[1]
-    M = np.column_stack([a, b, cross3(a, b)]) @ W
-    return project_to_so3(M)
+    (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = H.tolist()
+    (w0, w1, w2), (v0, v1, v2), _ = W.tolist()
+    a0, a1, a2 = (
+        h00 * w0 + h01 * w1 + h02 * w2,
+        h10 * w0 + h11 * w1 + h12 * w2,
+        h20 * w0 + h21 * w1 + h22 * w2,
+    )
+    b0, b1, b2 = (
+        h00 * v0 + h01 * v1 + h02 * v2,
+        h10 * v0 + h11 * v1 + h12 * v2,
+        h20 * v0 + h21 * v1 + h22 * v2,
+    )
+    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    e0, e1_, e2_ = a0 / na, a1 / na, a2 / na
+    p = e0 * b0 + e1_ * b1 + e2_ * b2  # e1ᵀ b
+    f0, f1, f2 = b0 - p * e0, b1 - p * e1_, b2 - p * e2_
+    nf = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)  # e2ᵀ b
+    f0, f1, f2 = f0 / nf, f1 / nf, f2 / nf
+    th = math.atan2(-p, na + nf)
+    c, s = math.cos(th), math.sin(th)
+    r = np.array(
+        [
+            [c * e0 + s * f0, -s * e0 + c * f0, e1_ * f2 - e2_ * f1],
+            [c * e1_ + s * f1, -s * e1_ + c * f1, e2_ * f0 - e0 * f2],
+            [c * e2_ + s * f2, -s * e2_ + c * f2, e0 * f1 - e1_ * f0],
+        ]
+    )  # the images of w1, w2, n_r
+    return r @ W

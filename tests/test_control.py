@@ -3,7 +3,7 @@ import pybullet as pb
 import pytest
 
 from clhbvs.camera import look_at_extrinsics, project, theta_from_D
-from clhbvs.control import Y1, Y2, A_e, J_p, Q_matrix, damped_pinv
+from clhbvs.control import Y1, Y2, A_e, J_p, Q_matrix, damped_pinv, damped_solve
 from clhbvs.frames import L_omega, matrix_to_rotvec, rotvec_to_matrix
 from clhbvs.robot import Panda, tag_mount
 
@@ -36,8 +36,10 @@ def test_products_without_forming_Y1_Y2(rng):
         J_v = np.vstack([rng.normal(size=(3, 7)), np.zeros((1, 7))])
         J_w = rng.normal(size=(3, 7))
         eta1, eta2, qd = rng.normal(size=3), rng.normal(size=3), rng.normal(size=7)
-        full = Y1(K, p, e_v, J_v, J_w, eta1, eta2) @ qd
-        assert np.allclose(Y1_times_qdot(K, p, e_v, J_v @ qd, J_w @ qd, eta1, eta2), full)
+        Ks = K.copy()
+        Ks[0, 1] = rng.normal()  # a skewed pixel grid too
+        full = Y1(Ks, p, e_v, J_v, J_w, eta1, eta2) @ qd
+        assert np.allclose(Y1_times_qdot(Ks, p, e_v, J_v @ qd, J_w @ qd, eta1, eta2), full)
         bx, eta, x = np.append(rng.normal(size=3), 1.0), rng.normal(size=3), rng.normal(size=3)
         assert np.allclose(Y2_times(bx, eta, x), Y2(bx, eta) @ x)
 
@@ -61,6 +63,22 @@ def test_damped_pinv():
     assert np.all(np.abs(Jp) < 1e3)  # bounded near the singularity
     J2 = np.random.default_rng(0).normal(size=(6, 7))
     assert np.allclose(damped_pinv(J2)[0], np.linalg.pinv(J2))  # exact when well conditioned
+    r = np.arange(6.0)
+    J3 = J2.copy()
+    J3[5] = J3[4] + 1e-3 * J2[5]  # σ_min ≈ 1e-3 < eps: the damping is active
+    J4 = J2.copy()
+    J4[5] = J4[4]  # rank 5
+    for M in (J, J2, J3, J4):
+        x, s = damped_solve(M, r[: M.shape[0]])
+        assert np.allclose(x, damped_pinv(M)[0] @ r[: M.shape[0]], rtol=1e-8, atol=1e-8)
+        # through J Jᵀ, σ below ≈ 1e-8 σ_max reads as ≈ 1e-8 (the damping does not notice)
+        assert np.allclose(s, damped_pinv(M)[1], rtol=1e-6, atol=1e-7)
+
+
+def test_Q_matrix_is_A_e_plus_half_e_v_d3(rng):
+    """(22) as written, against the form the law uses."""
+    D, p, e_v = random_D(rng), rng.uniform(0, 600, 2), rng.normal(size=3)
+    assert np.allclose(Q_matrix(K, D, p, e_v), A_e(K, D, p) + 0.5 * np.outer(e_v, D[2]))
 
 
 @pytest.fixture(scope="module")

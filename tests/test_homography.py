@@ -38,6 +38,46 @@ def test_dlt_exact_and_overdetermined(rng):
         assert np.allclose(Ge / Ge[2, 2], G / G[2, 2], rtol=1e-6, atol=1e-8)
 
 
+def test_four_point_closed_form_equals_dlt(rng):
+    """Four points: G = S_cur S_ref⁻¹ (unit square) is the DLT's exact solution, up to sign."""
+    from clhbvs.homography import ReferencePoints, square_to_quad
+
+    unit = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    for _ in range(200):
+        R, t = tag_pose(rng)
+        pr, _ = pixels(*tag_pose(rng))
+        pc, _ = pixels(R, t)
+        pc = pc + rng.normal(scale=0.5, size=pc.shape)  # not a rigid motion of the reference
+        S = square_to_quad(pc)
+        h = np.c_[unit, np.ones(4)] @ S.T
+        assert np.allclose(h[:, :2] / h[:, 2:3], pc, atol=1e-9)
+        G_closed = estimate_homography(pr, pc, ReferencePoints.of(pr))
+        G_dlt = estimate_homography(pr, pc)
+        assert np.isclose(np.linalg.norm(G_closed), 1.0)
+        assert min(np.abs(G_closed - G_dlt).max(), np.abs(G_closed + G_dlt).max()) < 1e-9
+    collinear = np.array([[5.0, 8.0], [0.0, 0.0], [10.0, 0.0], [20.0, 0.0]])  # points 1, 2, 3
+    assert square_to_quad(collinear) is None
+    G = estimate_homography(pr, collinear, ReferencePoints.of(pr))  # falls back to the DLT
+    assert np.allclose(G, estimate_homography(pr, collinear))
+
+
+def test_rotation_given_normal_is_the_procrustes_rotation(rng):
+    """The closed form equals the SVD nearest rotation of [Hw1 Hw2 Hw1×Hw2] W, noisy H too."""
+    from clhbvs.frames import project_to_so3
+    from clhbvs.homography import plane_basis
+
+    for _ in range(300):
+        H = rotvec_to_matrix(rng.normal(size=3)) + rng.normal(scale=0.05, size=(3, 3))
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        W = plane_basis(n)
+        a, b = H @ W[0], H @ W[1]
+        R_svd = project_to_so3(np.column_stack([a, b, np.cross(a, b)]) @ W)
+        R = rotation_given_normal(H, n)
+        assert np.allclose(R, R_svd, atol=1e-12)
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-12) and np.linalg.det(R) > 0
+
+
 def test_middle_singular_value(rng):
     from clhbvs.homography import middle_singular_value
 
