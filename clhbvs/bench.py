@@ -184,11 +184,12 @@ def tick_bench(n: int = 3000) -> dict:
     }
 
 
-def sweep_bench(jobs: int = 6, duration_s: float = 100.0) -> dict:
-    """Throughput of ``clhbvs sweep`` with 1 and 2 local worker processes."""
+def sweep_bench(jobs: int = 6, duration_s: float = 100.0, repeats: int = 3) -> dict:
+    """Throughput of ``clhbvs sweep`` with 1 (in-process) and 2 local worker processes (spawn
+    start-up included); 1 and 2 workers alternate within each repeat, medians reported."""
     from clhbvs.sweep import run_sweep
 
-    out = {}
+    walls: dict[int, list[float]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
         spec = {
             "base": str(ROOT / "configs" / "paper.yaml"),
@@ -198,13 +199,24 @@ def sweep_bench(jobs: int = 6, duration_s: float = 100.0) -> dict:
         }
         p = Path(tmp) / "s.yaml"
         p.write_text(json.dumps(spec))
-        for w in (1, 2):
-            t0 = time.perf_counter()
-            run_sweep(p, Path(tmp) / f"w{w}", workers=w)
-            wall = time.perf_counter() - t0
-            out[f"workers_{w}"] = {"wall_s": wall, "jobs_per_min": 60 * jobs / wall}
-    out["speedup_2_vs_1"] = out["workers_1"]["wall_s"] / out["workers_2"]["wall_s"]
-    out["jobs"], out["job_sim_s"] = jobs, duration_s
+        for i in range(repeats):
+            print(f"sweep repeat {i + 1}/{repeats} …", file=sys.stderr, flush=True)
+            for w in (1, 2):
+                t0 = time.perf_counter()
+                run_sweep(p, Path(tmp) / f"r{i}w{w}", workers=w)
+                walls[w].append(time.perf_counter() - t0)
+    out: dict = {
+        f"workers_{w}": {
+            "wall_s": statistics.median(v),
+            "wall_s_all": v,
+            "jobs_per_min": 60 * jobs / statistics.median(v),
+        }
+        for w, v in walls.items()
+    }
+    ratios = [a / b for a, b in zip(walls[1], walls[2])]
+    out["speedup_2_vs_1"] = statistics.median(ratios)
+    out["speedup_all"] = ratios
+    out["jobs"], out["job_sim_s"], out["repeats"] = jobs, duration_s, repeats
     return out
 
 
@@ -318,7 +330,7 @@ def main(repeats: int = 3) -> dict:
     print(
         f"sweep of {sw['jobs']} × {sw['job_sim_s']:g} s jobs: 1 worker "
         f"{sw['workers_1']['wall_s']:.1f} s, 2 workers {sw['workers_2']['wall_s']:.1f} s "
-        f"(speed-up {sw['speedup_2_vs_1']:.2f}×)"
+        f"(speed-up {sw['speedup_2_vs_1']:.2f}×; medians of {sw['repeats']})"
     )
     print(f"clhbvs plot (load log + all figures, 2 workers): {result['plot_wall_s_median']:.2f} s")
     (ROOT / "bench.json").write_text(json.dumps(result, indent=2) + "\n")

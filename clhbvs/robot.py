@@ -177,26 +177,29 @@ class Panda:
 
     def step(self, n_steps: int) -> None:
         """Advance n physics steps tracking ``self.qdot_c`` (zero-order hold)."""
-        c, body = self.client, self.body
-        qdd = np.zeros(len(MOVABLE))
+        # plain Python floats in this loop (990 Hz): numpy calls on 9-vectors cost more than
+        # the arithmetic; the values are the same IEEE doubles either way
+        c, body, kv = self.client, self.body, self.kv
+        qc = self.qdot_c.tolist()
+        effort = self.effort.tolist()
+        tau = self.tau.tolist()
         for _ in range(n_steps):
             st = pb.getJointStates(body, MOVABLE, physicsClientId=c)
             q = [s[0] for s in st]
             qd = [s[1] for s in st]
-            for i in range(7):
-                qdd[i] = self.kv * (self.qdot_c[i] - qd[i])
-            for i in (7, 8):  # fingers: hold the opening
-                qdd[i] = 400.0 * (FINGER_OPENING_M - q[i]) - 40.0 * qd[i]
-            tau = np.clip(
-                pb.calculateInverseDynamics(body, q, qd, qdd.tolist(), physicsClientId=c),
-                -self.effort,
-                self.effort,
-            )
+            qdd = [kv * (qc[i] - qd[i]) for i in range(7)]
+            qdd += [400.0 * (FINGER_OPENING_M - q[i]) - 40.0 * qd[i] for i in (7, 8)]  # fingers
+            tau = [
+                min(max(t, -e), e)
+                for t, e in zip(
+                    pb.calculateInverseDynamics(body, q, qd, qdd, physicsClientId=c), effort
+                )
+            ]
             pb.setJointMotorControlArray(
-                body, MOVABLE, pb.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=c
+                body, MOVABLE, pb.TORQUE_CONTROL, forces=tau, physicsClientId=c
             )
             pb.stepSimulation(physicsClientId=c)
-        self.tau = tau[:7]
+        self.tau = np.array(tau[:7])
 
 
 def tag_mount(size_m: float, center_hand_m) -> tuple[np.ndarray, np.ndarray]:

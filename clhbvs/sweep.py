@@ -152,9 +152,25 @@ def run_sweep(
     on_done: Callable[[Job, dict], None] | None = None,
 ) -> tuple[list[Job], list[str]]:
     """Run every unfinished job of the sweep into ``out/jobs/<id>/``. Returns (jobs, ids run)."""
+    if backend not in ("process", "ray"):
+        raise ConfigError(f"--backend: {backend!r} is not one of process, ray")
+    pool = _start_pool(workers) if backend == "process" and workers > 1 else None
+    try:
+        spec, jobs = load_sweep(sweep_file)  # while the workers start up
+    except BaseException:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    try:
+        return _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+
+
+def _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done, pool):
     from clhbvs.rundir import atomic_write_json
 
-    spec, jobs = load_sweep(sweep_file)
     out = Path(out)
     (out / JOBS_DIR).mkdir(parents=True, exist_ok=True)
     atomic_write_json(
@@ -168,33 +184,48 @@ def run_sweep(
     todo = [j for j in jobs if not job_done(out / JOBS_DIR / j.id)]
     if backend == "ray":
         results = _run_ray(todo, out, workers, address, on_done)
-    elif backend == "process":
-        results = _run_processes(todo, out, workers, on_done)
     else:
-        raise ConfigError(f"--backend: {backend!r} is not one of process, ray")
+        results = _run_processes(todo, out, pool, on_done)
     ran = [j.id for j in results]
     return jobs, ran
 
 
-def _run_processes(todo, out, workers, on_done):
+def _warm_up() -> None:
+    """Import what a job needs, so a worker is ready by the time the jobs are known."""
+    import clhbvs.recording.mcap_log  # noqa: F401
+    import clhbvs.recording.rerun_log  # noqa: F401
+    import clhbvs.runner  # noqa: F401
+
+
+def _start_pool(workers: int):
+    """A spawn-context process pool whose workers start importing right away."""
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+    for _ in range(workers):
+        pool.submit(_warm_up)
+    return pool
+
+
+def _run_processes(todo, out, pool, on_done):
+    """Run the jobs in this process (``pool`` None: one worker) or on the pool."""
+    from concurrent.futures import as_completed
 
     done = []
-    if workers <= 1:
+    if pool is None:
         for j in todo:
             m = run_job(j.config, str(out / JOBS_DIR / j.id))
             done.append(j)
             if on_done:
                 on_done(j, m)
         return done
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(run_job, j.config, str(out / JOBS_DIR / j.id)): j for j in todo}
-        for f in as_completed(futures):
-            j = futures[f]
-            done.append(j)
-            if on_done:
-                on_done(j, f.result())
+    futures = {pool.submit(run_job, j.config, str(out / JOBS_DIR / j.id)): j for j in todo}
+    for f in as_completed(futures):
+        j = futures[f]
+        done.append(j)
+        if on_done:
+            on_done(j, f.result())
     return done
 
 
