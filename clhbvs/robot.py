@@ -189,8 +189,8 @@ class Panda:
             qd = [s[1] for s in st]
             qdd = [kv * (qc[i] - qd[i]) for i in range(7)]
             qdd += [400.0 * (FINGER_OPENING_M - q[i]) - 40.0 * qd[i] for i in (7, 8)]  # fingers
-            tau = [
-                min(max(t, -e), e)
+            tau = [  # clamped to ±effort (comparisons: cheaper than min/max calls)
+                e if t > e else (-e if t < -e else t)
                 for t, e in zip(
                     pb.calculateInverseDynamics(body, q, qd, qdd, physicsClientId=c), effort
                 )

@@ -137,3 +137,17 @@ def test_kinematics_20_22_along_a_joint_motion(robot, rng):
         lhs = np.concatenate([z * e_v_dot + 0.5 * z_dot * e_v, vth_dot])
         assert np.allclose(lhs, Jp @ qd, rtol=1e-4, atol=1e-4)
         assert np.allclose(vth_dot, L_omega(vth) @ D[:, :3] @ kin.J_w @ qd, atol=1e-5)  # (16)
+
+
+def test_torques_are_clamped_to_the_urdf_efforts(robot):
+    """The computed-torque loop never commands more than the URDF effort of a joint."""
+    q = np.array([0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.8])
+    robot.reset(q)
+    robot.step(1)  # holding still: gravity compensation, far from the limits
+    assert np.all(np.abs(robot.tau) < 0.8 * robot.effort[:7]) and np.any(robot.tau != 0)
+    robot.reset(q)
+    robot.qdot_c = np.full(7, 50.0)  # k_v (q̇_c − q̇) asks for far more than the motors have
+    robot.step(1)
+    assert np.all(np.abs(robot.tau) <= robot.effort[:7])
+    assert np.allclose(np.abs(robot.tau), robot.effort[:7])  # every joint saturated
+    robot.reset(q)
