@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Annotated
 
@@ -222,6 +223,11 @@ def view(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> N
     typer.echo(f"opened {rrd} in the Rerun viewer")
 
 
+def _hms(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    return f"{m // 60}h{m % 60:02d}m{s:02d}s" if m >= 60 else f"{m}m{s:02d}s"
+
+
 @app.command()
 def sweep(
     sweep_file: Annotated[Path, typer.Argument(help="Sweep file (YAML).")],
@@ -234,7 +240,7 @@ def sweep(
     """Run every unfinished job of a sweep (resumable), then write sweep.csv, summary.md and
     plots into the sweep directory (default runs/sweeps/<name>/)."""
     from clhbvs.report.sweep_report import aggregate
-    from clhbvs.sweep import load_sweep, run_sweep
+    from clhbvs.sweep import JOBS_DIR, job_done, load_sweep, run_sweep
 
     if backend not in ("process", "ray"):
         _fail(f"--backend: {backend!r} is not one of process, ray")
@@ -243,14 +249,21 @@ def sweep(
     except ConfigError as exc:
         _fail(str(exc))
     out = out or Path("runs") / "sweeps" / str(spec.get("name", sweep_file.stem))
-    count = {"n": 0}
+    n_todo = sum(not job_done(out / JOBS_DIR / j.id) for j in jobs)
+    count, t0 = {"n": 0}, time.monotonic()
+    if 0 < n_todo < len(jobs):
+        typer.echo(f"{len(jobs) - n_todo} of {len(jobs)} jobs already done: resuming", err=True)
 
     def on_done(job, metrics) -> None:
         count["n"] += 1
+        n, dt = count["n"], time.monotonic() - t0
         err = metrics.get("theta_rel_error_final")
         err = f"{100 * err:.3g} %" if isinstance(err, float) else "—"
+        left = f", ≈ {_hms(dt / n * (n_todo - n))} left" if n < n_todo else ""
         typer.echo(
-            f"[{count['n']}] job {job.id} {metrics.get('status')}: final ‖θ̃‖/‖θ‖ {err}", err=True
+            f"[{n}/{n_todo}] job {job.id} {metrics.get('status')}: final ‖θ̃‖/‖θ‖ {err} "
+            f"({_hms(dt)} elapsed{left})",
+            err=True,
         )
 
     try:
@@ -258,6 +271,8 @@ def sweep(
     except ConfigError as exc:
         _fail(str(exc))
     typer.echo(f"{len(jobs)} jobs, {len(ran)} run now, {len(jobs) - len(ran)} already done")
+    if not no_plots:
+        typer.echo(f"plots: reading the logs of {len(jobs)} jobs …", err=True)
     aggregate(out, plots=not no_plots)
     typer.echo((out / "summary.md").read_text())
     typer.echo(str(out))

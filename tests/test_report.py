@@ -72,6 +72,16 @@ def test_plotted_series_are_the_logged_values(run_dir):
     plt.close(fig)
 
 
+def test_reading_some_fields_gives_the_same_arrays(run_dir):
+    only = {"/clhbvs/tick": ["t", "theta_hat"], "/clhbvs/ground_truth": ["theta"]}
+    full, part = read_log(run_dir / "log.mcap"), read_log(run_dir / "log.mcap", only)
+    assert {t: sorted(f) for t, f in part.items()} == {t: sorted(f) for t, f in only.items()}
+    for topic, fields in only.items():
+        for f in fields:
+            assert np.array_equal(part[topic][f], full[topic][f])
+    assert len(part["/clhbvs/tick"]["t"]) > 10 and np.all(np.diff(part["/clhbvs/tick"]["t"]) > 0)
+
+
 def test_compare_one_run_runs_then_reuses_baselines(run_dir, tmp_path):
     out = tmp_path / "cmp"
     res = runner.invoke(app, ["compare", str(run_dir), "--out", str(out)])

@@ -133,3 +133,29 @@ def test_ray_backend_matches_processes(tmp_path):
         assert (tmp_path / "proc" / "jobs" / job["id"] / "log.mcap").read_bytes() == (
             tmp_path / "ray" / "jobs" / job["id"] / "log.mcap"
         ).read_bytes()
+
+
+def test_summary_counts_converged_jobs(tmp_path):
+    """Convergence times are summarised over the jobs that converged, and say how many."""
+    from clhbvs.report.sweep_report import summary, write_summary
+
+    def row(noise, err, t_conv):
+        return {
+            "camera.pixel_noise_std_px": noise,
+            "status": "completed",
+            "theta_rel_error_final": err,
+            "theta_convergence_time_s": t_conv,
+            "success": err < 0.01,
+        }
+
+    rows = [row(0.0, 1e-9, 12.0), row(0.0, 1e-9, 14.0), row(1.0, 0.05, None), row(1.0, 0.002, 30.0)]
+    rows.append(row(2.0, 0.2, None))
+    summ = summary(rows, ["camera.pixel_noise_std_px"])
+    by = {s["value"]: s for s in summ}
+    assert by["0.0"]["converged"] == 2 and by["0.0"]["convergence_time_median_s"] == 13.0
+    assert by["1.0"]["converged"] == 1 and by["1.0"]["success_rate"] == 0.5
+    write_summary(summ, tmp_path / "s.md")
+    lines = (tmp_path / "s.md").read_text().splitlines()
+    assert lines[2].endswith("| 13 [12.5, 13.5] (n = 2) |")
+    assert lines[3].endswith("| 30 [30, 30] (n = 1) |")
+    assert lines[4].endswith("| 20 % [20, 20] | — (none) |")

@@ -144,17 +144,24 @@ class McapLog(Sink):
 def _decoded(path: str | Path, topics: list[str]):
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
-        yield from reader.iter_decoded_messages(topics=topics)
+        # file order: the log is written in time order, and a heap merge costs a third
+        yield from reader.iter_decoded_messages(topics=topics, log_time_order=False)
 
 
-def read_log(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
-    """topic → field → array stacked over ticks (scalars (T,), vectors (T, n))."""
-    rows: dict[str, list] = {t: [] for t in TOPICS}
-    for _, channel, _, msg in _decoded(path, list(TOPICS)):
+def read_log(
+    path: str | Path, only: dict[str, list[str]] | None = None
+) -> dict[str, dict[str, np.ndarray]]:
+    """topic → field → array stacked over ticks (scalars (T,), vectors (T, n)).
+    ``only``: topic → the fields wanted (the others are not decoded into arrays)."""
+    wanted = TOPICS if only is None else {t: TOPICS[t] for t in only}
+    rows: dict[str, list] = {t: [] for t in wanted}
+    for _, channel, _, msg in _decoded(path, list(wanted)):
         rows[channel.topic].append(msg)
     out: dict[str, dict[str, np.ndarray]] = {}
-    for topic, fields in TOPICS.items():
+    for topic, fields in wanted.items():
         msgs = rows[topic]
+        if only is not None:
+            fields = {k: fields[k] for k in only[topic]}
         if msgs:  # a log written before a field existed simply lacks it
             known = set(msgs[0].DESCRIPTOR.fields_by_name)
             fields = {k: v for k, v in fields.items() if k in known}

@@ -88,8 +88,9 @@ def summary(rows: list[dict], axes: list[str]) -> list[dict]:
                     "success_rate": (sum(r["success"] for r in done) / len(done)) if done else None,
                     "theta_rel_error_final_median": e50,
                     "theta_rel_error_final_iqr": (e25, e75),
-                    "convergence_time_median_s": c50,
+                    "convergence_time_median_s": c50,  # over the jobs that converged
                     "convergence_time_iqr_s": (c25, c75),
+                    "converged": sum(r["theta_convergence_time_s"] is not None for r in done),
                 }
             )
     return out
@@ -98,17 +99,19 @@ def summary(rows: list[dict], axes: list[str]) -> list[dict]:
 def write_summary(summ: list[dict], path: Path) -> None:
     lines = [
         "| axis | value | jobs | success (θ err < 1 % at end) | final ‖θ̃‖/‖θ‖ median [IQR] "
-        "| convergence time median [IQR] (s) |",
+        "| convergence time median [IQR] (s), of the jobs that reach < 1 % |",
         "|---|---|---|---|---|---|",
     ]
     for s in summ:
         rate = "—" if s["success_rate"] is None else f"{100 * s['success_rate']:.0f} %"
         e, (e1, e2) = s["theta_rel_error_final_median"], s["theta_rel_error_final_iqr"]
         c, (c1, c2) = s["convergence_time_median_s"], s["convergence_time_iqr_s"]
+        n_conv = s.get("converged", 0)
+        conv = f"{c:.3g} [{c1:.3g}, {c2:.3g}] (n = {n_conv})" if n_conv else "— (none)"
+        err = "—" if np.isnan(e) else f"{100 * e:.3g} % [{100 * e1:.3g}, {100 * e2:.3g}]"
         lines.append(
-            f"| {s['axis']} | {s['value']} | {s['finished']}/{s['jobs']} | {rate} | "
-            f"{100 * e:.3g} % [{100 * e1:.3g}, {100 * e2:.3g}] | "
-            f"{c:.3g} [{c1:.3g}, {c2:.3g}] |"
+            f"| {s['axis']} | {s['value']} | {s['finished']}/{s['jobs']} | {rate} "
+            f"| {err} | {conv} |"
         )
     path.write_text("\n".join(lines) + "\n")
 
@@ -123,7 +126,9 @@ def error_curves(out: Path, rows: list[dict], every: int = 15):
         if r["status"] != "completed" or not log_path.is_file():
             curves.append(None)
             continue
-        log = read_log(log_path)
+        log = read_log(
+            log_path, {"/clhbvs/tick": ["t", "theta_hat"], "/clhbvs/ground_truth": ["theta"]}
+        )
         th_hat, th = log["/clhbvs/tick"]["theta_hat"], log["/clhbvs/ground_truth"]["theta"]
         rel = np.linalg.norm(th_hat - th, axis=1) / np.linalg.norm(th, axis=1)
         t = log["/clhbvs/tick"]["t"][::every]
