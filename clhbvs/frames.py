@@ -131,15 +131,30 @@ def quat_xyzw_to_matrix(q) -> np.ndarray:
 
 def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
     """Rotation matrix → unit quaternion (x, y, z, w), w ≥ 0 (Shepperd's method)."""
-    tr = np.trace(R)
+    M = R.tolist() if isinstance(R, np.ndarray) else [list(r) for r in R]  # floats: 3× cheaper
+    tr = M[0][0] + M[1][1] + M[2][2]
     if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [(M[2][1] - M[1][2]) / s, (M[0][2] - M[2][0]) / s, (M[1][0] - M[0][1]) / s, 0.25 * s]
     else:
-        i = int(np.argmax(np.diag(R)))
+        d = [M[0][0], M[1][1], M[2][2]]
+        i = d.index(max(d))
         j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-300))
-        q = [0.0, 0.0, 0.0, (R[k, j] - R[j, k]) / s]
-        q[i], q[j], q[k] = 0.25 * s, (R[j, i] + R[i, j]) / s, (R[k, i] + R[i, k]) / s
-    q = np.array(q)
-    return q * (1.0 if q[3] >= 0 else -1.0) / np.linalg.norm(q)
+        s = 2.0 * math.sqrt(max(1.0 + M[i][i] - M[j][j] - M[k][k], 1e-300))
+        q = [0.0, 0.0, 0.0, (M[k][j] - M[j][k]) / s]
+        q[i], q[j], q[k] = 0.25 * s, (M[j][i] + M[i][j]) / s, (M[k][i] + M[i][k]) / s
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    n = n if q[3] >= 0 else -n
+    return np.array([q[0] / n, q[1] / n, q[2] / n, q[3] / n])
+
+
+def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """URDF's fixed-axis roll-pitch-yaw: R = R_z(yaw) R_y(pitch) R_x(roll)."""
+    cr, sr, cp, sp, cy, sy = (f(a) for a in (roll, pitch, yaw) for f in (np.cos, np.sin))
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )

@@ -55,3 +55,20 @@ def test_left_jacobian_inverts_L_omega(rng):
     for _ in range(100):
         rv = random_rotvec(rng)
         assert np.allclose(left_jacobian(rv) @ L_omega(rv), np.eye(3), atol=1e-9)
+
+
+def test_matrix_to_quaternion_round_trip_and_sign(rng):
+    """Both branches (trace > 0 and rotations near π), unit norm, w ≥ 0, and pybullet agrees."""
+    import pybullet as pb
+
+    from clhbvs.frames import matrix_to_quat_xyzw, quat_xyzw_to_matrix
+
+    rvs = [rng.normal(size=3) for _ in range(200)]
+    near_pi = rng.normal(size=(50, 3))
+    rvs += [(np.pi - 1e-3 * rng.uniform()) * v / np.linalg.norm(v) for v in near_pi]
+    for rv in rvs:
+        R = rotvec_to_matrix(rv)
+        q = matrix_to_quat_xyzw(R)
+        assert np.isclose(np.linalg.norm(q), 1.0) and q[3] >= 0
+        assert np.allclose(quat_xyzw_to_matrix(q), R, atol=1e-12)
+        assert np.allclose(np.reshape(pb.getMatrixFromQuaternion(q.tolist()), (3, 3)), R, atol=1e-9)

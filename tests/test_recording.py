@@ -132,3 +132,34 @@ def test_no_rerun_flag_and_view_without_display(tmp_path, monkeypatch):
     (run / "recording.rrd").write_bytes(b"")
     res = runner.invoke(app, ["view", str(run)])
     assert res.exit_code == 0 and "no display" in res.output
+
+
+def test_robot_visuals_from_the_urdf_match_pybullet():
+    """The meshes (and visual origins) read from panda.urdf are those pybullet loads."""
+    import numpy as np
+    import pybullet as pb
+    import pybullet_data
+
+    from clhbvs.frames import quat_xyzw_to_matrix, rpy_to_matrix
+    from clhbvs.recording.rerun_log import robot_visuals
+
+    rng = np.random.default_rng(3)
+    for rpy in rng.uniform(-3, 3, size=(20, 3)):
+        q = pb.getQuaternionFromEuler(rpy.tolist())
+        assert np.allclose(rpy_to_matrix(*rpy), quat_xyzw_to_matrix(q), atol=1e-12)
+    c = pb.connect(pb.DIRECT)
+    try:
+        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
+        body = pb.loadURDF("franka_panda/panda.urdf", useFixedBase=True, physicsClientId=c)
+        shapes = pb.getVisualShapeData(body, physicsClientId=c)
+        names = {j: pb.getJointInfo(body, j, physicsClientId=c)[12].decode() for j in range(11)}
+        names[-1] = pb.getBodyInfo(body, physicsClientId=c)[0].decode()
+    finally:
+        pb.disconnect(c)
+    ours = robot_visuals()
+    assert [(names[s[1]], Path(s[4].decode()).resolve()) for s in shapes] == [
+        (link, Path(mesh).resolve()) for link, mesh, _ in ours
+    ]
+    for s, (link, _, T) in zip(shapes, ours):  # pybullet's local visual frame orientation
+        assert np.allclose(quat_xyzw_to_matrix(s[6]), T[:3, :3], atol=1e-6), link
+    assert np.allclose(ours[-1][2][:3, :3], np.diag([-1.0, -1.0, 1.0]), atol=1e-9)  # π about z

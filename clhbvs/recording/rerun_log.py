@@ -22,11 +22,11 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 import pybullet_data
 import rerun as rr
 import rerun.blueprint as rrb
 
+from clhbvs.frames import rpy_to_matrix
 from clhbvs.recording.sink import Sink
 
 TIMELINE = "sim_time"
@@ -47,22 +47,26 @@ PANELS: dict[str, str] = {
 }
 
 
-def robot_visuals() -> list[tuple[str, str]]:
-    """(link name, mesh file) of the Panda's visual shapes (placed in the URDF link frames)."""
-    c = pb.connect(pb.DIRECT)
-    try:
-        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
-        body = pb.loadURDF("franka_panda/panda.urdf", useFixedBase=True, physicsClientId=c)
-        names = {
-            j: pb.getJointInfo(body, j, physicsClientId=c)[12].decode()
-            for j in range(pb.getNumJoints(body, physicsClientId=c))
-        }
-        names[-1] = pb.getBodyInfo(body, physicsClientId=c)[0].decode()
-        return [
-            (names[v[1]], v[4].decode()) for v in pb.getVisualShapeData(body, physicsClientId=c)
-        ]
-    finally:
-        pb.disconnect(c)
+def robot_visuals(urdf: str = "franka_panda/panda.urdf") -> list[tuple[str, str, np.ndarray]]:
+    """(link name, mesh file, T_link_visual (4, 4)) of each visual mesh of the URDF, read from
+    the file itself (loading it into pybullet just for this costs ≈ 70 ms a run)."""
+    import xml.etree.ElementTree as ET
+
+    path = Path(pybullet_data.getDataPath()) / urdf
+    out = []
+    for link in ET.parse(path).getroot().iter("link"):
+        for visual in link.iter("visual"):
+            mesh = visual.find("geometry/mesh")
+            if mesh is None:
+                continue
+            origin = visual.find("origin")
+            T = np.eye(4)
+            if origin is not None:
+                T[:3, 3] = [float(v) for v in origin.get("xyz", "0 0 0").split()]
+                T[:3, :3] = rpy_to_matrix(*(float(v) for v in origin.get("rpy", "0 0 0").split()))
+            mesh_file = path.parent / mesh.get("filename").split("://")[-1]  # package:// → here
+            out.append((link.get("name"), str(mesh_file), T))
+    return out
 
 
 def blueprint_views() -> list[tuple[str, str, str]]:
@@ -105,8 +109,11 @@ class RerunRecorder(Sink):
     def _log_static(self) -> None:
         rec, S, cfg = self.rec, self.S, self.cfg
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        for link, mesh in robot_visuals():
-            rec.log(f"world/robot/{link}/mesh", rr.Asset3D(path=mesh), static=True)
+        for link, mesh, T in robot_visuals():
+            entity = f"world/robot/{link}/mesh"
+            rec.log(entity, rr.Asset3D(path=mesh), static=True)
+            if not np.allclose(T, np.eye(4)):  # the visual's origin in the link frame
+                rec.log(entity, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
         R_base_cam = S.D_true[:, :3].T
         rec.log(
             "world/camera",
