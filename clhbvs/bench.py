@@ -184,7 +184,7 @@ def tick_bench(n: int = 3000) -> dict:
     }
 
 
-def sweep_bench(jobs: int = 6, duration_s: float = 100.0, repeats: int = 3) -> dict:
+def sweep_bench(jobs: int = 8, duration_s: float = 100.0, repeats: int = 3) -> dict:
     """Throughput of ``clhbvs sweep`` with 1 (in-process) and 2 local worker processes (spawn
     start-up included); 1 and 2 workers alternate within each repeat, medians reported."""
     from clhbvs.sweep import run_sweep

@@ -191,20 +191,33 @@ def _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done,
 
 
 def _warm_up() -> None:
-    """Import what a job needs, so a worker is ready by the time the jobs are known."""
+    """A worker's start-up, while the parent loads the jobs: the imports a job needs and one
+    load of the Panda (a process's first loadURDF reads the meshes: ≈ 0.2 s, later ones 0.06)."""
+    import pybullet as pb
+
     import clhbvs.recording.mcap_log  # noqa: F401
-    import clhbvs.recording.rerun_log  # noqa: F401
     import clhbvs.runner  # noqa: F401
+    from clhbvs.robot import Panda
+
+    client = pb.connect(pb.DIRECT)
+    try:
+        Panda(client, 1e-3, np.eye(4))
+    finally:
+        pb.disconnect(client)
+
+
+def _noop() -> None:
+    pass
 
 
 def _start_pool(workers: int):
-    """A spawn-context process pool whose workers start importing right away."""
+    """A spawn-context process pool whose workers all start (and warm up) right away."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
-    for _ in range(workers):
-        pool.submit(_warm_up)
+    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_warm_up)
+    for _ in range(workers):  # the pool spawns a worker per pending task, up to ``workers``
+        pool.submit(_noop)
     return pool
 
 
