@@ -56,6 +56,16 @@ class _TimedSink(Sink):
         self._timed(self.inner.close)
 
 
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def _physics_only(cfg, setup) -> float:
     client = pb.connect(pb.DIRECT)
     try:
@@ -291,7 +301,7 @@ def main(repeats: int = 3) -> dict:
         "machine": {
             "cpus": os.cpu_count(),
             "platform": platform.platform(),
-            "processor": platform.processor() or platform.machine(),
+            "processor": _cpu_model(),
         },
         "results": rows,
         "logging_overhead_fraction": overhead,
