@@ -240,7 +240,7 @@ def sweep(
     """Run every unfinished job of a sweep (resumable), then write sweep.csv, summary.md and
     plots into the sweep directory (default runs/sweeps/<name>/)."""
     from clhbvs.report.sweep_report import aggregate
-    from clhbvs.sweep import JOBS_DIR, job_done, load_sweep, run_sweep
+    from clhbvs.sweep import JOBS_DIR, job_done, load_sweep, run_sweep, stale_job_dirs
 
     if backend not in ("process", "ray"):
         _fail(f"--backend: {backend!r} is not one of process, ray")
@@ -250,6 +250,14 @@ def sweep(
         _fail(str(exc))
     out = out or Path("runs") / "sweeps" / str(spec.get("name", sweep_file.stem))
     n_todo = sum(not job_done(out / JOBS_DIR / j.id) for j in jobs)
+    stale = stale_job_dirs(out, jobs)
+    if stale:
+        typer.echo(
+            f"warning: {len(stale)} job directories in {out / JOBS_DIR} belong to no job of this "
+            "sweep (the sweep file, or the config fields of this clhbvs version, changed since "
+            "they ran); they are kept but left out of sweep.csv. --out DIR starts afresh.",
+            err=True,
+        )
     count, t0 = {"n": 0}, time.monotonic()
     if 0 < n_todo < len(jobs):
         typer.echo(f"{len(jobs) - n_todo} of {len(jobs)} jobs already done: resuming", err=True)

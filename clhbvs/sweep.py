@@ -143,6 +143,16 @@ def job_done(job_dir: Path) -> bool:
         return False
 
 
+def stale_job_dirs(out: Path, jobs: list[Job]) -> list[str]:
+    """Job directories under ``out/jobs/`` that belong to no job of this sweep: its file, or the
+    config fields of this version (ids hash the resolved config), changed since they ran."""
+    d = Path(out) / JOBS_DIR
+    if not d.is_dir():
+        return []
+    ids = {j.id for j in jobs}
+    return sorted(p.name for p in d.iterdir() if p.is_dir() and p.name not in ids)
+
+
 def run_sweep(
     sweep_file: str | Path,
     out: str | Path,

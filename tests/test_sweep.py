@@ -159,3 +159,27 @@ def test_summary_counts_converged_jobs(tmp_path):
     assert lines[2].endswith("| 13 [12.5, 13.5] (n = 2) |")
     assert lines[3].endswith("| 30 [30, 30] (n = 1) |")
     assert lines[4].endswith("| 20 % [20, 20] | — (none) |")
+
+
+def test_job_dirs_of_another_sweep_version_are_reported_and_kept(tmp_path):
+    """Changing the sweep file changes the job ids: the old job dirs are named, not reused."""
+    from typer.testing import CliRunner
+
+    from clhbvs.cli import app
+
+    spec = {"base": str(PAPER), "name": "v", "set": ["duration_s=0.5"], "grid": {"seed": [1]}}
+    p, out = tmp_path / "v.yaml", tmp_path / "out"
+    p.write_text(yaml.safe_dump(spec))
+    cli = CliRunner()
+    args = ["sweep", str(p), "--out", str(out), "--workers", "1", "--no-plots"]
+    res = cli.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert "warning" not in res.output
+    (old,) = [d.name for d in (out / "jobs").iterdir()]
+    spec["set"] = ["duration_s=0.6"]
+    p.write_text(yaml.safe_dump(spec))
+    res = cli.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert "warning: 1 job directories" in res.output and "left out of sweep.csv" in res.output
+    assert (out / "jobs" / old / "metrics.json").is_file()  # kept
+    assert old not in (out / "sweep.csv").read_text()
