@@ -154,16 +154,22 @@ def metrics_for_run(run_dir: str | Path) -> dict:
     return metrics
 
 
+def _code_version(manifest: dict) -> tuple:
+    git = manifest.get("git") or {}
+    return (git.get("commit"), git.get("dirty"), git.get("diff")), manifest.get("packages")
+
+
 def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[Path, bool]:
     """A completed run of ``run_dir``'s experiment with ``estimator.kind = kind``: reused if an
-    identical one (same resolved config but the name) exists beside it, else run now.
-    Returns (directory, reused)."""
+    identical one (same resolved config but the name, made by the same code: git commit, diff
+    and package versions) exists beside it, else run now.  Returns (directory, reused)."""
     import yaml
 
     from clhbvs.config import build_config
 
     run_dir = Path(run_dir)
     base = yaml.safe_load((run_dir / "config.yaml").read_text())
+    code = _code_version(json.loads((run_dir / "manifest.json").read_text()))
     variant = {
         **base,
         "name": f"{base['name']}-{kind}",
@@ -176,12 +182,13 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
             continue
         try:
             data = yaml.safe_load(cfg_file.read_text())
-            status = json.loads(man_file.read_text()).get("status")
+            manifest = json.loads(man_file.read_text())
         except (yaml.YAMLError, json.JSONDecodeError, OSError):
             continue
         if (
             isinstance(data, dict)
-            and status == "completed"
+            and manifest.get("status") == "completed"
+            and _code_version(manifest) == code
             and (other / "metrics.json").is_file()
             and {k: v for k, v in data.items() if k != "name"} == wanted
         ):

@@ -3,6 +3,7 @@
 import csv
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -103,6 +104,14 @@ def test_compare_one_run_runs_then_reuses_baselines(run_dir, tmp_path):
     assert float(rows[0]["theta_rel_error_final"]) < 0.1 * float(rows[2]["theta_rel_error_final"])
     res = runner.invoke(app, ["compare", str(run_dir), "--out", str(out)])
     assert res.exit_code == 0 and "reusing fixed baseline" in res.output
+    # a baseline made by other code (another commit) is not reused
+    fixed = Path(res.output.split("reusing fixed baseline: ")[1].split()[0])
+    man = json.loads((fixed / "manifest.json").read_text())
+    man["git"]["commit"] = "0" * 40
+    (fixed / "manifest.json").write_text(json.dumps(man))
+    res = runner.invoke(app, ["compare", str(run_dir), "--out", str(out)])
+    assert res.exit_code == 0 and "ran fixed baseline" in res.output
+    assert "reusing gradient baseline" in res.output
 
 
 def test_compare_refuses_missing_and_mismatched(run_dir, tmp_path):
