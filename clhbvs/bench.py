@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 
+from clhbvs._pybullet import pb
 from clhbvs.config import load_config
 from clhbvs.experiment import build_setup, run_experiment
 from clhbvs.recording.sink import FanOut, Sink

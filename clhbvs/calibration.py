@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import pybullet as pb
 import yaml
 
+from clhbvs._pybullet import pb
 from clhbvs.camera import project
 from clhbvs.config import ExperimentConfig
 from clhbvs.frames import matrix_to_rotvec, rotvec_to_matrix

@@ -11,8 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as pb
 
+from clhbvs._pybullet import pb
 from clhbvs.camera import (
     D_from_theta,
     Phi,

@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as pb
 import pybullet_data
 
+from clhbvs._pybullet import pb
 from clhbvs.frames import quat_xyzw_to_matrix, skew
 
 ARM_JOINTS = list(range(7))

@@ -203,10 +203,9 @@ def _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done,
 def _warm_up() -> None:
     """A worker's start-up, while the parent loads the jobs: the imports a job needs and one
     load of the Panda (a process's first loadURDF reads the meshes: ≈ 0.2 s, later ones 0.06)."""
-    import pybullet as pb
-
     import clhbvs.recording.mcap_log  # noqa: F401
     import clhbvs.runner  # noqa: F401
+    from clhbvs._pybullet import pb
     from clhbvs.robot import Panda
 
     client = pb.connect(pb.DIRECT)

@@ -290,3 +290,18 @@ def test_run_dirs_are_unique_and_writes_atomic(tmp_path):
     atomic_write_json(a / "m.json", {"k": 1})
     assert json.loads((a / "m.json").read_text()) == {"k": 1}
     assert [p.name for p in a.iterdir()] == ["m.json"]  # no temp file left behind
+
+
+def test_no_pybullet_banner_and_stderr_still_works():
+    """pybullet's load-time banner is kept off stderr; later stderr output still gets through."""
+    code = (
+        "import sys; import clhbvs.robot; from clhbvs._pybullet import pb; "
+        "print('after', file=sys.stderr); pb.connect(pb.DIRECT)"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert "pybullet build time" not in res.stderr + res.stdout
+    assert "after" in res.stderr
+    res = subprocess.run([CLHBVS, "validate", str(PAPER)], capture_output=True, text=True)
+    assert res.returncode == 0 and "pybullet build time" not in res.stderr + res.stdout
+    assert ": ok (" in res.stdout
