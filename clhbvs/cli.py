@@ -275,7 +275,9 @@ def sweep(
         )
 
     try:
-        jobs, ran = run_sweep(sweep_file, out, workers, backend, address, on_done)
+        jobs, ran = run_sweep(
+            sweep_file, out, workers, backend, address, on_done, loaded=(spec, jobs)
+        )
     except ConfigError as exc:
         _fail(str(exc))
     typer.echo(f"{len(jobs)} jobs, {len(ran)} run now, {len(jobs) - len(ran)} already done")

@@ -160,13 +160,15 @@ def run_sweep(
     backend: str = "process",
     address: str | None = None,
     on_done: Callable[[Job, dict], None] | None = None,
+    loaded: tuple[dict, list[Job]] | None = None,
 ) -> tuple[list[Job], list[str]]:
-    """Run every unfinished job of the sweep into ``out/jobs/<id>/``. Returns (jobs, ids run)."""
+    """Run every unfinished job of the sweep into ``out/jobs/<id>/``. Returns (jobs, ids run).
+    ``loaded``: load_sweep(sweep_file), if the caller has it already."""
     if backend not in ("process", "ray"):
         raise ConfigError(f"--backend: {backend!r} is not one of process, ray")
     pool = _start_pool(workers) if backend == "process" and workers > 1 else None
     try:
-        spec, jobs = load_sweep(sweep_file)  # while the workers start up
+        spec, jobs = loaded or load_sweep(sweep_file)  # while the workers start up
     except BaseException:
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
