@@ -36,10 +36,10 @@ beyond: $(STAMP)  ## beyond the paper: excitation window, scale recovery, bumped
 	  $(BIN)/clhbvs compare $$a $$b --out runs/beyond/$$name; \
 	done
 
-sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s) on 2 workers
+sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s, ≈ 6 min) on 2 workers
 	$(BIN)/clhbvs sweep configs/sweeps/monte-carlo.yaml --workers 2
 
-bench: $(STAMP)  ## time the paper run (100 s simulated) and print the real-time factor
+bench: $(STAMP)  ## benchmarks (≈ 5 min): real-time factors, tick µs, plot time, sweep speed-up → bench.json
 	$(BIN)/python -m clhbvs.bench
 
 lint: $(STAMP)  ## ruff
