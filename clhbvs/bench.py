@@ -131,10 +131,8 @@ def tick_bench(n: int = 3000) -> dict:
     """µs per control tick of the controller (image → errors → (25)) and of the estimator
     ((27), (28), (11) and one step of (34) inside the learning window), pybullet excluded."""
     from clhbvs.camera import project
-    from clhbvs.control import Gains
     from clhbvs.errors import HomographyMeasurer
-    from clhbvs.estimator import Estimator
-    from clhbvs.experiment import control_law_tick, learning_tick
+    from clhbvs.experiment import control_law_tick, learning_tick, make_estimator, make_gains
     from clhbvs.trajectory import desired_features
 
     cfg = load_config(ROOT / "configs" / "paper.yaml")
@@ -147,20 +145,8 @@ def tick_bench(n: int = 3000) -> dict:
         kin = robot.kinematics(q9)
     finally:
         pb.disconnect(client)
-    K, c, e = S.K, cfg.controller, cfg.estimator
-    gains = Gains(np.array(c.Kp), np.array(c.Komega), c.lambda_v, c.lambda_omega)
-    est = Estimator(
-        e.kind,
-        S.theta0,
-        e.gamma,
-        e.kappa,
-        e.rho,
-        1e9,
-        e.tau_d_s,
-        1 / 30,
-        e.regressor_filter_s,
-        d34=S.d34_used,
-    )  # T_e never reached: the window stays live
+    K, gains = S.K, make_gains(cfg)
+    est = make_estimator(cfg, S, t_e_s=1e9)  # T_e never reached: the window stays live
     meas = HomographyMeasurer(K, S.p_ref)
     meas.n_r = S.n_r
     pix0, _ = project(K, S.D_true, kin.bx[:3] + S.P_tag @ kin.R_base_tag.T)

@@ -253,6 +253,33 @@ def control_law_tick(K, gains: Gains, theta_hat, d34: float, pix, meas, kin, des
     return e_v, e_w, law
 
 
+def make_gains(cfg: ExperimentConfig) -> Gains:
+    c = cfg.controller
+    return Gains(np.array(c.Kp), np.array(c.Komega), c.lambda_v, c.lambda_omega)
+
+
+def make_estimator(cfg: ExperimentConfig, S: Setup, t_e_s: float | None = None) -> Estimator:
+    """The estimator of ``cfg.estimator`` at the control period; ``t_e_s`` overrides T_e."""
+    e = cfg.estimator
+    return Estimator(
+        e.kind,
+        S.theta0,
+        e.gamma,
+        e.kappa,
+        e.rho,
+        e.t_e_s if t_e_s is None else t_e_s,
+        e.tau_d_s,
+        1.0 / cfg.camera.fps,
+        e.regressor_filter_s,
+        d34=S.d34_used,
+        window=e.window,
+        sigma=e.sigma,
+        window_timeout_s=e.window_timeout_s,
+        scale_recovery=e.scale_recovery,
+        scale_delay_s=e.scale_delay_s,
+    )
+
+
 def learning_tick(K, est: Estimator, t: float, pix, e_v, kin, qd7, law) -> np.ndarray:
     """One step of (34) from Q_e's measured pixel and its known base position → ξ (32)."""
     p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
@@ -353,26 +380,9 @@ def run_experiment(
     fps = cfg.camera.fps
     dt = 1.0 / fps
     n_ticks = int(round(cfg.duration_s * fps)) + 1
-    c = cfg.controller
-    gains = Gains(np.array(c.Kp), np.array(c.Komega), c.lambda_v, c.lambda_omega)
+    gains = make_gains(cfg)
     e = cfg.estimator
-    est = Estimator(
-        e.kind,
-        S.theta0,
-        e.gamma,
-        e.kappa,
-        e.rho,
-        e.t_e_s,
-        e.tau_d_s,
-        dt,
-        e.regressor_filter_s,
-        d34=S.d34_used,
-        window=e.window,
-        sigma=e.sigma,
-        window_timeout_s=e.window_timeout_s,
-        scale_recovery=e.scale_recovery,
-        scale_delay_s=e.scale_delay_s,
-    )
+    est = make_estimator(cfg, S)
     theta_true = theta_from_D(S.D_true)
     theta_ref, d34_ref = theta_from_D(S.D_ref), float(S.D_ref[2, 3])
     measurer = HomographyMeasurer(K, S.p_ref)
@@ -476,7 +486,6 @@ def run_experiment(
                     sink,
                     f"cond(Ĵ_p) = {law.cond:.3g}",
                 )
-                p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
                 xi = learning_tick(K, est, t, pix, e_v, kin, qd9[:7], law)
                 if not np.all(np.isfinite(est.theta_hat)) or (
                     np.linalg.norm(est.theta_hat - S.theta0) > DIVERGED * max(1.0, norm_theta0)
@@ -494,8 +503,9 @@ def run_experiment(
                         {"t": t, "event": "estimate_diverged", "detail": reason},
                     )
                     break
+                p_h = np.array([pix[0, 0], pix[0, 1], 1.0])
+                eps = prediction_error(K, p_h, kin.bx, theta_hat, d34_tick)
                 if detector is not None:
-                    eps = prediction_error(K, p_h, kin.bx, theta_hat, d34_tick)
                     if detector.update(t, est.window.t_frozen, float(eps @ eps)):
                         est.restart_learning(
                             t,
@@ -510,7 +520,7 @@ def run_experiment(
                     "alpha": meas.alpha,
                     "z_hat": law.z_hat,
                     "jp_cond": law.cond,
-                    "eps_p": prediction_error(K, p_h, kin.bx, theta_hat, d34_tick).tolist(),
+                    "eps_p": eps.tolist(),
                     "eps_p_ref": prediction_error(K, p_h, kin.bx, theta_ref, d34_ref).tolist(),
                 }
             else:

@@ -57,7 +57,6 @@ def square_to_quad(pts) -> np.ndarray | None:
 class ReferencePoints:
     """What estimate_homography reuses when the reference points are fixed."""
 
-    pts: np.ndarray  # (N, 2)
     normalised: tuple  # normalise(pts)
     square_inv: np.ndarray | None  # square_to_quad(pts)⁻¹ for N = 4
 
@@ -65,7 +64,7 @@ class ReferencePoints:
     def of(cls, pts: np.ndarray) -> ReferencePoints:
         pts = np.asarray(pts, float)
         S = square_to_quad(pts) if pts.shape == (4, 2) else None
-        return cls(pts, normalise(pts), None if S is None else np.linalg.inv(S))
+        return cls(normalise(pts), None if S is None else np.linalg.inv(S))
 
 
 def estimate_homography(
