@@ -28,7 +28,7 @@ paper: $(STAMP)  ## run the paper experiment, draw its figures and Table I, comp
 	@echo "paper run: $$(tail -n 1 runs/.paper-last.txt) (figures/, compare/ inside)"
 
 beyond: $(STAMP)  ## beyond the paper: excitation window, scale recovery, bumped camera, each vs the paper's law
-	@set -e; for spec in "late-excitation estimator.window=fixed" "scale-recovery estimator.scale_recovery=false" \
+	@set -e; for spec in "late-excitation estimator.window=at_t_e" "scale-recovery estimator.scale_recovery=false" \
 	    "camera-bump estimator.change_detection=false estimator.scale_recovery=false"; do \
 	  set -- $$spec; name=$$1; shift; sets=""; for s in "$$@"; do sets="$$sets --set $$s"; done; \
 	  a=$$($(BIN)/clhbvs run configs/$$name.yaml -q --no-rerun | tail -n 1); \

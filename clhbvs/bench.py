@@ -15,11 +15,21 @@ from pathlib import Path
 import numpy as np
 
 from clhbvs._pybullet import pb
+from clhbvs.camera import project, tag_facing_camera
 from clhbvs.config import load_config
-from clhbvs.experiment import build_setup, run_experiment
-from clhbvs.recording.sink import FanOut, Sink
-from clhbvs.robot import Panda
+from clhbvs.estimators import make_estimator
+from clhbvs.experiment import run_experiment
+from clhbvs.frames import rotvec_to_matrix
+from clhbvs.measurement import HomographyMeasurer
+from clhbvs.recording.sink import FanOut, Forward, Sink
+from clhbvs.robot import Panda, tag_mount
 from clhbvs.runner import run_to_dir
+from clhbvs.servo import control_law_tick, learning_tick, make_gains
+from clhbvs.setup import build_setup
+from clhbvs.trajectory import desired_features
+from clhbvs.vision.detect import TagDetector
+from clhbvs.vision.render import Renderer, SensorModel, apply_sensor
+from clhbvs.vision.tag import make_texture
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,32 +38,18 @@ class _NullSink(Sink):
     """Discards everything: the loop's cost without logging."""
 
 
-class _TimedSink(Sink):
+class _TimedSink(Forward):
     """Forwards to a sink and accumulates the time spent inside it (logging's own cost,
     measured in the same run as the loop, so machine noise cancels)."""
 
     def __init__(self, inner: Sink):
-        self.inner, self.seconds = inner, 0.0
+        super().__init__(inner)
+        self.seconds = 0.0
 
-    def _timed(self, fn, *args):
+    def forward(self, method) -> None:
         t0 = time.perf_counter()
-        fn(*args)
+        super().forward(method)
         self.seconds += time.perf_counter() - t0
-
-    def write(self, *a):
-        self._timed(self.inner.write, *a)
-
-    def write_image(self, *a):
-        self._timed(self.inner.write_image, *a)
-
-    def write_transforms(self, *a):
-        self._timed(self.inner.write_transforms, *a)
-
-    def write_calibration(self, *a):
-        self._timed(self.inner.write_calibration, *a)
-
-    def close(self):
-        self._timed(self.inner.close)
 
 
 def _cpu_model() -> str:
@@ -82,25 +78,20 @@ def _physics_only(cfg, setup) -> float:
 
 def vision_bench(n: int = 200) -> dict:
     """Corner accuracy and cost of one 640×480 frame (synthesis + detection), tag ≈ 80 px."""
-    from clhbvs.frames import rotvec_to_matrix
-    from clhbvs.vision.detect import TagDetector
-    from clhbvs.vision.render import Renderer, SensorModel, apply_sensor
-    from clhbvs.vision.tag import make_texture
-
     cfg = load_config(ROOT / "configs" / "paper.yaml")
     K = np.array(cfg.camera.K)
     s = cfg.robot.tag.size_m
-    P = np.array([[0, 0, 0], [s, 0, 0], [s, s, 0], [0, s, 0]], float)
+    _, P = tag_mount(s, cfg.robot.tag.center_in_hand_m)  # the tag's points in its own frame
+    R0 = tag_facing_camera(np.eye(3, 4))  # R_cam_tag of a tag facing the camera
     rend = Renderer(K, cfg.camera.width_px, cfg.camera.height_px, make_texture(s))
     det_clean, det_noisy = TagDetector(), TagDetector()
     sensor = SensorModel(cfg.camera.sensor.noise_std_gray)
     rng = np.random.default_rng(0)
     err_clean, err_noisy, cost = [], [], []
     for _ in range(n):
-        R = rotvec_to_matrix(rng.normal(scale=0.3, size=3)) @ np.diag([1.0, -1.0, -1.0])
+        R = rotvec_to_matrix(rng.normal(scale=0.3, size=3)) @ R0
         t = np.array([rng.uniform(-0.3, 0.2), rng.uniform(-0.2, 0.1), rng.uniform(1.35, 1.6)])
-        X = P @ R.T + t
-        true = (X @ K.T)[:, :2] / X[:, 2:3]
+        true, _ = project(K, np.hstack([R, t[:, None]]), P)
         found = det_noisy.detect(apply_sensor(rend.render(R, t), sensor, rng))
         if found is not None:
             err_noisy.append(found - true)
@@ -109,7 +100,6 @@ def vision_bench(n: int = 200) -> dict:
             err_clean.append(clean - true)
     # cost in operation: a moving tag at 30 Hz, the detector tracking it (as in the control loop)
     det = TagDetector()
-    R0 = np.diag([1.0, -1.0, -1.0])
     for k in range(n):
         a = 2 * np.pi * k / 90
         R = rotvec_to_matrix(0.2 * np.array([np.sin(a), np.cos(a), 0.5 * np.sin(2 * a)])) @ R0
@@ -130,11 +120,6 @@ def vision_bench(n: int = 200) -> dict:
 def tick_bench(n: int = 3000) -> dict:
     """µs per control tick of the controller (image → errors → (25)) and of the estimator
     ((27), (28), (11) and one step of (34) inside the learning window), pybullet excluded."""
-    from clhbvs.camera import project
-    from clhbvs.errors import HomographyMeasurer
-    from clhbvs.experiment import control_law_tick, learning_tick, make_estimator, make_gains
-    from clhbvs.trajectory import desired_features
-
     cfg = load_config(ROOT / "configs" / "paper.yaml")
     S = build_setup(cfg)
     client = pb.connect(pb.DIRECT)
@@ -145,8 +130,9 @@ def tick_bench(n: int = 3000) -> dict:
         kin = robot.kinematics(q9)
     finally:
         pb.disconnect(client)
-    K, gains = S.K, make_gains(cfg)
-    est = make_estimator(cfg, S, t_e_s=1e9)  # T_e never reached: the window stays live
+    K, gains = S.K, make_gains(cfg.controller)
+    live = cfg.estimator.model_copy(update={"t_e_s": 1e9})  # T_e never reached: window live
+    est = make_estimator(live, S.theta0, S.d34_used, 1.0 / cfg.camera.fps)
     meas = HomographyMeasurer(K, S.p_ref)
     meas.n_r = S.n_r
     pix0, _ = project(K, S.D_true, kin.bx[:3] + S.P_tag @ kin.R_base_tag.T)
@@ -216,7 +202,9 @@ def sweep_bench(jobs: int = 8, duration_s: float = 100.0, repeats: int = 3) -> d
     return out
 
 
-def main(repeats: int = 3) -> dict:
+def measure(repeats: int = 3) -> dict:
+    """Every figure of `make bench` (medians of ``repeats``), as a dict; prints nothing but
+    progress on stderr."""
     # heavy imports here, not at module level: spawned sweep workers re-import this module
     from clhbvs.recording.mcap_log import McapLog
     from clhbvs.recording.rerun_log import RerunRecorder
@@ -282,6 +270,7 @@ def main(repeats: int = 3) -> dict:
     result = {
         "sim_duration_s": sim,
         "physics_hz": cfg.physics_hz,
+        "control_hz": cfg.camera.fps,
         "physics_us_per_step": 1e6 * rows["physics only"]["wall_s_median"] / steps,
         "repeats": repeats,
         "machine": {
@@ -297,9 +286,16 @@ def main(repeats: int = 3) -> dict:
         "plot_wall_s_median": statistics.median(plot_walls),
         "plot_wall_s_all": plot_walls,
     }
+    return result
+
+
+def print_report(result: dict) -> None:
+    """The table and lines `make bench` prints, from ``measure``'s result."""
+    sim, repeats, rows = result["sim_duration_s"], result["repeats"], result["results"]
+    overhead = result["logging_overhead_fraction"]
     print(
-        f"\npaper run: {sim:g} s simulated at {cfg.physics_hz:g} Hz physics, "
-        f"{cfg.camera.fps:g} Hz control; median of {repeats}"
+        f"\npaper run: {sim:g} s simulated at {result['physics_hz']:g} Hz physics, "
+        f"{result['control_hz']:g} Hz control; median of {repeats}"
     )
     print(f"{'':42s} {'wall (s)':>9s} {'× real time':>12s}")
     for k, r in rows.items():
@@ -329,6 +325,11 @@ def main(repeats: int = 3) -> dict:
         f"(speed-up {sw['speedup_2_vs_1']:.2f}×; medians of {sw['repeats']})"
     )
     print(f"clhbvs plot (load log + all figures, 2 workers): {result['plot_wall_s_median']:.2f} s")
+
+
+def main(repeats: int = 3) -> dict:
+    result = measure(repeats)
+    print_report(result)
     (ROOT / "bench.json").write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {ROOT / 'bench.json'}")
     return result

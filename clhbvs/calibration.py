@@ -13,13 +13,16 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import yaml
+from scipy.optimize import least_squares
 
 from clhbvs._pybullet import pb
-from clhbvs.camera import project
+from clhbvs.calibration_file import write_calibration_file
+from clhbvs.camera import camera_centre, project, tag_facing_camera
 from clhbvs.config import ExperimentConfig
 from clhbvs.frames import matrix_to_rotvec, rotvec_to_matrix
 from clhbvs.robot import Panda, solve_ik
+from clhbvs.sensing import make_camera
+from clhbvs.setup import build_setup
 
 METHODS = {"shah": cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH, "li": cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI}
 
@@ -34,8 +37,7 @@ class CalibrationResult:
 
     def errors_against(self, D_true: np.ndarray) -> dict:
         R_err = self.D[:, :3] @ D_true[:, :3].T
-        c_est = -self.D[:, :3].T @ self.D[:, 3]
-        c_true = -D_true[:, :3].T @ D_true[:, 3]
+        c_est, c_true = camera_centre(self.D), camera_centre(D_true)
         return {
             "rotation_error_deg": float(np.rad2deg(np.linalg.norm(matrix_to_rotvec(R_err)))),
             "translation_error_mm": float(1e3 * np.linalg.norm(self.D[:, 3] - D_true[:, 3])),
@@ -57,18 +59,12 @@ def calibrate(
     method: str = "shah",
     max_tries: int = 400,
 ) -> CalibrationResult:
-    from clhbvs.experiment import build_setup, make_camera
-
     S = build_setup(cfg)
-    camera = make_camera(
-        cfg.model_copy(update={"camera": cfg.camera.model_copy(update={"model": "rendered"})}),
-        S,
-        rng,
-    )
+    camera = make_camera(cfg, S, rng, model="rendered")
     size = cfg.robot.tag.size_m
     obj = _object_points(size)
     K = S.K
-    R0 = S.D_true[:, :3].T @ np.diag([1.0, -1.0, -1.0])
+    R0 = tag_facing_camera(S.D_true)
     centre = np.asarray(cfg.trajectory.waypoints[0].position_m)
     A_R, A_t, B_R, B_t, img_pts = [], [], [], [], []
     client = pb.connect(pb.DIRECT)
@@ -84,7 +80,7 @@ def calibrate(
             if err > 1e-5:
                 continue
             p_tag, R_base_tag = robot.tag_pose()
-            camera.detector._last = None  # static poses: search the whole frame
+            camera.forget_track()  # static poses: search the whole frame
             obs = camera.observe(p_tag, R_base_tag)
             if obs.pixels is None:
                 continue
@@ -98,7 +94,7 @@ def calibrate(
             sigma_q = np.deg2rad(cfg.calibration.joint_noise_std_deg)
             if sigma_q > 0:  # the robot is at q; its controller reports q + noise
                 robot.reset(q + rng.normal(0.0, sigma_q, 7))
-            p_hand, R_hand = robot._com_pose()  # any fixed hand-attached frame will do
+            p_hand, R_hand = robot.hand_pose()  # any fixed hand-attached frame will do
             A_R.append(R_ct)
             A_t.append(t_ct)
             B_R.append(R_hand)
@@ -147,7 +143,6 @@ def _reprojection(K, P_tag, B_R, B_t, img_pts, D, T_hand_tag) -> list[np.ndarray
 def _refine(K, P_tag, B_R, B_t, img_pts, D0, T0):
     """Bundle adjustment of both unknown transforms on the corner reprojection error (what
     ViSP's calibration does after its closed-form start), Levenberg–Marquardt."""
-    from scipy.optimize import least_squares
 
     def unpack(x):
         D = np.hstack([rotvec_to_matrix(x[0:3]), x[3:6, None]])
@@ -180,23 +175,4 @@ def write_calibration(path, result: CalibrationResult, cfg: ExperimentConfig, tr
         # known only because this is a simulation: the estimate against the simulator's truth
         "simulation_check": truth,
     }
-    from clhbvs.rundir import atomic_write_text
-
-    atomic_write_text(path, yaml.safe_dump(doc, sort_keys=False))
-
-
-def load_calibration(path) -> np.ndarray:
-    """D_ref (3, 4) from a calibration.yaml; ValueError names the file and the problem."""
-    from pathlib import Path
-
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: calibration file not found")
-    try:
-        doc = yaml.safe_load(path.read_text())
-        D = np.array(doc["D_ref"], float)
-    except (yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"{path}: not a calibration file ({type(exc).__name__}: {exc})") from None
-    if D.shape != (3, 4) or not np.all(np.isfinite(D)):
-        raise ValueError(f"{path}: D_ref must be 3×4 finite numbers, got shape {D.shape}")
-    return D
+    write_calibration_file(path, doc)

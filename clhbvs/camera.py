@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from clhbvs.frames import rotvec_to_matrix
+
 K_AXIS = np.array([0.0, 0.0, 1.0])  # k = [0, 0, 1]ᵀ
 
 
@@ -33,6 +35,30 @@ def look_at_extrinsics(position_base: np.ndarray, look_at_base: np.ndarray) -> n
     return np.hstack([R_cam_base, t_cam_base[:, None]])
 
 
+def camera_centre(D: np.ndarray) -> np.ndarray:
+    """The camera centre in {B}: c = −R_cam_baseᵀ t_cam_base  (3,)."""
+    return -D[:, :3].T @ D[:, 3]
+
+
+def bumped_extrinsics(D: np.ndarray, rotation_deg, translation_m) -> np.ndarray:
+    """D after the camera is rotated (rotation vector in {B}, about its centre) and moved."""
+    R_base_cam = D[:, :3].T
+    c = -R_base_cam @ D[:, 3] + np.asarray(translation_m, float)
+    R_base_cam = rotvec_to_matrix(np.deg2rad(rotation_deg)) @ R_base_cam
+    return np.hstack([R_base_cam.T, (-R_base_cam.T @ c)[:, None]])
+
+
+def tag_facing_camera(D: np.ndarray) -> np.ndarray:
+    """R_base_tag of a tag facing the camera squarely: tag z against the optical axis, tag y
+    along image up (the nominal orientation of the trajectory and the calibration poses)."""
+    return D[:, :3].T @ np.diag([1.0, -1.0, -1.0])
+
+
+def homogeneous(p: np.ndarray) -> np.ndarray:
+    """[u, v, 1] of one pixel (2,) → (3,)."""
+    return np.array([p[0], p[1], 1.0])
+
+
 def theta_from_D(D: np.ndarray) -> np.ndarray:
     """θ (11,) from D (3, 4): all entries but d34."""
     return np.asarray(D, float).reshape(-1)[:11].copy()
@@ -51,7 +77,7 @@ def project(K: np.ndarray, D: np.ndarray, P_base: np.ndarray) -> tuple[np.ndarra
     return uvw[:, :2] / z[:, None], z
 
 
-def B(gamma: np.ndarray) -> np.ndarray:
+def regressor_B(gamma: np.ndarray) -> np.ndarray:
     """(10): B(γ) (11, 3) with γ, γ, γ[0:3] down the block diagonal; Bᵀθ = Dγ − d34 γ4 k."""
     out = np.zeros((11, 3))
     out[0:4, 0] = gamma
@@ -74,7 +100,7 @@ def Phi(K: np.ndarray, eta: np.ndarray, gamma: np.ndarray) -> np.ndarray:
     return out
 
 
-def y(K: np.ndarray, eta: np.ndarray, gamma: np.ndarray, d34: float) -> np.ndarray:
+def regressor_y(K: np.ndarray, eta: np.ndarray, gamma: np.ndarray, d34: float) -> np.ndarray:
     """(9): y(η, γ) = d34 γ4 (K k − η)  (3,)."""
     return d34 * gamma[3] * (K[:, 2] - eta)
 
@@ -83,4 +109,4 @@ def prediction_error(
     K: np.ndarray, p: np.ndarray, bx: np.ndarray, theta_hat: np.ndarray, d34: float
 ) -> np.ndarray:
     """ε_p := y(p, bx) − Φᵀ(p, bx) θ̂  (Sec. IV, Fig. 5); zero for θ̂ = θ by (11).  (3,)"""
-    return y(K, p, bx, d34) - Phi(K, p, bx).T @ theta_hat
+    return regressor_y(K, p, bx, d34) - Phi(K, p, bx).T @ theta_hat

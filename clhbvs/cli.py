@@ -1,22 +1,46 @@
-"""The ``clhbvs`` command line: thin commands that parse, validate, delegate and report."""
+"""The ``clhbvs`` command line: thin commands that parse, validate, delegate and report.
+
+Each command imports what it runs inside its body (deliberately lazy: ``clhbvs --help`` and
+``clhbvs config schema`` need neither pybullet nor matplotlib).
+"""
 
 from __future__ import annotations
 
 import json
 import sys
 import time
+from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from clhbvs.config import ConfigError, load_config
+from clhbvs.recording import topics
 
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     help="CL-HBVS experiment runner: simulate, log and measure adaptive visual servoing.",
 )
+
+
+class ProgressMode(str, Enum):
+    auto = "auto"
+    bar = "bar"
+    plain = "plain"
+    none = "none"
+
+
+class Backend(str, Enum):
+    process = "process"
+    ray = "ray"
+
+
+class HandEyeMethod(str, Enum):
+    shah = "shah"
+    li = "li"
+
 
 SetOpt = Annotated[
     list[str] | None,
@@ -32,7 +56,7 @@ def _fail(msg: str, code: int = 2) -> None:
 def _load(config: Path, overrides: list[str] | None):
     try:
         cfg = load_config(config, overrides or [])
-        from clhbvs.experiment import build_setup
+        from clhbvs.setup import build_setup
 
         return cfg, build_setup(cfg)
     except ConfigError as exc:
@@ -72,19 +96,18 @@ def run(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress, no summary.")] = False,
     no_rerun: Annotated[bool, typer.Option("--no-rerun", help="Skip recording.rrd.")] = False,
     progress_mode: Annotated[
-        str,
+        ProgressMode,
         typer.Option(
             "--progress",
             help="auto (a bar on a terminal), bar, plain (a line per simulated "
             "second on stderr) or none.",
         ),
-    ] = "auto",
+    ] = ProgressMode.auto,
 ) -> None:
     """Simulate CONFIG and write a run directory; its path is the last line printed."""
     from clhbvs.runner import run_to_dir
 
-    if progress_mode not in ("auto", "bar", "plain", "none"):
-        _fail(f"--progress: {progress_mode!r} is not one of auto, bar, plain, none")
+    progress_mode = progress_mode.value
     cfg, _ = _load(config, set_)
     progress = None
     bar = None
@@ -173,20 +196,21 @@ def calibrate(
     out: Annotated[Path, typer.Option("--out", help="Where to write it.")] = Path(
         "calibration.yaml"
     ),
-    method: Annotated[str, typer.Option(help="shah or li (OpenCV robot-world/hand-eye).")] = "shah",
+    method: Annotated[
+        HandEyeMethod, typer.Option(help="OpenCV robot-world/hand-eye method.")
+    ] = HandEyeMethod.shah,
 ) -> None:
     """Eye-to-hand calibration in simulation: rendered images of the tag in M robot poses,
     solvePnP (IPPE_SQUARE) and OpenCV's robot-world/hand-eye solver → calibration.yaml."""
     import numpy as np
 
-    from clhbvs.calibration import METHODS, write_calibration
     from clhbvs.calibration import calibrate as do_calibrate
+    from clhbvs.calibration import write_calibration
 
-    if method not in METHODS:
-        _fail(f"--method: {method!r} is not one of {sorted(METHODS)}")
     cfg, setup = _load(config, set_)
     try:
-        result = do_calibrate(cfg, poses, np.random.default_rng([cfg.seed, 31337]), method)
+        rng = np.random.default_rng([cfg.seed, 31337])
+        result = do_calibrate(cfg, poses, rng, method.value)
     except RuntimeError as exc:
         _fail(str(exc), 1)
     truth = result.errors_against(setup.D_true)
@@ -232,7 +256,7 @@ def _hms(seconds: float) -> str:
 def sweep(
     sweep_file: Annotated[Path, typer.Argument(help="Sweep file (YAML).")],
     workers: Annotated[int, typer.Option("--workers", "-j", min=1, help="Parallel jobs.")] = 2,
-    backend: Annotated[str, typer.Option(help="process (local) or ray.")] = "process",
+    backend: Annotated[Backend, typer.Option(help="process (local) or ray.")] = Backend.process,
     address: Annotated[str | None, typer.Option(help="Ray cluster address.")] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Sweep directory.")] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the plots.")] = False,
@@ -242,8 +266,6 @@ def sweep(
     from clhbvs.report.sweep_report import aggregate
     from clhbvs.sweep import JOBS_DIR, job_done, load_sweep, run_sweep, stale_job_dirs
 
-    if backend not in ("process", "ray"):
-        _fail(f"--backend: {backend!r} is not one of process, ray")
     try:
         spec, jobs = load_sweep(sweep_file)
     except ConfigError as exc:
@@ -276,7 +298,7 @@ def sweep(
 
     try:
         jobs, ran = run_sweep(
-            sweep_file, out, workers, backend, address, on_done, loaded=(spec, jobs)
+            sweep_file, out, workers, backend.value, address, on_done, loaded=(spec, jobs)
         )
     except ConfigError as exc:
         _fail(str(exc))
@@ -292,40 +314,21 @@ def sweep(
 def salvage(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> None:
     """Recover a killed or damaged run: keep log.mcap as log.damaged.mcap, write every intact
     chunk into a new, indexed log.mcap, mark the manifest and recompute metrics.json."""
-    from clhbvs.recording.salvage import salvage as do_salvage
-    from clhbvs.rundir import atomic_write_json
+    from clhbvs.recording.salvage import DAMAGED_NAME, salvage_run_dir
     from clhbvs.runner import LOG_NAME, metrics_for_run
 
     log = run_dir / LOG_NAME
     if not log.is_file() or not (run_dir / "manifest.json").is_file():
         _fail(f"{run_dir}: not a run directory (needs manifest.json and {LOG_NAME})")
-    damaged = run_dir / "log.damaged.mcap"
-    tmp = run_dir / ".log.salvage.tmp"
-    report = do_salvage(log, tmp)
-    if report.complete and not report.chunks_bad:
-        tmp.unlink()
+    report, outcome = salvage_run_dir(run_dir, LOG_NAME)
+    if outcome == "intact":
         typer.echo(report.summary() + ": nothing to do")
         return
-    if report.messages == 0:
-        tmp.unlink()
+    if outcome == "empty":
         _fail(f"{log}: nothing could be recovered ({report.stopped_at})", 1)
-    log.replace(damaged)
-    tmp.replace(log)
-    manifest = json.loads((run_dir / "manifest.json").read_text())
-    if manifest.get("status") == "running":
-        manifest["status"], manifest["reason"] = "killed", "the process ended without finishing"
-    manifest["salvage"] = {
-        "messages": report.messages,
-        "chunks_ok": report.chunks_ok,
-        "chunks_bad": report.chunks_bad,
-        "stopped_at": report.stopped_at,
-        "last_time_s": report.last_time_s,
-        "original": damaged.name,
-    }
-    atomic_write_json(run_dir / "manifest.json", manifest)
     metrics_for_run(run_dir)
     typer.echo(report.summary())
-    typer.echo(f"wrote {log} (the original is {damaged}) and metrics.json")
+    typer.echo(f"wrote {log} (the original is {run_dir / DAMAGED_NAME}) and metrics.json")
 
 
 def _load_run_or_exit(path: Path):
@@ -355,7 +358,7 @@ def plot(
     if run.notes or not run.metrics:
         from clhbvs.metrics import compute_metrics
 
-        metrics = compute_metrics({"/clhbvs/tick": run.tick, "/clhbvs/ground_truth": run.truth})
+        metrics = compute_metrics({topics.TICK: run.tick, topics.GROUND_TRUTH: run.truth})
     else:
         metrics = run.metrics
     out = run_dir / "figures"
@@ -368,15 +371,16 @@ def compare(
     run_dirs: Annotated[list[Path], typer.Argument(help="Run directories of one experiment.")],
     out: Annotated[Path | None, typer.Option("--out", help="Output directory.")] = None,
 ) -> None:
-    """Compare runs; with one run, also run (or reuse) its fixed and gradient baselines."""
+    """Compare runs; with one run, also run (or reuse) its baselines (the estimator kinds
+    registered as baselines: the calibrated and the gradient law)."""
+    from clhbvs.estimators import baseline_kinds
     from clhbvs.report.compare import compare as do_compare
     from clhbvs.report.rundata import RunDirError
+    from clhbvs.runner import find_or_run_variant
 
     runs = [_load_run_or_exit(d) for d in run_dirs]
     if len(runs) == 1:
-        from clhbvs.runner import find_or_run_variant
-
-        for kind in ("fixed", "gradient"):
+        for kind in baseline_kinds():
             if runs[0].config.estimator.kind == kind:
                 continue
             path, reused = find_or_run_variant(run_dirs[0], kind)

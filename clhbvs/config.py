@@ -7,6 +7,7 @@ field path (``estimator.theta0``) or the file.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -19,6 +20,9 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+
+from clhbvs.estimators import ESTIMATORS
+from clhbvs.sensing import CAMERA_MODELS
 
 # strict: a YAML boolean (true/on/yes) or a string such as "1e-3" (YAML 1.1 reads it as text)
 # is never taken for a number; ints are accepted as floats.
@@ -66,7 +70,7 @@ class CameraConfig(_Model):
     look_at_m: Vec3  # a point on the optical axis, in {B}
     # ideal: exact projection + pixel_noise_std_px; rendered: images synthesised and the
     # features detected in them (pixel_noise_std_px is not used then: see sensor)
-    model: Literal["ideal", "rendered"] = "ideal"
+    model: Literal[tuple(CAMERA_MODELS)] = "ideal"  # type: ignore[valid-type]
     pixel_noise_std_px: NonNegFloat = 0.0
     sensor: SensorConfig = SensorConfig()
     supersample: Annotated[int, Field(strict=True, ge=1, le=8)] = 4
@@ -132,7 +136,7 @@ class ControllerConfig(_Model):
 
 
 class EstimatorConfig(_Model):
-    kind: Literal["composite", "gradient", "fixed"] = "composite"
+    kind: Literal[tuple(ESTIMATORS)] = "composite"  # type: ignore[valid-type]
     gamma: PosFloat = 0.4  # Γ = γ I
     kappa: NonNegFloat = 15.0
     rho: PosFloat = 3.0
@@ -143,8 +147,9 @@ class EstimatorConfig(_Model):
     d34_scale: PosFloat = 1.0  # multiplies the chosen d34 (a deliberate prior error)
     # low-pass filter of the regressor (Φ, y) before it enters Ψ_e; 0 = the paper's raw law
     regressor_filter_s: NonNegFloat = 0.0
-    # beyond the paper: freeze Ψ_e when λ_min(Ψ_e) ≥ sigma (default ϱ) instead of at T_e
-    window: Literal["fixed", "excitation"] = "fixed"
+    # at_t_e: freeze Ψ_e at T_e (the paper); beyond the paper, excitation: when λ_min(Ψ_e) ≥
+    # sigma (default ϱ). The old spelling "fixed" of at_t_e is accepted, with a warning.
+    window: Literal["at_t_e", "excitation"] = "at_t_e"
     sigma: PosFloat | None = None
     window_timeout_s: PosFloat | None = None  # excitation window: freeze anyway after this
     # beyond the paper: recover d34 (metric scale) from the orthonormality of R̂
@@ -153,6 +158,19 @@ class EstimatorConfig(_Model):
     # beyond the paper: restart learning when the prediction error ε_p says the camera moved
     change_detection: Annotated[bool, Field(strict=True)] = False
     change_threshold: PosFloat = 6.0
+
+    @field_validator("window", mode="before")
+    @classmethod
+    def _window_alias(cls, v: Any) -> Any:
+        if v == "fixed":
+            warnings.warn(
+                "estimator.window: 'fixed' is deprecated (it is also an estimator kind); "
+                "write 'at_t_e' (Ψ_e frozen at T_e)",
+                FutureWarning,
+                stacklevel=2,
+            )
+            return "at_t_e"
+        return v
 
     @field_validator("d34", mode="before")
     @classmethod

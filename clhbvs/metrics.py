@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from clhbvs.recording import topics
+
 STEADY_FROM_S = 30.0
 TABLE1_TIMES_S = (31.0, 42.0, 53.0, 64.0, 75.0, 86.0, 95.0, 100.0)
 CONVERGED_REL_ERROR = 0.01
@@ -34,7 +36,7 @@ def _scale_fit(theta_hat: np.ndarray, theta: np.ndarray) -> dict:
 
 
 def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
-    tick, gt = log["/clhbvs/tick"], log["/clhbvs/ground_truth"]
+    tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
     n = min(len(tick["t"]), len(gt["t"]))  # a cut log may end between a tick's messages
     tick, gt = {k: v[:n] for k, v in tick.items()}, {k: v[:n] for k, v in gt.items()}
     t = tick["t"]

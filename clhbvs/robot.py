@@ -13,7 +13,7 @@ import numpy as np
 import pybullet_data
 
 from clhbvs._pybullet import pb
-from clhbvs.frames import quat_xyzw_to_matrix, skew
+from clhbvs.frames import matrix_to_rotvec, quat_xyzw_to_matrix, skew
 
 ARM_JOINTS = list(range(7))
 FINGER_JOINTS = [9, 10]
@@ -115,7 +115,8 @@ class Panda:
         return np.array([s[0] for s in st]), np.array([s[1] for s in st])
 
     # ---- kinematics ----------------------------------------------------------------------
-    def _com_pose(self) -> tuple[np.ndarray, np.ndarray]:
+    def hand_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position, R_base_hand) of the hand link's inertial frame: a hand-fixed frame."""
         ls = pb.getLinkState(
             self.body, HAND_LINK, computeForwardKinematics=True, physicsClientId=self.client
         )
@@ -123,12 +124,12 @@ class Panda:
 
     def tag_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(position of Q_e, R_base_tag) in {B} at the current state."""
-        c, R = self._com_pose()
+        c, R = self.hand_pose()
         return c + R @ self._T_inertial_tag[:3, 3], R @ self._T_inertial_tag[:3, :3]
 
     def kinematics(self, q9: np.ndarray) -> Kinematics:
         """bx(q), J_v(q), J_ω(q) of Q_e at the current state: what the controller knows (21)."""
-        c, R_c = self._com_pose()
+        c, R_c = self.hand_pose()
         p = c + R_c @ self._T_inertial_tag[:3, 3]
         zeros = [0.0] * len(MOVABLE)
         Jt, Jr = pb.calculateJacobian(
@@ -230,8 +231,6 @@ def solve_ik(
     """Damped least-squares IK for the tag pose (Q_e position and R_base_tag), within the joint
     limits, with a null-space pull towards mid-range. Leaves the robot at the solution.
     Returns (q, final pose-error norm)."""
-    from clhbvs.frames import matrix_to_rotvec
-
     mid = 0.5 * (robot.q_lower + robot.q_upper)
     lo, hi = robot.q_lower + 0.05, robot.q_upper - 0.05
     q = np.clip(np.asarray(q_seed, float), lo, hi)

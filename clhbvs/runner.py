@@ -11,11 +11,12 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from clhbvs.config import ExperimentConfig, config_to_yaml
-from clhbvs.experiment import build_setup, run_experiment
+from clhbvs.experiment import run_experiment
 from clhbvs.metrics import compute_metrics
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
 from clhbvs.recording.sink import FanOut, Sink
 from clhbvs.rundir import atomic_write_json, atomic_write_text, create_run_dir, new_manifest
+from clhbvs.setup import build_setup
 
 LOG_NAME = "log.mcap"
 RRD_NAME = "recording.rrd"

@@ -1,17 +1,27 @@
-"""The camera as the controller sees it: ideal projection, or rendered image + detection.
+"""Camera models as the controller sees them, behind one protocol and one registry.
 
 ``observe`` returns the four feature pixels Q_1..Q_4 or None when the target is lost (out of
-view, facing away, not detected, dropped frame); never NaN.
+view, facing away, not detected, dropped frame); never NaN. ``set_extrinsics`` moves the camera
+(the bump). A new model is a class with those two methods plus one line in ``CAMERA_MODELS``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import cv2
 import numpy as np
 
 from clhbvs.camera import project
+from clhbvs.vision.detect import TagDetector
+from clhbvs.vision.render import Renderer, SensorModel, apply_sensor
+from clhbvs.vision.tag import make_texture
+
+if TYPE_CHECKING:
+    from clhbvs.config import ExperimentConfig
+    from clhbvs.setup import Setup
 
 
 @dataclass(frozen=True)
@@ -21,6 +31,18 @@ class Observation:
     depths_true: np.ndarray  # (4,)
     image: np.ndarray | None = None  # the frame (rendered model)
     reason: str = ""  # why the target is lost
+
+    def lost(self, reason: str) -> Observation:
+        """The same frame with the target declared lost."""
+        return Observation(None, self.pixels_true, self.depths_true, self.image, reason)
+
+
+class Camera(Protocol):
+    D: np.ndarray  # true extrinsics [R_cam_base, t_cam_base] (3, 4), read-only outside
+
+    def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray) -> Observation: ...
+
+    def set_extrinsics(self, D: np.ndarray) -> None: ...
 
 
 def in_image(pix: np.ndarray, z: np.ndarray, width: int, height: int, margin: float = 2.0) -> bool:
@@ -39,40 +61,63 @@ def faces_camera(D: np.ndarray, p_base: np.ndarray, R_base_tag: np.ndarray) -> b
     return bool(n_cam @ X < -0.1 * np.linalg.norm(X))
 
 
+class PinholeView:
+    """Where the tag's points fall in the true camera: the ground truth every model shares."""
+
+    def __init__(self, K, D, P_tag, width, height):
+        self.K, self.D, self.P_tag, self.w, self.h = K, D, P_tag, width, height
+
+    def truth(self, p_base, R_base_tag) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free pixels (4, 2) and depths (4,) of the tag's points."""
+        return project(self.K, self.D, p_base + self.P_tag @ R_base_tag.T)
+
+
 class IdealCamera:
     """Exact pinhole projection with the true K, D plus seeded Gaussian pixel noise."""
 
-    def __init__(self, K, D, P_tag, width, height, noise_std_px, rng):
-        self.K, self.D, self.P_tag = K, D, P_tag
-        self.w, self.h, self.sigma, self.rng = width, height, noise_std_px, rng
+    def __init__(self, view: PinholeView, noise_std_px: float, rng: np.random.Generator):
+        self.view, self.sigma, self.rng = view, noise_std_px, rng
 
-    def _truth(self, p_base, R_base_tag):
-        return project(self.K, self.D, p_base + self.P_tag @ R_base_tag.T)
+    @property
+    def D(self) -> np.ndarray:
+        return self.view.D
+
+    def set_extrinsics(self, D: np.ndarray) -> None:
+        self.view.D = D
 
     def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray) -> Observation:
-        pix, z = self._truth(p_base, R_base_tag)
-        if not in_image(pix, z, self.w, self.h):
+        v = self.view
+        pix, z = v.truth(p_base, R_base_tag)
+        if not in_image(pix, z, v.w, v.h):
             return Observation(None, pix, z, reason="out of the image")
-        if not faces_camera(self.D, p_base, R_base_tag):
+        if not faces_camera(v.D, p_base, R_base_tag):
             return Observation(None, pix, z, reason="facing away")
         noisy = pix + self.rng.normal(0.0, self.sigma, pix.shape) if self.sigma > 0 else pix
         return Observation(noisy, pix, z)
 
 
-class RenderedCamera(IdealCamera):
+class RenderedCamera:
     """Each frame synthesised from the tag texture, features detected in it (OpenCV ArUco)."""
 
-    def __init__(self, K, D, P_tag, width, height, rng, renderer, detector, sensor):
-        super().__init__(K, D, P_tag, width, height, 0.0, rng)
+    def __init__(self, view: PinholeView, renderer, detector, sensor, rng):
+        self.view, self.rng = view, rng
         self.renderer, self.detector, self.sensor = renderer, detector, sensor
 
-    def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray) -> Observation:
-        from clhbvs.vision.render import apply_sensor
+    @property
+    def D(self) -> np.ndarray:
+        return self.view.D
 
-        pix, z = self._truth(p_base, R_base_tag)
-        R_cam_tag = self.D[:, :3] @ R_base_tag
-        t_cam_tag = self.D[:, :3] @ p_base + self.D[:, 3]
-        frame = self.renderer.render(R_cam_tag, t_cam_tag)
+    def set_extrinsics(self, D: np.ndarray) -> None:
+        self.view.D = D
+
+    def forget_track(self) -> None:
+        """The next frame is searched whole (unrelated static poses, as in a calibration)."""
+        self.detector.reset()
+
+    def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray) -> Observation:
+        D = self.view.D
+        pix, z = self.view.truth(p_base, R_base_tag)
+        frame = self.renderer.render(D[:, :3] @ R_base_tag, D[:, :3] @ p_base + D[:, 3])
         frame = apply_sensor(frame, self.sensor, self.rng)
         if frame is None:
             return Observation(None, pix, z, reason="frame dropped")
@@ -80,6 +125,31 @@ class RenderedCamera(IdealCamera):
         if found is None:
             return Observation(None, pix, z, frame, reason="tag not detected")
         return Observation(found, pix, z, frame)
+
+
+def _ideal(cfg: ExperimentConfig, view: PinholeView, rng) -> IdealCamera:
+    return IdealCamera(view, cfg.camera.pixel_noise_std_px, rng)
+
+
+def _rendered(cfg: ExperimentConfig, view: PinholeView, rng) -> RenderedCamera:
+    c, s = cfg.camera, cfg.camera.sensor
+    texture = make_texture(cfg.robot.tag.size_m)
+    renderer = Renderer(view.K, c.width_px, c.height_px, texture, c.supersample, c.background_gray)
+    sensor = SensorModel(s.noise_std_gray, s.blur_sigma_px, s.gain, s.drop_probability)
+    return RenderedCamera(view, renderer, TagDetector(), sensor, rng)
+
+
+# camera.model → builder; the config's literal reads this table
+CAMERA_MODELS: dict[str, Callable[..., Camera]] = {"ideal": _ideal, "rendered": _rendered}
+
+
+def make_camera(
+    cfg: ExperimentConfig, S: Setup, rng: np.random.Generator, model: str = ""
+) -> Camera:
+    """The camera of ``cfg.camera.model`` (or ``model``) at the true extrinsics of ``S``."""
+    c = cfg.camera
+    view = PinholeView(S.K, S.D_true, S.P_tag, c.width_px, c.height_px)
+    return CAMERA_MODELS[model or c.model](cfg, view, rng)
 
 
 def encode_image(img: np.ndarray, fmt: str = "jpeg", quality: int = 80) -> bytes:

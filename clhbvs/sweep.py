@@ -35,7 +35,9 @@ from typing import Any, Callable
 import numpy as np
 import yaml
 
+from clhbvs.camera import theta_from_D
 from clhbvs.config import ConfigError, apply_override, build_config, config_to_yaml, parse_yaml
+from clhbvs.setup import build_setup
 
 JOBS_DIR = "jobs"
 
@@ -73,9 +75,6 @@ def _draw(spec: dict, rng: np.random.Generator, theta_true: np.ndarray, path: st
 
 def load_sweep(path: str | Path) -> tuple[dict, list[Job]]:
     """The sweep spec and its jobs (deterministic: the same file gives the same jobs)."""
-    from clhbvs.camera import theta_from_D
-    from clhbvs.experiment import build_setup
-
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: sweep file not found")

@@ -2,7 +2,7 @@
 # 3-D excitation comes at 30–55 s. The paper's fixed window freezes Ψ_e at T_e = 25 s on
 # poor data; estimator.window: excitation waits until λ_min(Ψ_e) ≥ σ.
 #   clhbvs run configs/late-excitation.yaml            (excitation window)
-#   clhbvs run configs/late-excitation.yaml --set estimator.window=fixed   (the paper's)
+#   clhbvs run configs/late-excitation.yaml --set estimator.window=at_t_e   (the paper's)
 # The paper's q(0) is in the real robot's joint convention and does not put the tag in view of
 # this camera in pybullet's Panda: robot.q0 below was chosen (by IK) so that it does.
 name: late-excitation

@@ -44,3 +44,15 @@ def tiny_config_file(tmp_path: Path) -> Path:
     p = tmp_path / "tiny.yaml"
     p.write_text(yaml.safe_dump(tiny_dict()))
     return p
+
+
+def estimator(kind="composite", theta0=None, d34=1.0, dt=1 / 30, **fields):
+    """An estimator of ``kind`` from an EstimatorConfig of the paper's gains (γ 0.4, κ 15, ϱ 3)
+    with T_e = τ_d = 25 s unless ``fields`` say otherwise."""
+    from clhbvs.config import EstimatorConfig
+    from clhbvs.estimators import make_estimator
+
+    base = {"kind": kind, "gamma": 0.4, "kappa": 15.0, "rho": 3.0, "t_e_s": 25.0, "tau_d_s": 25.0}
+    cfg = EstimatorConfig(**{**base, "theta0": [0.0] * 11, **fields})
+    th0 = np.zeros(11) if theta0 is None else np.asarray(theta0, float)
+    return make_estimator(cfg, th0, d34, dt)

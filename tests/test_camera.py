@@ -1,14 +1,14 @@
 import numpy as np
 
 from clhbvs.camera import (
-    B,
     D_from_theta,
     Phi,
     look_at_extrinsics,
     prediction_error,
     project,
+    regressor_B,
+    regressor_y,
     theta_from_D,
-    y,
 )
 from clhbvs.frames import rotvec_to_matrix
 
@@ -25,7 +25,7 @@ def test_B_identity(rng):
     for _ in range(100):
         D = random_D(rng)
         g = rng.normal(size=4)
-        lhs = B(g).T @ theta_from_D(D)
+        lhs = regressor_B(g).T @ theta_from_D(D)
         assert np.allclose(lhs, D @ g - D[2, 3] * g[3] * np.array([0, 0, 1]))
 
 
@@ -36,7 +36,7 @@ def test_property1_identity(rng):
         eta, g = rng.normal(size=3), rng.normal(size=4)
         theta, d34 = theta_from_D(D), D[2, 3]
         lhs = eta * (D[2] @ g) - K @ D @ g
-        assert np.allclose(lhs, Phi(K, eta, g).T @ theta - y(K, eta, g, d34), atol=1e-9)
+        assert np.allclose(lhs, Phi(K, eta, g).T @ theta - regressor_y(K, eta, g, d34), atol=1e-9)
 
 
 def test_camera_model_11_and_zero_third_row(rng):
@@ -46,7 +46,9 @@ def test_camera_model_11_and_zero_third_row(rng):
     pix, z = project(K, D, P)
     for (u, v), X in zip(pix, P):
         p, bx = np.array([u, v, 1.0]), np.append(X, 1.0)
-        assert np.allclose(Phi(K, p, bx).T @ theta_from_D(D), y(K, p, bx, D[2, 3]), atol=1e-9)
+        assert np.allclose(
+            Phi(K, p, bx).T @ theta_from_D(D), regressor_y(K, p, bx, D[2, 3]), atol=1e-9
+        )
         assert np.allclose(Phi(K, p, bx)[:, 2], 0.0)
         assert np.allclose(prediction_error(K, p, bx, theta_from_D(D), D[2, 3]), 0, atol=1e-9)
     assert np.allclose(z, P @ D[2, :3] + D[2, 3])  # (7)

@@ -5,7 +5,7 @@ import yaml
 from conftest import PAPER, paper_dict
 
 from clhbvs.config import ConfigError, apply_override, build_config, load_config
-from clhbvs.experiment import build_setup
+from clhbvs.setup import build_setup
 
 
 def load_with(tmp_path, text: str):

@@ -1,7 +1,15 @@
 import numpy as np
+import pytest
+from conftest import estimator
 
-from clhbvs.camera import Phi, look_at_extrinsics, project, theta_from_D, y
-from clhbvs.estimator import Estimator, ExcitationWindow, RegressorFilter, regularized_inverse
+from clhbvs.camera import Phi, look_at_extrinsics, project, regressor_y, theta_from_D
+from clhbvs.estimators import (
+    ESTIMATORS,
+    ExcitationWindow,
+    LearningSample,
+    RegressorFilter,
+    regularized_inverse,
+)
 
 K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
 D = look_at_extrinsics([1.808, 0.131, 0.726], [0.32, -0.05, 0.675])
@@ -15,7 +23,7 @@ def samples(rng, n, noise=0.0):
     pix = pix + rng.normal(0, noise, pix.shape) if noise else pix
     for (u, v), X in zip(pix, P):
         p, bx = np.array([u, v, 1.0]), np.append(X, 1.0)
-        yield Phi(K, p, bx), y(K, p, bx, D34)
+        yield Phi(K, p, bx), regressor_y(K, p, bx, D34)
 
 
 def test_regularized_inverse_properties(rng):
@@ -31,7 +39,13 @@ def test_regularized_inverse_properties(rng):
         assert np.allclose(lam, np.linalg.eigvalsh(Psi))
     Psi = np.diag(np.linspace(3.0, 50.0, 11))
     assert np.allclose(regularized_inverse(Psi, 3.0)[0] @ Psi, np.eye(11))
-    assert np.allclose(regularized_inverse(np.zeros((11, 11)), 3.0)[0] @ np.zeros((11, 11)), 0)
+    # (33) with Ψ = 0: every eigenvalue is below ϱ, so Ψ_ϱ⁺ = I/ϱ exactly
+    assert np.allclose(regularized_inverse(np.zeros((11, 11)), 3.0)[0], np.eye(11) / 3.0)
+    # eigenvalues straddling ϱ: those below are replaced by ϱ, those above inverted
+    U = np.linalg.qr(rng.normal(size=(11, 11)))[0]
+    lam = np.array([0.1, 0.5, 1.0, 2.0, 2.9, 3.1, 5.0, 8.0, 10.0, 20.0, 40.0])
+    expect = U @ np.diag(1 / np.maximum(lam, 3.0)) @ U.T
+    assert np.allclose(regularized_inverse(U @ np.diag(lam) @ U.T, 3.0)[0], expect, atol=1e-12)
 
 
 def test_window_integrates_and_freezes(rng):
@@ -59,23 +73,47 @@ def test_filter_keeps_the_identity(rng):
 def test_composite_term_alone_converges(rng):
     """With exciting data and no tracking terms, (34) drives θ̂ to θ (IE ⇒ convergence)."""
     dt = 1 / 30
-    est = Estimator("composite", THETA + rng.normal(0, 0.3, 11), 0.4, 15.0, 3.0, 5.0, 5.0, dt)
+    th0 = THETA + rng.normal(0, 0.3, 11)
+    est = estimator("composite", th0, 1.0, dt, t_e_s=5.0, tau_d_s=5.0)
     zero = np.zeros(11)
-    data = list(samples(rng, 600))
-    for k, (P, yy) in enumerate(data):
-        est.step(k * dt, P * 3, yy * 3, zero, zero)  # ×3: excitation well above ϱ
+    for k, (P, yy) in enumerate(samples(rng, 600)):
+        est.step(LearningSample(k * dt, P * 3, yy * 3, zero, zero))  # ×3: excitation above ϱ
     assert est.window.frozen and est.psi_min_eig > 3.0
     assert np.linalg.norm(est.theta_hat - THETA) / np.linalg.norm(THETA) < 1e-6
 
 
-def test_gradient_and_fixed_do_not_use_the_composite_term(rng):
-    dt = 1 / 30
-    th0 = THETA + 0.2
-    g = Estimator("gradient", th0, 0.4, 15.0, 3.0, 5.0, 5.0, dt)
-    f = Estimator("fixed", th0, 0.4, 15.0, 3.0, 5.0, 5.0, dt)
-    zero = np.zeros(11)
-    for k, (P, yy) in enumerate(samples(rng, 300)):
-        g.step(k * dt, P, yy, zero, zero)
-        f.step(k * dt, P, yy, zero, zero)
-    assert np.allclose(g.theta_hat, th0) and np.allclose(f.theta_hat, th0)
-    assert g.psi_min_eig > 0  # Ψ_e is still accumulated for logging
+@pytest.mark.parametrize("kind", ["composite", "gradient", "fixed"])
+def test_update_is_the_law_of_its_kind(rng, kind):
+    """One step of each kind against a direct evaluation of (34) with non-zero gradient and
+    passivity terms: θ̂⁺ = θ̂ + dt Γ(Y1 q̇ − Y2 K_p e_v − κ Ψ_ϱ⁺ ξ), κ = 0 for gradient, no
+    motion at all for the calibrated baseline."""
+    dt, gamma, kappa, rho = 1 / 30, 0.4, 15.0, 3.0
+    th0 = THETA + rng.normal(0, 0.1, 11)
+    est = estimator(kind, th0, D34, dt)
+    data = list(samples(rng, 60))
+    for k, (P, yy) in enumerate(data):
+        Y1q, Y2e = rng.normal(size=11), rng.normal(size=11)
+        before = est.theta_hat.copy()
+        xi = est.step(LearningSample(k * dt, P, yy, Y1q, Y2e))
+        Psi = sum(Pi @ Pi.T for Pi, _ in data[: k + 1]) * dt  # window not full, not frozen
+        Psi_y = sum(Pi @ yi for Pi, yi in data[: k + 1]) * dt
+        assert np.allclose(xi, Psi @ before - Psi_y, atol=1e-9)  # (32) at the θ̂ of the step
+        lam, U = np.linalg.eigh(Psi)
+        Psi_rho_inv = U @ np.diag(1 / np.maximum(lam, rho)) @ U.T  # (33)
+        k_eff = kappa if kind == "composite" else 0.0
+        expect = before + dt * gamma * (Y1q - Y2e - k_eff * Psi_rho_inv @ xi)
+        if kind == "fixed":
+            expect = before
+        assert np.allclose(est.theta_hat, expect, rtol=1e-12, atol=1e-12)
+
+
+def test_every_kind_starts_where_its_entry_says(rng):
+    """θ̂(0): estimator.theta0 for the learning kinds, θ̂_r for the calibrated baseline."""
+    from clhbvs.config import EstimatorConfig
+    from clhbvs.estimators import initial_theta
+
+    theta_ref = rng.normal(size=11)
+    for name, kind in ESTIMATORS.items():
+        cfg = EstimatorConfig(kind=name, theta0=[0.5] * 11)
+        th = initial_theta(cfg, theta_ref)
+        assert np.array_equal(th, theta_ref if kind.theta0 == "reference" else np.full(11, 0.5))

@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
 
-from clhbvs.errors import HomographyMeasurer
 from clhbvs.frames import rotvec_to_matrix
 from clhbvs.homography import (
     decompose,
@@ -10,6 +9,7 @@ from clhbvs.homography import (
     infer_plane_normal,
     rotation_given_normal,
 )
+from clhbvs.measurement import HomographyMeasurer
 
 K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
 K_INV = np.linalg.inv(K)

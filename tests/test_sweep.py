@@ -13,8 +13,8 @@ from conftest import PAPER
 
 from clhbvs.camera import theta_from_D
 from clhbvs.config import ConfigError, load_config
-from clhbvs.experiment import build_setup
 from clhbvs.report.sweep_report import aggregate
+from clhbvs.setup import build_setup
 from clhbvs.sweep import load_sweep, run_sweep
 
 CLHBVS = str(Path(sys.executable).with_name("clhbvs"))

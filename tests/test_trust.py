@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from clhbvs.cli import app
 from clhbvs.config import ConfigError, load_config
-from clhbvs.errors import DegenerateMeasurement, HomographyMeasurer
+from clhbvs.measurement import DegenerateMeasurement, HomographyMeasurer
 from clhbvs.recording.mcap_log import read_events, read_log
 from clhbvs.rundir import atomic_write_json, create_run_dir
 

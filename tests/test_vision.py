@@ -6,12 +6,13 @@ import yaml
 from conftest import paper_dict, tiny_dict
 from typer.testing import CliRunner
 
-from clhbvs.calibration import calibrate, load_calibration
+from clhbvs.calibration import calibrate
+from clhbvs.calibration_file import load_calibration
 from clhbvs.cli import app
 from clhbvs.config import ConfigError, build_config
-from clhbvs.experiment import build_setup
 from clhbvs.frames import rotvec_to_matrix
 from clhbvs.recording.mcap_log import read_events, read_images, read_log
+from clhbvs.setup import build_setup
 from clhbvs.vision.detect import TagDetector
 from clhbvs.vision.render import Renderer, SensorModel, apply_sensor
 from clhbvs.vision.tag import make_texture

@@ -16,7 +16,6 @@ The resolved config, the set-up and the final manifest are MCAP metadata records
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
@@ -28,18 +27,26 @@ from mcap.writer import CompressionType, Writer
 from mcap_protobuf.decoder import DecoderFactory
 from mcap_protobuf.schema import register_schema
 
+from clhbvs.recording import topics
 from clhbvs.recording.protobuf_schema import PACKAGE, descriptor_set_bytes, message_classes
+from clhbvs.recording.records import (
+    CameraInfo,
+    Event,
+    GroundTruth,
+    Image,
+    Record,
+    TickRecord,
+    Transforms,
+)
 from clhbvs.recording.schema import TOPICS
 from clhbvs.recording.sink import Sink
 
-EVENTS_TOPIC = "/clhbvs/events"
-IMAGE_TOPIC = "/camera/image"
-_OWN = {"/clhbvs/tick": "Tick", "/clhbvs/ground_truth": "GroundTruth", EVENTS_TOPIC: "Event"}
+_OWN = {topics.TICK: "Tick", topics.GROUND_TRUTH: "GroundTruth", topics.EVENTS: "Event"}
 _FOXGLOVE = {
-    "/tf": FrameTransforms,
-    "/camera/calibration": CameraCalibration,
-    IMAGE_TOPIC: CompressedImage,
-    "/tag/pose": PoseInFrame,
+    topics.TF: FrameTransforms,
+    topics.CAMERA_CALIBRATION: CameraCalibration,
+    topics.CAMERA_IMAGE: CompressedImage,
+    topics.TAG_POSE: PoseInFrame,
 }
 
 
@@ -73,6 +80,16 @@ class McapLog(Sink):
             self._add_channel(topic, sid)
         for topic, cls in _FOXGLOVE.items():
             self._add_channel(topic, register_schema(self._w, cls))
+        self._own = {
+            TickRecord: (topics.TICK, self._classes["Tick"]),
+            GroundTruth: (topics.GROUND_TRUTH, self._classes["GroundTruth"]),
+            Event: (topics.EVENTS, self._classes["Event"]),
+        }
+        self._others = {
+            Transforms: self._transforms,
+            Image: self._image,
+            CameraInfo: self._calibration,
+        }
 
     def _add_channel(self, topic: str, schema_id: int) -> None:
         self._channels[topic] = self._w.register_channel(
@@ -85,26 +102,33 @@ class McapLog(Sink):
         self._w.add_message(self._channels[topic], ns, data, ns, self._seq[topic])
         self._seq[topic] += 1
 
-    def write(self, topic: str, t: float, msg: dict[str, Any]) -> None:
-        self._add(topic, t, self._classes[_OWN[topic]](**msg).SerializeToString())
-        # the ground truth is a tick's last message: flush there, so chunks hold whole ticks
-        # and a killed run loses at most about flush_every_s of sim time
-        if topic == "/clhbvs/ground_truth" and t >= self._next_flush:
+    def write(self, record: Record) -> None:
+        own = self._own.get(type(record))
+        if own is not None:
+            topic, cls = own
+            self._add(topic, record.t, cls(**vars(record)).SerializeToString())
+        else:
+            self._others[type(record)](record)
+
+    def end_tick(self, t: float) -> None:
+        # flush between ticks, so chunks hold whole ticks and a killed run loses at most about
+        # flush_every_s of sim time
+        if t >= self._next_flush:
             self._w.flush()
             self._next_flush = t + self._flush_every
 
-    def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None:
-        msg = CompressedImage(frame_id="camera", data=data, format=fmt)
-        _stamp(msg.timestamp, int(round(t * 1e9)))
-        self._add(topic, t, msg.SerializeToString())
+    def _image(self, rec: Image) -> None:
+        msg = CompressedImage(frame_id="camera", data=rec.data, format=rec.fmt)
+        _stamp(msg.timestamp, int(round(rec.t * 1e9)))
+        self._add(topics.CAMERA_IMAGE, rec.t, msg.SerializeToString())
 
-    def write_transforms(self, t: float, transforms: list[tuple[str, str, Any, Any]]) -> None:
-        """(parent, child, translation (3,), quaternion xyzw (4,)) each."""
+    def _transforms(self, rec: Transforms) -> None:
+        t = rec.t
         sec, nanos = divmod(int(round(t * 1e9)), 1_000_000_000)
         stamp = {"seconds": sec, "nanos": nanos}
         msg = FrameTransforms()
         add = msg.transforms.add
-        for parent, child, p, q in transforms:
+        for parent, child, p, q in rec.frames:
             x, y, z = (float(v) for v in p)
             qx, qy, qz, qw = (float(v) for v in q)
             translation, rotation = {"x": x, "y": y, "z": z}, {"x": qx, "y": qy, "z": qz, "w": qw}
@@ -121,10 +145,11 @@ class McapLog(Sink):
                     frame_id=parent,
                     pose={"position": translation, "orientation": rotation},
                 )
-                self._add("/tag/pose", t, pose.SerializeToString())
-        self._add("/tf", t, msg.SerializeToString())
+                self._add(topics.TAG_POSE, t, pose.SerializeToString())
+        self._add(topics.TF, t, msg.SerializeToString())
 
-    def write_calibration(self, t: float, K: np.ndarray, width: int, height: int) -> None:
+    def _calibration(self, rec: CameraInfo) -> None:
+        t, K, width, height = rec.t, rec.K, rec.width, rec.height
         msg = CameraCalibration(
             frame_id="camera",
             width=width,
@@ -136,7 +161,7 @@ class McapLog(Sink):
             P=np.hstack([K, np.zeros((3, 1))]).reshape(-1).tolist(),
         )
         _stamp(msg.timestamp, int(round(t * 1e9)))
-        self._add("/camera/calibration", t, msg.SerializeToString())
+        self._add(topics.CAMERA_CALIBRATION, t, msg.SerializeToString())
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._w.add_metadata(name, data)
@@ -181,7 +206,8 @@ def read_log(
 
 def read_events(path: str | Path) -> list[dict]:
     return [
-        {"t": m.t, "event": m.event, "detail": m.detail} for *_, m in _decoded(path, [EVENTS_TOPIC])
+        {"t": m.t, "event": m.event, "detail": m.detail}
+        for *_, m in _decoded(path, [topics.EVENTS])
     ]
 
 
@@ -189,7 +215,7 @@ def read_images(path: str | Path, every: int = 1) -> list[tuple[float, bytes]]:
     """(sim time, encoded bytes) of the logged camera frames (every n-th)."""
     return [
         (m.log_time * 1e-9, msg.data)
-        for i, (_, _, m, msg) in enumerate(_decoded(path, [IMAGE_TOPIC]))
+        for i, (_, _, m, msg) in enumerate(_decoded(path, [topics.CAMERA_IMAGE]))
         if i % every == 0
     ]
 

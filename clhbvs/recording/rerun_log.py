@@ -27,6 +27,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from clhbvs.frames import rpy_to_matrix
+from clhbvs.recording.records import Event, GroundTruth, Image, Record, TickRecord, Transforms
 from clhbvs.recording.sink import Sink
 
 TIMELINE = "sim_time"
@@ -175,33 +176,28 @@ class RerunRecorder(Sink):
         self.rec.send_blueprint(make_blueprint())
 
     # ---- per tick -----------------------------------------------------------------------
-    def write(self, topic: str, t: float, msg: dict) -> None:
-        if topic == "/clhbvs/tick":
-            self.t.append(t)
-            for k, v in msg.items():
+    def write(self, record: Record) -> None:
+        kind = type(record)
+        if kind is TickRecord:
+            self.t.append(record.t)
+            for k, v in vars(record).items():
                 self.tick[k].append(v)
-        elif topic == "/clhbvs/ground_truth":
-            for k, v in msg.items():
+        elif kind is GroundTruth:
+            for k, v in vars(record).items():
                 self.truth[k].append(v)
-        elif topic == "/clhbvs/events":
-            self.rec.set_time(TIMELINE, duration=t)
+        elif kind is Transforms:
+            for _parent, child, p, q in record.frames:
+                self.tf[child].append((record.t, p, q))
+        elif kind is Image:
+            self.rec.set_time(TIMELINE, duration=record.t)
             self.rec.log(
-                "events",
-                rr.TextLog(
-                    f"{msg['event']}: {msg['detail']}",
-                    level="WARN" if msg["event"] == "target_lost" else "INFO",
-                ),
+                "world/camera/image",
+                rr.EncodedImage(contents=record.data, media_type=f"image/{record.fmt}"),
             )
-
-    def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None:
-        self.rec.set_time(TIMELINE, duration=t)
-        self.rec.log(
-            "world/camera/image", rr.EncodedImage(contents=data, media_type=f"image/{fmt}")
-        )
-
-    def write_transforms(self, t: float, transforms) -> None:
-        for _parent, child, p, q in transforms:
-            self.tf[child].append((t, p, q))
+        elif kind is Event:
+            self.rec.set_time(TIMELINE, duration=record.t)
+            level = "WARN" if record.event == "target_lost" else "INFO"
+            self.rec.log("events", rr.TextLog(f"{record.event}: {record.detail}", level=level))
 
     # ---- flush everything as columns ----------------------------------------------------
     def _scalars(self, entity: str, values) -> None:

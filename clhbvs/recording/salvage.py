@@ -8,6 +8,7 @@ located). Schemas, channels, metadata and every message of the intact chunks are
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,6 +16,8 @@ from mcap.reader import breakup_chunk
 from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+
+from clhbvs.rundir import atomic_write_json
 
 
 @dataclass
@@ -124,3 +127,39 @@ def salvage(src: str | Path, dst: str | Path) -> SalvageReport:
     report.messages, report.topics = n, counts
     report.last_time_s = None if last_ns is None else last_ns * 1e-9
     return report
+
+
+DAMAGED_NAME = "log.damaged.mcap"
+
+
+def salvage_run_dir(run_dir: str | Path, log_name: str = "log.mcap") -> tuple[SalvageReport, str]:
+    """Recover the log of a killed or damaged run directory in place: keep the original as
+    log.damaged.mcap, write every intact chunk into a new, indexed log, mark the manifest.
+    Returns (report, outcome) with outcome ``intact`` (nothing done), ``empty`` (nothing could
+    be recovered; nothing changed) or ``salvaged``."""
+    run_dir = Path(run_dir)
+    log, damaged = run_dir / log_name, run_dir / DAMAGED_NAME
+    tmp = run_dir / ".log.salvage.tmp"
+    report = salvage(log, tmp)
+    if report.complete and not report.chunks_bad:
+        tmp.unlink()
+        return report, "intact"
+    if report.messages == 0:
+        tmp.unlink()
+        return report, "empty"
+    log.replace(damaged)
+    tmp.replace(log)
+    manifest_file = run_dir / "manifest.json"
+    manifest = json.loads(manifest_file.read_text())
+    if manifest.get("status") == "running":
+        manifest["status"], manifest["reason"] = "killed", "the process ended without finishing"
+    manifest["salvage"] = {
+        "messages": report.messages,
+        "chunks_ok": report.chunks_ok,
+        "chunks_bad": report.chunks_bad,
+        "stopped_at": report.stopped_at,
+        "last_time_s": report.last_time_s,
+        "original": damaged.name,
+    }
+    atomic_write_json(manifest_file, manifest)
+    return report, "salvaged"

@@ -6,6 +6,8 @@ protobuf types written into the MCAP are generated from these tables (protobuf_s
 
 from __future__ import annotations
 
+from clhbvs.recording import topics
+
 # field name → (length or 0 for a scalar, description)
 TICK_FIELDS: dict[str, tuple[int, str]] = {
     "t": (0, "sim time (s)"),
@@ -38,9 +40,24 @@ TICK_FIELDS: dict[str, tuple[int, str]] = {
     ),
 }
 
+# every event kind the loop and the estimators emit (a test runs them all against this table)
+EVENT_KINDS: dict[str, str] = {
+    "target_lost": "the features are not measured (detail: why)",
+    "target_reacquired": "measured again (detail: for how long they were lost)",
+    "joint_limit": "a joint is at its position limit (detail: which); _cleared when none is",
+    "joint_limit_cleared": "no joint at its limit any more",
+    "ill_conditioned_jacobian": "cond(Ĵ_p) above 1e4 (detail: the value)",
+    "ill_conditioned_jacobian_cleared": "cond(Ĵ_p) back below 1e4",
+    "learning_window_frozen": "Ψ_e frozen (detail: T_e reached, λ_min ≥ σ, or timeout)",
+    "learning_restarted": "Ψ_e emptied, learning again (detail: why, e.g. ε_p rose)",
+    "scale_recovered": "θ̂ and d34 rescaled by the scale of R̂ (detail: the factor)",
+    "camera_bumped": "the camera's pose changed (detail: rotation, translation)",
+    "estimate_diverged": "the divergence guard stopped the run (detail: when, ‖θ̂‖)",
+}
+
 EVENT_FIELDS = {
     "t": "sim time (s)",
-    "event": "target_lost | target_reacquired",
+    "event": "one of: " + ", ".join(EVENT_KINDS),
     "detail": "why, or for how long",
 }
 
@@ -54,4 +71,4 @@ TRUTH_FIELDS: dict[str, tuple[int, str]] = {
     "x_d_base": (3, "desired position of Q_e in {B} (m)"),
 }
 
-TOPICS = {"/clhbvs/tick": TICK_FIELDS, "/clhbvs/ground_truth": TRUTH_FIELDS}
+TOPICS = {topics.TICK: TICK_FIELDS, topics.GROUND_TRUTH: TRUTH_FIELDS}

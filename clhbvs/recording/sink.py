@@ -1,51 +1,72 @@
-"""The sink interface the experiment writes to, a no-op base and a fan-out to several sinks."""
+"""The sink interface the loop writes to, a forwarding base, fan-out and an in-memory sink."""
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
 
-import numpy as np
+from clhbvs.recording.records import Event, Record
 
 
 class Sink:
-    """Receives everything a run produces, at sim time ``t``. Every method is optional."""
+    """Receives every record of a run (records.py) and the end of each tick. A no-op."""
 
-    def write(self, topic: str, t: float, msg: dict[str, Any]) -> None:
-        """A tick, ground-truth or event message (fields as in schema.py)."""
+    def write(self, record: Record) -> None:
+        """One record; a sink ignores the types it does not handle."""
 
-    def write_image(self, topic: str, t: float, data: bytes, fmt: str) -> None:
-        """An encoded camera frame."""
-
-    def write_transforms(self, t: float, transforms: list[tuple[str, str, Any, Any]]) -> None:
-        """(parent, child, translation, quaternion xyzw) of each frame."""
-
-    def write_calibration(self, t: float, K: np.ndarray, width: int, height: int) -> None:
-        """The camera intrinsics (once)."""
+    def end_tick(self, t: float) -> None:
+        """The tick at sim time t is complete (a place to flush whole ticks)."""
 
     def close(self) -> None:
         """Finish the output (flush, index, close files)."""
 
 
-class FanOut(Sink):
+class Forward(Sink):
+    """Passes every call on to ``targets``; subclasses override ``forward`` alone."""
+
+    def __init__(self, *targets: Sink):
+        self.targets = targets
+
+    def forward(self, method: Callable[[Sink], None]) -> None:
+        for s in self.targets:
+            method(s)
+
+    def write(self, record: Record) -> None:
+        self.forward(lambda s: s.write(record))
+
+    def end_tick(self, t: float) -> None:
+        self.forward(lambda s: s.end_tick(t))
+
+    def close(self) -> None:
+        self.forward(lambda s: s.close())
+
+
+class FanOut(Forward):
+    """Every record to each of several sinks, in order."""
+
     def __init__(self, sinks: list[Sink]):
-        self.sinks = sinks
+        super().__init__(*sinks)
 
-    def write(self, topic, t, msg):
-        for s in self.sinks:
-            s.write(topic, t, msg)
 
-    def write_image(self, topic, t, data, fmt):
-        for s in self.sinks:
-            s.write_image(topic, t, data, fmt)
+class MemorySink(Sink):
+    """Keeps every record in memory (tests, notebooks)."""
 
-    def write_transforms(self, t, transforms):
-        for s in self.sinks:
-            s.write_transforms(t, transforms)
+    def __init__(self):
+        self.records: list[Record] = []
+        self.ticks_ended: list[float] = []
+        self.closed = False
 
-    def write_calibration(self, t, K, width, height):
-        for s in self.sinks:
-            s.write_calibration(t, K, width, height)
+    def write(self, record: Record) -> None:
+        self.records.append(record)
 
-    def close(self):
-        for s in self.sinks:
-            s.close()
+    def end_tick(self, t: float) -> None:
+        self.ticks_ended.append(t)
+
+    def close(self) -> None:
+        self.closed = True
+
+    def of(self, kind: type) -> list:
+        return [r for r in self.records if isinstance(r, kind)]
+
+    @property
+    def events(self) -> list[Event]:
+        return self.of(Event)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from clhbvs.metrics import compute_metrics
+from clhbvs.recording import topics
 from clhbvs.report.rundata import RunData, RunDirError
 
 # config sections that must agree for two runs to be comparable (the experiment itself);
@@ -52,7 +53,7 @@ def check_comparable(runs: list[RunData]) -> None:
 
 
 def run_metrics(run: RunData) -> dict:
-    m = compute_metrics({"/clhbvs/tick": run.tick, "/clhbvs/ground_truth": run.truth})
+    m = compute_metrics({topics.TICK: run.tick, topics.GROUND_TRUTH: run.truth})
     return {"run": run.path.name, "method": run.label, **m}
 
 

@@ -180,9 +180,7 @@ def fig5_prediction_error(run: RunData) -> plt.Figure:
         run.t,
         np.maximum(np.linalg.norm(e, axis=1), 1e-12),
         color="tab:blue",
-        label=r"CL-HBVS $\hat\theta$"
-        if run.config.estimator.kind == "composite"
-        else rf"$\hat\theta$ ({run.label})",
+        label=rf"{run.label} $\hat\theta$",
     )
     axs[0].set_ylabel(r"$\|\epsilon_p\|$")
     axs[0].set_title(

@@ -10,7 +10,10 @@ import numpy as np
 import yaml
 
 from clhbvs.config import ConfigError, ExperimentConfig, build_config
+from clhbvs.estimators import ESTIMATORS
+from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import read_log, read_metadata
+from clhbvs.recording.salvage import salvage
 
 LOG_NAME = "log.mcap"
 SALVAGED_NAME = "log.salvaged.mcap"
@@ -34,11 +37,7 @@ class RunData:
     @property
     def label(self) -> str:
         e = self.config.estimator
-        base = {
-            "composite": "CL-HBVS",
-            "gradient": "adaptive HBVS (gradient)",
-            "fixed": "calibrated (ViSP-style)",
-        }[e.kind]
+        base = ESTIMATORS[e.kind].label
         extras = [
             name
             for on, name in (
@@ -83,8 +82,6 @@ def load_run(path: str | Path) -> RunData:
     try:
         log, meta = read_log(log_path), read_metadata(log_path)
     except Exception as exc:  # mcap raises several types for damaged or unfinished files
-        from clhbvs.recording.salvage import salvage
-
         salvaged = path / SALVAGED_NAME
         try:
             report = salvage(log_path, salvaged)
@@ -97,7 +94,7 @@ def load_run(path: str | Path) -> RunData:
         notes.append(f"{report.summary()}; using the salvaged copy {salvaged}")
     metrics_file = path / "metrics.json"
     metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
-    tick, truth = log["/clhbvs/tick"], log["/clhbvs/ground_truth"]
+    tick, truth = log[topics.TICK], log[topics.GROUND_TRUTH]
     if len(tick["t"]) == 0:
         raise RunDirError(f"{files[LOG_NAME]}: holds no control tick")
     n = min(len(tick["t"]), len(truth["t"]))  # a cut log may end between the two channels

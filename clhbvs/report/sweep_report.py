@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from clhbvs.recording import topics
+
 SUCCESS_REL_ERROR = 0.01  # a job succeeds when ‖θ̃‖/‖θ‖ < 1 % at the end
 METRIC_COLUMNS = [
     "status",
@@ -126,12 +128,10 @@ def error_curves(out: Path, rows: list[dict], every: int = 15):
         if r["status"] != "completed" or not log_path.is_file():
             curves.append(None)
             continue
-        log = read_log(
-            log_path, {"/clhbvs/tick": ["t", "theta_hat"], "/clhbvs/ground_truth": ["theta"]}
-        )
-        th_hat, th = log["/clhbvs/tick"]["theta_hat"], log["/clhbvs/ground_truth"]["theta"]
+        log = read_log(log_path, {topics.TICK: ["t", "theta_hat"], topics.GROUND_TRUTH: ["theta"]})
+        th_hat, th = log[topics.TICK]["theta_hat"], log[topics.GROUND_TRUTH]["theta"]
         rel = np.linalg.norm(th_hat - th, axis=1) / np.linalg.norm(th, axis=1)
-        t = log["/clhbvs/tick"]["t"][::every]
+        t = log[topics.TICK]["t"][::every]
         t_ref = t if t_ref is None or len(t) > len(t_ref) else t_ref
         curves.append(rel[::every])
     return t_ref, curves

@@ -71,6 +71,10 @@ class TagDetector:
         self.roi_margin = roi_margin_px
         self._last: np.ndarray | None = None
 
+    def reset(self) -> None:
+        """Forget the last detection: the next frame is searched whole (a new, unrelated view)."""
+        self._last = None
+
     def _detect(self, img: np.ndarray, x0: int = 0, y0: int = 0) -> np.ndarray | None:
         corners, ids, _ = self._det.detectMarkers(img)
         if ids is None:

@@ -1,0 +1,64 @@
+"""Estimator kinds: one table that the config, the run labels, the figures and ``compare`` read.
+
+A new kind is a module with a ``WindowedEstimator`` subclass (it supplies ``theta_dot``) and
+one line in ``ESTIMATORS``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from clhbvs.estimators.base import LearningSample, WindowedEstimator
+from clhbvs.estimators.composite import CompositeLearning, GradientAdaptive
+from clhbvs.estimators.fixed import CalibratedReference
+from clhbvs.estimators.window import ExcitationWindow, RegressorFilter, regularized_inverse
+
+if TYPE_CHECKING:
+    from clhbvs.config import EstimatorConfig
+
+__all__ = [
+    "ESTIMATORS",
+    "EstimatorKind",
+    "ExcitationWindow",
+    "LearningSample",
+    "RegressorFilter",
+    "WindowedEstimator",
+    "baseline_kinds",
+    "make_estimator",
+    "regularized_inverse",
+]
+
+
+@dataclass(frozen=True)
+class EstimatorKind:
+    cls: type[WindowedEstimator]
+    label: str  # run labels, legends and tables
+    theta0: Literal["config", "reference"]  # θ̂(0): estimator.theta0, or the calibrated θ̂_r
+    baseline: bool = False  # `clhbvs compare RUN` runs it beside a run of another kind
+
+
+ESTIMATORS: dict[str, EstimatorKind] = {
+    "composite": EstimatorKind(CompositeLearning, "CL-HBVS", "config"),
+    "fixed": EstimatorKind(CalibratedReference, "calibrated (ViSP-style)", "reference", True),
+    "gradient": EstimatorKind(GradientAdaptive, "adaptive HBVS (gradient)", "config", True),
+}
+
+
+def baseline_kinds() -> list[str]:
+    return [name for name, kind in ESTIMATORS.items() if kind.baseline]
+
+
+def initial_theta(cfg: EstimatorConfig, theta_ref: np.ndarray) -> np.ndarray:
+    """θ̂(0) of the configured kind (theta_ref: θ̂_r of the calibrated D̂_r)."""
+    if ESTIMATORS[cfg.kind].theta0 == "reference":
+        return np.array(theta_ref, float)
+    return np.array(cfg.theta0, float)
+
+
+def make_estimator(
+    cfg: EstimatorConfig, theta0: np.ndarray, d34: float, dt: float
+) -> WindowedEstimator:
+    return ESTIMATORS[cfg.kind].cls(cfg, theta0, d34, dt)

@@ -1,0 +1,198 @@
+"""What is built before the loop, from the config alone: true and calibrated extrinsics, the
+tag, the desired trajectory, the reference image, n_r; and every check made before a run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from clhbvs._pybullet import pb
+from clhbvs.calibration_file import load_calibration
+from clhbvs.camera import look_at_extrinsics, project, tag_facing_camera, theta_from_D
+from clhbvs.config import ConfigError, ExperimentConfig
+from clhbvs.estimators import initial_theta
+from clhbvs.frames import rotvec_to_matrix
+from clhbvs.measurement import HomographyMeasurer
+from clhbvs.robot import Panda, solve_ik, tag_mount
+from clhbvs.sensing import faces_camera, in_image
+from clhbvs.trajectory import Excitation, TagTrajectory
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Everything fixed before the loop starts (derived from the config alone)."""
+
+    K: np.ndarray
+    D_true: np.ndarray
+    D_ref: np.ndarray  # calibrated reference D̂_r
+    d34_used: float
+    theta0: np.ndarray
+    P_tag: np.ndarray  # (4, 3) in the tag frame
+    T_hand_tag: np.ndarray
+    trajectory: TagTrajectory
+    R_cam_tag_ref: np.ndarray
+    z_ref: float
+    p_ref: np.ndarray  # (4, 2) reference pixels p_ri
+    n_r: np.ndarray  # reference-plane normal inferred from the desired image trajectory
+
+
+def calibrated_reference(D_true: np.ndarray, rot_deg: float, trans_m: float, seed: int):
+    """D̂_r: the true extrinsics perturbed by a seeded rotation and translation of given sizes."""
+    rng = np.random.default_rng([seed, 7919])
+    axis, direction = rng.normal(size=3), rng.normal(size=3)
+    R = rotvec_to_matrix(axis / np.linalg.norm(axis) * np.deg2rad(rot_deg)) @ D_true[:, :3]
+    t = D_true[:, 3] + direction / np.linalg.norm(direction) * trans_m
+    return np.hstack([R, t[:, None]])
+
+
+def _extrinsics(cfg: ExperimentConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(D_true, D_ref) from the camera placement and the calibration section."""
+    try:
+        D_true = look_at_extrinsics(cfg.camera.position_m, cfg.camera.look_at_m)
+    except ValueError as exc:
+        raise ConfigError(f"camera: {exc}") from None
+    cal = cfg.calibration
+    if cal.file is None:
+        return D_true, calibrated_reference(
+            D_true, cal.rotation_error_deg, cal.translation_error_m, cal.seed
+        )
+    try:
+        return D_true, load_calibration(cal.file)
+    except ValueError as exc:
+        raise ConfigError(f"calibration.file: {exc}") from None
+
+
+def _d34(cfg: ExperimentConfig, D_true: np.ndarray, D_ref: np.ndarray) -> float:
+    est = cfg.estimator
+    if est.d34 == "reference":
+        d34 = float(D_ref[2, 3])
+    elif est.d34 == "truth":
+        d34 = float(D_true[2, 3])
+    else:
+        d34 = float(est.d34)
+    return d34 * est.d34_scale
+
+
+def _trajectory(cfg: ExperimentConfig, R0: np.ndarray) -> TagTrajectory:
+    tr = cfg.trajectory
+    wps = tr.waypoints
+    excs = tr.excitation if isinstance(tr.excitation, list) else [tr.excitation]
+    return TagTrajectory(
+        times=[w.t_s for w in wps],
+        positions=[w.position_m for w in wps],
+        rotvecs=[np.deg2rad(w.rotation_deg) for w in wps],
+        R0=R0,
+        excitations=[
+            Excitation(
+                x.from_s,
+                x.until_s,
+                np.asarray(x.position_amplitude_m),
+                np.deg2rad(x.rotation_amplitude_deg),
+                np.asarray(x.frequency_hz),
+            )
+            for x in excs
+        ],
+    )
+
+
+def _plane_normal(cfg, K, D_true, P_tag, traj, p_ref) -> np.ndarray:
+    """n_r from the desired image trajectory (no ground truth), which must stay in view."""
+    measurer = HomographyMeasurer(K, p_ref)
+    frames = []
+    for t in np.linspace(0.0, cfg.duration_s, 61):
+        s = traj.sample(float(t))
+        pix, z = project(K, D_true, s.p + P_tag @ s.R.T)
+        if in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px) and faces_camera(
+            D_true, s.p, s.R
+        ):
+            frames.append(pix)
+        elif not cfg.trajectory.allow_leaving_view:
+            raise ConfigError(
+                f"trajectory: the desired tag leaves the camera's view at t = {t:.1f} s "
+                "(set trajectory.allow_leaving_view: true if that is intended)"
+            )
+    return measurer.fix_normal(frames)
+
+
+def build_setup(cfg: ExperimentConfig) -> Setup:
+    K = np.array(cfg.camera.K)
+    D_true, D_ref = _extrinsics(cfg)
+    theta0 = initial_theta(cfg.estimator, theta_from_D(D_ref))
+    T_hand_tag, P_tag = tag_mount(cfg.robot.tag.size_m, cfg.robot.tag.center_in_hand_m)
+    R0 = tag_facing_camera(D_true)  # nominal tag orientation
+    traj = _trajectory(cfg, R0)
+    ref = cfg.trajectory.reference or cfg.trajectory.waypoints[0]
+    R_base_tag_ref = rotvec_to_matrix(np.deg2rad(ref.rotation_deg)) @ R0
+    P_ref_base = np.asarray(ref.position_m) + P_tag @ R_base_tag_ref.T
+    p_ref, z_all = project(K, D_true, P_ref_base)
+    if not in_image(p_ref, z_all, cfg.camera.width_px, cfg.camera.height_px):
+        raise ConfigError("trajectory.reference: the reference tag pose is not inside the image")
+    n_r = _plane_normal(cfg, K, D_true, P_tag, traj, p_ref)
+    _check_start(cfg, K, D_true, T_hand_tag, P_tag, traj)
+    return Setup(
+        K=K,
+        D_true=D_true,
+        D_ref=D_ref,
+        d34_used=_d34(cfg, D_true, D_ref),
+        theta0=theta0,
+        P_tag=P_tag,
+        T_hand_tag=T_hand_tag,
+        trajectory=traj,
+        R_cam_tag_ref=D_true[:, :3] @ R_base_tag_ref,
+        z_ref=float(z_all[0]),
+        p_ref=p_ref,
+        n_r=n_r,
+    )
+
+
+REACH_SAMPLE_S = 0.5
+REACH_TOL = 2e-3  # ‖(position error m, rotation error rad)‖ accepted from the IK
+
+
+def _check_reachable(cfg: ExperimentConfig, robot: Panda, traj: TagTrajectory, q0) -> None:
+    """Every desired tag pose (sampled every 0.5 s) has an IK solution within the joint limits
+    (continuation from q0), so an unreachable trajectory is refused before running."""
+    q = np.array(q0, float)
+    for t in np.arange(0.0, cfg.duration_s + 1e-9, REACH_SAMPLE_S):
+        s = traj.sample(float(t))
+        q, err = solve_ik(robot, s.p, s.R, q)
+        if err > REACH_TOL:
+            raise ConfigError(
+                f"trajectory: the desired pose at t = {t:.1f} s (Q_e at "
+                f"{np.round(s.p, 3).tolist()} m) is out of the Panda's reach within its joint "
+                f"limits (best IK error {err:.3g}); set trajectory.check_reachability: false "
+                "to run anyway"
+            )
+
+
+def _check_start(cfg: ExperimentConfig, K, D_true, T_hand_tag, P_tag, traj) -> None:
+    """robot.q0 within the joint limits and the tag in view of the camera at the start."""
+    client = pb.connect(pb.DIRECT)
+    try:
+        robot = Panda(client, 1.0 / cfg.physics_hz, T_hand_tag)
+        q0 = np.array(cfg.robot.q0)
+        bad = np.nonzero((q0 < robot.q_lower) | (q0 > robot.q_upper))[0]
+        if len(bad):
+            j = int(bad[0])
+            raise ConfigError(
+                f"robot.q0.{j}: {q0[j]:g} rad is outside the joint limits "
+                f"[{robot.q_lower[j]:g}, {robot.q_upper[j]:g}]"
+            )
+        robot.reset(q0)
+        p, R = robot.tag_pose()
+        pix, z = project(K, D_true, p + P_tag @ R.T)
+        if cfg.trajectory.check_reachability:
+            _check_reachable(cfg, robot, traj, q0)
+        if not (
+            in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px)
+            and faces_camera(D_true, p, R)
+        ):
+            raise ConfigError(
+                "robot.q0: the tag is not in view of the camera at the start (it must lie "
+                "inside the image and face the camera; its corners project to "
+                f"{np.round(pix, 1).tolist()} px, depths {np.round(z, 3).tolist()} m, image "
+                f"{cfg.camera.width_px}×{cfg.camera.height_px})"
+            )
+    finally:
+        pb.disconnect(client)
