@@ -54,10 +54,16 @@ def _fail(msg: str, code: int = 2) -> None:
 
 
 def _load(config: Path, overrides: list[str] | None):
-    try:
-        cfg = load_config(config, overrides or [])
-        from clhbvs.setup import build_setup
+    import warnings
 
+    from clhbvs.setup import build_setup
+
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", FutureWarning)
+            cfg = load_config(config, overrides or [])
+        for w in caught:  # deprecated spellings: one clean line each
+            typer.echo(f"warning: {config}: {w.message}", err=True)
         return cfg, build_setup(cfg)
     except ConfigError as exc:
         _fail(str(exc))

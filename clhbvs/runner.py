@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import signal
 import threading
 import time
@@ -10,7 +11,10 @@ from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 
-from clhbvs.config import ExperimentConfig, config_to_yaml
+import yaml
+
+from clhbvs import __version__
+from clhbvs.config import ExperimentConfig, build_config, config_to_yaml
 from clhbvs.experiment import run_experiment
 from clhbvs.metrics import compute_metrics
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
@@ -48,8 +52,6 @@ def run_to_dir(
 
 def run_into_dir(cfg: ExperimentConfig, run_dir: Path, rerun: bool = False) -> dict:
     """Like run_to_dir into a given directory (a sweep job's), replacing any partial content."""
-    import shutil
-
     setup = build_setup(cfg)
     if run_dir.exists():
         shutil.rmtree(run_dir)
@@ -65,12 +67,10 @@ def _simulate_into(
     manifest = new_manifest(config_path, overrides or [], cfg.seed, command)
     atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
     atomic_write_json(run_dir / "manifest.json", manifest)
-    from clhbvs import __version__
-
     log = McapLog(run_dir / LOG_NAME, library=f"clhbvs/{__version__}")
     sinks: list[Sink] = [log]
     if rerun:
-        from clhbvs.recording.rerun_log import RerunRecorder
+        from clhbvs.recording.rerun_log import RerunRecorder  # lazy: rerun-sdk only if asked
 
         sinks.append(RerunRecorder(run_dir / RRD_NAME, cfg, setup, run_dir.name))
     log.add_metadata("config", {"yaml": config_to_yaml(cfg)})
@@ -164,10 +164,6 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
     """A completed run of ``run_dir``'s experiment with ``estimator.kind = kind``: reused if an
     identical one (same resolved config but the name, made by the same code: git commit, diff
     and package versions) exists beside it, else run now.  Returns (directory, reused)."""
-    import yaml
-
-    from clhbvs.config import build_config
-
     run_dir = Path(run_dir)
     base = yaml.safe_load((run_dir / "config.yaml").read_text())
     code = _code_version(json.loads((run_dir / "manifest.json").read_text()))

@@ -37,6 +37,8 @@ import yaml
 
 from clhbvs.camera import theta_from_D
 from clhbvs.config import ConfigError, apply_override, build_config, config_to_yaml, parse_yaml
+from clhbvs.rundir import atomic_write_json
+from clhbvs.runner import run_into_dir
 from clhbvs.setup import build_setup
 
 JOBS_DIR = "jobs"
@@ -122,7 +124,6 @@ def load_sweep(path: str | Path) -> tuple[dict, list[Job]]:
 
 def run_job(config: dict, job_dir: str) -> dict:
     """The job function (pure: its result depends on ``config`` only), for any backend."""
-    from clhbvs.runner import run_into_dir
 
     cfg = build_config(config, job_dir)
     try:
@@ -180,7 +181,6 @@ def run_sweep(
 
 
 def _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done, pool):
-    from clhbvs.rundir import atomic_write_json
 
     out = Path(out)
     (out / JOBS_DIR).mkdir(parents=True, exist_ok=True)

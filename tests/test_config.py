@@ -118,3 +118,40 @@ def test_config_roundtrip_yaml():
 
     cfg = load_config(PAPER)
     assert build_config(yaml.safe_load(config_to_yaml(cfg)), "x") == cfg
+
+
+def test_window_fixed_is_a_deprecated_alias_of_at_t_e():
+    from conftest import paper_dict
+
+    d = paper_dict()
+    d["estimator"]["window"] = "fixed"
+    with pytest.warns(FutureWarning, match="at_t_e"):
+        cfg = build_config(d, "x")
+    assert cfg.estimator.window == "at_t_e"
+
+
+def test_kinds_and_models_come_from_their_registries():
+    from conftest import paper_dict
+
+    from clhbvs.estimators import ESTIMATORS
+    from clhbvs.sensing import CAMERA_MODELS
+
+    schema = build_config(paper_dict(), "x").model_json_schema()
+    kinds = schema["$defs"]["EstimatorConfig"]["properties"]["kind"]["enum"]
+    models = schema["$defs"]["CameraConfig"]["properties"]["model"]["enum"]
+    assert kinds == list(ESTIMATORS) and models == list(CAMERA_MODELS)
+    d = paper_dict()
+    d["estimator"]["kind"] = "kalman"
+    with pytest.raises(ConfigError, match="estimator.kind"):
+        build_config(d, "x")
+
+
+def test_cli_choices_refuse_bad_values_with_exit_2(tiny_config_file):
+    from typer.testing import CliRunner
+
+    from clhbvs.calibration import METHODS
+    from clhbvs.cli import HandEyeMethod, app
+
+    assert {m.value for m in HandEyeMethod} == set(METHODS)
+    res = CliRunner().invoke(app, ["run", str(tiny_config_file), "--progress", "fancy"])
+    assert res.exit_code == 2 and "--progress" in res.output

@@ -117,3 +117,37 @@ def test_every_kind_starts_where_its_entry_says(rng):
         cfg = EstimatorConfig(kind=name, theta0=[0.5] * 11)
         th = initial_theta(cfg, theta_ref)
         assert np.array_equal(th, theta_ref if kind.theta0 == "reference" else np.full(11, 0.5))
+
+
+@pytest.mark.parametrize("kind", list(ESTIMATORS))
+def test_contract_of_every_kind(rng, kind):
+    """Any registered kind: returns ξ of (32) for the θ̂ it held, keeps the same Ψ_e as every
+    other kind (the data side is shared), moves θ̂ by at most dt γ(‖Y1 q̇‖ + ‖Y2 K_p e_v‖ +
+    κ‖ξ‖/ϱ) (‖Ψ_ϱ⁺‖ ≤ 1/ϱ by (33)), emits only schema events, and restarts cleanly."""
+    from clhbvs.recording.schema import EVENT_KINDS
+
+    dt = 1 / 30
+    est = estimator(kind, THETA + rng.normal(0, 0.1, 11), D34, dt, t_e_s=1.0, tau_d_s=1.0)
+    ref = estimator("composite", THETA, D34, dt, t_e_s=1.0, tau_d_s=1.0)
+    for k, (P, yy) in enumerate(samples(rng, 45)):
+        s = LearningSample(k * dt, P, yy, rng.normal(size=11), rng.normal(size=11))
+        before = est.theta_hat.copy()
+        xi = est.step(s)
+        ref.step(s)
+        assert np.array_equal(est.window.Psi, ref.window.Psi)
+        assert np.allclose(xi, est.window.Psi @ before - est.window.Psi_y, atol=1e-9)
+        bound = (
+            dt
+            * 0.4
+            * (
+                np.linalg.norm(s.Y1_qdot)
+                + np.linalg.norm(s.Y2_Kp_ev)
+                + 15.0 / 3.0 * np.linalg.norm(xi)
+            )
+        )
+        assert np.linalg.norm(est.theta_hat - before) <= bound * (1 + 1e-12)
+    assert est.window.frozen  # T_e = 1 s passed
+    assert all(name in EVENT_KINDS for _, name, _ in est.events)
+    est.restart_learning(2.0, "test")
+    assert not est.window.frozen and not est.window.Psi.any() and est.psi_min_eig == 0.0
+    assert est.events[-1] == (2.0, "learning_restarted", "test")

@@ -24,23 +24,23 @@ class TickRecord:
     qd_c: list[float]
     tau: list[float]
     p: list[float]
+    p_d: list[float]
     e_v: list[float]
     e_w: list[float]
     vartheta: list[float]
-    alpha: float
-    z_hat: float
-    jp_cond: float
-    eps_p: list[float]
-    eps_p_ref: list[float]
-    p_d: list[float]
     vartheta_d: list[float]
+    alpha: float
     alpha_d: float
+    z_hat: float
     z_d: float
     theta_hat: list[float]
     d34_hat: float
     xi: list[float]
     psi_min_eig: float
     window_frozen: float
+    eps_p: list[float]
+    eps_p_ref: list[float]
+    jp_cond: float
     target_visible: float
 
 

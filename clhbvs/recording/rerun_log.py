@@ -26,6 +26,7 @@ import pybullet_data
 import rerun as rr
 import rerun.blueprint as rrb
 
+from clhbvs.camera import camera_centre
 from clhbvs.frames import rpy_to_matrix
 from clhbvs.recording.records import Event, GroundTruth, Image, Record, TickRecord, Transforms
 from clhbvs.recording.sink import Sink
@@ -108,69 +109,57 @@ class RerunRecorder(Sink):
 
     # ---- static scene -------------------------------------------------------------------
     def _log_static(self) -> None:
-        rec, S, cfg = self.rec, self.S, self.cfg
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._log_robot()
+        self._log_cameras()
+        self._log_tag()
+        self._send_blueprint()
+
+    def _log_robot(self) -> None:
         for link, mesh, T in robot_visuals():
             entity = f"world/robot/{link}/mesh"
-            rec.log(entity, rr.Asset3D(path=mesh), static=True)
+            self.rec.log(entity, rr.Asset3D(path=mesh), static=True)
             if not np.allclose(T, np.eye(4)):  # the visual's origin in the link frame
-                rec.log(entity, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
-        R_base_cam = S.D_true[:, :3].T
-        rec.log(
-            "world/camera",
-            rr.Transform3D(translation=-R_base_cam @ S.D_true[:, 3], mat3x3=R_base_cam),
-            static=True,
-        )
-        pinhole = rr.Pinhole(
-            image_from_camera=S.K,
-            width=cfg.camera.width_px,
-            height=cfg.camera.height_px,
+                tf = rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3])
+                self.rec.log(entity, tf, static=True)
+
+    def _pinhole(self, **style) -> rr.Pinhole:
+        c = self.cfg.camera
+        return rr.Pinhole(
+            image_from_camera=self.S.K,
+            width=c.width_px,
+            height=c.height_px,
             camera_xyz=rr.ViewCoordinates.RDF,
             image_plane_distance=0.3,
+            **style,
         )
-        rec.log("world/camera/image", pinhole, static=True)
-        rec.log(
-            "world/camera_estimate/image",
-            rr.Pinhole(
-                image_from_camera=S.K,
-                width=cfg.camera.width_px,
-                height=cfg.camera.height_px,
-                camera_xyz=rr.ViewCoordinates.RDF,
-                image_plane_distance=0.3,
-                color=[255, 160, 0, 160],
-            ),
-            static=True,
-        )
-        rec.log(
-            "world/camera/image/reference",
-            rr.Points2D(
-                S.p_ref,
-                radii=2.0,
-                colors=[120, 120, 255],
-                labels=[f"Q_r{i + 1}" for i in range(len(S.p_ref))],
-            ),
-            static=True,
-        )
-        s = cfg.robot.tag.size_m
+
+    def _log_cameras(self) -> None:
+        """The true camera (static), the θ̂ ghost's frustum and the reference points p_ri."""
+        rec, S = self.rec, self.S
+        R_base_cam = S.D_true[:, :3].T
+        pose = rr.Transform3D(translation=camera_centre(S.D_true), mat3x3=R_base_cam)
+        rec.log("world/camera", pose, static=True)
+        rec.log("world/camera/image", self._pinhole(), static=True)
+        ghost = self._pinhole(color=[255, 160, 0, 160])
+        rec.log("world/camera_estimate/image", ghost, static=True)
+        labels = [f"Q_r{i + 1}" for i in range(len(S.p_ref))]
+        ref = rr.Points2D(S.p_ref, radii=2.0, colors=[120, 120, 255], labels=labels)
+        rec.log("world/camera/image/reference", ref, static=True)
+
+    def _log_tag(self) -> None:
+        s = self.cfg.robot.tag.size_m
         m = 0.15 * s
-        rec.log(
-            "world/tag/plate",
-            rr.Boxes3D(
-                centers=[[s / 2, s / 2, -0.002]],
-                half_sizes=[[s / 2 + m, s / 2 + m, 0.002]],
-                colors=[235, 235, 235],
-                fill_mode="solid",
-            ),
-            static=True,
+        plate = rr.Boxes3D(
+            centers=[[s / 2, s / 2, -0.002]],
+            half_sizes=[[s / 2 + m, s / 2 + m, 0.002]],
+            colors=[235, 235, 235],
+            fill_mode="solid",
         )
-        rec.log(
-            "world/tag/features",
-            rr.Points3D(
-                S.P_tag, radii=0.006, colors=[255, 40, 40], labels=[f"Q_{i + 1}" for i in range(4)]
-            ),
-            static=True,
-        )
-        self._send_blueprint()
+        self.rec.log("world/tag/plate", plate, static=True)
+        labels = [f"Q_{i + 1}" for i in range(4)]
+        points = rr.Points3D(self.S.P_tag, radii=0.006, colors=[255, 40, 40], labels=labels)
+        self.rec.log("world/tag/features", points, static=True)
 
     def _send_blueprint(self) -> None:
         self.rec.send_blueprint(make_blueprint())

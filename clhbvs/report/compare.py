@@ -10,6 +10,7 @@ import numpy as np
 
 from clhbvs.metrics import compute_metrics
 from clhbvs.recording import topics
+from clhbvs.report.figures import STYLE, mark_subtasks, plt, save_figure
 from clhbvs.report.rundata import RunData, RunDirError
 
 # config sections that must agree for two runs to be comparable (the experiment itself);
@@ -83,9 +84,6 @@ def write_table(rows: list[dict], out: Path) -> list[Path]:
 
 
 def write_overlays(runs: list[RunData], out: Path) -> list[Path]:
-    import matplotlib.pyplot as plt
-
-    from clhbvs.report.figures import STYLE, _mark_subtasks, save_figure
 
     series = [
         (
@@ -109,7 +107,7 @@ def write_overlays(runs: list[RunData], out: Path) -> list[Path]:
                 else:
                     ax.plot(r.t, y, label=f"{r.label} ({r.path.name})", alpha=0.85)
             ax.set_ylabel(label)
-            _mark_subtasks(ax, runs[0])
+            mark_subtasks(ax, runs[0])
         for ax in axs[:-1]:
             ax.set_xlabel("")
         axs[0].legend(fontsize=7)

@@ -35,7 +35,7 @@ def subtask_bounds(run: RunData) -> list[float]:
     return [t for t in ts[1:-1] if t < run.t[-1]]
 
 
-def _mark_subtasks(ax: Axes, run: RunData) -> None:
+def mark_subtasks(ax: Axes, run: RunData) -> None:
     for tb in subtask_bounds(run):
         ax.axvline(tb, color="0.45", ls=":", lw=0.8, zorder=0)
     ax.set_xlim(run.t[0], run.t[-1])
@@ -196,7 +196,7 @@ def fig5_prediction_error(run: RunData) -> plt.Figure:
         _zoom(ax, run, er[:, i], e[:, i])
         ax.legend(ncol=2)
     for ax in axs:
-        _mark_subtasks(ax, run)
+        mark_subtasks(ax, run)
     for ax in axs[:-1]:
         ax.set_xlabel("")
     return fig
@@ -220,7 +220,7 @@ def fig_excitation(run: RunData) -> plt.Figure:
     axs[1].set_title("relative parameter error")
     axs[1].legend()
     for ax in axs:
-        _mark_subtasks(ax, run)
+        mark_subtasks(ax, run)
     axs[0].set_xlabel("")
     return fig
 
@@ -242,13 +242,13 @@ def _render(task: str, run: RunData, out: Path) -> list[Path]:
             fig, axs = plt.subplots(4, 2, figsize=(11, 11))
             for ax, (_, draw) in zip(axs.reshape(-1), FIG4_PANELS):
                 draw(ax, run)
-                _mark_subtasks(ax, run)
+                mark_subtasks(ax, run)
             fig.suptitle(f"Fig. 4: control results — {run.label}, {run.path.name}", fontsize=10)
             fig.tight_layout()
         elif task in PANELS:
             fig, ax = plt.subplots(figsize=(5.5, 3.0))
             PANELS[task](ax, run)
-            _mark_subtasks(ax, run)
+            mark_subtasks(ax, run)
         else:
             fig = OTHER_FIGURES[task](run)
         save_figure(fig, out, task, written)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from clhbvs.recording import topics
+from clhbvs.recording.mcap_log import read_log
 
 SUCCESS_REL_ERROR = 0.01  # a job succeeds when ‖θ̃‖/‖θ‖ < 1 % at the end
 METRIC_COLUMNS = [
@@ -120,7 +121,6 @@ def write_summary(summ: list[dict], path: Path) -> None:
 
 def error_curves(out: Path, rows: list[dict], every: int = 15):
     """t (T,) and ‖θ̃‖/‖θ‖ (jobs, T) decimated to 2 Hz, from each finished job's log."""
-    from clhbvs.recording.mcap_log import read_log
 
     curves, t_ref = [], None
     for r in rows:
@@ -138,12 +138,8 @@ def error_curves(out: Path, rows: list[dict], every: int = 15):
 
 
 def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from clhbvs.report.figures import STYLE, save_figure
+    # lazy: matplotlib only when plots are drawn (`clhbvs sweep --no-plots` does without)
+    from clhbvs.report.figures import STYLE, plt, save_figure
 
     group_axis = axes[0] if axes else None
     groups = sorted({json.dumps(r[group_axis]) for r in rows}) if group_axis else ["all"]

@@ -1,0 +1,81 @@
+"""metrics.py on a hand-built log whose answers are known."""
+
+import numpy as np
+import pytest
+
+from clhbvs.metrics import compute_metrics, convergence_time
+from clhbvs.recording import topics
+
+DT = 0.5
+
+
+def hand_log() -> dict:
+    """40 s at 2 Hz: θ = 1, θ̂ 10 % off until 12 s then 0.5 % off; e_v = (3, 4, ·) (5 px) but
+    (30, 40) on two lost ticks in the steady phase; Ψ_e frozen from 25 s with λ_min 7."""
+    t = np.arange(0.0, 40.0 + 1e-9, DT)
+    n = len(t)
+    theta = np.ones((n, 11))
+    theta_hat = theta * np.where(t < 12.0, 1.1, 1.005)[:, None]
+    e_v = np.tile([3.0, 4.0, 0.1], (n, 1))
+    visible = np.ones(n)
+    lost = (t == 33.0) | (t == 33.5) | (t == 5.0)  # two losses: one tick at 5 s, two at 33 s
+    visible[lost] = 0.0
+    e_v[lost] = [30.0, 40.0, 0.0]  # outliers that a steady statistic must not see
+    e_w = np.tile([0.0, 0.03, 0.04], (n, 1))  # ‖e_ω‖ = 0.05
+    z = np.full(n, 1.5)
+    z_d = z + np.where(t > 35.0, 0.004, -0.002)  # |z − z_d| ≤ 4 mm in the steady phase
+    z_hat = z + 0.001 * np.sin(t)
+    frozen = (t >= 25.0).astype(float)
+    psi = np.where(t >= 25.0, 7.0, t / 5)
+    eps = np.tile([0.6, 0.8, 0.0], (n, 1))  # ‖ε_p‖ = 1 with θ̂
+    eps_ref = np.tile([0.0, 3.0, 4.0], (n, 1))  # = 5 with θ̂_r
+    tick = {
+        "t": t,
+        "theta_hat": theta_hat,
+        "d34_hat": np.full(n, 1.8),
+        "e_v": e_v,
+        "e_w": e_w,
+        "z_hat": z_hat,
+        "z_d": z_d,
+        "target_visible": visible,
+        "window_frozen": frozen,
+        "psi_min_eig": psi,
+        "eps_p": eps,
+        "eps_p_ref": eps_ref,
+    }
+    truth = {"t": t, "theta": theta, "z": z, "d34": np.full(n, 1.83)}
+    return {topics.TICK: tick, topics.GROUND_TRUTH: truth}
+
+
+def test_metrics_of_a_hand_built_log():
+    m = compute_metrics(hand_log())
+    assert m["sim_duration_s"] == 40.0 and m["n_ticks"] == 81
+    assert m["theta_rel_error_initial"] == pytest.approx(0.1)
+    assert m["theta_rel_error_final"] == pytest.approx(0.005)
+    assert m["theta_convergence_time_s"] == 12.0
+    assert m["theta_scale_final"] == pytest.approx(1.005) and m["theta_scale_residual"] < 1e-12
+    assert m["theta_ratio_final"] == pytest.approx([1.005] * 11)
+    assert m["pixel_error_rms_steady"] == pytest.approx(5.0)  # the lost ticks left out
+    assert m["pixel_error_max_steady"] == pytest.approx(5.0)
+    assert m["rotation_error_mean_steady"] == pytest.approx(0.05)
+    assert m["depth_tracking_error_max_steady_m"] == pytest.approx(0.004)
+    ts = [x for x in np.arange(30.0, 40.01, 0.5) if x not in (33.0, 33.5)]  # measured ones
+    assert m["depth_estimation_error_max_steady_m"] == pytest.approx(
+        0.001 * np.abs(np.sin(ts)).max()
+    )
+    assert m["psi_min_eig_frozen"] == 7.0
+    assert m["eps_p_mean_after_te"] == pytest.approx(1.0)
+    assert m["eps_p_ref_mean_after_te"] == pytest.approx(5.0)
+    assert m["target_lost_count"] == 2 and m["target_lost_time_s"] == pytest.approx(3 * DT)
+    assert m["d34_true"] == 1.83 and m["d34_final"] == 1.8
+    rows = {r["t_s"]: r for r in m["table1"]}
+    assert sorted(rows) == [31.0]  # the only Table I time within 40 s
+    assert rows[31.0]["theta_rel_error_pct"] == pytest.approx(0.5)
+    assert rows[31.0]["z_d_m"] == pytest.approx(1.498)
+
+
+def test_convergence_time_edges():
+    t = np.arange(5.0)
+    assert convergence_time(t, np.array([0.0, 0, 0, 0, 0])) == 0.0  # always below
+    assert convergence_time(t, np.array([1.0, 1, 0, 1, 0])) == 4.0  # the last entry counts
+    assert convergence_time(t, np.array([0.0, 0, 0, 0, 1])) is None  # above at the end
