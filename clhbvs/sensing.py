@@ -72,11 +72,10 @@ class PinholeView:
         return project(self.K, self.D, p_base + self.P_tag @ R_base_tag.T)
 
 
-class IdealCamera:
-    """Exact pinhole projection with the true K, D plus seeded Gaussian pixel noise."""
+class _OnView:
+    """A camera model over a PinholeView: the true extrinsics are the view's."""
 
-    def __init__(self, view: PinholeView, noise_std_px: float, rng: np.random.Generator):
-        self.view, self.sigma, self.rng = view, noise_std_px, rng
+    view: PinholeView
 
     @property
     def D(self) -> np.ndarray:
@@ -84,6 +83,13 @@ class IdealCamera:
 
     def set_extrinsics(self, D: np.ndarray) -> None:
         self.view.D = D
+
+
+class IdealCamera(_OnView):
+    """Exact pinhole projection with the true K, D plus seeded Gaussian pixel noise."""
+
+    def __init__(self, view: PinholeView, noise_std_px: float, rng: np.random.Generator):
+        self.view, self.sigma, self.rng = view, noise_std_px, rng
 
     def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray) -> Observation:
         v = self.view
@@ -96,19 +102,12 @@ class IdealCamera:
         return Observation(noisy, pix, z)
 
 
-class RenderedCamera:
+class RenderedCamera(_OnView):
     """Each frame synthesised from the tag texture, features detected in it (OpenCV ArUco)."""
 
     def __init__(self, view: PinholeView, renderer, detector, sensor, rng):
         self.view, self.rng = view, rng
         self.renderer, self.detector, self.sensor = renderer, detector, sensor
-
-    @property
-    def D(self) -> np.ndarray:
-        return self.view.D
-
-    def set_extrinsics(self, D: np.ndarray) -> None:
-        self.view.D = D
 
     def forget_track(self) -> None:
         """The next frame is searched whole (unrelated static poses, as in a calibration)."""
