@@ -142,7 +142,7 @@ def tick_bench(n: int = 3000) -> dict:
     t0 = time.perf_counter()  # the reference generator, run ahead of the loop as in the runs
     desired = [
         desired_features(
-            K, S.D_true, S.P_tag, S.trajectory.sample(k / 30), S.R_cam_tag_ref, S.z_ref
+            K, S.D_desired, S.P_tag, S.trajectory.sample(k / 30), S.R_cam_tag_ref, S.z_ref
         )
         for k in range(n)
     ]

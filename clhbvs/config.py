@@ -202,10 +202,13 @@ class TrajectoryConfig(_Model):
     # one excitation interval, or a list of them
     excitation: ExcitationConfig | list[ExcitationConfig] = ExcitationConfig()
     reference: Waypoint | None = None  # pose of ℵ_r (t_s ignored); default: the first waypoint
+    # permit a desired trajectory that leaves the camera's view
     allow_leaving_view: Annotated[bool, Field(strict=True)] = False
-    check_reachability: Annotated[bool, Field(strict=True)] = (
-        True  # IK along the trajectory  # permit a desired trajectory that leaves the camera's view
-    )
+    # the desired tag pose becomes desired image features (p_d, ϑ_d, α_d, z_d) through the
+    # calibrated D̂_r, as a lab has to (reference), or through the true camera (truth: the
+    # idealised study; every earlier run was made so)
+    desired_through: Literal["reference", "truth"] = "reference"
+    check_reachability: Annotated[bool, Field(strict=True)] = True  # IK along the trajectory
 
     @field_validator("waypoints")
     @classmethod
@@ -352,6 +355,27 @@ def build_config(data: Any, source: str) -> ExperimentConfig:
         return ExperimentConfig.model_validate(data)
     except ValidationError as err:
         raise ConfigError(_format_validation_error(err, source)) from None
+
+
+# Fields whose default changed after runs were made: a run directory's config.yaml that lacks
+# one was made with the old behaviour (see run_config).
+LEGACY_DEFAULTS: dict[tuple[str, ...], Any] = {
+    ("trajectory", "desired_through"): "truth",  # before issue 13 the truth made p_d
+}
+
+
+def run_config(data: Any, source: str) -> ExperimentConfig:
+    """The config of an existing run directory: ``build_config`` after filling each field of
+    LEGACY_DEFAULTS that the file lacks with the value the run was made with."""
+    if isinstance(data, dict):
+        data = _deep_copy(data)
+        for path, value in LEGACY_DEFAULTS.items():
+            node = data
+            for key in path[:-1]:
+                node = node.setdefault(key, {}) if isinstance(node, dict) else None
+            if isinstance(node, dict) and path[-1] not in node:
+                node[path[-1]] = value
+    return build_config(data, source)
 
 
 def load_config(path: str | Path, overrides: list[str] | None = None) -> ExperimentConfig:

@@ -76,7 +76,7 @@ class ClosedLoop:
         S = setup
         self.reference = [S.trajectory.sample(k * self.dt) for k in range(self.n_ticks)]
         self.desired = [
-            desired_features(S.K, S.D_true, S.P_tag, pose, S.R_cam_tag_ref, S.z_ref)
+            desired_features(S.K, S.D_desired, S.P_tag, pose, S.R_cam_tag_ref, S.z_ref)
             for pose in self.reference
         ]
         self.client: int | None = None

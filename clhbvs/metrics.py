@@ -35,6 +35,19 @@ def _scale_fit(theta_hat: np.ndarray, theta: np.ndarray) -> dict:
     return {"theta_ratio_final": ratio, "theta_scale_final": c, "theta_scale_residual": resid}
 
 
+def _path_error(gt: dict, steady_stat) -> dict:
+    """‖x − x_d‖ of Q_e in {B}: the actual path against the designed one (Fig. 3). With the
+    desired features made through D̂_r it carries the calibration's error; with the truth,
+    only the tracking error."""
+    if "x_base" not in gt or "x_d_base" not in gt:
+        return {}
+    err = np.linalg.norm(gt["x_base"] - gt["x_d_base"], axis=1)
+    return {
+        "base_path_error_mean_steady_m": steady_stat(err, np.mean),
+        "base_path_error_max_steady_m": steady_stat(err, np.max),
+    }
+
+
 def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
     tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
     n = min(len(tick["t"]), len(gt["t"]))  # a cut log may end between a tick's messages
@@ -94,6 +107,7 @@ def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
         )
         if eps_after.any()
         else None,
+        **_path_error(gt, steady_stat),
         "target_lost_time_s": float(np.sum(~visible) * (t[1] - t[0])) if len(t) > 1 else 0.0,
         "target_lost_count": int(np.sum(np.diff(visible.astype(int)) == -1) + (not visible[0])),
         "table1": table1,

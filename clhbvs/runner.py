@@ -14,7 +14,7 @@ from pathlib import Path
 import yaml
 
 from clhbvs import __version__
-from clhbvs.config import ExperimentConfig, build_config, config_to_yaml
+from clhbvs.config import ConfigError, ExperimentConfig, config_to_yaml, run_config
 from clhbvs.experiment import run_experiment
 from clhbvs.metrics import compute_metrics
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
@@ -172,25 +172,24 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
         "name": f"{base['name']}-{kind}",
         "estimator": {**base["estimator"], "kind": kind},
     }
-    wanted = {k: v for k, v in variant.items() if k != "name"}
+    cfg = run_config(variant, f"{run_dir / 'config.yaml'} with estimator.kind={kind}")
+    wanted = cfg.model_dump(exclude={"name"})
     for other in sorted(run_dir.parent.iterdir()):
         cfg_file, man_file = other / "config.yaml", other / "manifest.json"
         if other == run_dir or not (cfg_file.is_file() and man_file.is_file()):
             continue
         try:
-            data = yaml.safe_load(cfg_file.read_text())
+            data = run_config(yaml.safe_load(cfg_file.read_text()), str(cfg_file))
             manifest = json.loads(man_file.read_text())
-        except (yaml.YAMLError, json.JSONDecodeError, OSError):
+        except (yaml.YAMLError, json.JSONDecodeError, OSError, ConfigError):
             continue
         if (
-            isinstance(data, dict)
-            and manifest.get("status") == "completed"
+            manifest.get("status") == "completed"
             and _code_version(manifest) == code
             and (other / "metrics.json").is_file()
-            and {k: v for k, v in data.items() if k != "name"} == wanted
+            and data.model_dump(exclude={"name"}) == wanted
         ):
             return other, True
-    cfg = build_config(variant, f"{run_dir / 'config.yaml'} with estimator.kind={kind}")
     new_dir, _ = run_to_dir(
         cfg, run_dir.parent, str(run_dir / "config.yaml"), [f"estimator.kind={kind}"], progress
     )

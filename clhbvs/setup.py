@@ -26,14 +26,15 @@ class Setup:
     K: np.ndarray
     D_true: np.ndarray
     D_ref: np.ndarray  # calibrated reference D̂_r
+    D_desired: np.ndarray  # the extrinsics the desired image trajectory is made through
     d34_used: float
     theta0: np.ndarray
     P_tag: np.ndarray  # (4, 3) in the tag frame
     T_hand_tag: np.ndarray
-    trajectory: TagTrajectory
-    R_cam_tag_ref: np.ndarray
-    z_ref: float
-    p_ref: np.ndarray  # (4, 2) reference pixels p_ri
+    trajectory: TagTrajectory  # the designed desired tag pose in {B} (Fig. 3)
+    R_cam_tag_ref: np.ndarray  # orientation of ℵ_r in {C}, as seen through D_desired
+    z_ref: float  # depth of Q_r1 through D_desired
+    p_ref: np.ndarray  # (4, 2) reference pixels p_ri: the reference image, true camera
     n_r: np.ndarray  # reference-plane normal inferred from the desired image trajectory
 
 
@@ -96,15 +97,16 @@ def _trajectory(cfg: ExperimentConfig, R0: np.ndarray) -> TagTrajectory:
     )
 
 
-def _plane_normal(cfg, K, D_true, P_tag, traj, p_ref) -> np.ndarray:
-    """n_r from the desired image trajectory (no ground truth), which must stay in view."""
+def _plane_normal(cfg, K, D, P_tag, traj, p_ref) -> np.ndarray:
+    """n_r from the desired image trajectory made through D (no ground truth), which must stay
+    in view, against the reference image p_ref."""
     measurer = HomographyMeasurer(K, p_ref)
     frames = []
     for t in np.linspace(0.0, cfg.duration_s, 61):
         s = traj.sample(float(t))
-        pix, z = project(K, D_true, s.p + P_tag @ s.R.T)
+        pix, z = project(K, D, s.p + P_tag @ s.R.T)
         if in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px) and faces_camera(
-            D_true, s.p, s.R
+            D, s.p, s.R
         ):
             frames.append(pix)
         elif not cfg.trajectory.allow_leaving_view:
@@ -125,22 +127,26 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
     ref = cfg.trajectory.reference or cfg.trajectory.waypoints[0]
     R_base_tag_ref = rotvec_to_matrix(np.deg2rad(ref.rotation_deg)) @ R0
     P_ref_base = np.asarray(ref.position_m) + P_tag @ R_base_tag_ref.T
-    p_ref, z_all = project(K, D_true, P_ref_base)
+    p_ref, z_all = project(K, D_true, P_ref_base)  # the reference image, taken in the lab
     if not in_image(p_ref, z_all, cfg.camera.width_px, cfg.camera.height_px):
         raise ConfigError("trajectory.reference: the reference tag pose is not inside the image")
-    n_r = _plane_normal(cfg, K, D_true, P_tag, traj, p_ref)
+    # desired features: through D̂_r, what a user knows (or the truth, the idealised study)
+    D_desired = D_ref if cfg.trajectory.desired_through == "reference" else D_true
+    _, z_ref = project(K, D_desired, P_ref_base[:1])
+    n_r = _plane_normal(cfg, K, D_desired, P_tag, traj, p_ref)
     _check_start(cfg, K, D_true, T_hand_tag, P_tag, traj)
     return Setup(
         K=K,
         D_true=D_true,
         D_ref=D_ref,
+        D_desired=D_desired,
         d34_used=_d34(cfg, D_true, D_ref),
         theta0=theta0,
         P_tag=P_tag,
         T_hand_tag=T_hand_tag,
         trajectory=traj,
-        R_cam_tag_ref=D_true[:, :3] @ R_base_tag_ref,
-        z_ref=float(z_all[0]),
+        R_cam_tag_ref=D_desired[:, :3] @ R_base_tag_ref,
+        z_ref=float(z_ref[0]),
         p_ref=p_ref,
         n_r=n_r,
     )

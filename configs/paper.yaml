@@ -46,6 +46,9 @@ estimator:
   regressor_filter_s: 0.3  # low-pass (Φ, y) before Ψ_e: cuts the noise bias (0 = raw law)
 
 trajectory:
+  # as the paper's lab: the designed base-frame trajectory becomes desired image features
+  # through the calibrated D̂_r (`truth` for the idealised study of earlier runs)
+  desired_through: reference
   # Q_e in the base frame; three sub-tasks between waypoints at 0 / 30 / 60 / 100 s
   waypoints:
     - {t_s: 0.0,   position_m: [0.35, -0.15, 0.50], rotation_deg: [0.0, 0.0, 0.0]}

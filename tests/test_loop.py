@@ -64,6 +64,7 @@ def test_noise_free_paper_experiment_converges():
     d["duration_s"] = 40.0
     d["camera"]["pixel_noise_std_px"] = 0.0
     d["estimator"]["d34"] = "truth"
+    d["trajectory"]["desired_through"] = "truth"
     sink, result = run(d)
     assert result.status == "completed"
     t = arrays(sink, TickRecord, "t")
@@ -154,3 +155,27 @@ def test_schema_lists_every_event_kind():
     emitted = _emitted_event_kinds()
     assert {"target_lost", "camera_bumped", "scale_recovered", "joint_limit"} <= emitted
     assert emitted == set(EVENT_KINDS)
+
+
+@pytest.mark.parametrize("through", ["reference", "truth"])
+def test_desired_features_are_made_through_the_chosen_camera(through):
+    """p_d, z_d and α_d of every tick are the designed tag pose seen through D̂_r (what a lab
+    knows) or through the true camera; the reference image is the true camera's either way."""
+    from clhbvs.camera import project
+
+    d = tiny_dict()
+    d["trajectory"]["desired_through"] = through
+    cfg = build_config(d, "x")
+    S = build_setup(cfg)
+    D = S.D_ref if through == "reference" else S.D_true
+    loop = ClosedLoop(cfg, S, MemorySink())
+    ref = cfg.trajectory.reference  # the tiny config has one
+    for k in (0, 50, 120):
+        pose = S.trajectory.sample(k / 30)
+        pix, z = project(S.K, D, pose.p + S.P_tag @ pose.R.T)
+        des = loop.desired[k]
+        assert np.allclose(des.p_d, pix, atol=1e-9) and des.z_d == pytest.approx(z[0], abs=1e-12)
+        assert des.alpha_d == pytest.approx(S.z_ref / z[0], rel=1e-12)
+    p_ref_true, _ = project(S.K, S.D_true, np.asarray(ref.position_m)[None])
+    assert np.allclose(S.p_ref[0], p_ref_true[0])
+    assert np.array_equal(S.D_desired, D)

@@ -43,7 +43,9 @@ def hand_log() -> dict:
         "eps_p": eps,
         "eps_p_ref": eps_ref,
     }
-    truth = {"t": t, "theta": theta, "z": z, "d34": np.full(n, 1.83)}
+    x_d = np.c_[0.3 + 0.001 * t, np.zeros(n), np.full(n, 0.5)]
+    x = x_d + np.where(t >= 36.0, 0.02, 0.01)[:, None] * np.array([0.6, 0.0, 0.8])  # 1 or 2 cm
+    truth = {"t": t, "theta": theta, "z": z, "d34": np.full(n, 1.83), "x_base": x, "x_d_base": x_d}
     return {topics.TICK: tick, topics.GROUND_TRUTH: truth}
 
 
@@ -68,6 +70,9 @@ def test_metrics_of_a_hand_built_log():
     assert m["eps_p_ref_mean_after_te"] == pytest.approx(5.0)
     assert m["target_lost_count"] == 2 and m["target_lost_time_s"] == pytest.approx(3 * DT)
     assert m["d34_true"] == 1.83 and m["d34_final"] == 1.8
+    assert m["base_path_error_max_steady_m"] == pytest.approx(0.02)
+    n1, n2 = len([x for x in ts if x < 36.0]), len([x for x in ts if x >= 36.0])
+    assert m["base_path_error_mean_steady_m"] == pytest.approx((0.01 * n1 + 0.02 * n2) / len(ts))
     rows = {r["t_s"]: r for r in m["table1"]}
     assert sorted(rows) == [31.0]  # the only Table I time within 40 s
     assert rows[31.0]["theta_rel_error_pct"] == pytest.approx(0.5)

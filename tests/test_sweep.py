@@ -183,3 +183,47 @@ def test_job_dirs_of_another_sweep_version_are_reported_and_kept(tmp_path):
     assert "warning: 1 job directories" in res.output and "left out of sweep.csv" in res.output
     assert (out / "jobs" / old / "metrics.json").is_file()  # kept
     assert old not in (out / "sweep.csv").read_text()
+
+
+def test_summary_joint_cells_and_tracking_medians(tmp_path):
+    """Two axes besides seed: the marginals, then every joint cell over its seeds, each with
+    median [IQR] of the tracking metrics (lengths in mm)."""
+    from clhbvs.report.sweep_report import summary, write_summary
+
+    rows = []
+    for kind in ("composite", "fixed"):
+        for through in ("reference", "truth"):
+            for seed in range(3):
+                rows.append(
+                    {
+                        "estimator.kind": kind,
+                        "trajectory.desired_through": through,
+                        "seed": seed,
+                        "status": "completed",
+                        "theta_rel_error_final": 0.01 * (seed + 1),
+                        "theta_convergence_time_s": None,
+                        "success": False,
+                        "pixel_error_rms_steady": 0.3 + 0.1 * seed,
+                        "depth_tracking_error_max_steady_m": 0.002 * (seed + 1)
+                        + (0.01 if through == "reference" else 0.0),
+                    }
+                )
+    axes = ["estimator.kind", "trajectory.desired_through", "seed"]
+    summ = summary(rows, axes)
+    cells = {
+        s["value"]: s for s in summ if s["axis"] == "estimator.kind × trajectory.desired_through"
+    }
+    assert sorted(cells) == sorted(
+        f'"{k}" · "{t}"' for k in ("composite", "fixed") for t in ("reference", "truth")
+    )
+    c = cells['"fixed" · "reference"']
+    assert c["jobs"] == 3 and c["tracking"]["pixel_error_rms_steady"] == pytest.approx(
+        (0.35, 0.4, 0.45)
+    )
+    write_summary(summ, tmp_path / "s.md")
+    text = (tmp_path / "s.md").read_text()
+    assert (
+        '| estimator.kind × trajectory.desired_through | "fixed" · "reference" | 0.4 [0.35, 0.45]'
+        in text
+    )
+    assert "| 14 [13, 15] |" in text  # |z − z_d| median 14 mm [13, 15] for the reference cells

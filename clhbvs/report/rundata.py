@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from clhbvs.config import ConfigError, ExperimentConfig, build_config
+from clhbvs.config import ConfigError, ExperimentConfig, run_config
 from clhbvs.estimators import ESTIMATORS
 from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import read_log, read_metadata
@@ -68,7 +68,7 @@ def load_run(path: str | Path) -> RunData:
         if not f.is_file():
             raise RunDirError(f"{f}: missing ({path} is not a complete run directory)")
     try:
-        cfg = build_config(
+        cfg = run_config(
             yaml.safe_load(files["config.yaml"].read_text()), str(files["config.yaml"])
         )
     except (ConfigError, yaml.YAMLError) as exc:

@@ -13,14 +13,21 @@ from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import read_log
 
 SUCCESS_REL_ERROR = 0.01  # a job succeeds when ‖θ̃‖/‖θ‖ < 1 % at the end
+# tracking metrics summarised per group as median [IQR] (name in metrics.json → column title)
+TRACKING = {
+    "pixel_error_rms_steady": "pixel RMS (px)",
+    "rotation_error_mean_steady": "mean ‖e_ω‖ (rad)",
+    "depth_tracking_error_max_steady_m": "max |z − z_d| (mm)",
+    "depth_estimation_error_max_steady_m": "max |ẑ − z| (mm)",
+    "base_path_error_max_steady_m": "max ‖x − x_d‖ in {B} (mm)",
+}
+MILLI = {k for k in TRACKING if k.endswith("_m")}
 METRIC_COLUMNS = [
     "status",
     "theta_rel_error_initial",
     "theta_rel_error_final",
     "theta_convergence_time_s",
-    "pixel_error_rms_steady",
-    "rotation_error_mean_steady",
-    "depth_estimation_error_max_steady_m",
+    *TRACKING,
     "psi_min_eig_frozen",
 ]
 
@@ -71,31 +78,40 @@ def _q(x: list[float]) -> tuple[float, float, float]:
     return tuple(float(v) for v in np.percentile(a, [25, 50, 75]))
 
 
+def _group(axis: str, value: str, sel: list[dict]) -> dict:
+    done = [r for r in sel if r["status"] in ("completed", "failed")]
+    e25, e50, e75 = _q([r["theta_rel_error_final"] for r in done])
+    c25, c50, c75 = _q([r["theta_convergence_time_s"] for r in done])
+    return {
+        "axis": axis,
+        "value": value,
+        "jobs": len(sel),
+        "finished": len(done),
+        "success_rate": (sum(r["success"] for r in done) / len(done)) if done else None,
+        "theta_rel_error_final_median": e50,
+        "theta_rel_error_final_iqr": (e25, e75),
+        "convergence_time_median_s": c50,  # over the jobs that converged
+        "convergence_time_iqr_s": (c25, c75),
+        "converged": sum(r["theta_convergence_time_s"] is not None for r in done),
+        "tracking": {k: _q([r.get(k) for r in done]) for k in TRACKING},  # (q25, q50, q75)
+    }
+
+
 def summary(rows: list[dict], axes: list[str]) -> list[dict]:
-    """Per value of each grid axis: jobs, success rate, median and IQR of the final error and
-    of the convergence time."""
+    """Per value of each grid axis, then (with two or more axes besides ``seed``) per joint
+    cell of those axes: jobs, success rate, median and IQR of the final error, of the
+    convergence time and of the tracking metrics."""
     out = []
     for axis in axes or [None]:
         values = sorted({json.dumps(r[axis]) for r in rows}) if axis else ["all"]
         for v in values:
             sel = [r for r in rows if axis is None or json.dumps(r[axis]) == v]
-            done = [r for r in sel if r["status"] in ("completed", "failed")]
-            e25, e50, e75 = _q([r["theta_rel_error_final"] for r in done])
-            c25, c50, c75 = _q([r["theta_convergence_time_s"] for r in done])
-            out.append(
-                {
-                    "axis": axis or "(all)",
-                    "value": v,
-                    "jobs": len(sel),
-                    "finished": len(done),
-                    "success_rate": (sum(r["success"] for r in done) / len(done)) if done else None,
-                    "theta_rel_error_final_median": e50,
-                    "theta_rel_error_final_iqr": (e25, e75),
-                    "convergence_time_median_s": c50,  # over the jobs that converged
-                    "convergence_time_iqr_s": (c25, c75),
-                    "converged": sum(r["theta_convergence_time_s"] is not None for r in done),
-                }
-            )
+            out.append(_group(axis or "(all)", v, sel))
+    joint = [a for a in axes if a != "seed"]
+    if len(joint) >= 2:
+        key = lambda r: " · ".join(json.dumps(r[a]) for a in joint)  # noqa: E731
+        for v in sorted({key(r) for r in rows}):
+            out.append(_group(" × ".join(joint), v, [r for r in rows if key(r) == v]))
     return out
 
 
@@ -116,6 +132,14 @@ def write_summary(summ: list[dict], path: Path) -> None:
             f"| {s['axis']} | {s['value']} | {s['finished']}/{s['jobs']} | {rate} "
             f"| {err} | {conv} |"
         )
+    lines += ["", "| axis | value | " + " | ".join(TRACKING.values()) + " |"]
+    lines.append("|---|---|" + "---|" * len(TRACKING))
+    for s in summ:
+        cells = []
+        for k, (a, m, b) in (s.get("tracking") or {}).items():
+            f = 1e3 if k in MILLI else 1.0
+            cells.append("—" if np.isnan(m) else f"{f * m:.3g} [{f * a:.3g}, {f * b:.3g}]")
+        lines.append(f"| {s['axis']} | {s['value']} | " + " | ".join(cells) + " |")
     path.write_text("\n".join(lines) + "\n")
 
 

@@ -1,0 +1,30 @@
+"""Today's signals stay today's: the paper experiment (5 s, desired features through the truth,
+every effect added later off) against the signals recorded by commit ae52dcc, the code before
+issues 12 and 13 (tests/data/paper-5s-ae52dcc.npz, made by that commit's run_experiment)."""
+
+import numpy as np
+from conftest import ROOT, paper_dict
+
+from clhbvs.config import build_config
+from clhbvs.experiment import run_experiment
+from clhbvs.recording.records import GroundTruth, TickRecord
+from clhbvs.recording.sink import MemorySink
+
+GOLDEN = ROOT / "tests" / "data" / "paper-5s-ae52dcc.npz"
+
+
+def test_paper_signals_match_the_recording_of_ae52dcc():
+    d = paper_dict()
+    d["duration_s"] = 5.0
+    d["trajectory"]["desired_through"] = "truth"
+    sink = MemorySink()
+    assert run_experiment(build_config(d, "golden"), sink).status == "completed"
+    golden = np.load(GOLDEN)
+    for key in golden.files:
+        kind, name = key.split(".")
+        recs = sink.of(TickRecord if kind == "tick" else GroundTruth)
+        got = np.array([getattr(r, name) for r in recs], float)
+        # bit-identical on the development machine; the bound only admits another BLAS
+        np.testing.assert_allclose(got, golden[key], rtol=1e-10, atol=1e-12, err_msg=key)
+    assert len(golden.files) == 31  # every field of both records was recorded
+    assert not sink.events  # none in the first 5 s
