@@ -16,7 +16,6 @@ from typing import Annotated
 import typer
 
 from clhbvs.config import ConfigError, load_config
-from clhbvs.recording import topics
 
 app = typer.Typer(
     add_completion=False,
@@ -76,10 +75,15 @@ SUMMARY_KEYS = (
     "real_time_factor",
     "theta_rel_error_final",
     "theta_convergence_time_s",
+    "theta_rel_error_vs_reference_final",
+    "steady_from_s",
     "pixel_error_rms_steady",
+    "pixel_error_true_rms_steady",
     "rotation_error_mean_steady",
+    "rotation_error_true_mean_steady",
     "depth_tracking_error_max_steady_m",
     "depth_estimation_error_max_steady_m",
+    "base_path_error_max_steady_m",
     "psi_min_eig_frozen",
     "d34_true",
     "d34_used",
@@ -361,12 +365,7 @@ def plot(
     run = _load_run_or_exit(run_dir)
     for note in run.notes:
         typer.echo(f"warning: {note}", err=True)
-    if run.notes or not run.metrics:
-        from clhbvs.metrics import compute_metrics
-
-        metrics = compute_metrics({topics.TICK: run.tick, topics.GROUND_TRUTH: run.truth})
-    else:
-        metrics = run.metrics
+    metrics = run.computed_metrics()  # from the log: the current definitions, also for old runs
     out = run_dir / "figures"
     files = write_figures(run, out, workers) + write_table1(metrics, out)
     typer.echo(f"{len(files)} files in {out} ({time.perf_counter() - t0:.1f} s)")

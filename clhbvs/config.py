@@ -375,7 +375,9 @@ def run_config(data: Any, source: str) -> ExperimentConfig:
                 node = node.setdefault(key, {}) if isinstance(node, dict) else None
             if isinstance(node, dict) and path[-1] not in node:
                 node[path[-1]] = value
-    return build_config(data, source)
+    with warnings.catch_warnings():  # an old run may use a since-renamed spelling: no nagging
+        warnings.simplefilter("ignore", FutureWarning)
+        return build_config(data, source)
 
 
 def load_config(path: str | Path, overrides: list[str] | None = None) -> ExperimentConfig:

@@ -24,7 +24,7 @@ from clhbvs.camera import (
 from clhbvs.change import ChangeDetector
 from clhbvs.config import ExperimentConfig
 from clhbvs.estimators import make_estimator
-from clhbvs.frames import matrix_to_quat_xyzw, project_to_so3
+from clhbvs.frames import matrix_to_quat_xyzw, matrix_to_rotvec, project_to_so3
 from clhbvs.measurement import DegenerateMeasurement, HomographyMeasurer
 from clhbvs.recording.records import (
     CameraInfo,
@@ -95,6 +95,7 @@ class ClosedLoop:
         self.theta_true = theta_from_D(S.D_true)
         self.theta_ref, self.d34_ref = theta_from_D(S.D_ref), float(S.D_ref[2, 3])
         self.cam_tf = camera_frame("camera", S.D_true)
+        self.R_ref_true = S.D_true[:, :3] @ S.R_base_tag_ref  # R_r of the reference image
         self.bumped = False
         self.last: dict | None = None  # the last valid measurement, logged while lost
         self.qd_c = np.zeros(7)
@@ -260,6 +261,7 @@ class ClosedLoop:
         return self.est.xi()
 
     def _truth(self, t: float, k: int, kin, obs: Observation) -> GroundTruth:
+        R_cam_tag = self.camera.D[:, :3] @ kin.R_base_tag
         return GroundTruth(
             t=t,
             theta=self.theta_true.tolist(),
@@ -268,6 +270,7 @@ class ClosedLoop:
             p_true=obs.pixels_true.reshape(-1).tolist(),
             x_base=kin.bx[:3].tolist(),
             x_d_base=self.reference[k].p.tolist(),
+            vartheta_true=matrix_to_rotvec(R_cam_tag @ self.R_ref_true.T).tolist(),
         )
 
 

@@ -1,12 +1,21 @@
-"""Run metrics computed from the log alone (``metrics.json``)."""
+"""Run metrics computed from the log alone (``metrics.json``).
+
+"Steady" statistics use the measured ticks from the freeze of the learning window Ψ_e on (the
+first tick with ``window_frozen``; 30 s for a run whose window never froze), so the window
+follows the config's T_e or the excitation freeze. Pixel and rotation errors are given twice:
+measured (p − p_d, ϑ − ϑ_d: what the controller sees, noise included) and true (the noise-free
+projection p_true and the true R̃ against the same desired values).
+"""
 
 from __future__ import annotations
+
+import json
 
 import numpy as np
 
 from clhbvs.recording import topics
 
-STEADY_FROM_S = 30.0
+STEADY_FROM_S = 30.0  # start of the steady window when Ψ_e never froze
 TABLE1_TIMES_S = (31.0, 42.0, 53.0, 64.0, 75.0, 86.0, 95.0, 100.0)
 CONVERGED_REL_ERROR = 0.01
 
@@ -48,7 +57,30 @@ def _path_error(gt: dict, steady_stat) -> dict:
     }
 
 
-def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
+def theta_ref_from_setup(setup: dict[str, str]) -> np.ndarray | None:
+    """θ̂_r of the calibrated D̂_r stored in a log's set-up metadata (None if absent)."""
+    if "D_ref" not in setup:
+        return None
+    return np.array(json.loads(setup["D_ref"]), float).reshape(-1)[:11]
+
+
+def _true_errors(tick: dict, gt: dict, steady_stat) -> dict:
+    out = {}
+    if "p_true" in gt:
+        err = np.linalg.norm(gt["p_true"][:, :2] - tick["p_d"][:, :2], axis=1)
+        out["pixel_error_true_rms_steady"] = steady_stat(err, lambda x: np.sqrt(np.mean(x**2)))
+        out["pixel_error_true_max_steady"] = steady_stat(err, np.max)
+    if "vartheta_true" in gt:
+        err = np.linalg.norm(gt["vartheta_true"] - tick["vartheta_d"], axis=1)
+        out["rotation_error_true_mean_steady"] = steady_stat(err, np.mean)
+    return out
+
+
+def compute_metrics(
+    log: dict[str, dict[str, np.ndarray]], theta_ref: np.ndarray | None = None
+) -> dict:
+    """Every metric of metrics.json from a decoded log; ``theta_ref`` (θ̂_r of D̂_r) adds the
+    paper's ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (Table I's last row)."""
     tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
     n = min(len(tick["t"]), len(gt["t"]))  # a cut log may end between a tick's messages
     tick, gt = {k: v[:n] for k, v in tick.items()}, {k: v[:n] for k, v in gt.items()}
@@ -59,14 +91,18 @@ def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
     rel = theta_rel_error(tick["theta_hat"], theta)
     z, z_hat, z_d = gt["z"], tick["z_hat"], tick["z_d"]
     visible = tick["target_visible"] > 0.5
-    steady = (t >= STEADY_FROM_S - 1e-9) & visible  # measured ticks only
+    frozen = np.nonzero(tick["window_frozen"] > 0.5)[0]
+    steady_from = float(t[frozen[0]]) if len(frozen) else STEADY_FROM_S
+    steady = (t >= steady_from - 1e-9) & visible  # measured ticks only
     pix_err = np.linalg.norm(tick["e_v"][:, :2], axis=1)
     rot_err = np.linalg.norm(tick["e_w"], axis=1)
 
     def steady_stat(x: np.ndarray, fn) -> float | None:
         return float(fn(x[steady])) if steady.any() else None
 
-    frozen = np.nonzero(tick["window_frozen"] > 0.5)[0]
+    rel_ref = None
+    if theta_ref is not None:
+        rel_ref = np.linalg.norm(tick["theta_hat"] - theta_ref, axis=1) / np.linalg.norm(theta_ref)
     table1 = []
     for ts in TABLE1_TIMES_S:
         if ts > t[-1] + 1e-9:
@@ -79,6 +115,9 @@ def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
                 "z_m": float(z[k]),
                 "z_d_m": float(z_d[k]),
                 "theta_rel_error_pct": float(100.0 * rel[k]),
+                "theta_rel_error_vs_reference_pct": None
+                if rel_ref is None
+                else float(100.0 * rel_ref[k]),
             }
         )
     eps_after = t >= (float(t[frozen[0]]) if len(frozen) else np.inf)
@@ -89,12 +128,14 @@ def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
         "theta_hat_final": tick["theta_hat"][-1].tolist(),
         "theta_rel_error_initial": float(rel[0]),
         "theta_rel_error_final": float(rel[-1]),
+        "theta_rel_error_vs_reference_final": None if rel_ref is None else float(rel_ref[-1]),
         **_scale_fit(tick["theta_hat"][-1], theta[-1]),
         "d34_true": float(gt["d34"][-1]),
         "d34_final": float(tick["d34_hat"][-1]) if "d34_hat" in tick else None,
         "theta_convergence_time_s": convergence_time(t, rel),
         "pixel_error_rms_steady": steady_stat(pix_err, lambda x: np.sqrt(np.mean(x**2))),
         "pixel_error_max_steady": steady_stat(pix_err, np.max),
+        "steady_from_s": steady_from,
         "rotation_error_mean_steady": steady_stat(rot_err, np.mean),
         "depth_tracking_error_max_steady_m": steady_stat(np.abs(z - z_d), np.max),
         "depth_estimation_error_max_steady_m": steady_stat(np.abs(z_hat - z), np.max),
@@ -107,6 +148,7 @@ def compute_metrics(log: dict[str, dict[str, np.ndarray]]) -> dict:
         )
         if eps_after.any()
         else None,
+        **_true_errors(tick, gt, steady_stat),
         **_path_error(gt, steady_stat),
         "target_lost_time_s": float(np.sum(~visible) * (t[1] - t[0])) if len(t) > 1 else 0.0,
         "target_lost_count": int(np.sum(np.diff(visible.astype(int)) == -1) + (not visible[0])),

@@ -16,7 +16,7 @@ import yaml
 from clhbvs import __version__
 from clhbvs.config import ConfigError, ExperimentConfig, config_to_yaml, run_config
 from clhbvs.experiment import run_experiment
-from clhbvs.metrics import compute_metrics
+from clhbvs.metrics import compute_metrics, theta_ref_from_setup
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
 from clhbvs.recording.sink import FanOut, Sink
 from clhbvs.rundir import atomic_write_json, atomic_write_text, create_run_dir, new_manifest
@@ -147,7 +147,7 @@ def metrics_for_run(run_dir: str | Path) -> dict:
         "reason": manifest.get("reason", ""),
         "wall_time_s": manifest.get("wall_time_s"),
         "d34_used": float(meta["setup"]["d34_used"]),
-        **compute_metrics(read_log(log_path)),
+        **compute_metrics(read_log(log_path), theta_ref_from_setup(meta.get("setup", {}))),
     }
     if metrics["wall_time_s"]:
         metrics["real_time_factor"] = metrics["sim_duration_s"] / metrics["wall_time_s"]

@@ -32,6 +32,7 @@ class Setup:
     P_tag: np.ndarray  # (4, 3) in the tag frame
     T_hand_tag: np.ndarray
     trajectory: TagTrajectory  # the designed desired tag pose in {B} (Fig. 3)
+    R_base_tag_ref: np.ndarray  # orientation of ℵ_r (the reference tag pose) in {B}
     R_cam_tag_ref: np.ndarray  # orientation of ℵ_r in {C}, as seen through D_desired
     z_ref: float  # depth of Q_r1 through D_desired
     p_ref: np.ndarray  # (4, 2) reference pixels p_ri: the reference image, true camera
@@ -145,6 +146,7 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
         P_tag=P_tag,
         T_hand_tag=T_hand_tag,
         trajectory=traj,
+        R_base_tag_ref=R_base_tag_ref,
         R_cam_tag_ref=D_desired[:, :3] @ R_base_tag_ref,
         z_ref=float(z_ref[0]),
         p_ref=p_ref,

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from clhbvs.camera import theta_from_D
 from clhbvs.metrics import compute_metrics, convergence_time
 from clhbvs.recording import topics
 
@@ -11,7 +12,8 @@ DT = 0.5
 
 def hand_log() -> dict:
     """40 s at 2 Hz: θ = 1, θ̂ 10 % off until 12 s then 0.5 % off; e_v = (3, 4, ·) (5 px) but
-    (30, 40) on two lost ticks in the steady phase; Ψ_e frozen from 25 s with λ_min 7."""
+    (30, 40) on two lost ticks in the steady phase (from the freeze of Ψ_e at 25 s, λ_min 7);
+    the true pixel is 1 px from p_d, the true rotation 0.02 rad from ϑ_d."""
     t = np.arange(0.0, 40.0 + 1e-9, DT)
     n = len(t)
     theta = np.ones((n, 11))
@@ -45,12 +47,19 @@ def hand_log() -> dict:
     }
     x_d = np.c_[0.3 + 0.001 * t, np.zeros(n), np.full(n, 0.5)]
     x = x_d + np.where(t >= 36.0, 0.02, 0.01)[:, None] * np.array([0.6, 0.0, 0.8])  # 1 or 2 cm
+    p_d = np.tile([300.0, 200.0] * 4, (n, 1))
+    p_true = p_d + np.r_[0.6, 0.8, np.zeros(6)]  # Q_e 1 px off
+    tick.update(p_d=p_d, vartheta_d=np.tile([0.1, 0.0, 0.0], (n, 1)))
+    v_true = np.tile([0.1, 0.0, 0.02], (n, 1))
     truth = {"t": t, "theta": theta, "z": z, "d34": np.full(n, 1.83), "x_base": x, "x_d_base": x_d}
+    truth.update(p_true=p_true, vartheta_true=v_true)
     return {topics.TICK: tick, topics.GROUND_TRUTH: truth}
 
 
 def test_metrics_of_a_hand_built_log():
-    m = compute_metrics(hand_log())
+    theta_ref = np.full(11, 1.02)  # θ̂_r 2 % off the truth
+    m = compute_metrics(hand_log(), theta_ref)
+    assert m["steady_from_s"] == 25.0  # the freeze of Ψ_e
     assert m["sim_duration_s"] == 40.0 and m["n_ticks"] == 81
     assert m["theta_rel_error_initial"] == pytest.approx(0.1)
     assert m["theta_rel_error_final"] == pytest.approx(0.005)
@@ -61,7 +70,7 @@ def test_metrics_of_a_hand_built_log():
     assert m["pixel_error_max_steady"] == pytest.approx(5.0)
     assert m["rotation_error_mean_steady"] == pytest.approx(0.05)
     assert m["depth_tracking_error_max_steady_m"] == pytest.approx(0.004)
-    ts = [x for x in np.arange(30.0, 40.01, 0.5) if x not in (33.0, 33.5)]  # measured ones
+    ts = [x for x in np.arange(25.0, 40.01, 0.5) if x not in (33.0, 33.5)]  # measured ones
     assert m["depth_estimation_error_max_steady_m"] == pytest.approx(
         0.001 * np.abs(np.sin(ts)).max()
     )
@@ -71,12 +80,28 @@ def test_metrics_of_a_hand_built_log():
     assert m["target_lost_count"] == 2 and m["target_lost_time_s"] == pytest.approx(3 * DT)
     assert m["d34_true"] == 1.83 and m["d34_final"] == 1.8
     assert m["base_path_error_max_steady_m"] == pytest.approx(0.02)
+    assert m["pixel_error_true_rms_steady"] == pytest.approx(1.0)
+    assert m["rotation_error_true_mean_steady"] == pytest.approx(0.02)
+    # the paper's row: ‖θ̂ − θ̂_r‖/‖θ̂_r‖ = |1.005 − 1.02| / 1.02 at the end
+    assert m["theta_rel_error_vs_reference_final"] == pytest.approx(0.015 / 1.02)
     n1, n2 = len([x for x in ts if x < 36.0]), len([x for x in ts if x >= 36.0])
     assert m["base_path_error_mean_steady_m"] == pytest.approx((0.01 * n1 + 0.02 * n2) / len(ts))
     rows = {r["t_s"]: r for r in m["table1"]}
     assert sorted(rows) == [31.0]  # the only Table I time within 40 s
     assert rows[31.0]["theta_rel_error_pct"] == pytest.approx(0.5)
     assert rows[31.0]["z_d_m"] == pytest.approx(1.498)
+    assert rows[31.0]["theta_rel_error_vs_reference_pct"] == pytest.approx(100 * 0.015 / 1.02)
+    assert compute_metrics(hand_log())["theta_rel_error_vs_reference_final"] is None
+
+
+def test_theta_ref_comes_from_the_setup_metadata():
+    import json
+
+    from clhbvs.metrics import theta_ref_from_setup
+
+    D = np.arange(12.0).reshape(3, 4)
+    assert np.array_equal(theta_ref_from_setup({"D_ref": json.dumps(D.tolist())}), theta_from_D(D))
+    assert theta_ref_from_setup({}) is None
 
 
 def test_convergence_time_edges():

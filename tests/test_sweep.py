@@ -222,8 +222,6 @@ def test_summary_joint_cells_and_tracking_medians(tmp_path):
     )
     write_summary(summ, tmp_path / "s.md")
     text = (tmp_path / "s.md").read_text()
-    assert (
-        '| estimator.kind × trajectory.desired_through | "fixed" · "reference" | 0.4 [0.35, 0.45]'
-        in text
-    )
-    assert "| 14 [13, 15] |" in text  # |z − z_d| median 14 mm [13, 15] for the reference cells
+    cell = '| "fixed" · "reference" | — | 0.4 [0.35, 0.45]'
+    assert "| estimator.kind × trajectory.desired_through " + cell in text
+    assert "| — | 14 [13, 15] |" in text  # |z − z_d| median 14 mm [13, 15] for the reference cells

@@ -55,6 +55,7 @@ class GroundTruth:
     p_true: list[float]
     x_base: list[float]
     x_d_base: list[float]
+    vartheta_true: list[float]
 
 
 @dataclass

@@ -69,6 +69,7 @@ TRUTH_FIELDS: dict[str, tuple[int, str]] = {
     "p_true": (8, "noise-free pixels of Q_1..Q_4 (px)"),
     "x_base": (3, "position of Q_e in {B} (m)"),
     "x_d_base": (3, "desired position of Q_e in {B} (m)"),
+    "vartheta_true": (3, "angle-axis of the true R̃ = R R_rᵀ, the tag against the reference (rad)"),
 }
 
 TOPICS = {topics.TICK: TICK_FIELDS, topics.GROUND_TRUTH: TRUTH_FIELDS}

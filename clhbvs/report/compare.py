@@ -8,8 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-from clhbvs.metrics import compute_metrics
-from clhbvs.recording import topics
 from clhbvs.report.figures import STYLE, mark_subtasks, plt, save_figure
 from clhbvs.report.rundata import RunData, RunDirError
 
@@ -54,7 +52,7 @@ def check_comparable(runs: list[RunData]) -> None:
 
 
 def run_metrics(run: RunData) -> dict:
-    m = compute_metrics({topics.TICK: run.tick, topics.GROUND_TRUTH: run.truth})
+    m = run.computed_metrics()
     return {"run": run.path.name, "method": run.label, **m}
 
 

@@ -11,6 +11,7 @@ import yaml
 
 from clhbvs.config import ConfigError, ExperimentConfig, run_config
 from clhbvs.estimators import ESTIMATORS
+from clhbvs.metrics import compute_metrics, theta_ref_from_setup
 from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import read_log, read_metadata
 from clhbvs.recording.salvage import salvage
@@ -48,6 +49,11 @@ class RunData:
             if on
         ]
         return base + "".join(f" + {x}" for x in extras)
+
+    def computed_metrics(self) -> dict:
+        """metrics.json's content computed afresh from the decoded log (and its set-up)."""
+        log = {topics.TICK: self.tick, topics.GROUND_TRUTH: self.truth}
+        return compute_metrics(log, theta_ref_from_setup(self.setup))
 
     @property
     def t(self) -> np.ndarray:

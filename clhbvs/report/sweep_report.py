@@ -15,13 +15,17 @@ from clhbvs.recording.mcap_log import read_log
 SUCCESS_REL_ERROR = 0.01  # a job succeeds when ‖θ̃‖/‖θ‖ < 1 % at the end
 # tracking metrics summarised per group as median [IQR] (name in metrics.json → column title)
 TRACKING = {
+    "theta_rel_error_vs_reference_final": "final ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (%)",
     "pixel_error_rms_steady": "pixel RMS (px)",
+    "pixel_error_true_rms_steady": "true pixel RMS (px)",
     "rotation_error_mean_steady": "mean ‖e_ω‖ (rad)",
+    "rotation_error_true_mean_steady": "true mean ‖e_ω‖ (rad)",
     "depth_tracking_error_max_steady_m": "max |z − z_d| (mm)",
     "depth_estimation_error_max_steady_m": "max |ẑ − z| (mm)",
     "base_path_error_max_steady_m": "max ‖x − x_d‖ in {B} (mm)",
 }
-MILLI = {k for k in TRACKING if k.endswith("_m")}
+MILLI = {k for k in TRACKING if k.endswith("_m")}  # shown in mm
+PERCENT = {"theta_rel_error_vs_reference_final"}  # shown in %
 METRIC_COLUMNS = [
     "status",
     "theta_rel_error_initial",
@@ -137,7 +141,7 @@ def write_summary(summ: list[dict], path: Path) -> None:
     for s in summ:
         cells = []
         for k, (a, m, b) in (s.get("tracking") or {}).items():
-            f = 1e3 if k in MILLI else 1.0
+            f = 1e3 if k in MILLI else 100.0 if k in PERCENT else 1.0
             cells.append("—" if np.isnan(m) else f"{f * m:.3g} [{f * a:.3g}, {f * b:.3g}]")
         lines.append(f"| {s['axis']} | {s['value']} | " + " | ".join(cells) + " |")
     path.write_text("\n".join(lines) + "\n")

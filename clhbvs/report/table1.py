@@ -1,5 +1,8 @@
-"""Table I of the paper (ẑ, z, z_d, ‖θ̃‖/‖θ‖ at eight instants) with this run's values beside
-the paper's, as Markdown, CSV and LaTeX. Values come from ``metrics.json`` (itself from the log).
+"""Table I of the paper (ẑ, z, z_d and the parameter error at eight instants) with this run's
+values beside the paper's, as Markdown, CSV and LaTeX. Values come from ``metrics.json``.
+
+The paper's last row is ‖θ̂ − θ̂_r‖/‖θ̂_r‖ against the calibrated θ̂_r (a lab has no true θ; see
+NOTES.md); this table gives that row and the error against the simulator's truth, ‖θ̃‖/‖θ‖.
 """
 
 from __future__ import annotations
@@ -8,34 +11,26 @@ import csv
 import io
 from pathlib import Path
 
-PAPER_TABLE1 = {  # t (s): (ẑ, z, z_d in m, ‖θ̃‖/‖θ‖ in %)
-    31: (1.48, 1.49, 1.50, 4.88),
-    42: (1.51, 1.52, 1.53, 4.87),
-    53: (1.53, 1.54, 1.54, 4.88),
-    64: (1.51, 1.52, 1.51, 4.88),
-    75: (1.47, 1.48, 1.46, 4.88),
-    86: (1.40, 1.41, 1.40, 4.88),
-    95: (1.46, 1.47, 1.45, 4.88),
-    100: (1.40, 1.42, 1.43, 4.88),
+PAPER_TABLE1 = {  # t (s): (ẑ, z, z_d in m, ‖θ̃‖/‖θ‖ (no truth in a lab), ‖θ̂ − θ̂_r‖/‖θ̂_r‖ in %)
+    31: (1.48, 1.49, 1.50, None, 4.88),
+    42: (1.51, 1.52, 1.53, None, 4.87),
+    53: (1.53, 1.54, 1.54, None, 4.88),
+    64: (1.51, 1.52, 1.51, None, 4.88),
+    75: (1.47, 1.48, 1.46, None, 4.88),
+    86: (1.40, 1.41, 1.40, None, 4.88),
+    95: (1.46, 1.47, 1.45, None, 4.88),
+    100: (1.40, 1.42, 1.43, None, 4.88),
 }
-COLUMNS = [
-    "t_s",
-    "z_hat_m",
-    "z_m",
-    "z_d_m",
-    "theta_rel_error_pct",
-    "paper_z_hat_m",
-    "paper_z_m",
-    "paper_z_d_m",
-    "paper_theta_rel_error_pct",
-]
+VALUES = ["z_hat_m", "z_m", "z_d_m", "theta_rel_error_pct", "theta_rel_error_vs_reference_pct"]
+COLUMNS = ["t_s", *VALUES, *(f"paper_{k}" for k in VALUES)]
 
 
 def table1_rows(metrics: dict) -> list[dict]:
     rows = []
     for r in metrics["table1"]:
-        paper = PAPER_TABLE1.get(int(round(r["t_s"])), (None,) * 4)
-        rows.append({**r, **dict(zip(COLUMNS[5:], paper))})
+        paper = PAPER_TABLE1.get(int(round(r["t_s"])), (None,) * len(VALUES))
+        rows.append({k: r.get(k) for k in ("t_s", *VALUES)})  # older metrics lack a key
+        rows[-1].update(zip((f"paper_{k}" for k in VALUES), paper))
     return rows
 
 
@@ -50,7 +45,8 @@ def write_table1(metrics: dict, out: Path) -> list[Path]:
         ("ẑ (m)", "z_hat_m", 3),
         ("z (m)", "z_m", 3),
         ("z_d (m)", "z_d_m", 3),
-        ("‖θ̃‖/‖θ‖ (%)", "theta_rel_error_pct", 3),
+        ("‖θ̃‖/‖θ‖, vs truth (%)", "theta_rel_error_pct", 3),
+        ("‖θ̂ − θ̂_r‖/‖θ̂_r‖ (%)", "theta_rel_error_vs_reference_pct", 3),
     ]
     md = ["| t (s) | " + " | ".join(ts) + " |", "|---|" + "---|" * len(ts)]
     for name, key, d in lines:
@@ -72,6 +68,7 @@ def write_table1(metrics: dict, out: Path) -> list[Path]:
         "z_m": r"$z$ (m)",
         "z_d_m": r"$z_d$ (m)",
         "theta_rel_error_pct": r"$\|\tilde\theta\|/\|\theta\|$ (\%)",
+        "theta_rel_error_vs_reference_pct": r"$\|\hat\theta-\hat\theta_r\|/\|\hat\theta_r\|$ (\%)",
     }
     tex = [
         r"\begin{tabular}{l" + "r" * len(ts) + "}",
