@@ -115,10 +115,25 @@ class TagConfig(_Model):
     center_in_hand_m: Vec3 = [0.07, 0.0, 0.06]
 
 
+class FrankaInterfaceConfig(_Model):
+    """libfranka's joint-velocity interface (clhbvs/franka.py): the held 30-Hz q̇_c becomes a
+    command per physics step, low-passed and rate-limited with libfranka's published limits."""
+
+    cutoff_hz: PosFloat = 100.0  # franka::kDefaultCutoffFrequency; ≥ 1000 Hz: no filter
+    rate_limit: Annotated[bool, Field(strict=True)] = True  # franka::limitRate
+
+
 class RobotConfig(_Model):
     q0: Annotated[list[FiniteFloat], Field(min_length=7, max_length=7)]
     velocity_gain: PosFloat = 150.0  # k_v of the computed-torque velocity loop (1/s)
     tag: TagConfig = TagConfig()
+    # ideal: q̇_c held between control ticks; libfranka: the 1-kHz stream of a real Panda
+    interface: Literal["ideal", "libfranka"] = "ideal"
+    libfranka: FrankaInterfaceConfig = FrankaInterfaceConfig()
+    # what the controller reads of q (its kinematics bx(q), J(q) use the reading): white noise
+    # per tick, and fixed joint zero offsets drawn once per run (a kinematic calibration error)
+    joint_noise_std_rad: NonNegFloat = 0.0
+    joint_offset_std_rad: NonNegFloat = 0.0
 
 
 class ControllerConfig(_Model):

@@ -25,6 +25,7 @@ from clhbvs.change import ChangeDetector
 from clhbvs.config import ExperimentConfig
 from clhbvs.estimators import make_estimator
 from clhbvs.frames import matrix_to_quat_xyzw, matrix_to_rotvec, project_to_so3
+from clhbvs.franka import VelocityStream
 from clhbvs.measurement import DegenerateMeasurement, HomographyMeasurer
 from clhbvs.recording.records import (
     CameraInfo,
@@ -36,7 +37,7 @@ from clhbvs.recording.records import (
     Transforms,
 )
 from clhbvs.recording.sink import Sink
-from clhbvs.robot import Panda
+from clhbvs.robot import JointReading, Panda
 from clhbvs.sensing import Observation, encode_image, make_camera
 from clhbvs.servo import control_law_tick, learning_tick, make_gains
 from clhbvs.setup import Setup, build_setup
@@ -103,10 +104,18 @@ class ClosedLoop:
         self.client = pb.connect(pb.DIRECT)
         self.robot = Panda(self.client, 1.0 / cfg.physics_hz, S.T_hand_tag, cfg.robot.velocity_gain)
         self.robot.reset(np.array(cfg.robot.q0))
+        r = cfg.robot
+        if r.interface == "libfranka":
+            f = r.libfranka
+            self.robot.stream = VelocityStream(1.0 / cfg.physics_hz, f.cutoff_hz, f.rate_limit)
+        self.joints = JointReading(r.joint_noise_std_rad, r.joint_offset_std_rad, cfg.seed)
+        self.joints.connect(cfg.physics_hz, S.T_hand_tag)
         c = cfg.camera
         self.sink.write(CameraInfo(0.0, S.K, c.width_px, c.height_px))
 
     def close(self) -> None:
+        if getattr(self, "joints", None) is not None:
+            self.joints.close()
         if self.client is not None:
             pb.disconnect(self.client)
             self.client = None
@@ -131,7 +140,8 @@ class ClosedLoop:
         t = k * self.dt
         self._maybe_bump(t)
         q9, qd9 = self.robot.joint_state()
-        kin = self.robot.kinematics(q9)
+        kin = self.robot.kinematics(q9)  # the truth: where the tag is
+        q_read, kin_read = self.joints.read(q9, kin)  # what the controller knows
         self._write_frames(k, t, kin)
         obs = self.camera.observe(kin.bx[:3], kin.R_base_tag)
         every = self.cfg.camera.log_images_every
@@ -141,14 +151,14 @@ class ClosedLoop:
         theta_hat, d34 = self.est.theta_hat, self.est.d34  # those the law uses this tick
         obs, meas = self._measure(obs)
         if meas is not None:
-            xi = self._servo(t, q9, qd9, kin, obs.pixels, meas, des, theta_hat, d34)
+            xi = self._servo(t, q_read, qd9, kin_read, obs.pixels, meas, des, theta_hat, d34)
         else:
-            xi = self._hold(t, q9, obs)
+            xi = self._hold(t, q_read, obs)
         if self.ended:
             return None
         rec = TickRecord(
             t=t,
-            q=q9[:7].tolist(),
+            q=q_read[:7].tolist(),
             qd=qd9[:7].tolist(),
             qd_c=self.qd_c.tolist(),
             tau=self.robot.tau.tolist(),

@@ -90,6 +90,7 @@ class Panda:
         self._T_inertial_tag[:3, 3] = R_hand_inertial.T @ (self.T_hand_tag[:3, 3] - dyn[3])
         self.qdot_c = np.zeros(7)
         self.tau = np.zeros(7)
+        self.stream = None  # a franka.VelocityStream between q̇_c and the velocity loop, or None
         n_links = pb.getNumJoints(self.body, physicsClientId=client)
         self._links = list(range(n_links))
         self.link_names = [
@@ -115,6 +116,13 @@ class Panda:
         return np.array([s[0] for s in st]), np.array([s[1] for s in st])
 
     # ---- kinematics ----------------------------------------------------------------------
+    def kinematics_at(self, q9: np.ndarray) -> Kinematics:
+        """``kinematics`` at configuration q9, for a kinematic model: it moves this body there
+        (use a twin in its own client, never the simulated robot)."""
+        for j, qj in zip(MOVABLE, q9.tolist()):
+            pb.resetJointState(self.body, j, qj, 0.0, physicsClientId=self.client)
+        return self.kinematics(q9)
+
     def hand_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(position, R_base_hand) of the hand link's inertial frame: a hand-fixed frame."""
         ls = pb.getLinkState(
@@ -177,14 +185,18 @@ class Panda:
         return ", ".join(f"joint {j + 1} at {q[j]:.3f} rad" for j in near)
 
     def step(self, n_steps: int) -> None:
-        """Advance n physics steps tracking ``self.qdot_c`` (zero-order hold)."""
+        """Advance n physics steps tracking ``self.qdot_c`` (zero-order hold), through
+        ``self.stream`` (one command per physics step) when one is set."""
         # plain Python floats in this loop (990 Hz): numpy calls on 9-vectors cost more than
         # the arithmetic; the values are the same IEEE doubles either way
         c, body, kv = self.client, self.body, self.kv
-        qc = self.qdot_c.tolist()
+        qc = held = self.qdot_c.tolist()
         effort = self.effort.tolist()
         tau = self.tau.tolist()
+        stream = self.stream
         for _ in range(n_steps):
+            if stream is not None:
+                qc = stream.next(held)
             st = pb.getJointStates(body, MOVABLE, physicsClientId=c)
             q = [s[0] for s in st]
             qd = [s[1] for s in st]
@@ -201,6 +213,38 @@ class Panda:
             )
             pb.stepSimulation(physicsClientId=c)
         self.tau = np.array(tau[:7])
+
+
+class JointReading:
+    """The joint positions as the controller reads them: q + fixed zero offsets (drawn once,
+    a kinematic calibration error) + white noise per tick; its kinematics come from a twin
+    Panda in a client of its own. With both at 0 the reading is the state itself."""
+
+    def __init__(self, noise_std_rad: float, offset_std_rad: float, seed: int):
+        self.sigma = noise_std_rad
+        self.rng = np.random.default_rng([seed, 2])  # its own stream: camera noise unchanged
+        self.offset = np.random.default_rng([seed, 3]).normal(0.0, offset_std_rad, 7)
+        self.exact = noise_std_rad == 0.0 and offset_std_rad == 0.0
+        self.client: int | None = None
+        self.twin: Panda | None = None
+
+    def connect(self, physics_hz: float, T_hand_tag: np.ndarray) -> None:
+        if not self.exact:
+            self.client = pb.connect(pb.DIRECT)
+            self.twin = Panda(self.client, 1.0 / physics_hz, T_hand_tag)
+
+    def close(self) -> None:
+        if self.client is not None:
+            pb.disconnect(self.client)
+            self.client = None
+
+    def read(self, q9: np.ndarray, kin_true: Kinematics) -> tuple[np.ndarray, Kinematics]:
+        """(q as read (9,), the kinematics the controller computes from it)."""
+        if self.exact:
+            return q9, kin_true
+        q = q9.copy()
+        q[:7] += self.offset + (self.rng.normal(0.0, self.sigma, 7) if self.sigma > 0 else 0.0)
+        return q, self.twin.kinematics_at(q)
 
 
 def tag_mount(size_m: float, center_hand_m) -> tuple[np.ndarray, np.ndarray]:
