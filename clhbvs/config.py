@@ -77,6 +77,12 @@ class CameraConfig(_Model):
     background_gray: Annotated[int, Field(strict=True, ge=0, le=255)] = 80
     log_images_every: Annotated[int, Field(strict=True, ge=0)] = 5  # rendered: every n-th frame
     bump: BumpConfig | None = None  # beyond the paper: the camera moves during the run
+    # time from an image's exposure to the control tick that uses it (rounded to a physics
+    # step); 0 = the image of the tick's own instant
+    latency_s: Annotated[float, Field(strict=True, ge=0, le=1.0, allow_inf_nan=False)] = 0.0
+    # the estimator pairs each image with the joint state at its exposure time (image
+    # timestamps); false: with the joint state of the tick, latency_s later
+    timestamps: Annotated[bool, Field(strict=True)] = True
 
     @field_validator("K")
     @classmethod

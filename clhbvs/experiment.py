@@ -7,6 +7,7 @@ per control tick, as Gymnasium's ``Env``); ``run_experiment`` is the short drive
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -109,7 +110,11 @@ class ClosedLoop:
             f = r.libfranka
             self.robot.stream = VelocityStream(1.0 / cfg.physics_hz, f.cutoff_hz, f.rate_limit)
         self.joints = JointReading(r.joint_noise_std_rad, r.joint_offset_std_rad, cfg.seed)
-        self.joints.connect(cfg.physics_hz, S.T_hand_tag)
+        self.latency_steps = int(round(cfg.camera.latency_s * cfg.physics_hz))
+        self.joints.connect(cfg.physics_hz, S.T_hand_tag, twin=self.latency_steps > 0)
+        if self.latency_steps:  # the states of the last latency_s, at rest before the start
+            q_start = self.robot.joint_state()[0].tolist()
+            self.robot.history = deque([q_start] * self.latency_steps, maxlen=self.latency_steps)
         c = cfg.camera
         self.sink.write(CameraInfo(0.0, S.K, c.width_px, c.height_px))
 
@@ -143,7 +148,8 @@ class ClosedLoop:
         kin = self.robot.kinematics(q9)  # the truth: where the tag is
         q_read, kin_read = self.joints.read(q9, kin)  # what the controller knows
         self._write_frames(k, t, kin)
-        obs = self.camera.observe(kin.bx[:3], kin.R_base_tag)
+        kin_exp, bx_image = self._exposure(kin, kin_read)
+        obs = self.camera.observe(kin_exp.bx[:3], kin_exp.R_base_tag)
         every = self.cfg.camera.log_images_every
         if obs.image is not None and every and k % every == 0:
             self.sink.write(Image(t, encode_image(obs.image), "jpeg"))
@@ -151,7 +157,7 @@ class ClosedLoop:
         theta_hat, d34 = self.est.theta_hat, self.est.d34  # those the law uses this tick
         obs, meas = self._measure(obs)
         if meas is not None:
-            xi = self._servo(t, q_read, qd9, kin_read, obs.pixels, meas, des, theta_hat, d34)
+            xi = self._servo(t, q_read, qd9, kin_read, bx_image, obs.pixels, meas, des)
         else:
             xi = self._hold(t, q_read, obs)
         if self.ended:
@@ -173,6 +179,7 @@ class ClosedLoop:
             psi_min_eig=self.est.psi_min_eig,
             window_frozen=float(self.est.window.frozen),
             target_visible=float(meas is not None),
+            t_exposure=t - self.latency_steps / self.cfg.physics_hz,
         )
         self.sink.write(rec)
         self.sink.write(self._truth(t, k, kin, obs))
@@ -182,6 +189,17 @@ class ClosedLoop:
             self.sink.write(Event(te, name, detail))
         self.est.events.clear()
         return rec
+
+    def _exposure(self, kin, kin_read):
+        """(the true kinematics when this tick's image was exposed, latency_s ago; Q_e there as
+        the controller knows it, for the estimator to pair with the image)."""
+        if not self.latency_steps:
+            return kin, kin_read.bx
+        q_exp = np.array(self.robot.history[0])  # the state latency_steps physics steps ago
+        kin_exp = self.joints.twin.kinematics_at(q_exp)
+        if not self.cfg.camera.timestamps:  # paired with the tick's joint state instead
+            return kin_exp, kin_read.bx
+        return kin_exp, self.joints.read(q_exp, kin_exp)[1].bx
 
     def _maybe_bump(self, t: float) -> None:
         bump = self.cfg.camera.bump
@@ -218,9 +236,11 @@ class ClosedLoop:
         except DegenerateMeasurement as exc:
             return obs.lost(str(exc)), None
 
-    def _servo(self, t, q9, qd9, kin, pix, meas, des, theta_hat, d34) -> np.ndarray:
-        """A measured tick: (25) → q̇_c, one step of (34), the change detector. Returns ξ."""
+    def _servo(self, t, q9, qd9, kin, bx_image, pix, meas, des) -> np.ndarray:
+        """A measured tick: (25) → q̇_c, one step of (34), the change detector. Returns ξ.
+        kin: the controller's kinematics now; bx_image: Q_e where the image was exposed."""
         robot, est, K = self.robot, self.est, self.S.K
+        theta_hat, d34 = est.theta_hat, est.d34  # before this tick's update
         if self.lost.t_lost is not None:
             self.sink.write(Event(t, "target_reacquired", f"lost for {t - self.lost.t_lost:.3f} s"))
         self.lost.seen(t, q9[:7])
@@ -229,7 +249,7 @@ class ClosedLoop:
         self.faults.update(t, "joint_limit", robot.at_limit(q9))
         cond = f"cond(Ĵ_p) = {law.cond:.3g}"
         self.faults.update(t, "ill_conditioned_jacobian", law.cond > COND_WARN, cond)
-        xi = learning_tick(K, est, t, pix, e_v, kin, qd9[:7], law)
+        xi = learning_tick(K, est, t, pix, e_v, kin, qd9[:7], law, bx_image)
         if diverged(est.theta_hat, self.S.theta0):
             norm = np.linalg.norm(est.theta_hat)
             why = (
@@ -240,7 +260,7 @@ class ClosedLoop:
             self.end("failed", why)
             return xi
         p_h = homogeneous(pix[0])
-        eps = prediction_error(K, p_h, kin.bx, theta_hat, d34)
+        eps = prediction_error(K, p_h, bx_image, theta_hat, d34)
         if self.cfg.estimator.change_detection and self.detector.update(
             t, est.window.t_frozen, float(eps @ eps)
         ):
@@ -256,7 +276,7 @@ class ClosedLoop:
             "z_hat": law.z_hat,
             "jp_cond": law.cond,
             "eps_p": eps.tolist(),
-            "eps_p_ref": prediction_error(K, p_h, kin.bx, self.theta_ref, self.d34_ref).tolist(),
+            "eps_p_ref": prediction_error(K, p_h, bx_image, self.theta_ref, self.d34_ref).tolist(),
         }
         return xi
 

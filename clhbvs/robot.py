@@ -91,6 +91,7 @@ class Panda:
         self.qdot_c = np.zeros(7)
         self.tau = np.zeros(7)
         self.stream = None  # a franka.VelocityStream between q̇_c and the velocity loop, or None
+        self.history = None  # a deque that receives q (9,) at the start of every physics step
         n_links = pb.getNumJoints(self.body, physicsClientId=client)
         self._links = list(range(n_links))
         self.link_names = [
@@ -193,13 +194,15 @@ class Panda:
         qc = held = self.qdot_c.tolist()
         effort = self.effort.tolist()
         tau = self.tau.tolist()
-        stream = self.stream
+        stream, history = self.stream, self.history
         for _ in range(n_steps):
             if stream is not None:
                 qc = stream.next(held)
             st = pb.getJointStates(body, MOVABLE, physicsClientId=c)
             q = [s[0] for s in st]
             qd = [s[1] for s in st]
+            if history is not None:
+                history.append(q)
             qdd = [kv * (qc[i] - qd[i]) for i in range(7)]
             qdd += [400.0 * (FINGER_OPENING_M - q[i]) - 40.0 * qd[i] for i in (7, 8)]  # fingers
             tau = [  # clamped to ±effort (comparisons: cheaper than min/max calls)
@@ -228,8 +231,9 @@ class JointReading:
         self.client: int | None = None
         self.twin: Panda | None = None
 
-    def connect(self, physics_hz: float, T_hand_tag: np.ndarray) -> None:
-        if not self.exact:
+    def connect(self, physics_hz: float, T_hand_tag: np.ndarray, twin: bool = False) -> None:
+        """Start the twin if the reading needs one (or ``twin``: another user wants it)."""
+        if not self.exact or twin:
             self.client = pb.connect(pb.DIRECT)
             self.twin = Panda(self.client, 1.0 / physics_hz, T_hand_tag)
 

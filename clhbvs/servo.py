@@ -35,12 +35,15 @@ def control_law_tick(K, gains: Gains, theta_hat, d34: float, pix, meas, kin, des
     return e_v, e_w, law
 
 
-def learning_tick(K, est: WindowedEstimator, t: float, pix, e_v, kin, qd7, law) -> np.ndarray:
-    """One step of (34) from Q_e's measured pixel and its known base position → ξ (32)."""
+def learning_tick(
+    K, est: WindowedEstimator, t: float, pix, e_v, kin, qd7, law, bx_image=None
+) -> np.ndarray:
+    """One step of (34) from Q_e's measured pixel and its known base position → ξ (32).
+    ``bx_image``: Q_e where the image was exposed (Φ, y pair it with the pixel; default the
+    tick's ``kin.bx``); the gradient terms use the tick's kinematics, as the law does."""
+    bx = kin.bx if bx_image is None else bx_image
     p_h = homogeneous(pix[0])
     Y1_qd = Y1_times_qdot(K, pix[0], e_v, kin.J_v @ qd7, kin.J_w @ qd7, law.eta1, law.eta2)
     Y2_Kpe = Y2_times(kin.bx, law.pdot_er, law.eta1)
-    sample = LearningSample(
-        t, Phi(K, p_h, kin.bx), regressor_y(K, p_h, kin.bx, est.d34), Y1_qd, Y2_Kpe
-    )
+    sample = LearningSample(t, Phi(K, p_h, bx), regressor_y(K, p_h, bx, est.d34), Y1_qd, Y2_Kpe)
     return est.step(sample)

@@ -42,6 +42,7 @@ class TickRecord:
     eps_p_ref: list[float]
     jp_cond: float
     target_visible: float
+    t_exposure: float
 
 
 @dataclass

@@ -38,6 +38,7 @@ TICK_FIELDS: dict[str, tuple[int, str]] = {
         "1 when the features were measured this tick; 0 while the target is "
         "lost (measured fields then repeat the last valid values)",
     ),
+    "t_exposure": (0, "sim time the image of this tick was exposed (t − camera.latency_s) (s)"),
 }
 
 # every event kind the loop and the estimators emit (a test runs them all against this table)
