@@ -110,3 +110,52 @@ def prediction_error(
 ) -> np.ndarray:
     """ε_p := y(p, bx) − Φᵀ(p, bx) θ̂  (Sec. IV, Fig. 5); zero for θ̂ = θ by (11).  (3,)"""
     return regressor_y(K, p, bx, d34) - Phi(K, p, bx).T @ theta_hat
+
+
+def distort(K: np.ndarray, dist, pix: np.ndarray) -> np.ndarray:
+    """Pixels (N, 2) of the pinhole K as a lens with Brown–Conrady distortion ``dist`` = (k1,
+    k2, p1, p2, k3) (OpenCV's order and model) forms them."""
+    k1, k2, p1, p2, k3 = (float(v) for v in dist)
+    xn = (np.c_[pix, np.ones(len(pix))] @ np.linalg.inv(K).T)[:, :2]
+    x, y = xn[:, 0], xn[:, 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return (np.c_[xd, yd, np.ones(len(pix))] @ K.T)[:, :2]
+
+
+def undistort(K: np.ndarray, dist, pix: np.ndarray, iterations: int = 20) -> np.ndarray:
+    """The inverse of ``distort`` by fixed-point iteration (as OpenCV's undistortPoints, run
+    to convergence: |error| < 1e-9 px for the mild lenses of the configs, tested)."""
+    k1, k2, p1, p2, k3 = (float(v) for v in dist)
+    xd = (np.c_[pix, np.ones(len(pix))] @ np.linalg.inv(K).T)[:, :2]
+    x = xd.copy()
+    for _ in range(iterations):
+        u, v = x[:, 0], x[:, 1]
+        r2 = u * u + v * v
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        du = 2.0 * p1 * u * v + p2 * (r2 + 2.0 * u * u)
+        dv = p1 * (r2 + 2.0 * v * v) + 2.0 * p2 * u * v
+        x = np.c_[(xd[:, 0] - du) / radial, (xd[:, 1] - dv) / radial]
+    return (np.c_[x, np.ones(len(pix))] @ K.T)[:, :2]
+
+
+class Lens:
+    """The lens between the scene and the controller: the true pinhole K and distortion form
+    the raw image; the controller undistorts it with its calibrated K̂ and distortion and
+    works in K̂'s pinhole frame from then on. Without distortion both maps are the identity."""
+
+    def __init__(self, K_true, dist_true, K_hat, dist_hat):
+        self.K_true, self.K_hat = np.asarray(K_true, float), np.asarray(K_hat, float)
+        self.dist_true, self.dist_hat = list(dist_true), list(dist_hat)
+        self._raw = any(self.dist_true)
+        self._undistort = any(self.dist_hat)
+
+    def raw(self, pix_ideal: np.ndarray) -> np.ndarray:
+        """Ideal pinhole pixels of K_true → the raw image's pixels."""
+        return distort(self.K_true, self.dist_true, pix_ideal) if self._raw else pix_ideal
+
+    def to_controller(self, pix_raw: np.ndarray) -> np.ndarray:
+        """Raw pixels → the controller's undistorted pixels (K̂'s pinhole frame)."""
+        return undistort(self.K_hat, self.dist_hat, pix_raw) if self._undistort else pix_raw

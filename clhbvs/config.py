@@ -80,6 +80,9 @@ class CameraConfig(_Model):
     # time from an image's exposure to the control tick that uses it (rounded to a physics
     # step); 0 = the image of the tick's own instant
     latency_s: Annotated[float, Field(strict=True, ge=0, le=1.0, allow_inf_nan=False)] = 0.0
+    # the true lens: Brown–Conrady (k1, k2, p1, p2, k3), OpenCV's order; the controller
+    # undistorts with its calibrated estimate (calibration.distortion_error_rel)
+    distortion: Annotated[list[FiniteFloat], Field(min_length=5, max_length=5)] = [0.0] * 5
     # the estimator pairs each image with the joint state at its exposure time (image
     # timestamps); false: with the joint state of the tick, latency_s later
     timestamps: Annotated[bool, Field(strict=True)] = True
@@ -114,6 +117,12 @@ class CalibrationConfig(_Model):
     # `clhbvs calibrate` only: error of the joint readings used for the robot poses (encoder and
     # kinematic-model error, what limits a lab calibration), degrees, seeded
     joint_noise_std_deg: NonNegFloat = 0.0
+    # the intrinsics the controller has: camera.K with fx, fy off by ± focal_error_rel (signs
+    # seeded), the principal point moved by principal_point_error_px (direction seeded), every
+    # distortion coefficient off by ± distortion_error_rel
+    focal_error_rel: NonNegFloat = 0.0
+    principal_point_error_px: NonNegFloat = 0.0
+    distortion_error_rel: NonNegFloat = 0.0
 
 
 class TagConfig(_Model):

@@ -228,7 +228,10 @@ class ClosedLoop:
         self.sink.write(Transforms(t, frames))
 
     def _measure(self, obs: Observation):
-        """(observation, pose measurement or None when the target is lost or degenerate)."""
+        """(observation in the controller's pixels — undistorted with K̂ —, pose measurement
+        or None when the target is lost or degenerate)."""
+        lens = self.S.lens
+        obs = obs.through(lens.to_controller)
         if obs.pixels is None:
             return obs, None
         try:

@@ -32,6 +32,11 @@ class Observation:
     image: np.ndarray | None = None  # the frame (rendered model)
     reason: str = ""  # why the target is lost
 
+    def through(self, f) -> Observation:
+        """The observation with ``f`` applied to its measured and true pixels."""
+        pixels = None if self.pixels is None else f(self.pixels)
+        return Observation(pixels, f(self.pixels_true), self.depths_true, self.image, self.reason)
+
     def lost(self, reason: str) -> Observation:
         """The same frame with the target declared lost."""
         return Observation(None, self.pixels_true, self.depths_true, self.image, reason)
@@ -62,14 +67,17 @@ def faces_camera(D: np.ndarray, p_base: np.ndarray, R_base_tag: np.ndarray) -> b
 
 
 class PinholeView:
-    """Where the tag's points fall in the true camera: the ground truth every model shares."""
+    """Where the tag's points fall in the true camera: the ground truth every model shares.
+    K is the camera's own pinhole; ``lens`` (if any) distorts the raw image."""
 
-    def __init__(self, K, D, P_tag, width, height):
+    def __init__(self, K, D, P_tag, width, height, lens=None):
         self.K, self.D, self.P_tag, self.w, self.h = K, D, P_tag, width, height
+        self.lens = lens
 
     def truth(self, p_base, R_base_tag) -> tuple[np.ndarray, np.ndarray]:
-        """Noise-free pixels (4, 2) and depths (4,) of the tag's points."""
-        return project(self.K, self.D, p_base + self.P_tag @ R_base_tag.T)
+        """Noise-free raw-image pixels (4, 2) and depths (4,) of the tag's points."""
+        pix, z = project(self.K, self.D, p_base + self.P_tag @ R_base_tag.T)
+        return (pix if self.lens is None else self.lens.raw(pix)), z
 
 
 class _OnView:
@@ -147,7 +155,7 @@ def make_camera(
 ) -> Camera:
     """The camera of ``cfg.camera.model`` (or ``model``) at the true extrinsics of ``S``."""
     c = cfg.camera
-    view = PinholeView(S.K, S.D_true, S.P_tag, c.width_px, c.height_px)
+    view = PinholeView(S.K_true, S.D_true, S.P_tag, c.width_px, c.height_px, S.lens)
     return CAMERA_MODELS[model or c.model](cfg, view, rng)
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from clhbvs._pybullet import pb
 from clhbvs.calibration_file import load_calibration
-from clhbvs.camera import look_at_extrinsics, project, tag_facing_camera, theta_from_D
+from clhbvs.camera import Lens, look_at_extrinsics, project, tag_facing_camera, theta_from_D
 from clhbvs.config import ConfigError, ExperimentConfig
 from clhbvs.estimators import initial_theta
 from clhbvs.frames import rotvec_to_matrix
@@ -23,7 +23,9 @@ from clhbvs.trajectory import Excitation, TagTrajectory
 class Setup:
     """Everything fixed before the loop starts (derived from the config alone)."""
 
-    K: np.ndarray
+    K: np.ndarray  # the intrinsics the controller uses: the calibrated K̂
+    K_true: np.ndarray  # the camera's own (camera.K)
+    lens: Lens  # raw image ↔ the controller's undistorted pixels
     D_true: np.ndarray
     D_ref: np.ndarray  # calibrated reference D̂_r
     D_desired: np.ndarray  # the extrinsics the desired image trajectory is made through
@@ -118,8 +120,32 @@ def _plane_normal(cfg, K, D, P_tag, traj, p_ref) -> np.ndarray:
     return measurer.fix_normal(frames)
 
 
+def calibrated_intrinsics(cfg: ExperimentConfig) -> tuple[np.ndarray, list[float]]:
+    """(K̂, distortion estimate): camera.K and camera.distortion off by the calibration's
+    intrinsic errors, with seeded signs and direction (sizes as configured)."""
+    cal, K = cfg.calibration, np.array(cfg.camera.K, float)
+    rng = np.random.default_rng([cal.seed, 104729])
+    s_fx, s_fy = rng.choice([-1.0, 1.0], 2)
+    phi = rng.uniform(0.0, 2.0 * np.pi)
+    K_hat = K.copy()
+    K_hat[0, 0] *= 1.0 + s_fx * cal.focal_error_rel
+    K_hat[1, 1] *= 1.0 + s_fy * cal.focal_error_rel
+    K_hat[0, 2] += cal.principal_point_error_px * np.cos(phi)
+    K_hat[1, 2] += cal.principal_point_error_px * np.sin(phi)
+    signs = rng.choice([-1.0, 1.0], 5)
+    dist = [d * (1.0 + s * cal.distortion_error_rel) for d, s in zip(cfg.camera.distortion, signs)]
+    return K_hat, dist
+
+
 def build_setup(cfg: ExperimentConfig) -> Setup:
-    K = np.array(cfg.camera.K)
+    K_true = np.array(cfg.camera.K)
+    K, dist_hat = calibrated_intrinsics(cfg)
+    if cfg.camera.model != "ideal" and any(cfg.camera.distortion):
+        raise ConfigError(
+            "camera.distortion: only the ideal camera model forms a distorted image so far "
+            "(the rendered one does not render lens distortion)"
+        )
+    lens = Lens(K_true, cfg.camera.distortion, K, dist_hat)
     D_true, D_ref = _extrinsics(cfg)
     theta0 = initial_theta(cfg.estimator, theta_from_D(D_ref))
     T_hand_tag, P_tag = tag_mount(cfg.robot.tag.size_m, cfg.robot.tag.center_in_hand_m)
@@ -128,16 +154,20 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
     ref = cfg.trajectory.reference or cfg.trajectory.waypoints[0]
     R_base_tag_ref = rotvec_to_matrix(np.deg2rad(ref.rotation_deg)) @ R0
     P_ref_base = np.asarray(ref.position_m) + P_tag @ R_base_tag_ref.T
-    p_ref, z_all = project(K, D_true, P_ref_base)  # the reference image, taken in the lab
+    p_ref, z_all = project(K_true, D_true, P_ref_base)  # the reference image, taken in the lab
+    p_ref = lens.raw(p_ref)
     if not in_image(p_ref, z_all, cfg.camera.width_px, cfg.camera.height_px):
         raise ConfigError("trajectory.reference: the reference tag pose is not inside the image")
+    p_ref = lens.to_controller(p_ref)  # as the controller reads it
     # desired features: through D̂_r, what a user knows (or the truth, the idealised study)
     D_desired = D_ref if cfg.trajectory.desired_through == "reference" else D_true
     _, z_ref = project(K, D_desired, P_ref_base[:1])
     n_r = _plane_normal(cfg, K, D_desired, P_tag, traj, p_ref)
-    _check_start(cfg, K, D_true, T_hand_tag, P_tag, traj)
+    _check_start(cfg, K_true, D_true, T_hand_tag, P_tag, traj)
     return Setup(
         K=K,
+        K_true=K_true,
+        lens=lens,
         D_true=D_true,
         D_ref=D_ref,
         D_desired=D_desired,

@@ -1,0 +1,69 @@
+"""Lens distortion and calibrated intrinsics."""
+
+import cv2
+import numpy as np
+import pytest
+from conftest import paper_dict, tiny_dict
+
+from clhbvs.camera import distort, project, undistort
+from clhbvs.config import ConfigError, build_config
+from clhbvs.experiment import run_experiment
+from clhbvs.metrics import theta_rel_error
+from clhbvs.recording.records import GroundTruth, TickRecord
+from clhbvs.recording.sink import MemorySink
+from clhbvs.setup import build_setup, calibrated_intrinsics
+
+K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
+LENS = [-0.12, 0.05, 0.001, -0.0015, -0.01]
+
+
+def test_distortion_is_opencvs_and_undistortion_inverts_it(rng):
+    X = np.c_[rng.uniform(-0.5, 0.5, (300, 2)), rng.uniform(1.2, 1.8, 300)]
+    ideal = (X @ K.T)[:, :2] / X[:, 2:]
+    ref, _ = cv2.projectPoints(X, np.zeros(3), np.zeros(3), K, np.array(LENS))
+    assert np.abs(distort(K, LENS, ideal) - ref.reshape(-1, 2)).max() < 1e-9
+    assert np.abs(undistort(K, LENS, ref.reshape(-1, 2)) - ideal).max() < 1e-9
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+    cv = cv2.undistortPoints(ref, K, np.array(LENS), None, None, K, crit).reshape(-1, 2)
+    assert np.abs(undistort(K, LENS, ref.reshape(-1, 2)) - cv).max() < 1e-6
+
+
+def test_calibrated_intrinsics_are_off_by_the_configured_sizes():
+    d = paper_dict()
+    d["camera"]["distortion"] = LENS
+    d["calibration"].update(
+        focal_error_rel=0.003, principal_point_error_px=1.5, distortion_error_rel=0.05
+    )
+    K_hat, dist_hat = calibrated_intrinsics(build_config(d, "x"))
+    assert abs(K_hat[0, 0] / K[0, 0] - 1) == pytest.approx(0.003)
+    assert abs(K_hat[1, 1] / K[1, 1] - 1) == pytest.approx(0.003)
+    assert np.hypot(*(K_hat[:2, 2] - K[:2, 2])) == pytest.approx(1.5)
+    assert np.allclose(np.abs(np.array(dist_hat) / np.array(LENS) - 1), 0.05)
+    d["calibration"]["seed"] = 1
+    assert not np.array_equal(calibrated_intrinsics(build_config(d, "x"))[0], K_hat)
+
+
+def test_a_calibrated_lens_costs_nothing():
+    """Distortion known exactly: the controller's undistorted pixels are the pinhole's, so a
+    noise-free run learns as well as without a lens, and p_true is the pinhole projection."""
+    d = tiny_dict()
+    d["camera"]["distortion"] = LENS
+    cfg = build_config(d, "x")
+    S = build_setup(cfg)
+    sink = MemorySink()
+    assert run_experiment(cfg, sink).status == "completed"
+    truth = sink.of(GroundTruth)
+    x = np.array([g.x_base for g in truth])
+    pin, _ = project(S.K_true, S.D_true, x)
+    assert np.allclose(np.array([g.p_true for g in truth])[:, :2], pin, atol=1e-9)
+    rel = theta_rel_error(
+        np.array([r.theta_hat for r in sink.of(TickRecord)]), np.array([g.theta for g in truth])
+    )
+    assert rel[-1] < 0.025  # as without a lens (0.0194, test_run)
+
+
+def test_the_rendered_model_refuses_distortion():
+    d = tiny_dict()
+    d["camera"].update(model="rendered", distortion=LENS)
+    with pytest.raises(ConfigError, match="camera.distortion"):
+        build_setup(build_config(d, "x"))
