@@ -20,6 +20,7 @@ from clhbvs.camera import (
     camera_centre,
     homogeneous,
     prediction_error,
+    project,
     theta_from_D,
 )
 from clhbvs.change import ChangeDetector
@@ -293,13 +294,19 @@ class ClosedLoop:
         self.qd_c = self.robot.limit_command(q9, self.lost.command(t, q9[:7]))
         return self.est.xi()
 
+    def _depth_now(self, kin, obs: Observation) -> float:
+        """The true depth of Q_e at the tick (the image's is latency_s older)."""
+        if not self.latency_steps:
+            return float(obs.depths_true[0])
+        return float(project(self.S.K_true, self.camera.D, kin.bx[None, :3])[1][0])
+
     def _truth(self, t: float, k: int, kin, obs: Observation) -> GroundTruth:
         R_cam_tag = self.camera.D[:, :3] @ kin.R_base_tag
         return GroundTruth(
             t=t,
             theta=self.theta_true.tolist(),
             d34=float(self.camera.D[2, 3]),
-            z=float(obs.depths_true[0]),
+            z=self._depth_now(kin, obs),
             p_true=obs.pixels_true.reshape(-1).tolist(),
             x_base=kin.bx[:3].tolist(),
             x_d_base=self.reference[k].p.tolist(),

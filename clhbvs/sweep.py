@@ -6,6 +6,9 @@ A sweep file (YAML)::
     name: monte-carlo
     seed: 0                      # seeds the random draws
     set: [duration_s=100]        # overrides applied to every job
+    cases:                       # optional: named override sets, each crossed with the rest
+      ideal: [trajectory.desired_through=truth]
+      lab: [camera.latency_s=0.05, robot.interface=libfranka]
     grid:                        # every combination of the listed values
       camera.pixel_noise_std_px: [0.0, 0.5, 1.0]
     random:                      # n draws, each combined with every grid point
@@ -83,7 +86,7 @@ def load_sweep(path: str | Path) -> tuple[dict, list[Job]]:
     spec = parse_yaml(path.read_text(), str(path))
     if not isinstance(spec, dict) or "base" not in spec:
         raise ConfigError(f"{path}: a sweep needs `base:` (the config it varies)")
-    unknown = set(spec) - {"base", "name", "seed", "set", "grid", "random"}
+    unknown = set(spec) - {"base", "name", "seed", "set", "cases", "grid", "random"}
     if unknown:
         raise ConfigError(f"{path}: unknown field(s) {sorted(unknown)}")
     base_path = (path.parent / spec["base"]).resolve()
@@ -103,23 +106,44 @@ def load_sweep(path: str | Path) -> tuple[dict, list[Job]]:
         {p: _draw(d, rng, theta_true, p) for p, d in (rand.get("draws") or {}).items()}
         for _ in range(int(rand.get("n", 0)))
     ] or [{}]
+    cases = _cases(spec, path)
     jobs, seen = [], set()
-    for point in points:
-        for draw in draws:
-            overrides = {**point, **draw}
-            data = base
-            for k, v in overrides.items():
-                data = apply_override(data, f"{k}={_yaml_value(v)}")
-            name = spec.get("name", base_cfg.name)
-            data = {**data, "name": name}
-            cfg = build_config(data, f"{path} (job {overrides})")
-            text = config_to_yaml(cfg)
-            job_id = hashlib.sha256(text.encode()).hexdigest()[:12]
-            if job_id in seen:
-                continue
-            seen.add(job_id)
-            jobs.append(Job(job_id, overrides, cfg.model_dump(mode="json")))
+    for case, case_sets in cases.items():
+        case_base = base
+        for ov in case_sets:
+            case_base = apply_override(case_base, ov)
+        for point in points:
+            for draw in draws:
+                overrides = {**point, **draw}
+                data = case_base
+                for k, v in overrides.items():
+                    data = apply_override(data, f"{k}={_yaml_value(v)}")
+                data = {**data, "name": spec.get("name", base_cfg.name)}
+                label = f"{path} (job {overrides}{f', case {case}' if case else ''})"
+                cfg = build_config(data, label)
+                # a case is part of the job's identity: two cases may resolve alike
+                text = (f"case: {case}\n" if case else "") + config_to_yaml(cfg)
+                job_id = hashlib.sha256(text.encode()).hexdigest()[:12]
+                if job_id in seen:
+                    continue
+                seen.add(job_id)
+                if case:
+                    overrides = {"case": case, **overrides}
+                jobs.append(Job(job_id, overrides, cfg.model_dump(mode="json")))
     return spec, jobs
+
+
+def _cases(spec: dict, path: Path) -> dict[str, list[str]]:
+    """``cases:`` as name → overrides ({"": []} without it), checked."""
+    cases = spec.get("cases")
+    if cases is None:
+        return {"": []}
+    if not isinstance(cases, dict) or not cases:
+        raise ConfigError(f"{path}: cases: a mapping of names to lists of dotted.path=value")
+    for name, sets in cases.items():
+        if not isinstance(sets, list) or not all(isinstance(x, str) for x in sets):
+            raise ConfigError(f"{path}: cases.{name}: a list of dotted.path=value overrides")
+    return {str(k): v for k, v in cases.items()}
 
 
 def run_job(config: dict, job_dir: str) -> dict:

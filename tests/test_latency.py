@@ -22,7 +22,8 @@ def run(d):
 
 def test_the_image_is_the_one_exposed_latency_ago():
     """latency 2/30 s (66 physics steps): the true pixel of Q_e at tick k is Q_e's position at
-    tick k − 2 projected (at rest before the start); the tick logs that exposure time."""
+    tick k − 2 projected (at rest before the start); the tick logs that exposure time; the
+    true depth stays the tick's."""
     d = tiny_dict()
     d["duration_s"] = 2.0
     d["camera"]["latency_s"] = 2 / 30
@@ -34,6 +35,8 @@ def test_the_image_is_the_one_exposed_latency_ago():
     exposed = np.r_[x[:1], x[:1], x[:-2]]  # the position at tick k − 2
     expect, _ = project(S.K, S.D_true, exposed)
     assert np.allclose(p_true, expect, atol=1e-9)
+    _, z_now = project(S.K, S.D_true, x)  # the depth is the tick's own, for ẑ and z_d
+    assert np.allclose([g.z for g in truth], z_now, atol=1e-12)
     assert np.abs(np.diff(x, axis=0)).max() > 1e-4  # it moved: the test can tell
     t = np.array([r.t for r in ticks])
     assert np.allclose([r.t_exposure for r in ticks], t - 66 / 990, atol=1e-12)

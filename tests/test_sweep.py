@@ -225,3 +225,26 @@ def test_summary_joint_cells_and_tracking_medians(tmp_path):
     cell = '| "fixed" · "reference" | — | 0.4 [0.35, 0.45]'
     assert "| estimator.kind × trajectory.desired_through " + cell in text
     assert "| — | 14 [13, 15] |" in text  # |z − z_d| median 14 mm [13, 15] for the reference cells
+
+
+def test_cases_cross_the_grid_and_keep_their_identity(tmp_path):
+    """Each case's overrides apply under the grid; two cases that resolve to the same config
+    still get their own jobs; the case is an axis of the summary, in the file's order."""
+    p = sweep_file(tmp_path, n=1, grid=(0.0,))
+    spec = yaml.safe_load(p.read_text())
+    spec["cases"] = {
+        "ideal": ["trajectory.desired_through=truth"],
+        "lab": ["camera.latency_s=0.05"],
+        "same as ideal": ["trajectory.desired_through=truth"],
+    }
+    p.write_text(yaml.safe_dump(spec, sort_keys=False))
+    _, jobs = load_sweep(p)
+    assert [j.overrides["case"] for j in jobs] == ["ideal", "lab", "same as ideal"]
+    assert len({j.id for j in jobs}) == 3
+    assert jobs[0].config == jobs[2].config and jobs[0].config != jobs[1].config
+    assert jobs[1].config["camera"]["latency_s"] == 0.05
+    assert jobs[0].config["trajectory"]["desired_through"] == "truth"
+    spec["cases"] = {"bad": "camera.latency_s=0.05"}
+    p.write_text(yaml.safe_dump(spec))
+    with pytest.raises(ConfigError, match="cases.bad"):
+        load_sweep(p)

@@ -66,8 +66,12 @@ TRUTH_FIELDS: dict[str, tuple[int, str]] = {
     "t": (0, "sim time (s)"),
     "theta": (11, "true θ"),
     "d34": (0, "true d34"),
-    "z": (0, "true depth of Q_e (m)"),
-    "p_true": (8, "noise-free pixels of Q_1..Q_4 (px)"),
+    "z": (0, "true depth of Q_e at the tick (m)"),
+    "p_true": (
+        8,
+        "noise-free pixels of Q_1..Q_4 in the image the tick used (at its exposure), as the "
+        "controller reads them (undistorted with K̂) (px)",
+    ),
     "x_base": (3, "position of Q_e in {B} (m)"),
     "x_d_base": (3, "desired position of Q_e in {B} (m)"),
     "vartheta_true": (3, "angle-axis of the true R̃ = R R_rᵀ, the tag against the reference (rad)"),

@@ -45,7 +45,7 @@ def _cell(v):
 def collect(out: Path) -> tuple[list[dict], list[str]]:
     """One row per job (overrides + metrics) and the grid axes, from sweep.json and the jobs."""
     sweep = json.loads((out / "sweep.json").read_text())
-    axes = list((sweep["spec"].get("grid") or {}))
+    axes = (["case"] if sweep["spec"].get("cases") else []) + list(sweep["spec"].get("grid") or {})
     rows = []
     for job in sweep["jobs"]:
         mfile = out / "jobs" / job["id"] / "metrics.json"
@@ -82,6 +82,18 @@ def _q(x: list[float]) -> tuple[float, float, float]:
     return tuple(float(v) for v in np.percentile(a, [25, 50, 75]))
 
 
+def _text(value) -> str:
+    """A grid value as the summary shows it (JSON, non-ASCII kept: D̂_r, not D\\u0302_r)."""
+    return json.dumps(value, ensure_ascii=False)
+
+
+def _ordered(values: set[str], axis: str, rows: list[dict]) -> list[str]:
+    """Grid values sorted; cases in the order the sweep file lists them."""
+    if axis == "case":
+        return list(dict.fromkeys(_text(r["case"]) for r in rows))
+    return sorted(values)
+
+
 def _group(axis: str, value: str, sel: list[dict]) -> dict:
     done = [r for r in sel if r["status"] in ("completed", "failed")]
     e25, e50, e75 = _q([r["theta_rel_error_final"] for r in done])
@@ -107,14 +119,14 @@ def summary(rows: list[dict], axes: list[str]) -> list[dict]:
     convergence time and of the tracking metrics."""
     out = []
     for axis in axes or [None]:
-        values = sorted({json.dumps(r[axis]) for r in rows}) if axis else ["all"]
+        values = _ordered({_text(r[axis]) for r in rows}, axis, rows) if axis else ["all"]
         for v in values:
-            sel = [r for r in rows if axis is None or json.dumps(r[axis]) == v]
+            sel = [r for r in rows if axis is None or _text(r[axis]) == v]
             out.append(_group(axis or "(all)", v, sel))
     joint = [a for a in axes if a != "seed"]
     if len(joint) >= 2:
-        key = lambda r: " · ".join(json.dumps(r[a]) for a in joint)  # noqa: E731
-        for v in sorted({key(r) for r in rows}):
+        key = lambda r: " · ".join(_text(r[a]) for a in joint)  # noqa: E731
+        for v in list(dict.fromkeys(key(r) for r in rows)):
             out.append(_group(" × ".join(joint), v, [r for r in rows if key(r) == v]))
     return out
 
