@@ -222,8 +222,10 @@ def measure(repeats: int = 3) -> dict:
         "clhbvs run (set-up, loop, logs, metrics)": [],
         "rendered camera, no logging": [],
         "rendered camera: clhbvs run": [],
+        "lab.yaml (every lab effect): clhbvs run": [],
     }
     cfg_r = cfg.model_copy(update={"camera": cfg.camera.model_copy(update={"model": "rendered"})})
+    cfg_lab = load_config(ROOT / "configs" / "lab.yaml")
     plot_walls: list[float] = []
     in_sink: dict[str, list[float]] = {"closed loop + MCAP": [], "closed loop + MCAP + Rerun": []}
     with tempfile.TemporaryDirectory() as tmp:
@@ -256,6 +258,9 @@ def measure(repeats: int = 3) -> dict:
             t0 = time.perf_counter()
             run_to_dir(cfg_r, tmp)
             walls["rendered camera: clhbvs run"].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            run_to_dir(cfg_lab, tmp)
+            walls["lab.yaml (every lab effect): clhbvs run"].append(time.perf_counter() - t0)
     rows = {
         k: {
             "wall_s_median": statistics.median(v),

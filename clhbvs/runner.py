@@ -15,6 +15,7 @@ import yaml
 
 from clhbvs import __version__
 from clhbvs.config import ConfigError, ExperimentConfig, config_to_yaml, run_config
+from clhbvs.estimators import ESTIMATORS
 from clhbvs.experiment import run_experiment
 from clhbvs.metrics import compute_metrics, theta_ref_from_setup
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
@@ -170,9 +171,11 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
     variant = {
         **base,
         "name": f"{base['name']}-{kind}",
-        "estimator": {**base["estimator"], "kind": kind},
+        "estimator": {**base["estimator"], "kind": kind, **ESTIMATORS[kind].baseline_set},
     }
-    cfg = run_config(variant, f"{run_dir / 'config.yaml'} with estimator.kind={kind}")
+    sets = [f"estimator.kind={kind}"]
+    sets += [f"estimator.{k}={v}" for k, v in ESTIMATORS[kind].baseline_set.items()]
+    cfg = run_config(variant, f"{run_dir / 'config.yaml'} with {', '.join(sets)}")
     wanted = cfg.model_dump(exclude={"name"})
     for other in sorted(run_dir.parent.iterdir()):
         cfg_file, man_file = other / "config.yaml", other / "manifest.json"
@@ -190,7 +193,5 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
             and data.model_dump(exclude={"name"}) == wanted
         ):
             return other, True
-    new_dir, _ = run_to_dir(
-        cfg, run_dir.parent, str(run_dir / "config.yaml"), [f"estimator.kind={kind}"], progress
-    )
+    new_dir, _ = run_to_dir(cfg, run_dir.parent, str(run_dir / "config.yaml"), sets, progress)
     return new_dir, False

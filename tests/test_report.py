@@ -88,6 +88,10 @@ def test_compare_one_run_runs_then_reuses_baselines(run_dir, tmp_path):
     res = runner.invoke(app, ["compare", str(run_dir), "--out", str(out)])
     assert res.exit_code == 0, res.output
     assert "ran fixed baseline" in res.output and "ran gradient baseline" in res.output
+    # the gradient baseline runs with its own gain (the registry's), not CL-HBVS's γ
+    grad = Path(res.output.split("ran gradient baseline: ")[1].split()[0])
+    assert yaml.safe_load((grad / "config.yaml").read_text())["estimator"]["gamma"] == 50.0
+    assert "estimator.gamma=50.0" in json.loads((grad / "manifest.json").read_text())["overrides"]
     for f in ("compare.md", "compare.csv", "compare.png", "compare.pdf"):
         assert (out / f).is_file()
     rows = list(csv.DictReader((out / "compare.csv").open()))

@@ -6,7 +6,7 @@ one line in ``ESTIMATORS``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -38,12 +38,17 @@ class EstimatorKind:
     label: str  # run labels, legends and tables
     theta0: Literal["config", "reference"]  # θ̂(0): estimator.theta0, or the calibrated θ̂_r
     baseline: bool = False  # `clhbvs compare RUN` runs it beside a run of another kind
+    # estimator fields a baseline run sets (its own tuning instead of the compared run's)
+    baseline_set: dict = field(default_factory=dict)
 
 
 ESTIMATORS: dict[str, EstimatorKind] = {
     "composite": EstimatorKind(CompositeLearning, "CL-HBVS", "config"),
     "fixed": EstimatorKind(CalibratedReference, "calibrated (ViSP-style)", "reference", True),
-    "gradient": EstimatorKind(GradientAdaptive, "adaptive HBVS (gradient)", "config", True),
+    # γ = 50: the best of configs/sweeps/gradient-gain.yaml (0.4 … 250; 250 diverges)
+    "gradient": EstimatorKind(
+        GradientAdaptive, "adaptive HBVS (gradient)", "config", True, {"gamma": 50.0}
+    ),
 }
 
 

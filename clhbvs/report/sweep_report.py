@@ -91,7 +91,10 @@ def _ordered(values: set[str], axis: str, rows: list[dict]) -> list[str]:
     """Grid values sorted; cases in the order the sweep file lists them."""
     if axis == "case":
         return list(dict.fromkeys(_text(r["case"]) for r in rows))
-    return sorted(values)
+    try:  # numbers in numeric order (2 before 10)
+        return sorted(values, key=lambda v: float(json.loads(v)))
+    except (TypeError, ValueError):
+        return sorted(values)
 
 
 def _group(axis: str, value: str, sel: list[dict]) -> dict:
