@@ -47,6 +47,13 @@ class SensorConfig(_Model):
     blur_sigma_px: NonNegFloat = 0.0
     gain: PosFloat = 1.0  # exposure/gain multiplier
     drop_probability: Annotated[float, Field(strict=True, ge=0, lt=1, allow_inf_nan=False)] = 0.0
+    # exposure time: the frame integrates the moving tag over it (motion blur); the image's
+    # timestamp is the middle of the exposure (camera.latency_s before the tick, so it must
+    # be at least half the exposure). Assumed for lab.yaml: 8 ms, an auto-exposed indoor frame
+    exposure_s: Annotated[float, Field(strict=True, ge=0, le=0.1, allow_inf_nan=False)] = 0.0
+    # JPEG quality of the stream (USB cameras send MJPEG at 30 fps; UVC drivers' default
+    # quality is typically 80–95); 0: raw frames
+    jpeg_quality: Annotated[int, Field(strict=True, ge=0, le=100)] = 0
 
 
 class BumpConfig(_Model):
@@ -86,6 +93,18 @@ class CameraConfig(_Model):
     # the estimator pairs each image with the joint state at its exposure time (image
     # timestamps); false: with the joint state of the tick, latency_s later
     timestamps: Annotated[bool, Field(strict=True)] = True
+
+    @model_validator(mode="after")
+    def _exposure(self) -> CameraConfig:
+        e = self.sensor.exposure_s
+        if e > 0 and self.model != "rendered":
+            raise ValueError("sensor.exposure_s: only the rendered model forms images to blur")
+        if e / 2 > self.latency_s + 1e-12:
+            raise ValueError(
+                f"sensor.exposure_s: an exposure of {e:g} s ends {e / 2:g} s after its "
+                f"middle, which must not be after the tick: set latency_s ≥ {e / 2:g}"
+            )
+        return self
 
     @field_validator("K")
     @classmethod

@@ -7,7 +7,6 @@ per control tick, as Gymnasium's ``Env``); ``run_experiment`` is the short drive
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -26,6 +25,7 @@ from clhbvs.camera import (
 from clhbvs.change import ChangeDetector
 from clhbvs.config import ExperimentConfig
 from clhbvs.estimators import make_estimator
+from clhbvs.exposure import Exposure
 from clhbvs.frames import matrix_to_quat_xyzw, matrix_to_rotvec, project_to_so3
 from clhbvs.franka import VelocityStream
 from clhbvs.measurement import DegenerateMeasurement, HomographyMeasurer
@@ -111,12 +111,11 @@ class ClosedLoop:
             f = r.libfranka
             self.robot.stream = VelocityStream(1.0 / cfg.physics_hz, f.cutoff_hz, f.rate_limit)
         self.joints = JointReading(r.joint_noise_std_rad, r.joint_offset_std_rad, cfg.seed)
-        self.latency_steps = int(round(cfg.camera.latency_s * cfg.physics_hz))
-        self.joints.connect(cfg.physics_hz, S.T_hand_tag, twin=self.latency_steps > 0)
-        if self.latency_steps:  # the states of the last latency_s, at rest before the start
-            q_start = self.robot.joint_state()[0].tolist()
-            self.robot.history = deque([q_start] * self.latency_steps, maxlen=self.latency_steps)
         c = cfg.camera
+        self.exposure = Exposure(c.latency_s, c.sensor.exposure_s, cfg.physics_hz)
+        self.latency_steps = self.exposure.latency
+        self.joints.connect(cfg.physics_hz, S.T_hand_tag, twin=self.exposure.active)
+        self.exposure.attach(self.robot)
         self.sink.write(CameraInfo(0.0, S.K, c.width_px, c.height_px))
 
     def close(self) -> None:
@@ -149,8 +148,8 @@ class ClosedLoop:
         kin = self.robot.kinematics(q9)  # the truth: where the tag is
         q_read, kin_read = self.joints.read(q9, kin)  # what the controller knows
         self._write_frames(k, t, kin)
-        kin_exp, bx_image = self._exposure(kin, kin_read)
-        obs = self.camera.observe(kin_exp.bx[:3], kin_exp.R_base_tag)
+        kin_exp, bx_image = self._exposure(q9, kin, kin_read)
+        obs = self.camera.observe(kin_exp.bx[:3], kin_exp.R_base_tag, self._motion(q9))
         every = self.cfg.camera.log_images_every
         if obs.image is not None and every and k % every == 0:
             self.sink.write(Image(t, encode_image(obs.image), "jpeg"))
@@ -191,16 +190,23 @@ class ClosedLoop:
         self.est.events.clear()
         return rec
 
-    def _exposure(self, kin, kin_read):
+    def _exposure(self, q9, kin, kin_read):
         """(the true kinematics when this tick's image was exposed, latency_s ago; Q_e there as
         the controller knows it, for the estimator to pair with the image)."""
         if not self.latency_steps:
             return kin, kin_read.bx
-        q_exp = np.array(self.robot.history[0])  # the state latency_steps physics steps ago
+        q_exp = self.exposure.mid(q9)
         kin_exp = self.joints.twin.kinematics_at(q_exp)
         if not self.cfg.camera.timestamps:  # paired with the tick's joint state instead
             return kin_exp, kin_read.bx
         return kin_exp, self.joints.read(q_exp, kin_exp)[1].bx
+
+    def _motion(self, q9) -> list | None:
+        """The tag's true poses over the exposure, for a blurred frame (None: no exposure)."""
+        if not self.exposure.half:
+            return None
+        kins = [self.joints.twin.kinematics_at(q) for q in self.exposure.during(q9)]
+        return [(k.bx[:3], k.R_base_tag) for k in kins]
 
     def _maybe_bump(self, t: float) -> None:
         bump = self.cfg.camera.bump

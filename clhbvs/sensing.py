@@ -45,7 +45,10 @@ class Observation:
 class Camera(Protocol):
     D: np.ndarray  # true extrinsics [R_cam_base, t_cam_base] (3, 4), read-only outside
 
-    def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray) -> Observation: ...
+    def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray, motion=None) -> Observation:
+        """The tag at (p_base, R_base_tag) at the image's timestamp; ``motion``: its poses over
+        the exposure [(p, R), …] for a model that forms images (motion blur)."""
+        ...
 
     def set_extrinsics(self, D: np.ndarray) -> None: ...
 
@@ -99,7 +102,7 @@ class IdealCamera(_OnView):
     def __init__(self, view: PinholeView, noise_std_px: float, rng: np.random.Generator):
         self.view, self.sigma, self.rng = view, noise_std_px, rng
 
-    def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray) -> Observation:
+    def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray, motion=None) -> Observation:
         v = self.view
         pix, z = v.truth(p_base, R_base_tag)
         if not in_image(pix, z, v.w, v.h):
@@ -121,10 +124,12 @@ class RenderedCamera(_OnView):
         """The next frame is searched whole (unrelated static poses, as in a calibration)."""
         self.detector.reset()
 
-    def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray) -> Observation:
+    def observe(self, p_base: np.ndarray, R_base_tag: np.ndarray, motion=None) -> Observation:
         D = self.view.D
         pix, z = self.view.truth(p_base, R_base_tag)
-        frame = self.renderer.render(D[:, :3] @ R_base_tag, D[:, :3] @ p_base + D[:, 3])
+        poses = motion or [(p_base, R_base_tag)]
+        frames = [self.renderer.render(D[:, :3] @ R, D[:, :3] @ p + D[:, 3]) for p, R in poses]
+        frame = frames[0] if len(frames) == 1 else exposed(frames)
         frame = apply_sensor(frame, self.sensor, self.rng)
         if frame is None:
             return Observation(None, pix, z, reason="frame dropped")
@@ -132,6 +137,11 @@ class RenderedCamera(_OnView):
         if found is None:
             return Observation(None, pix, z, frame, reason="tag not detected")
         return Observation(found, pix, z, frame)
+
+
+def exposed(frames: list[np.ndarray]) -> np.ndarray:
+    """A frame exposed while the scene moved: the mean of the instants' frames (uint8)."""
+    return (np.mean(np.asarray(frames, np.float32), axis=0) + 0.5).astype(np.uint8)
 
 
 def _ideal(cfg: ExperimentConfig, view: PinholeView, rng) -> IdealCamera:
@@ -142,7 +152,9 @@ def _rendered(cfg: ExperimentConfig, view: PinholeView, rng) -> RenderedCamera:
     c, s = cfg.camera, cfg.camera.sensor
     texture = make_texture(cfg.robot.tag.size_m)
     renderer = Renderer(view.K, c.width_px, c.height_px, texture, c.supersample, c.background_gray)
-    sensor = SensorModel(s.noise_std_gray, s.blur_sigma_px, s.gain, s.drop_probability)
+    sensor = SensorModel(
+        s.noise_std_gray, s.blur_sigma_px, s.gain, s.drop_probability, s.jpeg_quality
+    )
     return RenderedCamera(view, renderer, TagDetector(), sensor, rng)
 
 

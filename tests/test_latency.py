@@ -59,3 +59,17 @@ def test_timestamps_keep_the_estimator_consistent(timestamps):
         assert rel[-1] < 1e-6
     else:
         assert rel[-1] > 0.3
+
+
+def test_a_blurred_rendered_run_completes_and_tracks():
+    """Rendered camera, 8 ms exposure centred 10 ms before the tick: frames are averages of
+    the moving tag, detected every tick, and the tracking error stays at a fraction of a px."""
+    d = tiny_dict()
+    d["duration_s"] = 2.0
+    d["camera"].update(model="rendered", latency_s=0.01, sensor={"exposure_s": 0.008})
+    _, sink = run(d)
+    ticks = sink.of(TickRecord)
+    assert all(r.target_visible == 1.0 for r in ticks)
+    p = np.array([r.p for r in ticks])[:, :2]
+    p_true = np.array([g.p_true for g in sink.of(GroundTruth)])[:, :2]
+    assert np.sqrt(np.mean(np.sum((p - p_true) ** 2, axis=1))) < 0.2

@@ -162,3 +162,73 @@ def test_target_lost_hold_backoff_and_recovery(tmp_path):
 
     frame = cv2.imdecode(np.frombuffer(images[0][1], np.uint8), cv2.IMREAD_GRAYSCALE)
     assert frame.shape == (480, 640)
+
+
+def test_jpeg_compression_costs_corner_accuracy(rng):
+    """A frame through JPEG (quality 80, 2 grey levels of noise): the image changes by a few
+    grey levels (PSNR > 30 dB), the tag is still found and its corners move by less than
+    0.1 px RMS — but more than without compression (measured: see the README table)."""
+    from clhbvs.vision.render import jpeg
+
+    r = Renderer(K, 640, 480, TEX)
+    errs = {0: [], 80: []}
+    for _ in range(30):
+        R, t, ideal = random_pose(rng)
+        base = apply_sensor(r.render(R, t), SensorModel(noise_std=2.0), rng)
+        for q in errs:
+            img = jpeg(base, q)
+            if q:
+                mse = np.mean((img.astype(float) - base) ** 2)
+                assert 0 < mse and 10 * np.log10(255**2 / mse) > 30
+            found = TagDetector().detect(img)
+            assert found is not None
+            errs[q].append(found - ideal)
+    rms = {q: float(np.sqrt(np.mean(np.square(e)))) for q, e in errs.items()}
+    assert rms[80] < 0.1 and rms[80] > rms[0]
+    assert jpeg(base, 0) is base  # 0: raw, untouched
+
+
+@pytest.mark.parametrize("blur_px", [4.0, 8.0])
+def test_motion_blur_is_the_exposure_average_of_a_moving_edge(blur_px):
+    """The tag moves blur_px along image x during the exposure: a row across its left plate
+    edge (80 → 255) becomes the ramp of the n = 9 averaged instants, slope 175·(n − 1)/(n·d)
+    grey levels per px, centred on the mid-exposure edge (the image's timestamp). The detector
+    finds the corners where the mid-exposure pose puts them at 4 px of blur (< 0.3 px); at 8 px
+    its corners lag by ≈ 2.5 px along the motion (measured): a bias of the detector under
+    blur, not of the image, whose edge stays centred."""
+    from clhbvs.sensing import exposed
+
+    r = Renderer(K, 640, 480, TEX, background=80)
+    R, t = np.diag([1.0, -1.0, -1.0]), np.array([-0.1, -0.1, 1.5])
+    dx = blur_px * t[2] / K[0, 0]
+    shifts = np.linspace(-0.5, 0.5, 9) * dx
+    img = exposed([r.render(R, t + [s, 0, 0]) for s in shifts])
+    static = r.render(R, t)[200].astype(float)
+    row = img[200].astype(float)
+
+    def crossing(p):  # sub-pixel position of the mid level 167.5 on the left (rising) edge
+        i = int(np.nonzero(p > 167.5)[0][0])
+        return i - 1 + (167.5 - p[i - 1]) / (p[i] - p[i - 1])
+
+    e = int(crossing(static))
+    near = np.arange(e - int(blur_px) - 2, e + int(blur_px) + 3)
+    ramp = near[(row[near] > 95) & (row[near] < 240)]
+    slope = np.polyfit(ramp, row[ramp], 1)[0]
+    assert slope == pytest.approx(175 * 8 / (9 * blur_px), rel=0.06)
+
+    assert crossing(row) == pytest.approx(crossing(static), abs=0.25)
+    X = P_TAG @ R.T + t
+    found = TagDetector().detect(img)
+    assert found is not None
+    err = np.abs(found - (X @ K.T)[:, :2] / X[:, 2:3]).max()
+    assert err < 0.3 if blur_px == 4.0 else 1.5 < err < 4.0
+
+
+def test_exposure_needs_latency_and_the_rendered_model():
+    d = tiny_dict()
+    d["camera"].update(model="rendered", sensor={"exposure_s": 0.01}, latency_s=0.002)
+    with pytest.raises(ConfigError, match="latency_s ≥ 0.005"):
+        build_config(d, "x")
+    d["camera"].update(model="ideal", latency_s=0.01)
+    with pytest.raises(ConfigError, match="only the rendered model"):
+        build_config(d, "x")

@@ -23,6 +23,7 @@ class SensorModel:
     blur_sigma_px: float = 0.0  # Gaussian blur
     gain: float = 1.0  # exposure/gain multiplier
     drop_probability: float = 0.0  # a frame is lost with this probability
+    jpeg_quality: int = 0  # the frame goes through JPEG at this quality (1–100); 0: raw
 
 
 class Renderer:
@@ -95,11 +96,11 @@ def standard_normal_image(rng: np.random.Generator, shape: tuple[int, int]) -> n
 def apply_sensor(
     img: np.ndarray, sensor: SensorModel, rng: np.random.Generator
 ) -> np.ndarray | None:
-    """Blur, gain and noise (in that order), or None for a dropped frame."""
+    """Blur, gain, noise and JPEG compression (in that order), or None for a dropped frame."""
     if sensor.drop_probability > 0 and rng.random() < sensor.drop_probability:
         return None
     if sensor.blur_sigma_px == 0 and sensor.gain == 1.0 and sensor.noise_std == 0:
-        return img
+        return jpeg(img, sensor.jpeg_quality)
     out = img.astype(np.float32)
     if sensor.blur_sigma_px > 0:
         out = cv2.GaussianBlur(out, (0, 0), sensor.blur_sigma_px)
@@ -107,4 +108,15 @@ def apply_sensor(
         out *= sensor.gain
     if sensor.noise_std > 0:
         out += standard_normal_image(rng, out.shape) * np.float32(sensor.noise_std)
-    return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+    return jpeg(np.clip(out + 0.5, 0, 255).astype(np.uint8), sensor.jpeg_quality)
+
+
+def jpeg(img: np.ndarray, quality: int) -> np.ndarray:
+    """The frame as the host receives it from a camera streaming JPEG (MJPEG) at ``quality``;
+    0 leaves it raw."""
+    if quality <= 0:
+        return img
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise RuntimeError("JPEG encoding failed")
+    return cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
