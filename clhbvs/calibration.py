@@ -9,20 +9,25 @@ T_base_hand,i ("base2gripper"), Z = T_cam_base ("gripper2cam") and X = T_tag_han
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
+from clhbvs import __version__
 from clhbvs._pybullet import pb
-from clhbvs.calibration_file import write_calibration_file
+from clhbvs.calibration_file import load_calibration, write_calibration_file
 from clhbvs.camera import camera_centre, project, tag_facing_camera
-from clhbvs.config import ExperimentConfig
+from clhbvs.config import ConfigError, ExperimentConfig
 from clhbvs.frames import matrix_to_rotvec, rotvec_to_matrix
-from clhbvs.robot import Panda, solve_ik
+from clhbvs.robot import JointReading, Panda, solve_ik
+from clhbvs.scene import Scene, build_scene
 from clhbvs.sensing import make_camera
-from clhbvs.setup import build_setup
 
 METHODS = {"shah": cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH, "li": cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI}
 
@@ -59,8 +64,9 @@ def calibrate(
     method: str = "shah",
     max_tries: int = 400,
 ) -> CalibrationResult:
-    S = build_setup(cfg)
+    S = build_scene(cfg)
     camera = make_camera(cfg, S, rng, model="rendered")
+    offset = JointReading(0.0, cfg.robot.joint_offset_std_rad, cfg.seed).offset  # the arm's
     size = cfg.robot.tag.size_m
     obj = _object_points(size)
     K = S.K
@@ -92,8 +98,9 @@ def calibrate(
             # the tag frame's origin is Q_1 = (−s/2, −s/2) of the centred PnP frame
             t_ct = tvec.reshape(3) + R_ct @ np.array([-size / 2, -size / 2, 0.0])
             sigma_q = np.deg2rad(cfg.calibration.joint_noise_std_deg)
-            if sigma_q > 0:  # the robot is at q; its controller reports q + noise
-                robot.reset(q + rng.normal(0.0, sigma_q, 7))
+            if sigma_q > 0 or offset.any():  # the robot is at q; it reports q + offset + noise
+                noise = rng.normal(0.0, sigma_q, 7) if sigma_q > 0 else 0.0
+                robot.reset(q + offset + noise)
             p_hand, R_hand = robot.hand_pose()  # any fixed hand-attached frame will do
             A_R.append(R_ct)
             A_t.append(t_ct)
@@ -176,3 +183,41 @@ def write_calibration(path, result: CalibrationResult, cfg: ExperimentConfig, tr
         "simulation_check": truth,
     }
     write_calibration_file(path, doc)
+
+
+def _cache_dir() -> Path:
+    """Where procedure calibrations are kept: $CLHBVS_CACHE, else .clhbvs-cache/ here."""
+    return Path(os.environ.get("CLHBVS_CACHE", ".clhbvs-cache")) / "calibrations"
+
+
+def _lab_key(cfg: ExperimentConfig) -> str:
+    """What a calibration depends on: the camera, the robot, the calibration settings, the
+    start of the trajectory, the physics rate and the seed (the arm's offsets), and this
+    version of clhbvs."""
+    lab = {
+        "camera": cfg.camera.model_dump(mode="json"),
+        "robot": cfg.robot.model_dump(mode="json"),
+        "calibration": cfg.calibration.model_dump(mode="json"),
+        "start": cfg.trajectory.waypoints[0].model_dump(mode="json"),
+        "physics_hz": cfg.physics_hz,
+        "seed": cfg.seed,
+        "clhbvs": __version__,
+    }
+    return hashlib.sha256(json.dumps(lab, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def procedure_calibration(cfg: ExperimentConfig, scene: Scene) -> np.ndarray:
+    """D̂_r from `clhbvs calibrate`'s procedure run in this lab (rendered images with the
+    configured sensor effects, K̂, joint noise and offsets), once per lab: cached by _lab_key."""
+    path = _cache_dir() / f"{_lab_key(cfg)}.yaml"
+    if path.is_file():
+        return load_calibration(path)
+    cal = cfg.calibration
+    rng = np.random.default_rng([cal.seed, 31337])
+    try:
+        result = calibrate(cfg, cal.poses, rng, cal.method)
+    except RuntimeError as exc:
+        raise ConfigError(f"calibration.source: procedure: {exc}") from None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_calibration(path, result, cfg, result.errors_against(scene.D_true))
+    return result.D

@@ -125,7 +125,7 @@ class TargetLostConfig(_Model):
 
 
 class CalibrationConfig(_Model):
-    """A seeded perturbation of the true extrinsics standing in for a ViSP calibration D̂_r."""
+    """Where the calibrated D̂_r and K̂ come from (a lab's ViSP-style calibration)."""
 
     rotation_error_deg: NonNegFloat = 1.0
     translation_error_m: NonNegFloat = 0.02
@@ -133,6 +133,12 @@ class CalibrationConfig(_Model):
     # a calibration.yaml written by `clhbvs calibrate` (path relative to the working directory);
     # when set, it replaces the synthetic perturbation above
     file: str | None = None
+    # where D̂_r comes from when no file is given: the seeded perturbation above, or the
+    # calibration procedure of `clhbvs calibrate` run in this lab (rendered images with the
+    # camera's sensor effects, K̂, the arm's joint noise and offsets), cached per lab
+    source: Literal["perturbation", "procedure"] = "perturbation"
+    poses: Annotated[int, Field(strict=True, ge=3, le=200)] = 15  # procedure: robot poses M
+    method: Literal["shah", "li"] = "shah"  # procedure: OpenCV's robot-world/hand-eye method
     # `clhbvs calibrate` only: error of the joint readings used for the robot poses (encoder and
     # kinematic-model error, what limits a lab calibration), degrees, seeded
     joint_noise_std_deg: NonNegFloat = 0.0

@@ -8,13 +8,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from clhbvs._pybullet import pb
+from clhbvs.calibration import procedure_calibration
 from clhbvs.calibration_file import load_calibration
-from clhbvs.camera import Lens, look_at_extrinsics, project, tag_facing_camera, theta_from_D
+from clhbvs.camera import Lens, project, tag_facing_camera, theta_from_D
 from clhbvs.config import ConfigError, ExperimentConfig
 from clhbvs.estimators import initial_theta
 from clhbvs.frames import rotvec_to_matrix
 from clhbvs.measurement import HomographyMeasurer
-from clhbvs.robot import Panda, solve_ik, tag_mount
+from clhbvs.robot import Panda, solve_ik
+from clhbvs.scene import Scene, build_scene
 from clhbvs.sensing import faces_camera, in_image
 from clhbvs.trajectory import Excitation, TagTrajectory
 
@@ -50,21 +52,20 @@ def calibrated_reference(D_true: np.ndarray, rot_deg: float, trans_m: float, see
     return np.hstack([R, t[:, None]])
 
 
-def _extrinsics(cfg: ExperimentConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(D_true, D_ref) from the camera placement and the calibration section."""
-    try:
-        D_true = look_at_extrinsics(cfg.camera.position_m, cfg.camera.look_at_m)
-    except ValueError as exc:
-        raise ConfigError(f"camera: {exc}") from None
+def _calibrated_extrinsics(cfg: ExperimentConfig, scene: Scene) -> np.ndarray:
+    """D̂_r: from calibration.file, from the calibration procedure run in this lab (cached),
+    or the seeded perturbation of the truth."""
     cal = cfg.calibration
-    if cal.file is None:
-        return D_true, calibrated_reference(
-            D_true, cal.rotation_error_deg, cal.translation_error_m, cal.seed
-        )
-    try:
-        return D_true, load_calibration(cal.file)
-    except ValueError as exc:
-        raise ConfigError(f"calibration.file: {exc}") from None
+    if cal.file is not None:
+        try:
+            return load_calibration(cal.file)
+        except ValueError as exc:
+            raise ConfigError(f"calibration.file: {exc}") from None
+    if cal.source == "procedure":
+        return procedure_calibration(cfg, scene)
+    return calibrated_reference(
+        scene.D_true, cal.rotation_error_deg, cal.translation_error_m, cal.seed
+    )
 
 
 def _d34(cfg: ExperimentConfig, D_true: np.ndarray, D_ref: np.ndarray) -> float:
@@ -120,35 +121,12 @@ def _plane_normal(cfg, K, D, P_tag, traj, p_ref) -> np.ndarray:
     return measurer.fix_normal(frames)
 
 
-def calibrated_intrinsics(cfg: ExperimentConfig) -> tuple[np.ndarray, list[float]]:
-    """(K̂, distortion estimate): camera.K and camera.distortion off by the calibration's
-    intrinsic errors, with seeded signs and direction (sizes as configured)."""
-    cal, K = cfg.calibration, np.array(cfg.camera.K, float)
-    rng = np.random.default_rng([cal.seed, 104729])
-    s_fx, s_fy = rng.choice([-1.0, 1.0], 2)
-    phi = rng.uniform(0.0, 2.0 * np.pi)
-    K_hat = K.copy()
-    K_hat[0, 0] *= 1.0 + s_fx * cal.focal_error_rel
-    K_hat[1, 1] *= 1.0 + s_fy * cal.focal_error_rel
-    K_hat[0, 2] += cal.principal_point_error_px * np.cos(phi)
-    K_hat[1, 2] += cal.principal_point_error_px * np.sin(phi)
-    signs = rng.choice([-1.0, 1.0], 5)
-    dist = [d * (1.0 + s * cal.distortion_error_rel) for d, s in zip(cfg.camera.distortion, signs)]
-    return K_hat, dist
-
-
 def build_setup(cfg: ExperimentConfig) -> Setup:
-    K_true = np.array(cfg.camera.K)
-    K, dist_hat = calibrated_intrinsics(cfg)
-    if cfg.camera.model != "ideal" and any(cfg.camera.distortion):
-        raise ConfigError(
-            "camera.distortion: only the ideal camera model forms a distorted image so far "
-            "(the rendered one does not render lens distortion)"
-        )
-    lens = Lens(K_true, cfg.camera.distortion, K, dist_hat)
-    D_true, D_ref = _extrinsics(cfg)
+    scene = build_scene(cfg)
+    K, K_true, lens, D_true = scene.K, scene.K_true, scene.lens, scene.D_true
+    P_tag, T_hand_tag = scene.P_tag, scene.T_hand_tag
+    D_ref = _calibrated_extrinsics(cfg, scene)
     theta0 = initial_theta(cfg.estimator, theta_from_D(D_ref))
-    T_hand_tag, P_tag = tag_mount(cfg.robot.tag.size_m, cfg.robot.tag.center_in_hand_m)
     R0 = tag_facing_camera(D_true)  # nominal tag orientation
     traj = _trajectory(cfg, R0)
     ref = cfg.trajectory.reference or cfg.trajectory.waypoints[0]

@@ -23,10 +23,15 @@ camera:
   # assumed: a mild lens of a 55° camera, |k1| ≈ 0.1 as OpenCV calibrations of such lenses give
   distortion: [-0.10, 0.08, 0.0005, -0.0005, 0.0]
 
-calibration:               # stands in for the paper's ViSP-calibrated D̂_r
-  rotation_error_deg: 1.0
+calibration:               # the paper's ViSP-calibrated D̂_r
+  rotation_error_deg: 1.0    # (used only by source: perturbation)
   translation_error_m: 0.02
   seed: 0
+  # D̂_r as a lab gets it: `clhbvs calibrate`'s procedure (15 poses, rendered images with this
+  # camera's sensor effects, PnP with K̂, hand-eye; the arm's joint noise and offsets below)
+  source: procedure
+  poses: 15
+  joint_noise_std_deg: 0.0057  # = robot.joint_noise_std_rad
   # assumed: 1σ of a 20-view checkerboard calibration (OpenCV's stdDeviationsIntrinsics)
   focal_error_rel: 0.003
   principal_point_error_px: 1.5

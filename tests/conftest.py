@@ -56,3 +56,11 @@ def estimator(kind="composite", theta0=None, d34=1.0, dt=1 / 30, **fields):
     cfg = EstimatorConfig(**{**base, "theta0": [0.0] * 11, **fields})
     th0 = np.zeros(11) if theta0 is None else np.asarray(theta0, float)
     return make_estimator(cfg, th0, d34, dt)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _calibration_cache(tmp_path_factory):
+    """Procedure calibrations go to a session folder, not the working tree."""
+    import os
+
+    os.environ["CLHBVS_CACHE"] = str(tmp_path_factory.mktemp("cache"))

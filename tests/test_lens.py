@@ -11,7 +11,8 @@ from clhbvs.experiment import run_experiment
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import GroundTruth, TickRecord
 from clhbvs.recording.sink import MemorySink
-from clhbvs.setup import build_setup, calibrated_intrinsics
+from clhbvs.scene import calibrated_intrinsics
+from clhbvs.setup import build_setup
 
 K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
 LENS = [-0.12, 0.05, 0.001, -0.0015, -0.01]

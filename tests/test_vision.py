@@ -232,3 +232,26 @@ def test_exposure_needs_latency_and_the_rendered_model():
     d["camera"].update(model="ideal", latency_s=0.01)
     with pytest.raises(ConfigError, match="only the rendered model"):
         build_config(d, "x")
+
+
+def test_procedure_calibration_is_run_once_per_lab_and_used(tmp_path, monkeypatch):
+    """calibration.source: procedure — D̂_r is what `clhbvs calibrate`'s procedure finds in
+    this lab (here: rendered images at 2 grey levels, 8 poses: within 0.05° and 1 mm of the
+    truth), written to the cache once and read back for the next run of the same lab."""
+    import clhbvs.calibration as cal_mod
+    from clhbvs.calibration import _cache_dir
+
+    monkeypatch.setenv("CLHBVS_CACHE", str(tmp_path))
+    d = tiny_dict()
+    d["calibration"].update(source="procedure", poses=8)
+    cfg = build_config(d, "x")
+    S = build_setup(cfg)
+    files = list(_cache_dir().glob("*.yaml"))
+    assert len(files) == 1 and np.array_equal(load_calibration(files[0]), S.D_ref)
+    R_err = S.D_ref[:, :3] @ S.D_true[:, :3].T
+    assert np.degrees(np.arccos(np.clip((np.trace(R_err) - 1) / 2, -1, 1))) < 0.05
+    assert np.linalg.norm(S.D_ref[:, 3] - S.D_true[:, 3]) < 1e-3
+    monkeypatch.setattr(cal_mod, "calibrate", lambda *a, **k: pytest.fail("not cached"))
+    assert np.array_equal(build_setup(cfg).D_ref, S.D_ref)  # another run of this lab: cached
+    d["estimator"]["gamma"] = 1.0  # the estimator is not part of the lab
+    assert np.array_equal(build_setup(build_config(d, "x")).D_ref, S.D_ref)
