@@ -16,7 +16,7 @@ import numpy as np
 
 from clhbvs._pybullet import pb
 from clhbvs.camera import project, tag_facing_camera
-from clhbvs.config import load_config
+from clhbvs.config_io import load_config
 from clhbvs.estimators import make_estimator
 from clhbvs.experiment import run_experiment
 from clhbvs.frames import rotvec_to_matrix

@@ -15,7 +15,8 @@ from typing import Annotated
 
 import typer
 
-from clhbvs.config import ConfigError, load_config
+from clhbvs.config import ConfigError
+from clhbvs.config_io import load_config
 
 app = typer.Typer(
     add_completion=False,

@@ -1,22 +1,18 @@
 """Experiment configuration: frozen pydantic models loaded from YAML, with ``--set`` overrides.
 
 Every float is finite; unknown keys are errors. ``ConfigError`` carries messages that name the
-field path (``estimator.theta0``) or the file.
+field path (``estimator.theta0``) or the file. Loading and overrides: config_io.py.
 """
 
 from __future__ import annotations
 
-import math
 import warnings
-from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    ValidationError,
     field_validator,
     model_validator,
 )
@@ -300,152 +296,3 @@ class ExperimentConfig(_Model):
     @property
     def substeps(self) -> int:
         return int(round(self.physics_hz / self.camera.fps))
-
-
-# ---- loading ----------------------------------------------------------------------------------
-
-
-def _format_validation_error(err: ValidationError, source: str) -> str:
-    lines = [f"{source}: invalid configuration"]
-    for e in err.errors():
-        path = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        msg = e["msg"]
-        if e["type"] == "missing":
-            msg = "required field is missing"
-        elif e["type"] == "extra_forbidden":
-            msg = "unknown field"
-        lines.append(f"  {path}: {msg}")
-    return "\n".join(lines)
-
-
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate keys."""
-
-
-def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> dict:
-    keys = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in keys:
-            raise ConfigError(f"duplicate key {key!r} at line {key_node.start_mark.line + 1}")
-        keys.add(key)
-    return loader.construct_mapping(node, deep=deep)
-
-
-def _construct_int(loader: _Loader, node: yaml.ScalarNode) -> int:
-    text = str(node.value).replace("_", "")
-    digits = text.lstrip("+-")
-    if len(digits) > 1 and digits.startswith("0") and digits[1:2].isdigit():
-        raise ConfigError(
-            f"line {node.start_mark.line + 1}: {node.value!r} is read by YAML 1.1 as an octal "
-            f"number ({int(digits, 8) if set(digits) <= set('01234567') else 'invalid'}); "
-            f"write it without the leading zero, or quote it"
-        )
-    return yaml.SafeLoader.construct_yaml_int(loader, node)
-
-
-_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
-_Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
-
-
-def parse_yaml(text: str, source: str) -> Any:
-    try:
-        return yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML: {exc}") from None
-
-
-def _reject_nonfinite(obj: Any, path: str, source: str) -> None:
-    if isinstance(obj, float) and not math.isfinite(obj):
-        raise ConfigError(f"{source}: {path or '(top level)'}: {obj!r} is not a finite number")
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            _reject_nonfinite(v, f"{path}.{k}" if path else str(k), source)
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            _reject_nonfinite(v, f"{path}.{i}", source)
-
-
-def apply_override(data: dict, assignment: str) -> dict:
-    """Apply one ``dotted.path=value`` (value parsed as YAML) to a nested dict (copy)."""
-    if "=" not in assignment:
-        raise ConfigError(f"--set {assignment!r}: expected dotted.path=value")
-    path, raw = assignment.split("=", 1)
-    keys = path.strip().split(".")
-    if not all(keys):
-        raise ConfigError(f"--set {assignment!r}: empty field name in {path!r}")
-    value = parse_yaml(raw, f"--set {path}")
-    out = _deep_copy(data)
-    node: Any = out
-    for i, k in enumerate(keys[:-1]):
-        if isinstance(node, list) and k.isdigit() and int(k) < len(node):
-            node = node[int(k)]
-            continue
-        if not isinstance(node, dict):
-            raise ConfigError(f"--set {path}: {'.'.join(keys[: i + 1])} is not a section")
-        node = node.setdefault(k, {})
-    last = keys[-1]
-    if isinstance(node, list) and last.isdigit() and int(last) < len(node):
-        node[int(last)] = value
-    elif isinstance(node, dict):
-        node[last] = value
-    else:
-        raise ConfigError(f"--set {path}: {'.'.join(keys[:-1])} is not a section")
-    return out
-
-
-def _deep_copy(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _deep_copy(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_deep_copy(v) for v in obj]
-    return obj
-
-
-def build_config(data: Any, source: str) -> ExperimentConfig:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: the top level must be a mapping of fields")
-    _reject_nonfinite(data, "", source)
-    try:
-        return ExperimentConfig.model_validate(data)
-    except ValidationError as err:
-        raise ConfigError(_format_validation_error(err, source)) from None
-
-
-# Fields whose default changed after runs were made: a run directory's config.yaml that lacks
-# one was made with the old behaviour (see run_config).
-LEGACY_DEFAULTS: dict[tuple[str, ...], Any] = {
-    ("trajectory", "desired_through"): "truth",  # before issue 13 the truth made p_d
-}
-
-
-def run_config(data: Any, source: str) -> ExperimentConfig:
-    """The config of an existing run directory: ``build_config`` after filling each field of
-    LEGACY_DEFAULTS that the file lacks with the value the run was made with."""
-    if isinstance(data, dict):
-        data = _deep_copy(data)
-        for path, value in LEGACY_DEFAULTS.items():
-            node = data
-            for key in path[:-1]:
-                node = node.setdefault(key, {}) if isinstance(node, dict) else None
-            if isinstance(node, dict) and path[-1] not in node:
-                node[path[-1]] = value
-    with warnings.catch_warnings():  # an old run may use a since-renamed spelling: no nagging
-        warnings.simplefilter("ignore", FutureWarning)
-        return build_config(data, source)
-
-
-def load_config(path: str | Path, overrides: list[str] | None = None) -> ExperimentConfig:
-    """Load a YAML config and apply ``--set`` overrides; raises ConfigError naming the problem."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: config file not found")
-    data = parse_yaml(path.read_text(), str(path))
-    for ov in overrides or []:
-        data = apply_override(data, ov)
-    source = str(path) + (" (with --set overrides)" if overrides else "")
-    return build_config(data, source)
-
-
-def config_to_yaml(cfg: ExperimentConfig) -> str:
-    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)

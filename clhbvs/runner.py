@@ -14,7 +14,8 @@ from pathlib import Path
 import yaml
 
 from clhbvs import __version__
-from clhbvs.config import ConfigError, ExperimentConfig, config_to_yaml, run_config
+from clhbvs.config import ConfigError, ExperimentConfig
+from clhbvs.config_io import config_to_yaml, run_config
 from clhbvs.estimators import ESTIMATORS
 from clhbvs.experiment import run_experiment
 from clhbvs.metrics import compute_metrics, theta_ref_from_setup

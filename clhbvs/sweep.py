@@ -39,7 +39,8 @@ import numpy as np
 import yaml
 
 from clhbvs.camera import theta_from_D
-from clhbvs.config import ConfigError, apply_override, build_config, config_to_yaml, parse_yaml
+from clhbvs.config import ConfigError
+from clhbvs.config_io import apply_override, build_config, config_to_yaml, parse_yaml
 from clhbvs.rundir import atomic_write_json
 from clhbvs.runner import run_into_dir
 from clhbvs.setup import build_setup

@@ -4,7 +4,8 @@ import pytest
 import yaml
 from conftest import PAPER, paper_dict
 
-from clhbvs.config import ConfigError, apply_override, build_config, load_config
+from clhbvs.config import ConfigError
+from clhbvs.config_io import apply_override, build_config, load_config
 from clhbvs.setup import build_setup
 
 
@@ -114,7 +115,7 @@ def test_d34_choices():
 
 
 def test_config_roundtrip_yaml():
-    from clhbvs.config import config_to_yaml
+    from clhbvs.config_io import config_to_yaml
 
     cfg = load_config(PAPER)
     assert build_config(yaml.safe_load(config_to_yaml(cfg)), "x") == cfg

@@ -7,7 +7,7 @@ import pytest
 from conftest import tiny_dict
 
 from clhbvs._pybullet import pb
-from clhbvs.config import build_config
+from clhbvs.config_io import build_config
 from clhbvs.experiment import run_experiment
 from clhbvs.franka import MAX_ACC, MAX_JERK, MAX_VEL, VelocityStream, lowpass
 from clhbvs.metrics import theta_rel_error

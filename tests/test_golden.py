@@ -5,7 +5,7 @@ issues 12 and 13 (tests/data/paper-5s-ae52dcc.npz, made by that commit's run_exp
 import numpy as np
 from conftest import ROOT, paper_dict
 
-from clhbvs.config import build_config
+from clhbvs.config_io import build_config
 from clhbvs.experiment import run_experiment
 from clhbvs.recording.records import GroundTruth, TickRecord
 from clhbvs.recording.sink import MemorySink

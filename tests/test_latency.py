@@ -5,7 +5,7 @@ import pytest
 from conftest import paper_dict, tiny_dict
 
 from clhbvs.camera import project
-from clhbvs.config import build_config
+from clhbvs.config_io import build_config
 from clhbvs.experiment import run_experiment
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import GroundTruth, TickRecord

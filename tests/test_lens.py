@@ -6,7 +6,8 @@ import pytest
 from conftest import paper_dict, tiny_dict
 
 from clhbvs.camera import distort, project, undistort
-from clhbvs.config import ConfigError, build_config
+from clhbvs.config import ConfigError
+from clhbvs.config_io import build_config
 from clhbvs.experiment import run_experiment
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import GroundTruth, TickRecord

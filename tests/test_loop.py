@@ -10,7 +10,7 @@ import pytest
 import yaml
 from conftest import ROOT, paper_dict, tiny_dict
 
-from clhbvs.config import build_config
+from clhbvs.config_io import build_config
 from clhbvs.experiment import ClosedLoop, run_experiment
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import (

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import tiny_dict
 
-from clhbvs.config import build_config
+from clhbvs.config_io import build_config
 from clhbvs.experiment import run_experiment
 from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import McapLog, read_events, read_images, read_log

@@ -12,7 +12,8 @@ import yaml
 from conftest import PAPER
 
 from clhbvs.camera import theta_from_D
-from clhbvs.config import ConfigError, load_config
+from clhbvs.config import ConfigError
+from clhbvs.config_io import load_config
 from clhbvs.report.sweep_report import aggregate
 from clhbvs.setup import build_setup
 from clhbvs.sweep import load_sweep, run_sweep

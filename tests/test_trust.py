@@ -15,7 +15,8 @@ from conftest import PAPER, tiny_dict
 from typer.testing import CliRunner
 
 from clhbvs.cli import app
-from clhbvs.config import ConfigError, load_config
+from clhbvs.config import ConfigError
+from clhbvs.config_io import load_config
 from clhbvs.measurement import DegenerateMeasurement, HomographyMeasurer
 from clhbvs.recording.mcap_log import read_events, read_log
 from clhbvs.rundir import atomic_write_json, create_run_dir

@@ -9,7 +9,8 @@ from typer.testing import CliRunner
 from clhbvs.calibration import calibrate
 from clhbvs.calibration_file import load_calibration
 from clhbvs.cli import app
-from clhbvs.config import ConfigError, build_config
+from clhbvs.config import ConfigError
+from clhbvs.config_io import build_config
 from clhbvs.frames import rotvec_to_matrix
 from clhbvs.recording.mcap_log import read_events, read_images, read_log
 from clhbvs.setup import build_setup

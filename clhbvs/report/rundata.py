@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from clhbvs.config import ConfigError, ExperimentConfig, run_config
+from clhbvs.config import ConfigError, ExperimentConfig
+from clhbvs.config_io import run_config
 from clhbvs.estimators import ESTIMATORS
 from clhbvs.metrics import compute_metrics, theta_ref_from_setup
 from clhbvs.recording import topics
