@@ -43,11 +43,6 @@ def calibrated_intrinsics(cfg: ExperimentConfig) -> tuple[np.ndarray, list[float
 def build_scene(cfg: ExperimentConfig) -> Scene:
     K_true = np.array(cfg.camera.K)
     K, dist_hat = calibrated_intrinsics(cfg)
-    if cfg.camera.model != "ideal" and any(cfg.camera.distortion):
-        raise ConfigError(
-            "camera.distortion: only the ideal camera model forms a distorted image so far "
-            "(the rendered one does not render lens distortion)"
-        )
     try:
         D_true = look_at_extrinsics(cfg.camera.position_m, cfg.camera.look_at_m)
     except ValueError as exc:

@@ -16,7 +16,13 @@ import numpy as np
 
 from clhbvs.camera import project
 from clhbvs.vision.detect import TagDetector
-from clhbvs.vision.render import Renderer, SensorModel, apply_sensor
+from clhbvs.vision.render import (
+    Renderer,
+    SensorModel,
+    apply_sensor,
+    distortion_maps,
+    through_lens,
+)
 from clhbvs.vision.tag import make_texture
 
 if TYPE_CHECKING:
@@ -116,9 +122,10 @@ class IdealCamera(_OnView):
 class RenderedCamera(_OnView):
     """Each frame synthesised from the tag texture, features detected in it (OpenCV ArUco)."""
 
-    def __init__(self, view: PinholeView, renderer, detector, sensor, rng):
+    def __init__(self, view: PinholeView, renderer, detector, sensor, rng, lens_maps=None):
         self.view, self.rng = view, rng
         self.renderer, self.detector, self.sensor = renderer, detector, sensor
+        self.lens_maps = lens_maps  # distortion_maps of the true lens, or None
 
     def forget_track(self) -> None:
         """The next frame is searched whole (unrelated static poses, as in a calibration)."""
@@ -130,6 +137,8 @@ class RenderedCamera(_OnView):
         poses = motion or [(p_base, R_base_tag)]
         frames = [self.renderer.render(D[:, :3] @ R, D[:, :3] @ p + D[:, 3]) for p, R in poses]
         frame = frames[0] if len(frames) == 1 else exposed(frames)
+        if self.lens_maps is not None:  # the optics, before the sensor's effects
+            frame = through_lens(frame, self.lens_maps, self.renderer.background[0, 0])
         frame = apply_sensor(frame, self.sensor, self.rng)
         if frame is None:
             return Observation(None, pix, z, reason="frame dropped")
@@ -155,7 +164,10 @@ def _rendered(cfg: ExperimentConfig, view: PinholeView, rng) -> RenderedCamera:
     sensor = SensorModel(
         s.noise_std_gray, s.blur_sigma_px, s.gain, s.drop_probability, s.jpeg_quality
     )
-    return RenderedCamera(view, renderer, TagDetector(), sensor, rng)
+    maps = None
+    if view.lens is not None and any(view.lens.dist_true):
+        maps = distortion_maps(view.K, view.lens.dist_true, c.width_px, c.height_px)
+    return RenderedCamera(view, renderer, TagDetector(), sensor, rng, maps)
 
 
 # camera.model → builder; the config's literal reads this table

@@ -6,7 +6,6 @@ import pytest
 from conftest import paper_dict, tiny_dict
 
 from clhbvs.camera import distort, project, undistort
-from clhbvs.config import ConfigError
 from clhbvs.config_io import build_config
 from clhbvs.experiment import run_experiment
 from clhbvs.metrics import theta_rel_error
@@ -64,8 +63,28 @@ def test_a_calibrated_lens_costs_nothing():
     assert rel[-1] < 0.025  # as without a lens (0.0194, test_run)
 
 
-def test_the_rendered_model_refuses_distortion():
+def test_the_rendered_camera_forms_the_distorted_image(rng):
+    """Rendered through the lens: the detector finds the corners where OpenCV's model puts them
+    in the raw image (measured 0.02 px RMS), and the controller's undistorted corners are the
+    pinhole projection."""
+    from clhbvs.frames import rotvec_to_matrix
+    from clhbvs.sensing import make_camera
+
     d = tiny_dict()
     d["camera"].update(model="rendered", distortion=LENS)
-    with pytest.raises(ConfigError, match="camera.distortion"):
-        build_setup(build_config(d, "x"))
+    S = build_setup(build_config(d, "x"))
+    cam = make_camera(build_config(d, "x"), S, rng)
+    raw_err, pin_err = [], []
+    for _ in range(15):
+        p = np.array([0.35, -0.15, 0.5]) + rng.uniform(-0.08, 0.08, 3)
+        R = rotvec_to_matrix(rng.normal(scale=0.15, size=3)) @ S.trajectory.R0
+        cam.forget_track()
+        obs = cam.observe(p, R)
+        assert obs.pixels is not None
+        X = (p + S.P_tag @ R.T) @ S.D_true[:, :3].T + S.D_true[:, 3]
+        ref, _ = cv2.projectPoints(X, np.zeros(3), np.zeros(3), S.K_true, np.array(LENS))
+        raw_err.append(obs.pixels - ref.reshape(-1, 2))
+        pin, _ = project(S.K_true, S.D_true, p + S.P_tag @ R.T)
+        pin_err.append(S.lens.to_controller(obs.pixels) - pin)
+    assert np.sqrt(np.mean(np.square(raw_err))) < 0.05
+    assert np.sqrt(np.mean(np.square(pin_err))) < 0.06

@@ -12,6 +12,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from clhbvs.camera import undistort
 from clhbvs.vision.tag import TagTexture
 
 
@@ -76,6 +77,29 @@ class Renderer:
         )
         img[y0:y1, x0:x1] = cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
         return img
+
+
+def distortion_maps(K, dist, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """cv2.remap maps that turn a pinhole frame of K into the frame the lens ``dist`` forms:
+    raw pixel (u, v) takes the pinhole image at undistort(K, dist, (u, v))."""
+    u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
+    src = undistort(K, dist, np.c_[u.ravel(), v.ravel()])
+    return (
+        src[:, 0].reshape(height, width).astype(np.float32),
+        src[:, 1].reshape(height, width).astype(np.float32),
+    )
+
+
+def through_lens(img: np.ndarray, maps, background: int) -> np.ndarray:
+    """The pinhole frame as the lens forms it (maps from distortion_maps)."""
+    return cv2.remap(
+        img,
+        maps[0],
+        maps[1],
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=int(background),
+    )
 
 
 @lru_cache(maxsize=1)

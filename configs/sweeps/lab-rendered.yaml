@@ -1,11 +1,10 @@
-# lab.yaml with the rendered camera (features detected in synthesised images, 2 grey levels of
-# noise, MJPEG at quality 80) instead of Gaussian pixel noise; no lens distortion (the rendered
-# model does not render it yet). CL-HBVS and the calibrated baseline, 5 seeds = 10 runs.
+# lab.yaml with the rendered camera: features detected in synthesised images (through the
+# lab's distorted lens, 2 grey levels of noise, MJPEG at quality 80) instead of Gaussian pixel
+# noise. CL-HBVS and the calibrated baseline, 5 seeds = 10 runs.
 #   clhbvs sweep configs/sweeps/lab-rendered.yaml --workers 2
 base: ../lab.yaml
 name: lab-rendered
-set: [camera.model=rendered, "camera.distortion=[0, 0, 0, 0, 0]", camera.sensor.jpeg_quality=80,
-      camera.log_images_every=0]
+set: [camera.model=rendered, camera.sensor.jpeg_quality=80, camera.log_images_every=0]
 grid:
   estimator.kind: [composite, fixed]
   seed: [0, 1, 2, 3, 4]
