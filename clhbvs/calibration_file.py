@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -27,4 +28,32 @@ def load_calibration(path: str | Path) -> np.ndarray:
         raise ValueError(f"{path}: not a calibration file ({type(exc).__name__}: {exc})") from None
     if D.shape != (3, 4) or not np.all(np.isfinite(D)):
         raise ValueError(f"{path}: D_ref must be 3×4 finite numbers, got shape {D.shape}")
+    check_extrinsics(D, str(path))
     return D
+
+
+ORTHONORMAL_TOL = 1e-3  # ‖RᵀR − I‖ a calibrated rotation block may show (rounding, a fit)
+
+
+def check_extrinsics(D: np.ndarray, source: str) -> None:
+    """D = [R_cam_base, t_cam_base] must be a camera pose: R a rotation (orthonormal within
+    ORTHONORMAL_TOL, det +1) and d34 > 0 (the base origin in front of the camera, as the robot
+    must be for the camera to see its hand). ValueError names the source and the defect."""
+    R = D[:, :3]
+    dev = float(np.linalg.norm(R.T @ R - np.eye(3)))
+    if dev > ORTHONORMAL_TOL:
+        raise ValueError(
+            f"{source}: D_ref's rotation block is not a rotation (‖RᵀR − I‖ = {dev:.3g} > "
+            f"{ORTHONORMAL_TOL:g})"
+        )
+    if np.linalg.det(R) < 0:
+        raise ValueError(f"{source}: D_ref's rotation block is a reflection (det < 0)")
+    if D[2, 3] <= 0:
+        raise ValueError(
+            f"{source}: d34 = {D[2, 3]:.4g} ≤ 0 puts the robot's base behind the camera"
+        )
+
+
+def file_digest(path: str | Path) -> str:
+    """sha256 of a file's bytes (hex)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

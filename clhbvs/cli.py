@@ -389,7 +389,10 @@ def compare(
         for kind in baseline_kinds():
             if runs[0].config.estimator.kind == kind:
                 continue
-            path, reused = find_or_run_variant(run_dirs[0], kind)
+            try:
+                path, reused = find_or_run_variant(run_dirs[0], kind)
+            except ConfigError as exc:
+                _fail(f"{kind} baseline of {run_dirs[0]}: {exc}")
             typer.echo(f"{'reusing' if reused else 'ran'} {kind} baseline: {path}")
             runs.append(_load_run_or_exit(path))
     out = out or (run_dirs[0] / "compare")

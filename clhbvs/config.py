@@ -7,6 +7,7 @@ field path (``estimator.theta0``) or the file. Loading and overrides: config_io.
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -17,6 +18,7 @@ from pydantic import (
     model_validator,
 )
 
+from clhbvs.calibration_file import file_digest
 from clhbvs.estimators import ESTIMATORS
 from clhbvs.sensing import CAMERA_MODELS
 
@@ -123,12 +125,29 @@ class TargetLostConfig(_Model):
 class CalibrationConfig(_Model):
     """Where the calibrated D̂_r and K̂ come from (a lab's ViSP-style calibration)."""
 
+    @model_validator(mode="before")
+    @classmethod
+    def _resolve_file(cls, data: Any) -> Any:
+        """A relative ``file`` becomes absolute (from the working directory, now) and its
+        content hash is recorded, so that the config means the same file wherever it is
+        read again (a baseline run later, from another folder)."""
+        if not isinstance(data, dict) or not isinstance(data.get("file"), str):
+            return data
+        path = Path(data["file"]).expanduser()
+        data = {**data, "file": str(path if path.is_absolute() else Path.cwd() / path)}
+        if data.get("file_sha256") is None and Path(data["file"]).is_file():
+            data["file_sha256"] = file_digest(data["file"])
+        return data
+
     rotation_error_deg: NonNegFloat = 1.0
     translation_error_m: NonNegFloat = 0.02
     seed: Annotated[int, Field(strict=True, ge=0)] = 0  # the perturbation's own seed
-    # a calibration.yaml written by `clhbvs calibrate` (path relative to the working directory);
-    # when set, it replaces the synthetic perturbation above
+    # a calibration.yaml written by `clhbvs calibrate` (a relative path is taken from the working
+    # directory when the config is loaded and stored resolved); it replaces the perturbation
     file: str | None = None
+    # sha256 of that file, filled in when the config is loaded: a run and its baselines use
+    # exactly this content (a file changed since is refused)
+    file_sha256: str | None = None
     # where D̂_r comes from when no file is given: the seeded perturbation above, or the
     # calibration procedure of `clhbvs calibrate` run in this lab (rendered images with the
     # camera's sensor effects, K̂, the arm's joint noise and offsets), cached per lab

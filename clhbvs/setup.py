@@ -9,7 +9,7 @@ import numpy as np
 
 from clhbvs._pybullet import pb
 from clhbvs.calibration import procedure_calibration
-from clhbvs.calibration_file import load_calibration
+from clhbvs.calibration_file import file_digest, load_calibration
 from clhbvs.camera import Lens, project, tag_facing_camera, theta_from_D
 from clhbvs.config import ConfigError, ExperimentConfig
 from clhbvs.estimators import initial_theta
@@ -58,9 +58,16 @@ def _calibrated_extrinsics(cfg: ExperimentConfig, scene: Scene) -> np.ndarray:
     cal = cfg.calibration
     if cal.file is not None:
         try:
-            return load_calibration(cal.file)
+            D = load_calibration(cal.file)
         except ValueError as exc:
             raise ConfigError(f"calibration.file: {exc}") from None
+        if cal.file_sha256 is not None and file_digest(cal.file) != cal.file_sha256:
+            raise ConfigError(
+                f"calibration.file: {cal.file} is not the file this config was made with "
+                f"(its sha256 is {file_digest(cal.file)[:12]}…, the config records "
+                f"{cal.file_sha256[:12]}…)"
+            )
+        return D
     if cal.source == "procedure":
         return procedure_calibration(cfg, scene)
     return calibrated_reference(
@@ -140,6 +147,12 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
     # desired features: through D̂_r, what a user knows (or the truth, the idealised study)
     D_desired = D_ref if cfg.trajectory.desired_through == "reference" else D_true
     _, z_ref = project(K, D_desired, P_ref_base[:1])
+    _, z_cal = project(K, D_ref, P_ref_base)
+    if np.any(z_cal <= 0):
+        raise ConfigError(
+            "calibration: D̂_r puts the reference tag behind the camera (depths "
+            f"{np.round(z_cal, 3).tolist()} m): it is not a calibration of this camera"
+        )
     n_r = _plane_normal(cfg, K, D_desired, P_tag, traj, p_ref)
     _check_start(cfg, K_true, D_true, T_hand_tag, P_tag, traj)
     return Setup(

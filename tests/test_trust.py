@@ -306,3 +306,91 @@ def test_no_pybullet_banner_and_stderr_still_works():
     res = subprocess.run([CLHBVS, "validate", str(PAPER)], capture_output=True, text=True)
     assert res.returncode == 0 and "pybullet build time" not in res.stderr + res.stdout
     assert ": ok (" in res.stdout
+
+
+# ---- issue 16, round 2 --------------------------------------------------------------------
+
+
+def _calibration_file(path, D):
+    path.write_text(yaml.safe_dump({"D_ref": np.asarray(D).tolist()}))
+    return path
+
+
+@pytest.mark.parametrize(
+    "defect, message",
+    [
+        ("zeros", "not a rotation"),
+        ("negative_d34", "d34 = -1.5"),
+        ("sheared", "not a rotation"),
+        ("reflection", "reflection"),
+        ("behind", "behind the camera"),
+    ],
+)
+def test_calibration_files_are_validated(tmp_path, defect, message):
+    """16.2: a calibration file that is not a camera pose is refused, naming the problem."""
+    from conftest import tiny_dict
+
+    from clhbvs.config_io import build_config
+    from clhbvs.setup import build_setup
+
+    d = tiny_dict()
+    S = build_setup(build_config(d, "x"))
+    D = S.D_true.copy()
+    if defect == "zeros":
+        D = np.zeros((3, 4))
+    elif defect == "negative_d34":
+        D[2, 3] = -1.5
+    elif defect == "sheared":
+        D[:, :3] = D[:, :3] @ np.array([[1, 0.1, 0], [0, 1, 0], [0, 0, 1.0]])
+    elif defect == "reflection":
+        D[:, :3] = -D[:, :3]
+        D[:, 3] = -D[:, 3]
+        D[2, 3] = abs(D[2, 3])
+    elif defect == "behind":  # a proper pose, d34 > 0, but the tag's plane behind the camera
+        D[2, 3] = 0.2
+    d["calibration"]["file"] = str(_calibration_file(tmp_path / "c.yaml", D))
+    with pytest.raises(ConfigError, match=message):
+        build_setup(build_config(d, "x"))
+
+
+def test_a_relative_calibration_file_means_the_file_the_run_used(tmp_path, monkeypatch):
+    """16.1: a run made with a relative calibration.file in folder A; compare from folder B,
+    which holds another file of that name, builds the baselines from A's file (same d34); a
+    changed file is refused, not silently used."""
+    from conftest import tiny_dict
+
+    from clhbvs.config_io import build_config
+    from clhbvs.report.rundata import load_run
+    from clhbvs.setup import build_setup
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir(), b.mkdir()
+    D = build_setup(build_config(tiny_dict(), "x")).D_true.copy()
+    D[2, 3] += 0.01
+    _calibration_file(a / "cal.yaml", D)
+    other = D.copy()
+    other[2, 3] = 1.5
+    _calibration_file(b / "cal.yaml", other)
+    d = tiny_dict()
+    d["duration_s"] = 1.0
+    d["calibration"]["file"] = "cal.yaml"
+    (a / "cfg.yaml").write_text(yaml.safe_dump(d))
+    monkeypatch.chdir(a)
+    res = runner.invoke(app, ["run", "cfg.yaml", "--runs-dir", str(tmp_path / "runs"), "-q"])
+    assert res.exit_code == 0, res.output
+    run = Path(res.output.strip().splitlines()[-1])
+    cfg = yaml.safe_load((run / "config.yaml").read_text())["calibration"]
+    assert cfg["file"] == str(a / "cal.yaml") and len(cfg["file_sha256"]) == 64
+    monkeypatch.chdir(b)
+    res = runner.invoke(app, ["compare", str(run)])
+    assert res.exit_code == 0, res.output
+    for r in load_run(run).path.parent.iterdir():
+        if r != run and (r / "log.mcap").is_file():
+            D_used = np.array(json.loads(load_run(r).setup["D_ref"]))
+            assert np.allclose(D_used, D)  # A's file, not B's
+    _calibration_file(a / "cal.yaml", other)  # the file changes after the run
+    for r in run.parent.iterdir():  # no baseline to reuse: they must be made again
+        if r != run:
+            shutil.rmtree(r)
+    res = runner.invoke(app, ["compare", str(run), "--out", str(tmp_path / "c2")])
+    assert res.exit_code == 2 and "not the file this config was made with" in res.output
