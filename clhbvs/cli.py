@@ -291,6 +291,8 @@ def sweep(
             "they ran); they are kept but left out of sweep.csv. --out DIR starts afresh.",
             err=True,
         )
+    workers = max(1, min(workers, n_todo))  # no idle processes
+    typer.echo(f"{len(jobs)} jobs, {n_todo} to run on {workers} worker(s)", err=True)
     count, t0 = {"n": 0}, time.monotonic()
     if 0 < n_todo < len(jobs):
         typer.echo(f"{len(jobs) - n_todo} of {len(jobs)} jobs already done: resuming", err=True)

@@ -42,7 +42,24 @@ def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = Fal
     return loader.construct_mapping(node, deep=deep)
 
 
+def _no_base_60(node: yaml.ScalarNode, value) -> None:
+    """YAML 1.1 reads 1:30 as 90 and 1:00:00 as 3600 (base 60): refuse, it is never meant."""
+    if ":" in str(node.value):
+        raise ConfigError(
+            f"line {node.start_mark.line + 1}: {node.value!r} is read by YAML 1.1 as a base-60 "
+            f"number ({value:g}); write the number itself, or quote it"
+        )
+
+
+def _construct_float(loader: _Loader, node: yaml.ScalarNode) -> float:
+    value = yaml.SafeLoader.construct_yaml_float(loader, node)
+    _no_base_60(node, value)
+    return value
+
+
 def _construct_int(loader: _Loader, node: yaml.ScalarNode) -> int:
+    if ":" in str(node.value):
+        _no_base_60(node, yaml.SafeLoader.construct_yaml_int(loader, node))
     text = str(node.value).replace("_", "")
     digits = text.lstrip("+-")
     if len(digits) > 1 and digits.startswith("0") and digits[1:2].isdigit():
@@ -56,6 +73,7 @@ def _construct_int(loader: _Loader, node: yaml.ScalarNode) -> int:
 
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 _Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+_Loader.add_constructor("tag:yaml.org,2002:float", _construct_float)
 
 
 def parse_yaml(text: str, source: str) -> Any:

@@ -31,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -94,11 +95,22 @@ def load_sweep(path: str | Path) -> tuple[dict, list[Job]]:
     if not base_path.is_file():
         raise ConfigError(f"{path}: base: {base_path} not found")
     base = parse_yaml(base_path.read_text(), str(base_path))
-    for ov in spec.get("set", []):
+    sets = spec.get("set", [])
+    if not isinstance(sets, list) or not all(isinstance(x, str) for x in sets):
+        raise ConfigError(f"{path}: set: a list of dotted.path=value overrides, got {sets!r}")
+    name = spec.get("name", "")
+    if (name and not re.fullmatch(r"[A-Za-z0-9_.-]+", str(name))) or str(name) in (".", ".."):
+        raise ConfigError(f"{path}: name: {name!r} must be letters, digits, _ . - (not . or ..)")
+    for ov in sets:
         base = apply_override(base, ov)
     base_cfg = build_config(base, str(base_path))
     theta_true = theta_from_D(build_setup(base_cfg).D_true)
     grid = spec.get("grid") or {}
+    if not isinstance(grid, dict):
+        raise ConfigError(f"{path}: grid: a mapping of dotted.path to a list of values")
+    for axis, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{path}: grid.{axis}: a non-empty list of values, got {values!r}")
     axes = list(grid)
     points = [dict(zip(axes, combo)) for combo in itertools.product(*(grid[a] for a in axes))]
     rand = spec.get("random") or {}

@@ -394,3 +394,48 @@ def test_a_relative_calibration_file_means_the_file_the_run_used(tmp_path, monke
             shutil.rmtree(r)
     res = runner.invoke(app, ["compare", str(run), "--out", str(tmp_path / "c2")])
     assert res.exit_code == 2 and "not the file this config was made with" in res.output
+
+
+@pytest.mark.parametrize("text", ["duration_s=1:30", "seed=1:00:00", "duration_s=1:30.5"])
+def test_base_60_numbers_are_refused(tiny_config_file, text):
+    """16.9: YAML 1.1 reads 1:30 as 90 (base 60); a config never means that."""
+    with pytest.raises(ConfigError, match="base-60"):
+        load_config(tiny_config_file, [text])
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"grid": {"seed": []}}, "grid.seed: a non-empty list"),
+        ({"grid": {"seed": 3}}, "grid.seed: a non-empty list"),
+        ({"set": "duration_s=2"}, "set: a list of dotted.path=value"),
+        ({"name": ".."}, "name: '..'"),
+        ({"name": "a/b"}, "name: 'a/b'"),
+    ],
+)
+def test_bad_sweep_files_are_refused(tmp_path, change, message):
+    """16.9: an empty or scalar grid, `set:` as a string, a name that leaves runs/sweeps."""
+    from clhbvs.sweep import load_sweep
+
+    spec = {"base": str(PAPER), "name": "s", "grid": {"seed": [0]}, **change}
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump(spec))
+    with pytest.raises(ConfigError, match=message):
+        load_sweep(p)
+
+
+def test_sweep_prints_its_job_count_and_caps_workers(tmp_path):
+    """16.6: the job count comes first; more workers than jobs start no idle processes."""
+    spec = {
+        "base": str(PAPER),
+        "name": "one",
+        "set": ["duration_s=0.5", "estimator.t_e_s=0.3", "estimator.tau_d_s=0.3"],
+        "grid": {"seed": [0]},
+    }
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump(spec))
+    res = runner.invoke(
+        app, ["sweep", str(p), "-j", "8", "--out", str(tmp_path / "o"), "--no-plots"]
+    )
+    assert res.exit_code == 0, res.output
+    assert "1 jobs, 1 to run on 1 worker(s)" in res.output
