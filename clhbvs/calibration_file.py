@@ -22,7 +22,7 @@ def load_calibration(path: str | Path) -> np.ndarray:
     if not path.is_file():
         raise ValueError(f"{path}: calibration file not found")
     try:
-        doc = yaml.safe_load(path.read_text())
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
         D = np.array(doc["D_ref"], float)
     except (yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: not a calibration file ({type(exc).__name__}: {exc})") from None

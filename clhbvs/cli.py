@@ -116,6 +116,7 @@ def run(
     ] = ProgressMode.auto,
 ) -> None:
     """Simulate CONFIG and write a run directory; its path is the last line printed."""
+    from clhbvs.rundir import RunsDirError
     from clhbvs.runner import run_to_dir
 
     progress_mode = progress_mode.value
@@ -146,7 +147,7 @@ def run(
         run_dir, metrics = run_to_dir(
             cfg, runs_dir, str(config), set_ or [], progress, rerun=not no_rerun
         )
-    except ConfigError as exc:
+    except (ConfigError, RunsDirError) as exc:
         _fail(str(exc))
     finally:
         if bar is not None:
@@ -319,7 +320,7 @@ def sweep(
     if not no_plots:
         typer.echo(f"plots: reading the logs of {len(jobs)} jobs …", err=True)
     aggregate(out, plots=not no_plots)
-    typer.echo((out / "summary.md").read_text())
+    typer.echo((out / "summary.md").read_text(encoding="utf-8"))
     typer.echo(str(out))
 
 
@@ -402,7 +403,7 @@ def compare(
         files, rows = do_compare(runs, out)
     except RunDirError as exc:
         _fail(str(exc))
-    typer.echo((out / "compare.md").read_text())
+    typer.echo((out / "compare.md").read_text(encoding="utf-8"))
     typer.echo(f"{len(files)} files in {out}")
 
 

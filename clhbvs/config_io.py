@@ -76,6 +76,19 @@ _Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 _Loader.add_constructor("tag:yaml.org,2002:float", _construct_float)
 
 
+def read_text(path: str | Path) -> str:
+    """A config's text, UTF-8 whatever the locale (a BOM is allowed); ConfigError for a file
+    that is not UTF-8 text."""
+    try:
+        return Path(path).read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{path}: not UTF-8 text (byte {exc.start}: {exc.object[exc.start : exc.start + 1]!r})"
+        ) from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
+
+
 def parse_yaml(text: str, source: str) -> Any:
     try:
         return yaml.load(text, Loader=_Loader)
@@ -168,7 +181,7 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> Experim
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
-    data = parse_yaml(path.read_text(), str(path))
+    data = parse_yaml(read_text(path), str(path))
     for ov in overrides or []:
         data = apply_override(data, ov)
     source = str(path) + (" (with --set overrides)" if overrides else "")

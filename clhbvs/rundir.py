@@ -28,10 +28,18 @@ PACKAGES = (
 )
 
 
+class RunsDirError(ValueError):
+    """The runs directory cannot hold a new run; the message names it and why."""
+
+
 def create_run_dir(root: str | Path, name: str) -> Path:
     """runs/<name>-<UTC timestamp>-<random suffix>/, created exclusively (never reused)."""
     root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        why = "it is a file" if root.is_file() else (exc.strerror or str(exc))
+        raise RunsDirError(f"--runs-dir {root}: cannot hold run directories ({why})") from None
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     for _ in range(100):
         path = root / f"{name}-{stamp}-{secrets.token_hex(3)}"
@@ -40,6 +48,10 @@ def create_run_dir(root: str | Path, name: str) -> Path:
             return path
         except FileExistsError:
             continue
+        except OSError as exc:
+            raise RunsDirError(
+                f"--runs-dir {root}: cannot create {path.name} ({exc.strerror})"
+            ) from None
     raise RuntimeError(f"could not create a unique run directory under {root}")
 
 

@@ -141,7 +141,7 @@ class StopOnSignals:
 def metrics_for_run(run_dir: str | Path) -> dict:
     """(Re)compute metrics.json from the run's log and manifest alone."""
     run_dir = Path(run_dir)
-    manifest = json.loads((run_dir / "manifest.json").read_text())
+    manifest = json.loads((run_dir / "manifest.json").read_text(encoding="utf-8"))
     log_path = run_dir / LOG_NAME
     meta = read_metadata(log_path)
     metrics = {
@@ -167,8 +167,8 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
     identical one (same resolved config but the name, made by the same code: git commit, diff
     and package versions) exists beside it, else run now.  Returns (directory, reused)."""
     run_dir = Path(run_dir)
-    base = yaml.safe_load((run_dir / "config.yaml").read_text())
-    code = _code_version(json.loads((run_dir / "manifest.json").read_text()))
+    base = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8"))
+    code = _code_version(json.loads((run_dir / "manifest.json").read_text(encoding="utf-8")))
     variant = {
         **base,
         "name": f"{base['name']}-{kind}",
@@ -183,8 +183,8 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
         if other == run_dir or not (cfg_file.is_file() and man_file.is_file()):
             continue
         try:
-            data = run_config(yaml.safe_load(cfg_file.read_text()), str(cfg_file))
-            manifest = json.loads(man_file.read_text())
+            data = run_config(yaml.safe_load(cfg_file.read_text(encoding="utf-8")), str(cfg_file))
+            manifest = json.loads(man_file.read_text(encoding="utf-8"))
         except (yaml.YAMLError, json.JSONDecodeError, OSError, ConfigError):
             continue
         if (

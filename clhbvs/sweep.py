@@ -41,7 +41,7 @@ import yaml
 
 from clhbvs.camera import theta_from_D
 from clhbvs.config import ConfigError
-from clhbvs.config_io import apply_override, build_config, config_to_yaml, parse_yaml
+from clhbvs.config_io import apply_override, build_config, config_to_yaml, parse_yaml, read_text
 from clhbvs.rundir import atomic_write_json
 from clhbvs.runner import run_into_dir
 from clhbvs.setup import build_setup
@@ -85,7 +85,7 @@ def load_sweep(path: str | Path) -> tuple[dict, list[Job]]:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: sweep file not found")
-    spec = parse_yaml(path.read_text(), str(path))
+    spec = parse_yaml(read_text(path), str(path))
     if not isinstance(spec, dict) or "base" not in spec:
         raise ConfigError(f"{path}: a sweep needs `base:` (the config it varies)")
     unknown = set(spec) - {"base", "name", "seed", "set", "cases", "grid", "random"}
@@ -94,7 +94,7 @@ def load_sweep(path: str | Path) -> tuple[dict, list[Job]]:
     base_path = (path.parent / spec["base"]).resolve()
     if not base_path.is_file():
         raise ConfigError(f"{path}: base: {base_path} not found")
-    base = parse_yaml(base_path.read_text(), str(base_path))
+    base = parse_yaml(read_text(base_path), str(base_path))
     sets = spec.get("set", [])
     if not isinstance(sets, list) or not all(isinstance(x, str) for x in sets):
         raise ConfigError(f"{path}: set: a list of dotted.path=value overrides, got {sets!r}")
@@ -175,7 +175,7 @@ def job_done(job_dir: Path) -> bool:
     if not m.is_file():
         return False
     try:
-        return json.loads(m.read_text()).get("status") in ("completed", "failed")
+        return json.loads(m.read_text(encoding="utf-8")).get("status") in ("completed", "failed")
     except json.JSONDecodeError:
         return False
 

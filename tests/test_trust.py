@@ -439,3 +439,55 @@ def test_sweep_prints_its_job_count_and_caps_workers(tmp_path):
     )
     assert res.exit_code == 0, res.output
     assert "1 jobs, 1 to run on 1 worker(s)" in res.output
+
+
+@pytest.mark.parametrize("content", [b"\x00\x01\xffbinary", "name: caf\xe9\n".encode("latin-1")])
+def test_config_files_that_are_not_utf8_text_exit_2(tmp_path, content):
+    """16.8: a binary or Latin-1 config: exit 2 naming the file, not a traceback."""
+    p = tmp_path / "c.yaml"
+    p.write_bytes(content)
+    res = runner.invoke(app, ["validate", str(p)])
+    assert res.exit_code == 2 and "not UTF-8 text" in res.output and str(p) in res.output
+
+
+def test_the_shipped_configs_load_in_a_c_locale(tmp_path):
+    """16.8: a pure-ASCII locale (C, UTF-8 mode off) reads configs/paper.yaml (its comments
+    are UTF-8)."""
+    env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0", "PYTHONIOENCODING": ""}
+    res = subprocess.run(
+        [sys.executable, "-m", "clhbvs.cli", "validate", str(PAPER)],
+        capture_output=True,
+        env=env,
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stderr.decode("utf-8", "replace")
+
+
+def test_runs_dir_that_is_a_file_exits_2(tiny_config_file, tmp_path):
+    """16.8: --runs-dir naming a file: exit 2 naming it, nothing else written."""
+    f = tmp_path / "afile"
+    f.write_text("x")
+    res = runner.invoke(app, ["run", str(tiny_config_file), "--runs-dir", str(f), "-q"])
+    assert res.exit_code == 2 and "--runs-dir" in res.output and "is a file" in res.output
+    assert f.read_text() == "x"
+
+
+@pytest.mark.parametrize("metrics", ["{not json", "[1, 2, 3]"])
+def test_plot_with_a_damaged_metrics_json_warns_and_plots(tmp_path, metrics):
+    """16.8: plot with a corrupt or list-valued metrics.json: a warning, the figures from the
+    log (metrics recomputed), exit 0."""
+    from conftest import tiny_dict
+
+    d = tiny_dict()
+    d["duration_s"] = 1.0
+    cfg = tmp_path / "t.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+    res = runner.invoke(
+        app, ["run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--no-rerun"]
+    )
+    run = Path(res.output.strip().splitlines()[-1])
+    (run / "metrics.json").write_text(metrics)
+    res = runner.invoke(app, ["plot", str(run)])
+    assert res.exit_code == 0, res.output
+    assert "warning:" in res.output and "metrics recomputed from the log" in res.output
+    assert (run / "figures" / "table1.md").is_file()

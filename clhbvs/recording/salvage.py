@@ -150,7 +150,7 @@ def salvage_run_dir(run_dir: str | Path, log_name: str = "log.mcap") -> tuple[Sa
     log.replace(damaged)
     tmp.replace(log)
     manifest_file = run_dir / "manifest.json"
-    manifest = json.loads(manifest_file.read_text())
+    manifest = json.loads(manifest_file.read_text(encoding="utf-8"))
     if manifest.get("status") == "running":
         manifest["status"], manifest["reason"] = "killed", "the process ended without finishing"
     manifest["salvage"] = {

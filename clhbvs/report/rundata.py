@@ -10,7 +10,7 @@ import numpy as np
 import yaml
 
 from clhbvs.config import ConfigError, ExperimentConfig
-from clhbvs.config_io import run_config
+from clhbvs.config_io import read_text, run_config
 from clhbvs.estimators import ESTIMATORS
 from clhbvs.metrics import compute_metrics, theta_ref_from_setup
 from clhbvs.recording import topics
@@ -75,13 +75,11 @@ def load_run(path: str | Path) -> RunData:
         if not f.is_file():
             raise RunDirError(f"{f}: missing ({path} is not a complete run directory)")
     try:
-        cfg = run_config(
-            yaml.safe_load(files["config.yaml"].read_text()), str(files["config.yaml"])
-        )
+        cfg = run_config(yaml.safe_load(read_text(files["config.yaml"])), str(files["config.yaml"]))
     except (ConfigError, yaml.YAMLError) as exc:
         raise RunDirError(f"{files['config.yaml']}: {exc}") from None
     try:
-        manifest = json.loads(files["manifest.json"].read_text())
+        manifest = json.loads(files["manifest.json"].read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise RunDirError(f"{files['manifest.json']}: not valid JSON ({exc})") from None
     notes: list[str] = []
@@ -100,7 +98,15 @@ def load_run(path: str | Path) -> RunData:
             ) from None
         notes.append(f"{report.summary()}; using the salvaged copy {salvaged}")
     metrics_file = path / "metrics.json"
-    metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+    metrics: dict = {}
+    if metrics_file.is_file():
+        try:
+            metrics = json.loads(metrics_file.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            notes.append(f"{metrics_file}: not valid JSON ({exc}); metrics recomputed from the log")
+        if not isinstance(metrics, dict):
+            notes.append(f"{metrics_file}: not a JSON object; metrics recomputed from the log")
+            metrics = {}
     tick, truth = log[topics.TICK], log[topics.GROUND_TRUTH]
     if len(tick["t"]) == 0:
         raise RunDirError(f"{files[LOG_NAME]}: holds no control tick")

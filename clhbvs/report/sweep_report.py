@@ -44,12 +44,16 @@ def _cell(v):
 
 def collect(out: Path) -> tuple[list[dict], list[str]]:
     """One row per job (overrides + metrics) and the grid axes, from sweep.json and the jobs."""
-    sweep = json.loads((out / "sweep.json").read_text())
+    sweep = json.loads((out / "sweep.json").read_text(encoding="utf-8"))
     axes = (["case"] if sweep["spec"].get("cases") else []) + list(sweep["spec"].get("grid") or {})
     rows = []
     for job in sweep["jobs"]:
         mfile = out / "jobs" / job["id"] / "metrics.json"
-        metrics = json.loads(mfile.read_text()) if mfile.is_file() else {"status": "pending"}
+        metrics = (
+            json.loads(mfile.read_text(encoding="utf-8"))
+            if mfile.is_file()
+            else {"status": "pending"}
+        )
         ok = (
             metrics.get("status") == "completed"
             and (metrics.get("theta_rel_error_final") or np.inf) < SUCCESS_REL_ERROR
