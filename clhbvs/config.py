@@ -212,7 +212,11 @@ class EstimatorConfig(_Model):
     rho: PosFloat = 3.0
     t_e_s: PosFloat = 25.0
     tau_d_s: PosFloat = 25.0
-    theta0: Annotated[list[FiniteFloat], Field(min_length=11, max_length=11)]
+    # θ holds rotation entries in [−1, 1] and a translation in m: |θ0_i| ≤ 1e3 is generous
+    theta0: Annotated[
+        list[Annotated[float, Field(strict=True, ge=-1e3, le=1e3, allow_inf_nan=False)]],
+        Field(min_length=11, max_length=11),
+    ]
     d34: Literal["reference", "truth"] | PosFloat = "reference"
     d34_scale: PosFloat = 1.0  # multiplies the chosen d34 (a deliberate prior error)
     # low-pass filter of the regressor (Φ, y) before it enters Ψ_e; 0 = the paper's raw law

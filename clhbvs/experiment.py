@@ -157,7 +157,13 @@ class ClosedLoop:
         theta_hat, d34 = self.est.theta_hat, self.est.d34  # those the law uses this tick
         obs, meas = self._measure(obs)
         if meas is not None:
-            xi = self._servo(t, q_read, qd9, kin_read, bx_image, obs.pixels, meas, des)
+            try:
+                xi = self._servo(t, q_read, qd9, kin_read, bx_image, obs.pixels, meas, des)
+            except (np.linalg.LinAlgError, FloatingPointError) as exc:
+                why = f"numerical failure at t = {t:.3f} s ({type(exc).__name__}: {exc})"
+                self.sink.write(Event(t, "estimate_diverged", why))
+                self.end("failed", why)
+                return None
         else:
             xi = self._hold(t, q_read, obs)
         if self.ended:

@@ -491,3 +491,41 @@ def test_plot_with_a_damaged_metrics_json_warns_and_plots(tmp_path, metrics):
     assert res.exit_code == 0, res.output
     assert "warning:" in res.output and "metrics recomputed from the log" in res.output
     assert (run / "figures" / "table1.md").is_file()
+
+
+def test_absurd_theta0_is_refused_and_a_numerical_failure_ends_the_run(tmp_path, monkeypatch):
+    """16.8: θ0 = 1e308 crashed mid-run with a traceback and no metrics. Now |θ0_i| ≤ 1e3 is
+    checked (exit 2, field named); a numerical failure inside the loop still ends the run as
+    failed, with an event, the reason and its metrics."""
+    from conftest import tiny_dict
+
+    import clhbvs.servo as servo
+
+    bad = tiny_dict()
+    bad["estimator"]["theta0"] = [1.0e308] + [1.0] * 10
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml.safe_dump(bad))
+    res = runner.invoke(app, ["validate", str(cfg)])
+    assert res.exit_code == 2 and "estimator.theta0.0" in res.output
+
+    calls = {"n": 0}
+    real = servo.hbvs_law
+
+    def failing(*a, **k):
+        calls["n"] += 1
+        if calls["n"] > 20:
+            raise np.linalg.LinAlgError("Eigenvalues did not converge")
+        return real(*a, **k)
+
+    monkeypatch.setattr(servo, "hbvs_law", failing)
+    d = tiny_dict()
+    d["duration_s"] = 2.0
+    good = tmp_path / "good.yaml"
+    good.write_text(yaml.safe_dump(d))
+    res = runner.invoke(app, ["run", str(good), "--runs-dir", str(tmp_path / "r"), "-q"])
+    assert res.exit_code == 1 and "numerical failure" in res.output
+    run = next((tmp_path / "r").iterdir())
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["status"] == "failed" and "LinAlgError" in metrics["reason"]
+    assert metrics["n_ticks"] == 20
+    assert read_events(run / "log.mcap")[-1]["event"] == "estimate_diverged"
