@@ -29,10 +29,16 @@ RRD_NAME = "recording.rrd"
 WALL_CLOCK_FIELDS = ("started_utc", "started_unix", "finished_utc", "wall_time_s", "host")
 
 
+# how a run was launched: manifest.json keeps it, the log does not (same experiment, same bytes)
+LAUNCH_FIELDS = ("command", "config_file", "overrides")
+
+
 def log_manifest(manifest: dict) -> dict:
-    """The manifest as stored in the MCAP: no wall-clock or host fields (the log stays
-    byte-reproducible) and no dirty diff (it can be large; manifest.json keeps it)."""
-    out = {k: v for k, v in manifest.items() if k not in WALL_CLOCK_FIELDS}
+    """The manifest as stored in the MCAP: no wall-clock or host fields and nothing of how the
+    run was launched (the log's bytes depend on the resolved experiment only), no dirty diff
+    (it can be large; manifest.json keeps it)."""
+    drop = (*WALL_CLOCK_FIELDS, *LAUNCH_FIELDS)
+    out = {k: v for k, v in manifest.items() if k not in drop}
     if isinstance(out.get("git"), dict):
         out["git"] = {k: v for k, v in out["git"].items() if k != "diff"}
     return out

@@ -112,6 +112,7 @@ def test_manifest_metadata_matches_file(rendered_run):
     meta = json.loads(read_metadata(rendered_run / "log.mcap")["manifest"]["json"])
     on_disk = json.loads((rendered_run / "manifest.json").read_text())
     assert meta == log_manifest(on_disk) and "started_utc" not in meta
+    assert "command" not in meta and "command" in on_disk
     assert "diff" not in meta["git"] and "diff" in on_disk["git"]
     assert meta["status"] == "completed" and meta["seed"] == 0
 

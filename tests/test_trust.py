@@ -529,3 +529,26 @@ def test_absurd_theta0_is_refused_and_a_numerical_failure_ends_the_run(tmp_path,
     assert metrics["status"] == "failed" and "LinAlgError" in metrics["reason"]
     assert metrics["n_ticks"] == 20
     assert read_events(run / "log.mcap")[-1]["event"] == "estimate_diverged"
+
+
+def test_the_log_depends_on_the_experiment_not_the_command_line(tmp_path, monkeypatch):
+    """16.10: another --runs-dir, an absolute instead of a relative config path, duration 1
+    written as 1.0: the same experiment, the same log.mcap bytes (manifest.json keeps the
+    command)."""
+    from conftest import tiny_dict
+
+    d = tiny_dict()
+    d["duration_s"] = 1
+    (tmp_path / "t.yaml").write_text(yaml.safe_dump(d))
+    monkeypatch.chdir(tmp_path)
+    logs = []
+    for cfg, runs, sets in (
+        ("t.yaml", "runs-a", []),
+        (str(tmp_path / "t.yaml"), str(tmp_path / "runs-b"), ["--set", "duration_s=1.0"]),
+    ):
+        res = runner.invoke(app, ["run", cfg, "--runs-dir", runs, "-q", "--no-rerun", *sets])
+        assert res.exit_code == 0, res.output
+        run = Path(res.output.strip().splitlines()[-1])
+        logs.append((run / "log.mcap").read_bytes())
+        assert json.loads((run / "manifest.json").read_text())["config_file"] == cfg
+    assert logs[0] == logs[1]
