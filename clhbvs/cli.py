@@ -219,12 +219,16 @@ def calibrate(
     from clhbvs.calibration import calibrate as do_calibrate
     from clhbvs.calibration import write_calibration
 
+    if out.is_dir() or not out.parent.is_dir():
+        _fail(f"--out {out}: {'is a directory' if out.is_dir() else 'its folder does not exist'}")
     cfg, setup = _load(config, set_)
     try:
         rng = np.random.default_rng([cfg.seed, 31337])
         result = do_calibrate(cfg, poses, rng, method.value)
     except RuntimeError as exc:
         _fail(str(exc), 1)
+    if result.n_poses < poses:  # the reachable, visible poses ran out before M
+        typer.echo(f"warning: {result.n_poses} usable poses of the {poses} asked for", err=True)
     truth = result.errors_against(setup.D_true)
     write_calibration(out, result, cfg, truth)
     typer.echo(

@@ -552,3 +552,14 @@ def test_the_log_depends_on_the_experiment_not_the_command_line(tmp_path, monkey
         logs.append((run / "log.mcap").read_bytes())
         assert json.loads((run / "manifest.json").read_text())["config_file"] == cfg
     assert logs[0] == logs[1]
+
+
+def test_calibrate_out_must_be_a_file_path(tiny_config_file, tmp_path):
+    """16.8: `calibrate --out` naming a directory (or a missing folder): exit 2, no temp file."""
+    res = runner.invoke(app, ["calibrate", str(tiny_config_file), "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "is a directory" in res.output
+    assert not [f for f in tmp_path.iterdir() if f.name.startswith(".")]
+    res = runner.invoke(
+        app, ["calibrate", str(tiny_config_file), "--out", str(tmp_path / "no/c.yaml")]
+    )
+    assert res.exit_code == 2 and "does not exist" in res.output
