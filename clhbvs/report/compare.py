@@ -19,12 +19,14 @@ SAME_CAMERA = ("width_px", "height_px", "fps", "K", "position_m", "look_at_m")
 TABLE_COLUMNS = [
     ("run", "run"),
     ("method", "method"),
-    ("pixel_error_rms_steady", "pixel RMS, t ≥ 30 s (px)"),
-    ("pixel_error_max_steady", "pixel max, t ≥ 30 s (px)"),
+    ("pixel_error_rms_steady", "pixel RMS, steady (px)"),
+    ("pixel_error_true_rms_steady", "true pixel RMS, steady (px)"),
+    ("pixel_error_max_steady", "pixel max, steady (px)"),
     ("rotation_error_mean_steady", "mean ‖e_ω‖ (rad)"),
     ("depth_tracking_error_max_steady_m", "max |z − z_d| (m)"),
     ("depth_estimation_error_max_steady_m", "max |ẑ − z| (m)"),
     ("theta_rel_error_final", "final ‖θ̃‖/‖θ‖"),
+    ("theta_rel_error_vs_reference_final", "final ‖θ̂ − θ̂_r‖/‖θ̂_r‖"),
     ("theta_convergence_time_s", "θ convergence (< 1 %) (s)"),
     ("eps_p_mean_after_te", "mean ‖ε_p‖ after T_e"),
 ]
