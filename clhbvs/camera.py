@@ -150,7 +150,7 @@ class Lens:
         self.K_true, self.K_hat = np.asarray(K_true, float), np.asarray(K_hat, float)
         self.dist_true, self.dist_hat = list(dist_true), list(dist_hat)
         self._raw = any(self.dist_true)
-        self._undistort = any(self.dist_hat)
+        self.undistorts = any(self.dist_hat)  # False: to_controller is the identity
 
     def raw(self, pix_ideal: np.ndarray) -> np.ndarray:
         """Ideal pinhole pixels of K_true → the raw image's pixels."""
@@ -158,4 +158,4 @@ class Lens:
 
     def to_controller(self, pix_raw: np.ndarray) -> np.ndarray:
         """Raw pixels → the controller's undistorted pixels (K̂'s pinhole frame)."""
-        return undistort(self.K_hat, self.dist_hat, pix_raw) if self._undistort else pix_raw
+        return undistort(self.K_hat, self.dist_hat, pix_raw) if self.undistorts else pix_raw

@@ -43,7 +43,7 @@ from clhbvs.robot import JointReading, Panda
 from clhbvs.sensing import Observation, encode_image, make_camera
 from clhbvs.servo import control_law_tick, learning_tick, make_gains
 from clhbvs.setup import Setup, build_setup
-from clhbvs.supervision import COND_WARN, FaultLog, TargetLostPolicy, diverged
+from clhbvs.supervision import COND_WARN, DivergenceGuard, FaultLog, TargetLostPolicy
 from clhbvs.trajectory import desired_features
 
 LINK_TF_EVERY = 3  # robot link frames are logged at 10 Hz (for viewers); the rest every tick
@@ -95,6 +95,7 @@ class ClosedLoop:
         self.lost = TargetLostPolicy(cfg.target_lost, self.dt)
         self.detector = ChangeDetector(self.dt, threshold=e.change_threshold)
         self.faults = FaultLog(self.sink)
+        self.diverged = DivergenceGuard(S.theta0)
         self.theta_true = theta_from_D(S.D_true)
         self.theta_ref, self.d34_ref = theta_from_D(S.D_ref), float(S.D_ref[2, 3])
         self.cam_tf = camera_frame("camera", S.D_true)
@@ -113,7 +114,6 @@ class ClosedLoop:
         self.joints = JointReading(r.joint_noise_std_rad, r.joint_offset_std_rad, cfg.seed)
         c = cfg.camera
         self.exposure = Exposure(c.latency_s, c.sensor.exposure_s, cfg.physics_hz)
-        self.latency_steps = self.exposure.latency
         self.joints.connect(cfg.physics_hz, S.T_hand_tag, twin=self.exposure.active)
         self.exposure.attach(self.robot)
         self.sink.write(CameraInfo(0.0, S.K, c.width_px, c.height_px))
@@ -185,7 +185,7 @@ class ClosedLoop:
             psi_min_eig=self.est.psi_min_eig,
             window_frozen=float(self.est.window.frozen),
             target_visible=float(meas is not None),
-            t_exposure=t - self.latency_steps / self.cfg.physics_hz,
+            t_exposure=t - self.exposure.latency / self.cfg.physics_hz,
         )
         self.sink.write(rec)
         self.sink.write(self._truth(t, k, kin, obs))
@@ -199,7 +199,7 @@ class ClosedLoop:
     def _exposure(self, q9, kin, kin_read):
         """(the true kinematics when this tick's image was exposed, latency_s ago; Q_e there as
         the controller knows it, for the estimator to pair with the image)."""
-        if not self.latency_steps:
+        if not self.exposure.latency:
             return kin, kin_read.bx
         q_exp = self.exposure.mid(q9)
         kin_exp = self.joints.twin.kinematics_at(q_exp)
@@ -244,7 +244,8 @@ class ClosedLoop:
         """(observation in the controller's pixels — undistorted with K̂ —, pose measurement
         or None when the target is lost or degenerate)."""
         lens = self.S.lens
-        obs = obs.through(lens.to_controller)
+        if lens.undistorts:
+            obs = obs.through(lens.to_controller)
         if obs.pixels is None:
             return obs, None
         try:
@@ -266,7 +267,7 @@ class ClosedLoop:
         cond = f"cond(Ĵ_p) = {law.cond:.3g}"
         self.faults.update(t, "ill_conditioned_jacobian", law.cond > COND_WARN, cond)
         xi = learning_tick(K, est, t, pix, e_v, kin, qd9[:7], law, bx_image)
-        if diverged(est.theta_hat, self.S.theta0):
+        if self.diverged(est.theta_hat):
             norm = np.linalg.norm(est.theta_hat)
             why = (
                 f"the estimate diverged at t = {t:.3f} s (‖θ̂‖ = {norm:.3g}); "
@@ -308,7 +309,7 @@ class ClosedLoop:
 
     def _depth_now(self, kin, obs: Observation) -> float:
         """The true depth of Q_e at the tick (the image's is latency_s older)."""
-        if not self.latency_steps:
+        if not self.exposure.latency:
             return float(obs.depths_true[0])
         return float(project(self.S.K_true, self.camera.D, kin.bx[None, :3])[1][0])
 

@@ -31,12 +31,18 @@ class FaultLog:
             self.sink.write(Event(t, name if on else f"{name}_cleared", text if on else ""))
 
 
-def diverged(theta_hat: np.ndarray, theta0: np.ndarray) -> bool:
-    """The estimate is not finite, or ran away from θ̂(0) by more than DIVERGED·max(1, ‖θ̂(0)‖)."""
-    if not np.all(np.isfinite(theta_hat)):
-        return True
-    scale = max(1.0, float(np.linalg.norm(theta0)))
-    return bool(np.linalg.norm(theta_hat - theta0) > DIVERGED * scale)
+class DivergenceGuard:
+    """Whether the estimate is not finite, or ran away from θ̂(0) by more than
+    DIVERGED·max(1, ‖θ̂(0)‖) (the bound is fixed once per run)."""
+
+    def __init__(self, theta0: np.ndarray):
+        self.theta0 = np.asarray(theta0, float)
+        self.bound = DIVERGED * max(1.0, float(np.linalg.norm(self.theta0)))
+
+    def __call__(self, theta_hat: np.ndarray) -> bool:
+        if not np.all(np.isfinite(theta_hat)):
+            return True
+        return bool(np.linalg.norm(theta_hat - self.theta0) > self.bound)
 
 
 class TargetLostPolicy:

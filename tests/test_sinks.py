@@ -92,4 +92,6 @@ def test_forward_passes_everything_once_in_order(recorded):
 
 def test_base_sink_ignores_everything(recorded):
     _, _, mem = recorded
-    replay(mem, Sink())  # a no-op, and no error for any record type
+    sink = Sink()
+    replay(mem, sink)  # a no-op, and no error for any record type
+    assert vars(sink) == {}  # it keeps nothing
