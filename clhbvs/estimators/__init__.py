@@ -45,7 +45,7 @@ class EstimatorKind:
 ESTIMATORS: dict[str, EstimatorKind] = {
     "composite": EstimatorKind(CompositeLearning, "CL-HBVS", "config"),
     "fixed": EstimatorKind(CalibratedReference, "calibrated (ViSP-style)", "reference", True),
-    # γ = 50: the best of configs/sweeps/gradient-gain.yaml (0.4 … 250; 250 diverges)
+    # γ = 50: the best of configs/sweeps/gradient-gain.yaml (0.4 … 250, 5 seeds; 250 diverges)
     "gradient": EstimatorKind(
         GradientAdaptive, "adaptive HBVS (gradient)", "config", True, {"gamma": 50.0}
     ),
