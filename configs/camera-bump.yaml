@@ -53,7 +53,7 @@ estimator:
   regressor_filter_s: 0.3
   change_detection: true
   scale_recovery: true     # the bump also changes d34: recover the scale after each freeze
-  scale_delay_s: 2.0  # low-pass (Φ, y) before Ψ_e: cuts the noise bias (0 = raw law)
+  scale_delay_s: 2.0
 
 trajectory:
   # Q_e in the base frame; three sub-tasks between waypoints at 0 / 30 / 60 / 100 s

@@ -50,7 +50,7 @@ estimator:
   regressor_filter_s: 0.3
   window: excitation
   sigma: 4.5
-  window_timeout_s: 70.0   # fallback: freeze anyway after 70 s  # low-pass (Φ, y) before Ψ_e: cuts the noise bias (0 = raw law)
+  window_timeout_s: 70.0   # fallback: freeze anyway after 70 s
 
 trajectory:
   # Q_e in the base frame; three sub-tasks between waypoints at 0 / 30 / 60 / 100 s

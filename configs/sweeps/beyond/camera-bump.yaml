@@ -1,0 +1,10 @@
+# Beyond the paper, 3: a camera knocked at 40 s; change detection + scale recovery against the
+# paper's law, 5 seeds.
+#   clhbvs sweep configs/sweeps/beyond/camera-bump.yaml --workers 2
+base: ../../camera-bump.yaml
+name: beyond-camera-bump
+cases:
+  paper: [estimator.change_detection=false, estimator.scale_recovery=false]
+  + change detection + scale recovery: []
+grid:
+  seed: [0, 1, 2, 3, 4]
