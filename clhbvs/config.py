@@ -232,6 +232,12 @@ class EstimatorConfig(_Model):
     # beyond the paper: restart learning when the prediction error ε_p says the camera moved
     change_detection: Annotated[bool, Field(strict=True)] = False
     change_threshold: PosFloat = 6.0
+    # kind ml (beyond the paper): ξ from the maximum-likelihood pose D = [R t] of the pixels of
+    # the tag's four corners (tag) or of Q_e only (qe); d34 estimated with it, or given (the
+    # configured d34); one Levenberg–Marquardt step on all data every ml_every_ticks ticks
+    ml_points: Literal["tag", "qe"] = "tag"
+    ml_d34: Literal["estimate", "given"] = "estimate"
+    ml_every_ticks: Annotated[int, Field(strict=True, ge=1, le=1000)] = 3
 
     @field_validator("window", mode="before")
     @classmethod

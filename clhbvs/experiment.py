@@ -148,7 +148,7 @@ class ClosedLoop:
         kin = self.robot.kinematics(q9)  # the truth: where the tag is
         q_read, kin_read = self.joints.read(q9, kin)  # what the controller knows
         self._write_frames(k, t, kin)
-        kin_exp, bx_image = self._exposure(q9, kin, kin_read)
+        kin_exp, kin_image = self._exposure(q9, kin, kin_read)
         obs = self.camera.observe(kin_exp.bx[:3], kin_exp.R_base_tag, self._motion(q9))
         every = self.cfg.camera.log_images_every
         if obs.image is not None and every and k % every == 0:
@@ -158,7 +158,7 @@ class ClosedLoop:
         obs, meas = self._measure(obs)
         if meas is not None:
             try:
-                xi = self._servo(t, q_read, qd9, kin_read, bx_image, obs.pixels, meas, des)
+                xi = self._servo(t, q_read, qd9, kin_read, kin_image, obs.pixels, meas, des)
             except (np.linalg.LinAlgError, FloatingPointError) as exc:
                 why = f"numerical failure at t = {t:.3f} s ({type(exc).__name__}: {exc})"
                 self.sink.write(Event(t, "estimate_diverged", why))
@@ -188,7 +188,7 @@ class ClosedLoop:
             t_exposure=t - self.exposure.latency / self.cfg.physics_hz,
         )
         self.sink.write(rec)
-        self.sink.write(self._truth(t, k, kin, obs))
+        self.sink.write(self._truth(t, k, kin, kin_exp, obs))
         self.sink.end_tick(t)
         # the estimator's events of this tick follow its end (each stamped with its own time)
         for te, name, detail in self.est.events:
@@ -197,15 +197,15 @@ class ClosedLoop:
         return rec
 
     def _exposure(self, q9, kin, kin_read):
-        """(the true kinematics when this tick's image was exposed, latency_s ago; Q_e there as
-        the controller knows it, for the estimator to pair with the image)."""
+        """(the true kinematics when this tick's image was exposed, latency_s ago; the
+        controller's kinematics there, for the estimator to pair with the image)."""
         if not self.exposure.latency:
-            return kin, kin_read.bx
+            return kin, kin_read
         q_exp = self.exposure.mid(q9)
         kin_exp = self.joints.twin.kinematics_at(q_exp)
         if not self.cfg.camera.timestamps:  # paired with the tick's joint state instead
-            return kin_exp, kin_read.bx
-        return kin_exp, self.joints.read(q_exp, kin_exp)[1].bx
+            return kin_exp, kin_read
+        return kin_exp, self.joints.read(q_exp, kin_exp)[1]
 
     def _motion(self, q9) -> list | None:
         """The tag's true poses over the exposure, for a blurred frame (None: no exposure)."""
@@ -253,9 +253,9 @@ class ClosedLoop:
         except DegenerateMeasurement as exc:
             return obs.lost(str(exc)), None
 
-    def _servo(self, t, q9, qd9, kin, bx_image, pix, meas, des) -> np.ndarray:
+    def _servo(self, t, q9, qd9, kin, kin_image, pix, meas, des) -> np.ndarray:
         """A measured tick: (25) → q̇_c, one step of (34), the change detector. Returns ξ.
-        kin: the controller's kinematics now; bx_image: Q_e where the image was exposed."""
+        kin: the controller's kinematics now; kin_image: where the image was exposed."""
         robot, est, K = self.robot, self.est, self.S.K
         theta_hat, d34 = est.theta_hat, est.d34  # before this tick's update
         if self.lost.t_lost is not None:
@@ -266,7 +266,7 @@ class ClosedLoop:
         self.faults.update(t, "joint_limit", robot.at_limit(q9))
         cond = f"cond(Ĵ_p) = {law.cond:.3g}"
         self.faults.update(t, "ill_conditioned_jacobian", law.cond > COND_WARN, cond)
-        xi = learning_tick(K, est, t, pix, e_v, kin, qd9[:7], law, bx_image)
+        xi = learning_tick(K, est, t, pix, e_v, kin, qd9[:7], law, kin_image, self.S.P_tag)
         if self.diverged(est.theta_hat):
             norm = np.linalg.norm(est.theta_hat)
             why = (
@@ -276,7 +276,7 @@ class ClosedLoop:
             self.sink.write(Event(t, "estimate_diverged", why))
             self.end("failed", why)
             return xi
-        p_h = homogeneous(pix[0])
+        p_h, bx_image = homogeneous(pix[0]), kin_image.bx
         eps = prediction_error(K, p_h, bx_image, theta_hat, d34)
         if self.cfg.estimator.change_detection and self.detector.update(
             t, est.window.t_frozen, float(eps @ eps)
@@ -313,8 +313,9 @@ class ClosedLoop:
             return float(obs.depths_true[0])
         return float(project(self.S.K_true, self.camera.D, kin.bx[None, :3])[1][0])
 
-    def _truth(self, t: float, k: int, kin, obs: Observation) -> GroundTruth:
+    def _truth(self, t: float, k: int, kin, kin_exp, obs: Observation) -> GroundTruth:
         R_cam_tag = self.camera.D[:, :3] @ kin.R_base_tag
+        corners = kin_exp.bx[:3] + self.S.P_tag @ kin_exp.R_base_tag.T  # where the image saw them
         return GroundTruth(
             t=t,
             theta=self.theta_true.tolist(),
@@ -324,6 +325,7 @@ class ClosedLoop:
             x_base=kin.bx[:3].tolist(),
             x_d_base=self.reference[k].p.tolist(),
             vartheta_true=matrix_to_rotvec(R_cam_tag @ self.R_ref_true.T).tolist(),
+            corners_base=corners.reshape(-1).tolist(),
         )
 
 

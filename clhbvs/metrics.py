@@ -13,6 +13,9 @@ import json
 
 import numpy as np
 
+from clhbvs.camera import D_from_theta
+from clhbvs.estimators import data_model
+from clhbvs.information import PAPER_DATA, DataModel, theta_crlb_rel
 from clhbvs.recording import topics
 
 STEADY_FROM_S = 30.0  # start of the steady window when Ψ_e never froze
@@ -64,6 +67,13 @@ def theta_ref_from_setup(setup: dict[str, str]) -> np.ndarray | None:
     return np.array(json.loads(setup["D_ref"]), float).reshape(-1)[:11]
 
 
+def bound_inputs(setup: dict[str, str], estimator_cfg) -> tuple[np.ndarray, DataModel] | None:
+    """(K̂ from a log's set-up metadata, the data the configured estimator learns from)."""
+    if "K" not in setup:
+        return None
+    return np.array(json.loads(setup["K"]), float), data_model(estimator_cfg)
+
+
 def _true_errors(tick: dict, gt: dict, steady_stat) -> dict:
     out = {}
     if "p_true" in gt:
@@ -76,11 +86,55 @@ def _true_errors(tick: dict, gt: dict, steady_stat) -> dict:
     return out
 
 
+def _bound(tick: dict, gt: dict, used: np.ndarray, K: np.ndarray, data: DataModel) -> dict:
+    """The Cramér–Rao bound of θ for the pixels an estimator was given (``used`` ticks, the
+    points and model of ``data``) at the final true θ, with the pixel noise measured in the log
+    (p − p_true over those pixels: the injected or the rendered detector's)."""
+    n_pts = 1 if data.points == "qe" else 4
+    if "corners_base" in gt:
+        P = gt["corners_base"].reshape(len(gt["t"]), 4, 3)[:, :n_pts]
+    elif n_pts == 1 and "x_base" in gt:  # runs logged before corners_base
+        P = gt["x_base"][:, None, :]
+    else:
+        return {}
+    if "p_true" not in gt or not used.any():
+        return {}
+    noise = (tick["p"] - gt["p_true"])[used][:, : 2 * n_pts]
+    sigma = float(np.sqrt(np.mean(noise**2)))
+    out = {"pixel_noise_std_measured": sigma}
+    if sigma <= 0.0:  # noise-free: no bound to speak of
+        return out
+    D = D_from_theta(gt["theta"][-1], float(gt["d34"][-1]))
+    out["crlb"] = theta_crlb_rel(K, D, P[used].reshape(-1, 3), sigma, data)
+    return out
+
+
+def information_metrics(
+    tick: dict, gt: dict, visible, t_frozen: float | None, K, data: DataModel, rel_final: float
+) -> dict:
+    """theta_crlb_rel (the estimator's own data), theta_crlb_rel_paper_data (the paper's: Q_e
+    inside the learning window, d34 given) and theta_efficiency = final ‖θ̃‖/‖θ‖ over the first."""
+    t = tick["t"]
+    learning = visible & (t < (np.inf if t_frozen is None else t_frozen - 1e-9))
+    own = _bound(tick, gt, learning if data.window == "learning" else visible, K, data)
+    paper = own if data == PAPER_DATA else _bound(tick, gt, learning, K, PAPER_DATA)
+    crlb = own.get("crlb")
+    return {
+        "pixel_noise_std_measured": own.get("pixel_noise_std_measured"),
+        "theta_crlb_rel": crlb,
+        "theta_crlb_rel_paper_data": paper.get("crlb"),
+        "theta_efficiency": float(rel_final / crlb) if crlb else None,
+    }
+
+
 def compute_metrics(
-    log: dict[str, dict[str, np.ndarray]], theta_ref: np.ndarray | None = None
+    log: dict[str, dict[str, np.ndarray]],
+    theta_ref: np.ndarray | None = None,
+    bound: tuple[np.ndarray, DataModel] | None = None,
 ) -> dict:
     """Every metric of metrics.json from a decoded log; ``theta_ref`` (θ̂_r of D̂_r) adds the
-    paper's ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (Table I's last row)."""
+    paper's ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (Table I's last row); ``bound`` = (K̂, the estimator's data) adds
+    the Cramér–Rao bound and the efficiency."""
     tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
     n = min(len(tick["t"]), len(gt["t"]))  # a cut log may end between a tick's messages
     tick, gt = {k: v[:n] for k, v in tick.items()}, {k: v[:n] for k, v in gt.items()}
@@ -150,6 +204,13 @@ def compute_metrics(
         else None,
         **_true_errors(tick, gt, steady_stat),
         **_path_error(gt, steady_stat),
+        **(
+            {}
+            if bound is None
+            else information_metrics(
+                tick, gt, visible, float(t[frozen[0]]) if len(frozen) else None, *bound, rel[-1]
+            )
+        ),
         "target_lost_time_s": float(np.sum(~visible) * (t[1] - t[0])) if len(t) > 1 else 0.0,
         "target_lost_count": int(np.sum(np.diff(visible.astype(int)) == -1) + (not visible[0])),
         "table1": table1,

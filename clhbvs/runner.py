@@ -18,7 +18,7 @@ from clhbvs.config import ConfigError, ExperimentConfig
 from clhbvs.config_io import config_to_yaml, run_config
 from clhbvs.estimators import ESTIMATORS
 from clhbvs.experiment import run_experiment
-from clhbvs.metrics import compute_metrics, theta_ref_from_setup
+from clhbvs.metrics import bound_inputs, compute_metrics, theta_ref_from_setup
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
 from clhbvs.recording.sink import FanOut, Sink
 from clhbvs.rundir import atomic_write_json, atomic_write_text, create_run_dir, new_manifest
@@ -144,18 +144,28 @@ class StopOnSignals:
             signal.signal(sig, old)
 
 
+def _bound(meta: dict, log_path: Path):
+    """The CRLB's inputs from the log's metadata (None when its config cannot be read)."""
+    try:
+        cfg = run_config(yaml.safe_load(meta["config"]["yaml"]), str(log_path))
+    except (KeyError, yaml.YAMLError, ConfigError):
+        return None
+    return bound_inputs(meta.get("setup", {}), cfg.estimator)
+
+
 def metrics_for_run(run_dir: str | Path) -> dict:
     """(Re)compute metrics.json from the run's log and manifest alone."""
     run_dir = Path(run_dir)
     manifest = json.loads((run_dir / "manifest.json").read_text(encoding="utf-8"))
     log_path = run_dir / LOG_NAME
     meta = read_metadata(log_path)
+    setup = meta.get("setup", {})
     metrics = {
         "status": manifest.get("status"),
         "reason": manifest.get("reason", ""),
         "wall_time_s": manifest.get("wall_time_s"),
         "d34_used": float(meta["setup"]["d34_used"]),
-        **compute_metrics(read_log(log_path), theta_ref_from_setup(meta.get("setup", {}))),
+        **compute_metrics(read_log(log_path), theta_ref_from_setup(setup), _bound(meta, log_path)),
     }
     if metrics["wall_time_s"]:
         metrics["real_time_factor"] = metrics["sim_duration_s"] / metrics["wall_time_s"]

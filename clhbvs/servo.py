@@ -36,14 +36,19 @@ def control_law_tick(K, gains: Gains, theta_hat, d34: float, pix, meas, kin, des
 
 
 def learning_tick(
-    K, est: WindowedEstimator, t: float, pix, e_v, kin, qd7, law, bx_image=None
+    K, est: WindowedEstimator, t: float, pix, e_v, kin, qd7, law, kin_image=None, P_tag=None
 ) -> np.ndarray:
     """One step of (34) from Q_e's measured pixel and its known base position → ξ (32).
-    ``bx_image``: Q_e where the image was exposed (Φ, y pair it with the pixel; default the
-    tick's ``kin.bx``); the gradient terms use the tick's kinematics, as the law does."""
-    bx = kin.bx if bx_image is None else bx_image
+    ``kin_image``: the controller's kinematics where the image was exposed (Φ, y pair it with
+    the pixel; default the tick's ``kin``); the gradient terms use the tick's kinematics, as the
+    law does. ``P_tag`` (4, 3): the tag's corners in its frame, for estimators that use them."""
+    ki = kin if kin_image is None else kin_image
+    bx = ki.bx
     p_h = homogeneous(pix[0])
     Y1_qd = Y1_times_qdot(K, pix[0], e_v, kin.J_v @ qd7, kin.J_w @ qd7, law.eta1, law.eta2)
     Y2_Kpe = Y2_times(kin.bx, law.pdot_er, law.eta1)
-    sample = LearningSample(t, Phi(K, p_h, bx), regressor_y(K, p_h, bx, est.d34), Y1_qd, Y2_Kpe)
+    corners = None if P_tag is None else bx[:3] + P_tag @ ki.R_base_tag.T
+    sample = LearningSample(
+        t, Phi(K, p_h, bx), regressor_y(K, p_h, bx, est.d34), Y1_qd, Y2_Kpe, pix, corners, K
+    )
     return est.step(sample)

@@ -26,6 +26,30 @@ def samples(rng, n, noise=0.0):
         yield Phi(K, p, bx), regressor_y(K, p, bx, D34)
 
 
+P_TAG = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.0], [0.2, 0.2, 0.0], [0.0, 0.2, 0.0]])
+
+
+def tag_samples(rng, n, noise=0.0, t0=0.0, dt=1 / 30, Y=None):
+    """LearningSamples of a tag at n random poses in front of the camera: Φ, y of Q_e and the
+    four corners' pixels (noise: std in px) and base positions; Y1 q̇, Y2 K_p e_v from ``Y``
+    (a callable of rng, default zero)."""
+    from clhbvs.camera import tag_facing_camera
+    from clhbvs.frames import rotvec_to_matrix
+
+    R0 = tag_facing_camera(D)
+    for k in range(n):
+        X = rng.uniform([0.2, -0.3, 0.35], [0.5, 0.1, 0.65])
+        R = rotvec_to_matrix(rng.normal(0, 0.15, 3)) @ R0
+        corners = X + P_TAG @ R.T
+        pix, _ = project(K, D, corners)
+        pix = pix + rng.normal(0, noise, pix.shape) if noise else pix
+        p, bx = np.array([*pix[0], 1.0]), np.append(corners[0], 1.0)
+        g1, g2 = (np.zeros(11), np.zeros(11)) if Y is None else (Y(rng), Y(rng))
+        yield LearningSample(
+            t0 + k * dt, Phi(K, p, bx), regressor_y(K, p, bx, D34), g1, g2, pix, corners, K
+        )
+
+
 def test_regularized_inverse_properties(rng):
     """(33): Ψ_ϱ⁺ is PD; 0 ≤ Ψ_ϱ⁺Ψ ≤ I; Ψ_ϱ⁺Ψ = I iff Ψ ≥ ϱI; = 0 iff Ψ = 0."""
     rho = 3.0
@@ -129,13 +153,15 @@ def test_contract_of_every_kind(rng, kind):
     dt = 1 / 30
     est = estimator(kind, THETA + rng.normal(0, 0.1, 11), D34, dt, t_e_s=1.0, tau_d_s=1.0)
     ref = estimator("composite", THETA, D34, dt, t_e_s=1.0, tau_d_s=1.0)
-    for k, (P, yy) in enumerate(samples(rng, 45)):
-        s = LearningSample(k * dt, P, yy, rng.normal(size=11), rng.normal(size=11))
+    for s in tag_samples(rng, 45, Y=lambda r: r.normal(size=11)):
         before = est.theta_hat.copy()
         xi = est.step(s)
         ref.step(s)
         assert np.array_equal(est.window.Psi, ref.window.Psi)
-        assert np.allclose(xi, est.window.Psi @ before - est.window.Psi_y, atol=1e-9)
+        # the data term's target: ∫Φy (the paper), or the ML pose once it has started
+        target = getattr(est, "theta_ml", None)
+        Psi_theta = est.window.Psi_y if target is None else est.window.Psi @ target
+        assert np.allclose(xi, est.window.Psi @ before - Psi_theta, atol=1e-9)
         bound = (
             dt
             * 0.4

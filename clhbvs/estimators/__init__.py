@@ -6,6 +6,7 @@ one line in ``ESTIMATORS``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
@@ -14,7 +15,9 @@ import numpy as np
 from clhbvs.estimators.base import LearningSample, WindowedEstimator
 from clhbvs.estimators.composite import CompositeLearning, GradientAdaptive
 from clhbvs.estimators.fixed import CalibratedReference
+from clhbvs.estimators.rigid import RigidML
 from clhbvs.estimators.window import ExcitationWindow, RegressorFilter, regularized_inverse
+from clhbvs.information import PAPER_DATA, DataModel
 
 if TYPE_CHECKING:
     from clhbvs.config import EstimatorConfig
@@ -27,6 +30,7 @@ __all__ = [
     "RegressorFilter",
     "WindowedEstimator",
     "baseline_kinds",
+    "data_model",
     "make_estimator",
     "regularized_inverse",
 ]
@@ -40,6 +44,12 @@ class EstimatorKind:
     baseline: bool = False  # `clhbvs compare RUN` runs it beside a run of another kind
     # estimator fields a baseline run sets (its own tuning instead of the compared run's)
     baseline_set: dict = field(default_factory=dict)
+    # the data it is given, for its Cramér–Rao bound (metrics' theta_crlb_rel)
+    data: Callable[[EstimatorConfig], DataModel] = lambda cfg: PAPER_DATA
+
+
+def _ml_data(cfg: EstimatorConfig) -> DataModel:
+    return DataModel(cfg.ml_points, "all", "rigid", cfg.ml_d34 == "given")
 
 
 ESTIMATORS: dict[str, EstimatorKind] = {
@@ -49,7 +59,13 @@ ESTIMATORS: dict[str, EstimatorKind] = {
     "gradient": EstimatorKind(
         GradientAdaptive, "adaptive HBVS (gradient)", "config", True, {"gamma": 50.0}
     ),
+    "ml": EstimatorKind(RigidML, "CL-HBVS, ML pose", "config", data=_ml_data),
 }
+
+
+def data_model(cfg: EstimatorConfig) -> DataModel:
+    """What the configured kind learns from (its CRLB's data)."""
+    return ESTIMATORS[cfg.kind].data(cfg)
 
 
 def baseline_kinds() -> list[str]:

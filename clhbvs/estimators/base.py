@@ -27,6 +27,11 @@ class LearningSample:
     y: np.ndarray  # y(p_e, bx) (3,), (9)
     Y1_qdot: np.ndarray  # Y1 q̇ (11,), Property 2 (27)
     Y2_Kp_ev: np.ndarray  # Y2 K_p e_v (11,), Property 3 (28)
+    # for estimators that use more than (9): the tag's measured pixels (4, 2), its corners in {B}
+    # from the controller's kinematics (4, 3), and the intrinsics K̂ the pixels are in
+    pixels: np.ndarray | None = None
+    points_base: np.ndarray | None = None
+    K: np.ndarray | None = None
 
 
 class WindowedEstimator:

@@ -57,6 +57,7 @@ class GroundTruth:
     x_base: list[float]
     x_d_base: list[float]
     vartheta_true: list[float]
+    corners_base: list[float]
 
 
 @dataclass

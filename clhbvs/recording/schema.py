@@ -54,6 +54,7 @@ EVENT_KINDS: dict[str, str] = {
     "scale_recovered": "θ̂ and d34 rescaled by the scale of R̂ (detail: the factor)",
     "camera_bumped": "the camera's pose changed (detail: rotation, translation)",
     "estimate_diverged": "the divergence guard stopped the run (detail: when, ‖θ̂‖)",
+    "ml_started": "estimator.kind ml: the maximum-likelihood pose started from the DLT",
 }
 
 EVENT_FIELDS = {
@@ -75,6 +76,7 @@ TRUTH_FIELDS: dict[str, tuple[int, str]] = {
     "x_base": (3, "position of Q_e in {B} (m)"),
     "x_d_base": (3, "desired position of Q_e in {B} (m)"),
     "vartheta_true": (3, "angle-axis of the true R̃ = R R_rᵀ, the tag against the reference (rad)"),
+    "corners_base": (12, "Q_1..Q_4 in {B} where the tick's image saw them (at its exposure) (m)"),
 }
 
 TOPICS = {topics.TICK: TICK_FIELDS, topics.GROUND_TRUTH: TRUTH_FIELDS}

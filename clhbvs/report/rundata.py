@@ -12,7 +12,7 @@ import yaml
 from clhbvs.config import ConfigError, ExperimentConfig
 from clhbvs.config_io import read_text, run_config
 from clhbvs.estimators import ESTIMATORS
-from clhbvs.metrics import compute_metrics, theta_ref_from_setup
+from clhbvs.metrics import bound_inputs, compute_metrics, theta_ref_from_setup
 from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import read_log, read_metadata
 from clhbvs.recording.salvage import salvage
@@ -54,7 +54,8 @@ class RunData:
     def computed_metrics(self) -> dict:
         """metrics.json's content computed afresh from the decoded log (and its set-up)."""
         log = {topics.TICK: self.tick, topics.GROUND_TRUTH: self.truth}
-        return compute_metrics(log, theta_ref_from_setup(self.setup))
+        bound = bound_inputs(self.setup, self.config.estimator)
+        return compute_metrics(log, theta_ref_from_setup(self.setup), bound)
 
     @property
     def t(self) -> np.ndarray:

@@ -1,0 +1,163 @@
+"""Beyond the paper: (34) fed by the maximum-likelihood camera pose instead of ∫Φy.
+
+The paper's ξ = Ψ_e θ̂ − ∫Φy carries the measured pixels inside the regressor, so its zero is
+biased (errors in variables), and Φ uses one point and 11 free entries of D although K is
+calibrated and D = [R t] has 6. ``RigidML`` keeps (34) and Ψ_e, and replaces the data term:
+
+    ξ_ml = Ψ_e (θ̂ − θ_ml),   θ_ml = θ(R̂_ml, t̂_ml),
+
+with (R̂_ml, t̂_ml) the maximum-likelihood pose under white pixel noise — Levenberg–Marquardt on
+the reprojection error of every measured corner so far (a growing window: consistent, its
+error → 0 as information grows), started from the DLT solution Ψ_e⁻¹∫Φy projected onto
+SE(3) once λ_min(Ψ_e) ≥ σ. Until then ξ is the paper's. d34 is estimated (t̂_z) unless
+``ml_d34: given``.
+
+Stability: with θ̃ = θ̂ − θ, ξ_ml = Ψ_e θ̃ − Ψ_e (θ_ml − θ), so V̇ of the paper's proof gains the
+cross term κ θ̃ᵀ Ψ_ϱ⁺Ψ_e (θ_ml − θ): θ̃ converges to a ball of radius ∝ ‖θ_ml − θ‖ instead of
+to 0, and that radius is the ML error, which vanishes without noise (then (34)'s exponential
+convergence is unchanged) and shrinks like the Cramér–Rao bound with noise. The update stays
+bounded (Ψ_ϱ⁺Ψ_e ⪯ I).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from clhbvs.estimators.base import LearningSample
+from clhbvs.estimators.composite import CompositeLearning
+from clhbvs.frames import rotvec_to_matrix
+from clhbvs.information import jacobian_rigid
+
+
+def rigid_from_dlt(D_lin: np.ndarray) -> np.ndarray:
+    """The nearest D = [R t], R ∈ SO(3), to a DLT estimate known up to scale (3, 4)."""
+    D_lin = np.asarray(D_lin, float)
+    if np.linalg.det(D_lin[:, :3]) < 0:
+        D_lin = -D_lin
+    U, s, Vt = np.linalg.svd(D_lin[:, :3])
+    R = U @ Vt
+    return np.hstack([R, D_lin[:, 3:] / float(np.mean(s))])
+
+
+class PoseFit:
+    """Maximum-likelihood D = [R t] from pixels p_i of known base points P_i: Levenberg–
+    Marquardt on Σ‖p_i − π(K D x̄_i)‖² (the log-likelihood under white Gaussian noise)."""
+
+    def __init__(self, K: np.ndarray, d34: float | None = None):
+        self.K = np.asarray(K, float)
+        self.d34 = d34  # None: t_z estimated
+        self._P, self._p = [], []
+        self.D: np.ndarray | None = None
+        self.mu = 1e-3
+        self.cost = np.inf
+
+    def add(self, pixels: np.ndarray, points_base: np.ndarray) -> None:
+        self._P.append(np.asarray(points_base, float))
+        self._p.append(np.asarray(pixels, float))
+
+    def clear(self) -> None:
+        self._P, self._p, self.D, self.cost = [], [], None, np.inf
+
+    @property
+    def n_points(self) -> int:
+        return sum(len(P) for P in self._P)
+
+    def start(self, D0: np.ndarray) -> None:
+        self.D = np.array(D0, float)
+        if self.d34 is not None:
+            self.D[2, 3] = self.d34
+        self.cost = np.inf
+
+    def _residual(self, D: np.ndarray, P: np.ndarray, p: np.ndarray) -> np.ndarray:
+        Xc = P @ D[:, :3].T + D[:, 3]
+        if np.any(Xc[:, 2] <= 1e-6):
+            return np.full(p.size, np.inf)
+        return (p - (Xc @ self.K.T)[:, :2] / Xc[:, 2:3]).reshape(-1)
+
+    def iterate(self, n: int = 1) -> None:
+        """n Levenberg–Marquardt steps on all data so far (no-op before ``start``)."""
+        if self.D is None or not self._P:
+            return
+        P, p = np.concatenate(self._P), np.concatenate(self._p)
+        self._P, self._p = [P], [p]  # keep one block
+        r = self._residual(self.D, P, p)
+        cost = float(r @ r)
+        m = 5 if self.d34 is not None else 6
+        for _ in range(n):
+            J = jacobian_rigid(self.K, self.D, P).reshape(-1, 6)[:, :m]
+            H, g = J.T @ J, J.T @ r
+            for _ in range(8):  # raise the damping until the step lowers the cost
+                delta = np.linalg.solve(H + self.mu * np.diag(np.diag(H) + 1e-12), g)
+                D = self._step(delta)
+                r_new = self._residual(D, P, p)
+                cost_new = float(r_new @ r_new)
+                if cost_new <= cost:
+                    self.D, r, cost = D, r_new, cost_new
+                    self.mu = max(self.mu / 3.0, 1e-9)
+                    break
+                self.mu *= 10.0
+        self.cost = cost
+
+    def _step(self, delta: np.ndarray) -> np.ndarray:
+        D = self.D.copy()
+        D[:, :3] = rotvec_to_matrix(delta[:3]) @ D[:, :3]
+        D[: len(delta) - 3, 3] += delta[3:]
+        return D
+
+    @property
+    def sigma_hat(self) -> float:
+        """Pixel noise std per coordinate from the residuals (cost / (2N − dof))."""
+        dof = 2 * self.n_points - (5 if self.d34 is not None else 6)
+        return float(np.sqrt(self.cost / dof)) if dof > 0 and np.isfinite(self.cost) else np.nan
+
+
+class RigidML(CompositeLearning):
+    """(34) with ξ_ml = Ψ_e(θ̂ − θ_ml), θ_ml the maximum-likelihood pose (module docstring)."""
+
+    def __init__(self, cfg, theta0, d34, dt):
+        super().__init__(cfg, theta0, d34, dt)
+        self.points, self.every = cfg.ml_points, cfg.ml_every_ticks
+        self.fit = PoseFit(np.eye(3), None if cfg.ml_d34 == "estimate" else float(d34))
+        self._n = 0
+
+    def restart_learning(self, t: float, why: str) -> None:
+        super().restart_learning(t, why)
+        self.fit.clear()
+
+    @property
+    def theta_ml(self) -> np.ndarray | None:
+        D = self.fit.D
+        return None if D is None else D.reshape(-1)[:11].copy()
+
+    def xi(self) -> np.ndarray:
+        theta_ml = self.theta_ml
+        if theta_ml is None:
+            return super().xi()
+        return self.window.Psi @ (self.theta_hat - theta_ml)
+
+    def step(self, s: LearningSample) -> np.ndarray:
+        self._learn(s)
+        return super().step(s)
+
+    def _learn(self, s: LearningSample) -> None:
+        if s.pixels is None:
+            raise ValueError("estimator.kind ml needs the sample's pixels and base points")
+        n = 1 if self.points == "qe" else len(s.pixels)
+        self.fit.K = s.K
+        self.fit.add(s.pixels[:n], s.points_base[:n])
+        self._n += 1
+        if self.fit.D is None:
+            if self._lam_min < self.sigma:
+                return
+            theta_lin = np.linalg.solve(self.window.Psi, self.window.Psi_y)
+            D0 = rigid_from_dlt(np.append(theta_lin, self.d34).reshape(3, 4))
+            self.fit.start(D0)
+            self.fit.iterate(10)
+            why = f"from the DLT, σ̂ = {self.fit.sigma_hat:.3g} px"
+            self.events.append((s.t, "ml_started", why))
+        elif self._n % self.every == 0:
+            self.fit.iterate(1)
+        else:
+            return
+        if self.fit.d34 is None:
+            self.d34 = float(self.fit.D[2, 3])

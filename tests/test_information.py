@@ -1,0 +1,146 @@
+"""The Fisher information and Cramér–Rao bound against finite differences; the maximum-
+likelihood pose reaches the bound; estimator kind ml is exact without noise and efficient with."""
+
+import numpy as np
+import pytest
+from conftest import estimator
+from test_estimator import D34, P_TAG, THETA, D, K, tag_samples
+
+from clhbvs.camera import D_from_theta, project
+from clhbvs.estimators.rigid import PoseFit, rigid_from_dlt
+from clhbvs.frames import rotvec_to_matrix
+from clhbvs.information import (
+    PAPER_DATA,
+    DataModel,
+    fisher_information,
+    jacobian_dlt,
+    jacobian_rigid,
+    theta_crlb_rel,
+    theta_jacobian_rigid,
+)
+from clhbvs.metrics import information_metrics
+
+
+def points(rng, n):
+    return rng.uniform([0.2, -0.3, 0.35], [0.5, 0.1, 0.65], size=(n, 3))
+
+
+def rigid_D(phi):
+    """D = [exp([w]×) R, t + δt] for φ = (w, δt) (6,), about the test camera D."""
+    return np.hstack([rotvec_to_matrix(phi[:3]) @ D[:, :3], (D[:, 3] + phi[3:])[:, None]])
+
+
+def numeric_jacobian(f, x, h=1e-7):
+    cols = [(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(len(x))]
+    return np.stack(cols, axis=-1)
+
+
+def test_jacobians_match_finite_differences(rng):
+    P = points(rng, 7)
+    num = numeric_jacobian(lambda th: project(K, D_from_theta(th, D34), P)[0], THETA)
+    assert np.allclose(jacobian_dlt(K, D, P), num, rtol=1e-6, atol=1e-4)
+    num = numeric_jacobian(lambda phi: project(K, rigid_D(phi), P)[0], np.zeros(6))
+    assert np.allclose(jacobian_rigid(K, D, P), num, rtol=1e-6, atol=1e-4)
+    num = numeric_jacobian(lambda phi: rigid_D(phi).reshape(-1)[:11], np.zeros(6))
+    assert np.allclose(theta_jacobian_rigid(D), num, atol=1e-8)
+
+
+def test_bound_from_finite_difference_fisher(rng):
+    """theta_crlb_rel = √trace(F⁻¹)/‖θ‖ with F from finite differences of the projection."""
+    P, sigma = points(rng, 60), 0.7
+    J = numeric_jacobian(lambda th: project(K, D_from_theta(th, D34), P)[0], THETA)
+    F = np.einsum("nij,nik->jk", J, J) / sigma**2
+    assert np.allclose(fisher_information(K, D, P, sigma, "dlt"), F, rtol=1e-6)
+    expect = np.sqrt(np.trace(np.linalg.inv(F))) / np.linalg.norm(THETA)
+    bound = theta_crlb_rel(K, D, P, sigma, PAPER_DATA)
+    assert bound == pytest.approx(expect, rel=1e-5)
+    # the bound scales with σ, and the rigid model (6 parameters) is tighter than the DLT (11)
+    assert theta_crlb_rel(K, D, P, 2 * sigma, PAPER_DATA) == pytest.approx(2 * bound, rel=1e-9)
+    assert theta_crlb_rel(K, D, P, sigma, DataModel(model="rigid")) < expect / 5
+
+
+def test_rigid_from_dlt_recovers_a_scaled_pose():
+    assert np.allclose(rigid_from_dlt(-2.5 * D), D, atol=1e-12)
+
+
+def test_pose_fit_is_efficient(rng):
+    """The ML pose over 100 noise draws: RMS error within 15 % of the Cramér–Rao bound
+    (the RMS of 100 draws has ≈ 5 % sampling error), for d34 estimated and given."""
+    P = points(rng, 40)
+    pix0, _ = project(K, D, P)
+    for d34 in (None, D34):
+        errs = []
+        for _ in range(100):
+            fit = PoseFit(K, d34)
+            fit.add(pix0 + rng.normal(0, 1.0, pix0.shape), P)
+            fit.start(rigid_D(np.array([0.02, -0.01, 0.01, 0.03, -0.02, 0.01])))
+            fit.iterate(15)
+            errs.append(fit.D.reshape(-1)[:11] - THETA)
+        rms = np.sqrt(np.mean(np.sum(np.square(errs), axis=1))) / np.linalg.norm(THETA)
+        bound = theta_crlb_rel(K, D, P, 1.0, DataModel("qe", "all", "rigid", d34 is not None))
+        assert 0.85 < rms / bound < 1.15, (d34, rms / bound)
+        assert fit.sigma_hat == pytest.approx(1.0, rel=0.2)
+
+
+def test_ml_kind_is_exact_without_noise(rng):
+    est = estimator("ml", THETA * 1.3 + 0.05, D34 * 1.02, t_e_s=5.0, tau_d_s=5.0, gamma=0.4)
+    for s in tag_samples(rng, 600):
+        est.step(s)
+    assert np.linalg.norm(est.theta_hat - THETA) / np.linalg.norm(THETA) < 1e-6
+    assert est.d34 == pytest.approx(D34, rel=1e-9)  # estimated, though the prior was 2 % off
+    assert [e[1] for e in est.events] == ["ml_started", "learning_window_frozen"]
+
+
+def test_ml_kind_within_the_bound_where_the_raw_law_is_not(rng):
+    """At 2 px, 5 draws of 300 samples: kind ml's RMS error is within 1.5× its CRLB; the
+    paper's raw law (no regressor filter) on the same samples misses 2× the bound of its own,
+    poorer data (errors in variables). Measured with the fixture's seed: 1.03 and 2.46."""
+    rel = lambda th: np.linalg.norm(th - THETA) / np.linalg.norm(THETA)  # noqa: E731
+    ratios = []
+    for _ in range(5):
+        data = list(tag_samples(rng, 300, noise=2.0))
+        ml = estimator("ml", THETA * 1.2, D34, t_e_s=5.0, tau_d_s=5.0)
+        raw = estimator("composite", THETA * 1.2, D34, t_e_s=5.0, tau_d_s=5.0)
+        for s in data:
+            ml.step(s)
+            raw.step(s)
+        corners = np.concatenate([s.points_base for s in data])
+        ml_bound = theta_crlb_rel(K, D, corners, 2.0, DataModel("tag", "all", "rigid", False))
+        learning = np.array([s.points_base[0] for s in data[:150]])  # Q_e before T_e = 5 s
+        raw_bound = theta_crlb_rel(K, D, learning, 2.0, PAPER_DATA)
+        ratios.append((rel(ml.theta_hat) / ml_bound, rel(raw.theta_hat) / raw_bound))
+    ml_ratio, raw_ratio = np.sqrt(np.mean(np.square(ratios), axis=0))
+    assert ml_ratio < 1.5, ratios
+    assert raw_ratio > 2.0, ratios
+
+
+def test_information_metrics_of_a_log(rng):
+    """From a hand-made log: σ measured from p − p_true, the bound over the ticks each data
+    model uses (the learning window: before the freeze), and the efficiency."""
+    n, sigma = 90, 0.5
+    t = np.arange(n) / 30
+    corners = np.stack([np.ravel(X + P_TAG) for X in points(rng, n)])
+    p_true = np.stack([project(K, D, c.reshape(4, 3))[0].ravel() for c in corners])
+    noise = rng.normal(0, sigma, p_true.shape)
+    tick = {"t": t, "p": p_true + noise}
+    gt = {
+        "t": t,
+        "theta": np.tile(THETA, (n, 1)),
+        "d34": np.full(n, D34),
+        "p_true": p_true,
+        "corners_base": corners,
+        "x_base": corners[:, :3],
+    }
+    visible = np.ones(n, bool)
+    visible[10] = False
+    m = information_metrics(tick, gt, visible, 2.0, K, PAPER_DATA, 0.01)
+    used = visible & (t < 2.0 - 1e-9)
+    assert m["pixel_noise_std_measured"] == pytest.approx(np.sqrt(np.mean(noise[used][:, :2] ** 2)))
+    expect = theta_crlb_rel(K, D, corners[used][:, :3], m["pixel_noise_std_measured"], PAPER_DATA)
+    assert m["theta_crlb_rel"] == pytest.approx(expect, rel=1e-12)
+    assert m["theta_crlb_rel_paper_data"] == m["theta_crlb_rel"]
+    assert m["theta_efficiency"] == pytest.approx(0.01 / expect)
+    tag_all = DataModel("tag", "all", "rigid", False)
+    m2 = information_metrics(tick, gt, visible, 2.0, K, tag_all, 0.01)
+    assert m2["theta_crlb_rel_paper_data"] == pytest.approx(expect, rel=1e-12)
+    assert m2["theta_crlb_rel"] < expect / 10  # four corners, every tick, six parameters
