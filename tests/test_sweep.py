@@ -223,7 +223,7 @@ def test_summary_joint_cells_and_tracking_medians(tmp_path):
     )
     write_summary(summ, tmp_path / "s.md")
     text = (tmp_path / "s.md").read_text()
-    cell = '| "fixed" · "reference" | — | 0.4 [0.35, 0.45]'
+    cell = '| "fixed" · "reference" | — | — | — | 0.4 [0.35, 0.45]'  # no CRLB, efficiency, θ_r
     assert "| estimator.kind × trajectory.desired_through " + cell in text
     assert "| — | 14 [13, 15] |" in text  # |z − z_d| median 14 mm [13, 15] for the reference cells
 

@@ -9,7 +9,9 @@ calibrated and D = [R t] has 6. ``RigidML`` keeps (34) and Ψ_e, and replaces th
 with (R̂_ml, t̂_ml) the maximum-likelihood pose under white pixel noise — Levenberg–Marquardt on
 the reprojection error of every measured corner so far (a growing window: consistent, its
 error → 0 as information grows), started from the DLT solution Ψ_e⁻¹∫Φy projected onto
-SE(3) once λ_min(Ψ_e) ≥ σ. Until then ξ is the paper's. d34 is estimated (t̂_z) unless
+SE(3) once λ_min(Ψ_e) ≥ σ (Q_e alone), or — with the four corners — from the tag's pose in the
+first half second (planar PnP: the information of the homography that (9) leaves unused). Until
+then ξ is the paper's. d34 is estimated (t̂_z) unless
 ``ml_d34: given``.
 
 Stability: with θ̃ = θ̂ − θ, ξ_ml = Ψ_e θ̃ − Ψ_e (θ_ml − θ), so V̇ of the paper's proof gains the
@@ -21,6 +23,7 @@ bounded (Ψ_ϱ⁺Ψ_e ⪯ I).
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from clhbvs.estimators.base import LearningSample
@@ -37,6 +40,26 @@ def rigid_from_dlt(D_lin: np.ndarray) -> np.ndarray:
     U, s, Vt = np.linalg.svd(D_lin[:, :3])
     R = U @ Vt
     return np.hstack([R, D_lin[:, 3:] / float(np.mean(s))])
+
+
+def camera_from_tag(K: np.ndarray, pixels: np.ndarray, corners_base: np.ndarray) -> list:
+    """The camera poses D = [R t] that put the tag's four corners (known in {B}) at ``pixels``:
+    the two solutions of planar PnP (IPPE; a nearly fronto-parallel tag is ambiguous)."""
+    c = np.asarray(corners_base, float)
+    e1 = (c[1] - c[0]) / np.linalg.norm(c[1] - c[0])
+    e3 = np.cross(e1, c[3] - c[0])
+    e3 /= np.linalg.norm(e3)
+    B = np.vstack([e1, np.cross(e3, e1), e3])  # rows: the plane's axes in {B}
+    local = (c - c[0]) @ B.T  # z = 0
+    ok, rvecs, tvecs, _ = cv2.solvePnPGeneric(
+        local, np.asarray(pixels, float), K, None, flags=cv2.SOLVEPNP_IPPE
+    )
+    out = []
+    for rv, tv in zip(rvecs, tvecs) if ok else ():
+        R_cl = cv2.Rodrigues(rv)[0]  # camera ← plane frame; plane ← base: x_l = B(x − c0)
+        R = R_cl @ B
+        out.append(np.hstack([R, (tv.ravel() - R @ c[0])[:, None]]))
+    return out
 
 
 class PoseFit:
@@ -61,6 +84,11 @@ class PoseFit:
     @property
     def n_points(self) -> int:
         return sum(len(P) for P in self._P)
+
+    def cost_of(self, D: np.ndarray) -> float:
+        P, p = np.concatenate(self._P), np.concatenate(self._p)
+        r = self._residual(D, P, p)
+        return float(r @ r)
 
     def start(self, D0: np.ndarray) -> None:
         self.D = np.array(D0, float)
@@ -111,6 +139,9 @@ class PoseFit:
         return float(np.sqrt(self.cost / dof)) if dof > 0 and np.isfinite(self.cost) else np.nan
 
 
+START_FRAMES = 15  # 0.5 s at 30 fps: enough motion to tell the two PnP solutions apart
+
+
 class RigidML(CompositeLearning):
     """(34) with ξ_ml = Ψ_e(θ̂ − θ_ml), θ_ml the maximum-likelihood pose (module docstring)."""
 
@@ -139,6 +170,20 @@ class RigidML(CompositeLearning):
         self._learn(s)
         return super().step(s)
 
+    def _first_pose(self, s: LearningSample):
+        """(D to start from, how) or (None, ""): with the four corners, planar PnP of this
+        frame once ``START_FRAMES`` frames are stored (the stored motion picks between the two
+        solutions); with Q_e alone, the DLT Ψ_e⁻¹∫Φy projected onto SE(3) once λ_min(Ψ_e) ≥ σ."""
+        if self.points == "tag":
+            if self._n < START_FRAMES:
+                return None, ""
+            cands = camera_from_tag(s.K, s.pixels, s.points_base)
+            return min(cands, key=self.fit.cost_of), "the tag's pose (planar PnP)"
+        if self._lam_min < self.sigma:
+            return None, ""
+        theta_lin = np.linalg.solve(self.window.Psi, self.window.Psi_y)
+        return rigid_from_dlt(np.append(theta_lin, self.d34).reshape(3, 4)), "the DLT"
+
     def _learn(self, s: LearningSample) -> None:
         if s.pixels is None:
             raise ValueError("estimator.kind ml needs the sample's pixels and base points")
@@ -147,13 +192,12 @@ class RigidML(CompositeLearning):
         self.fit.add(s.pixels[:n], s.points_base[:n])
         self._n += 1
         if self.fit.D is None:
-            if self._lam_min < self.sigma:
+            D0, how = self._first_pose(s)
+            if D0 is None:
                 return
-            theta_lin = np.linalg.solve(self.window.Psi, self.window.Psi_y)
-            D0 = rigid_from_dlt(np.append(theta_lin, self.d34).reshape(3, 4))
             self.fit.start(D0)
             self.fit.iterate(10)
-            why = f"from the DLT, σ̂ = {self.fit.sigma_hat:.3g} px"
+            why = f"from {how}, σ̂ = {self.fit.sigma_hat:.3g} px"
             self.events.append((s.t, "ml_started", why))
         elif self._n % self.every == 0:
             self.fit.iterate(1)

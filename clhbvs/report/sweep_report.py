@@ -15,6 +15,8 @@ from clhbvs.recording.mcap_log import read_log
 SUCCESS_REL_ERROR = 0.01  # a job succeeds when ‖θ̃‖/‖θ‖ < 1 % at the end
 # tracking metrics summarised per group as median [IQR] (name in metrics.json → column title)
 TRACKING = {
+    "theta_crlb_rel": "CRLB √tr/‖θ‖ (%)",
+    "theta_efficiency": "efficiency (‖θ̃‖/‖θ‖ ÷ CRLB)",
     "theta_rel_error_vs_reference_final": "final ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (%)",
     "pixel_error_rms_steady": "pixel RMS (px)",
     "pixel_error_true_rms_steady": "true pixel RMS (px)",
@@ -25,7 +27,7 @@ TRACKING = {
     "base_path_error_max_steady_m": "max ‖x − x_d‖ in {B} (mm)",
 }
 MILLI = {k for k in TRACKING if k.endswith("_m")}  # shown in mm
-PERCENT = {"theta_rel_error_vs_reference_final"}  # shown in %
+PERCENT = {"theta_rel_error_vs_reference_final", "theta_crlb_rel"}  # shown in %
 METRIC_COLUMNS = [
     "status",
     "theta_rel_error_initial",

@@ -1,0 +1,22 @@
+# Where methods break: the paper's law (raw and with the regressor filter), kind ml with Q_e's
+# pixels only and with all four corners, and the calibrated baseline, over the same 20 random
+# θ̂(0) and noise seeds × pixel noise {0, 0.25, 0.5, 1, 2} px = 500 runs of 100 s (d34 = truth
+# for the paper's law, as configs/sweeps/monte-carlo.yaml: learning itself is measured).
+#   clhbvs sweep configs/sweeps/information-methods.yaml --workers 2
+base: ../paper.yaml
+name: information-methods
+seed: 0
+set: ["estimator.d34=truth"]
+cases:
+  paper, raw: [estimator.regressor_filter_s=0.0]
+  paper, filtered: []
+  ml, Q_e only: [estimator.kind=ml, estimator.ml_points=qe]
+  ml, four corners: [estimator.kind=ml]
+  calibrated: [estimator.kind=fixed]
+grid:
+  camera.pixel_noise_std_px: [0.0, 0.25, 0.5, 1.0, 2.0]
+random:
+  n: 20
+  draws:
+    estimator.theta0: {kind: theta_relative_error, low: 0.2, high: 1.0}
+    seed: {kind: integer, low: 0, high: 1000000}
