@@ -257,7 +257,39 @@ def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
             axs[1].legend()
         fig.tight_layout()
         save_figure(fig, out, "final_error_and_convergence", written)
+        if any(r.get("theta_crlb_rel") for r in rows):
+            _error_vs_bound(out, rows, group_axis, groups, plt, save_figure, written)
     return written
+
+
+def _error_vs_bound(out, rows, group_axis, groups, plt, save_figure, written) -> None:
+    """Final ‖θ̃‖/‖θ‖ against each job's Cramér–Rao bound (log–log): on the diagonal an
+    estimator is efficient; far above it, it wastes information or is biased."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    lo, hi = np.inf, 0.0
+    for g in groups:
+        pts = [
+            (100 * r["theta_crlb_rel"], 100 * r["theta_rel_error_final"])
+            for r in rows
+            if r["status"] == "completed"
+            and r.get("theta_crlb_rel")
+            and (group_axis is None or json.dumps(r[group_axis]) == g)
+        ]
+        if pts:
+            x, y = np.array(pts).T
+            ax.scatter(x, y, s=10, alpha=0.7, label=f"{group_axis} = {g}" if group_axis else None)
+            lo, hi = min(lo, x.min(), y.min()), max(hi, x.max(), y.max())
+    span = np.array([lo / 2, hi * 2])
+    ax.plot(span, span, color="0.3", lw=0.8, label="error = bound")
+    ax.plot(span, 1.5 * span, color="0.3", lw=0.8, ls="--", label="1.5 × bound")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"Cramér–Rao bound $\sqrt{\mathrm{tr}\,F^{-1}} / \|\theta\|$ (%)")
+    ax.set_ylabel(r"final $\|\tilde\theta\| / \|\theta\|$ (%)")
+    ax.set_title("final error against the information limit of each job's data")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, out, "error_vs_bound", written)
 
 
 def aggregate(out: Path, plots: bool = True) -> tuple[list[dict], list[dict]]:
