@@ -240,6 +240,62 @@ def calibrate(
     typer.echo(str(out))
 
 
+class DesignData(str, Enum):
+    paper = "paper"
+    ml = "ml"
+
+
+@app.command()
+def design(
+    config: Annotated[Path, typer.Argument(help="Experiment config (YAML).")],
+    out: Annotated[Path, typer.Option("--out", help="The config to write.")],
+    set_: SetOpt = None,
+    data: Annotated[
+        DesignData, typer.Option(help="Whose bound to minimise: the paper's law's or kind ml's.")
+    ] = DesignData.paper,
+    iterations: Annotated[int, typer.Option(min=1, max=500, help="Generations.")] = 30,
+) -> None:
+    """Design the learning-window excitation that minimises the predicted Cramér–Rao bound
+    (through the calibrated D̂_r) within visibility, speed and the robot's limits; write CONFIG
+    with it to --out."""
+    import yaml
+
+    from clhbvs.config_io import build_config, config_to_yaml
+    from clhbvs.design import ML_WINDOW, Limits, design_excitation
+    from clhbvs.information import PAPER_DATA
+
+    if out.is_dir() or not out.parent.is_dir():
+        _fail(f"--out {out}: {'is a directory' if out.is_dir() else 'its folder does not exist'}")
+    cfg, setup = _load(config, set_)
+
+    def progress(k: int, n: int, best: float) -> None:
+        typer.echo(f"  generation {k}/{n}: predicted CRLB at 1 px {100 * best:.3g} %", err=True)
+
+    model = PAPER_DATA if data is DesignData.paper else ML_WINDOW
+    try:
+        d = design_excitation(cfg, setup, model, Limits(), iterations, cfg.seed, progress)
+    except ValueError as exc:
+        _fail(str(exc), 1)
+    tr = cfg.trajectory.model_copy(update={"excitation": d.excitation})
+    designed = cfg.model_copy(update={"trajectory": tr})
+    lim = Limits()
+    header = (
+        f"# {config} with the learning-window excitation designed by `clhbvs design` "
+        f"(--data {data.value}):\n"
+        f"# predicted √tr(CRLB)/‖θ‖ at 1 px through D̂_r, in [0, T_e]: the paper's data "
+        f"{100 * d.crlb_before:.3g} % → {100 * d.crlb_after:.3g} %, kind ml's "
+        f"{100 * d.crlb_ml_before:.3g} % → {100 * d.crlb_ml_after:.3g} %\n"
+        f"# within: {lim.margin_px:g} px of the image border, {lim.max_speed_m_s:g} m/s, "
+        f"{lim.max_rate_deg_s:g} °/s, the joint limits (IK every 0.1 s), "
+        f"{lim.joint_limit_fraction:g} × libfranka's q̇/q̈ limits (amplitudes × {d.shrink:.3g})\n"
+    )
+    text = header + config_to_yaml(designed)
+    build_config(yaml.safe_load(text), str(out))  # what is written must load
+    out.write_text(text, encoding="utf-8")
+    typer.echo(header.rstrip().replace("# ", ""), err=True)
+    typer.echo(str(out))
+
+
 @app.command()
 def view(run_dir: Annotated[Path, typer.Argument(help="A run directory.")]) -> None:
     """Open RUN_DIR/recording.rrd in the Rerun viewer (where there is a display)."""

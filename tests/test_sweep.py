@@ -109,7 +109,9 @@ def test_resume_after_kill_runs_only_unfinished_jobs(tmp_path):
         "error_vs_bound.png",  # the 0.5-px jobs have a Cramér–Rao bound
     ):
         assert (out / f).is_file()
-    assert all((r["theta_crlb_rel"] is None) == (r["camera.pixel_noise_std_px"] == 0.0) for r in rows)
+    assert all(
+        (r["theta_crlb_rel"] is None) == (r["camera.pixel_noise_std_px"] == 0.0) for r in rows
+    )
 
 
 def test_a_failed_job_is_recorded_and_does_not_stop_the_others(tmp_path):

@@ -1,0 +1,205 @@
+"""Excitation design: the learning-window motion that minimises the predicted Cramér–Rao bound.
+
+The designer knows what a user knows: the calibrated D̂_r and K̂, the robot, the planned path.
+It chooses the amplitudes and frequencies of the excitation sinusoids on [0, T_e] (the
+trajectory's form, ``trajectory.excitation``) to minimise the bound on θ predicted through D̂_r
+at 1 px for the chosen data (the paper's: Q_e in the window, d34 given; or kind ml's), subject to
+
+- visibility: every corner inside the image by ``margin_px`` and the tag facing the camera;
+- trackability by the 30-Hz servo: peak tag speed ≤ ``max_speed_m_s``, rate ≤ ``max_rate_deg_s``;
+- the robot: an IK solution within the joint limits every 0.1 s of the whole run, and joint
+  velocity / acceleration from those solutions ≤ ``joint_limit_fraction`` of libfranka's limits.
+
+All three are checked inside a seeded differential evolution (scipy) — the robot's (IK at 5 Hz
+over the window) only for a candidate better than every one before —, and the robot's again on
+the result at 10 Hz over the whole run; were it to fail, the amplitudes shrink until it passes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import differential_evolution
+
+from clhbvs._pybullet import pb
+from clhbvs.camera import project
+from clhbvs.config import ExcitationConfig, ExperimentConfig
+from clhbvs.franka import MAX_ACC, MAX_VEL
+from clhbvs.information import PAPER_DATA, DataModel, theta_crlb_rel
+from clhbvs.robot import Panda, solve_ik
+from clhbvs.sensing import faces_camera, in_image
+from clhbvs.setup import REACH_TOL, Setup
+from clhbvs.trajectory import Excitation, TagTrajectory
+
+SAMPLE_HZ = 10.0  # the design's sampling of the window (the camera's 30 Hz: F × 3)
+# bounds of the search: amplitudes (m, m, m, deg, deg, deg) and frequencies (Hz)
+BOUNDS = [(0.0, 0.25)] * 3 + [(0.0, 30.0)] * 3 + [(0.05, 0.35)] * 3
+
+
+@dataclass(frozen=True)
+class Limits:
+    margin_px: float = 30.0
+    # assumed: the paper's excitation peaks at ≈ 0.2 m/s and 8 °/s and is tracked to millimetres
+    max_speed_m_s: float = 0.25
+    max_rate_deg_s: float = 30.0
+    joint_limit_fraction: float = 0.5  # of libfranka's q̇_max, q̈_max
+
+
+@dataclass(frozen=True)
+class Design:
+    excitation: ExcitationConfig
+    crlb_before: float  # predicted √tr(CRLB)/‖θ‖ at 1 px, the config's own excitation
+    crlb_after: float
+    crlb_ml_before: float  # the same for kind ml's data (four corners, rigid, d34 estimated)
+    crlb_ml_after: float
+    shrink: float  # the factor the amplitudes were scaled by to pass the robot check
+
+
+ML_WINDOW = DataModel("tag", "learning", "rigid", False)
+
+
+def _excitation(x: np.ndarray, until_s: float) -> Excitation:
+    return Excitation(0.0, until_s, x[0:3], np.deg2rad(x[3:6]), x[6:9])
+
+
+def _trajectory(S: Setup, excs: list[Excitation]) -> TagTrajectory:
+    tr = S.trajectory
+    return TagTrajectory(tr.times, tr.positions, tr.rotvecs, tr.R0, excs)
+
+
+def _window_samples(traj: TagTrajectory, t_e: float):
+    return [traj.sample(float(t)) for t in np.arange(0.0, t_e, 1.0 / SAMPLE_HZ)]
+
+
+def predicted_crlb(S: Setup, samples, data: DataModel, fps: float) -> float:
+    """√tr(CRLB)/‖θ‖ at 1 px of the window's desired poses, through D̂_r (what a user knows)."""
+    n = 1 if data.points == "qe" else 4
+    pts = np.concatenate([s.p + S.P_tag[:n] @ s.R.T for s in samples])
+    return theta_crlb_rel(S.K, S.D_ref, pts, 1.0, data) / np.sqrt(fps / SAMPLE_HZ)
+
+
+def feasible(S: Setup, cfg: ExperimentConfig, samples, lim: Limits) -> bool:
+    """Visible through D̂_r with the margin, and within the tracking speed limits."""
+    w, h, m = cfg.camera.width_px, cfg.camera.height_px, lim.margin_px
+    for s in samples:
+        if np.linalg.norm(s.v) > lim.max_speed_m_s:
+            return False
+        if np.rad2deg(np.linalg.norm(s.w)) > lim.max_rate_deg_s:
+            return False
+        pix, z = project(S.K, S.D_ref, s.p + S.P_tag @ s.R.T)
+        inside = np.all((pix > m) & (pix < [w - m, h - m]))
+        if not (inside and in_image(pix, z, w, h) and faces_camera(S.D_ref, s.p, s.R)):
+            return False
+    return True
+
+
+def robot_feasible(
+    robot: Panda, cfg: ExperimentConfig, traj: TagTrajectory, lim: Limits, until_s: float, hz: float
+) -> str:
+    """'' if the Panda follows the desired run on [0, until_s] (IK every 1/hz s, continued from
+    robot.q0) within its limits, else why not."""
+    q = np.array(cfg.robot.q0, float)
+    dt, qs = 1.0 / hz, []
+    for t in np.arange(0.0, until_s + 1e-9, dt):
+        s = traj.sample(float(t))
+        q, err = solve_ik(robot, s.p, s.R, q)
+        if err > REACH_TOL:
+            return f"out of reach at t = {t:.1f} s (IK error {err:.3g})"
+        qs.append(q[:7].copy())
+    qd = np.diff(qs, axis=0) / dt
+    qdd = np.diff(qd, axis=0) / dt
+    f = lim.joint_limit_fraction
+    if np.any(np.abs(qd) > f * np.array(MAX_VEL)):
+        return f"joint velocity above {f:g} × libfranka's limit"
+    if np.any(np.abs(qdd) > f * np.array(MAX_ACC)):
+        return f"joint acceleration above {f:g} × libfranka's limit"
+    return ""
+
+
+def design_excitation(
+    cfg: ExperimentConfig,
+    S: Setup,
+    data: DataModel = PAPER_DATA,
+    lim: Limits = Limits(),
+    iterations: int = 30,
+    seed: int = 0,
+    progress=None,
+) -> Design:
+    """``progress(generation, iterations, best predicted CRLB)`` after each generation."""
+    t_e, fps = cfg.estimator.t_e_s, cfg.camera.fps
+
+    def crlbs(excs):
+        samples = _window_samples(_trajectory(S, excs), t_e)
+        return (
+            float(predicted_crlb(S, samples, data, fps)),
+            float(predicted_crlb(S, samples, ML_WINDOW, fps)),
+        )
+
+    best = [np.inf]
+
+    def cost(x: np.ndarray) -> float:
+        """log CRLB; 1e3 where infeasible. The robot is checked (IK over the window at 5 Hz)
+        only for a candidate better than every one so far: the minimum is always checked."""
+        traj = _trajectory(S, [_excitation(x, t_e)])
+        samples = _window_samples(traj, t_e)
+        if not feasible(S, cfg, samples, lim):
+            return 1e3
+        c = float(np.log(predicted_crlb(S, samples, data, fps)))
+        if c < best[0]:
+            if robot_feasible(robot, cfg, traj, lim, t_e, 5.0):
+                return 1e3
+            best[0] = c
+        return c
+
+    client = pb.connect(pb.DIRECT)
+    robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag)
+    try:
+        return _design(cfg, S, data, lim, iterations, seed, progress, cost, crlbs, robot)
+    finally:
+        pb.disconnect(client)
+
+
+def _design(cfg, S, data, lim, iterations, seed, progress, cost, crlbs, robot) -> Design:
+    t_e = cfg.estimator.t_e_s
+    before, ml_before = crlbs(S.trajectory.excitations)
+    generation = [0]
+
+    def report(intermediate_result) -> None:
+        generation[0] += 1
+        if progress is not None:
+            progress(generation[0], iterations, float(np.exp(intermediate_result.fun)))
+
+    res = differential_evolution(
+        cost,
+        BOUNDS,
+        seed=seed,
+        maxiter=iterations,
+        popsize=10,
+        polish=False,
+        tol=1e-4,
+        callback=report,
+    )
+    x, shrink = np.array(res.x), 1.0
+    while robot_feasible(
+        robot, cfg, _trajectory(S, [_excitation(x * _amp(shrink), t_e)]), lim, cfg.duration_s, 10
+    ):
+        shrink *= 0.85
+        if shrink < 0.2:
+            raise ValueError("no excitation found that the robot can follow within its limits")
+    x = x * _amp(shrink)
+    x = np.r_[np.round(x[:3], 4), np.round(x[3:6], 2), np.round(x[6:], 4)]  # as the config holds it
+    after, ml_after = crlbs([_excitation(x, t_e)])
+    exc = ExcitationConfig(
+        from_s=0.0,
+        until_s=t_e,
+        position_amplitude_m=x[0:3].tolist(),
+        rotation_amplitude_deg=x[3:6].tolist(),
+        frequency_hz=x[6:9].tolist(),
+    )
+    return Design(exc, before, after, ml_before, ml_after, shrink)
+
+
+def _amp(shrink: float) -> np.ndarray:
+    """Scale the amplitudes, keep the frequencies."""
+    return np.r_[np.full(6, shrink), np.ones(3)]

@@ -1,0 +1,74 @@
+"""The designed excitation keeps every limit it claims, checked independently of the design's
+own checks (finite differences, projection, IK at a finer rate), and lowers the bound."""
+
+import numpy as np
+import pytest
+from conftest import paper_dict
+
+from clhbvs._pybullet import pb
+from clhbvs.camera import project
+from clhbvs.config_io import build_config
+from clhbvs.design import Limits, _excitation, _trajectory, design_excitation
+from clhbvs.franka import MAX_VEL
+from clhbvs.information import PAPER_DATA, theta_crlb_rel
+from clhbvs.robot import Panda, solve_ik
+from clhbvs.setup import REACH_TOL, build_setup
+
+
+@pytest.fixture(scope="module")
+def designed():
+    cfg = build_config(paper_dict(), "design-test")
+    S = build_setup(cfg)
+    return cfg, S, design_excitation(cfg, S, PAPER_DATA, Limits(), iterations=4, seed=1)
+
+
+def test_design_respects_its_limits(designed):
+    cfg, S, d = designed
+    lim, e = Limits(), d.excitation
+    x = np.r_[e.position_amplitude_m, e.rotation_amplitude_deg, e.frequency_hz]
+    traj = _trajectory(S, [_excitation(x, e.until_s)])
+    dt = 1.0 / 30
+    ts = np.arange(0.0, e.until_s, dt)
+    poses = [traj.sample(float(t)) for t in ts]
+    P = np.array([s.p for s in poses])
+    speed = np.linalg.norm(np.diff(P, axis=0), axis=1) / dt  # finite differences, not s.v
+    assert speed.max() <= lim.max_speed_m_s * 1.01
+    for s in poses:
+        pix, z = project(S.K, S.D_ref, s.p + S.P_tag @ s.R.T)
+        assert np.all(z > 0)
+        assert np.all(pix > lim.margin_px) and np.all(
+            pix < [640 - lim.margin_px, 480 - lim.margin_px]
+        )
+    client = pb.connect(pb.DIRECT)  # the robot at 4 Hz over the window
+    try:
+        robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag)
+        q, qs = np.array(cfg.robot.q0, float), []
+        for t in np.arange(0.0, e.until_s, 0.25):
+            s = traj.sample(float(t))
+            q, err = solve_ik(robot, s.p, s.R, q)
+            assert err <= REACH_TOL, t
+            assert np.all(q[:7] >= robot.q_lower[:7] - 1e-9) and np.all(
+                q[:7] <= robot.q_upper[:7] + 1e-9
+            )
+            qs.append(q[:7].copy())
+    finally:
+        pb.disconnect(client)
+    qd = np.abs(np.diff(qs, axis=0)) / 0.25
+    assert np.all(qd <= lim.joint_limit_fraction * np.array(MAX_VEL))
+
+
+def test_design_lowers_the_predicted_bound(designed):
+    """Recomputed at the camera's 30 Hz over [0, T_e): the designed motion's bound is the one
+    reported and lower than the config's own excitation's."""
+    cfg, S, d = designed
+    e = d.excitation
+    x = np.r_[e.position_amplitude_m, e.rotation_amplitude_deg, e.frequency_hz]
+
+    def bound(traj):
+        P = np.array([traj.sample(float(t)).p for t in np.arange(0.0, 25.0, 1 / 30)])
+        return theta_crlb_rel(S.K, S.D_ref, P, 1.0, PAPER_DATA)
+
+    before, after = bound(S.trajectory), bound(_trajectory(S, [_excitation(x, 25.0)]))
+    assert before == pytest.approx(d.crlb_before, rel=0.05)  # the design samples at 10 Hz
+    assert after == pytest.approx(d.crlb_after, rel=0.05)
+    assert after < 0.6 * before
