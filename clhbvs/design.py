@@ -49,8 +49,8 @@ class Limits:
 @dataclass(frozen=True)
 class Design:
     excitation: ExcitationConfig
-    crlb_before: float  # predicted √tr(CRLB)/‖θ‖ at 1 px, the config's own excitation
-    crlb_after: float
+    crlb_before: float  # predicted √tr(CRLB)/‖θ‖ at 1 px of the paper's data, own excitation
+    crlb_after: float  # the same with the designed one
     crlb_ml_before: float  # the same for kind ml's data (four corners, rigid, d34 estimated)
     crlb_ml_after: float
     shrink: float  # the factor the amplitudes were scaled by to pass the robot check
@@ -132,7 +132,7 @@ def design_excitation(
     def crlbs(excs):
         samples = _window_samples(_trajectory(S, excs), t_e)
         return (
-            float(predicted_crlb(S, samples, data, fps)),
+            float(predicted_crlb(S, samples, PAPER_DATA, fps)),
             float(predicted_crlb(S, samples, ML_WINDOW, fps)),
         )
 
