@@ -376,6 +376,12 @@ def sweep(
         )
     except ConfigError as exc:
         _fail(str(exc))
+    except KeyboardInterrupt:
+        done = sum(job_done(out / JOBS_DIR / j.id) for j in jobs)
+        typer.echo(
+            f"interrupted: {done} of {len(jobs)} jobs done; the same command resumes", err=True
+        )
+        raise typer.Exit(130) from None
     typer.echo(f"{len(jobs)} jobs, {len(ran)} run now, {len(jobs) - len(ran)} already done")
     if not no_plots:
         typer.echo(f"plots: reading the logs of {len(jobs)} jobs …", err=True)
@@ -431,7 +437,11 @@ def plot(
         typer.echo(f"warning: {note}", err=True)
     metrics = run.computed_metrics()  # from the log: the current definitions, also for old runs
     out = run_dir / "figures"
-    files = write_figures(run, out, workers) + write_table1(metrics, out)
+    try:
+        files = write_figures(run, out, workers) + write_table1(metrics, out)
+    except KeyboardInterrupt:
+        typer.echo(f"interrupted: {out} may hold only some of the figures", err=True)
+        raise typer.Exit(130) from None
     typer.echo(f"{len(files)} files in {out} ({time.perf_counter() - t0:.1f} s)")
 
 

@@ -28,10 +28,13 @@ on Ray.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import itertools
 import json
+import os
 import re
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -40,6 +43,7 @@ import numpy as np
 import yaml
 
 from clhbvs.camera import theta_from_D
+from clhbvs.children import TerminateAsInterrupt, pool_pids, worker_init
 from clhbvs.config import ConfigError
 from clhbvs.config_io import apply_override, build_config, config_to_yaml, parse_yaml, read_text
 from clhbvs.rundir import atomic_write_json
@@ -47,6 +51,37 @@ from clhbvs.runner import run_into_dir
 from clhbvs.setup import build_setup
 
 JOBS_DIR = "jobs"
+LOCK_NAME = ".sweep.lock"  # held (flock) by the one `clhbvs sweep` running in a directory
+
+
+class SweepBusy(ConfigError):
+    """Another sweep holds the directory."""
+
+
+@contextmanager
+def sweep_lock(out: Path):
+    """Exclusive use of a sweep directory: a second sweep on it is refused (the lock goes with
+    its holder, even killed)."""
+    out.mkdir(parents=True, exist_ok=True)
+    f = open(out / LOCK_NAME, "a+", encoding="utf-8")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "?"
+        f.close()
+        raise SweepBusy(
+            f"{out}: another `clhbvs sweep` is running in this directory (pid {holder}); "
+            "wait for it to end or stop it, then run this command again to resume"
+        ) from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    try:
+        yield
+    finally:
+        f.close()  # releases the lock
 
 
 @dataclass(frozen=True)
@@ -211,7 +246,10 @@ def run_sweep(
             pool.shutdown(wait=False, cancel_futures=True)
         raise
     try:
-        return _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done, pool)
+        with sweep_lock(Path(out)), TerminateAsInterrupt(lambda: pool_pids(pool) if pool else []):
+            return _run_loaded(
+                spec, jobs, sweep_file, out, workers, backend, address, on_done, pool
+            )
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
@@ -238,9 +276,11 @@ def _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done,
     return jobs, ran
 
 
-def _warm_up() -> None:
+def _warm_up(parent: int) -> None:
     """A worker's start-up, while the parent loads the jobs: the imports a job needs and one
-    load of the Panda (a process's first loadURDF reads the meshes: ≈ 0.2 s, later ones 0.06)."""
+    load of the Panda (a process's first loadURDF reads the meshes: ≈ 0.2 s, later ones 0.06).
+    The worker exits as soon as the sweep that started it is gone."""
+    worker_init(parent)
     import clhbvs.recording.mcap_log  # noqa: F401
     import clhbvs.runner  # noqa: F401
     from clhbvs._pybullet import pb
@@ -262,7 +302,10 @@ def _start_pool(workers: int):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_warm_up)
+    ctx = mp.get_context("spawn")
+    pool = ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_warm_up, initargs=(os.getpid(),)
+    )
     for _ in range(workers):  # the pool spawns a worker per pending task, up to ``workers``
         pool.submit(_noop)
     return pool
@@ -279,6 +322,8 @@ def _run_processes(todo, out, pool, on_done):
             done.append(j)
             if on_done:
                 on_done(j, m)
+            if m.get("status") == "interrupted":  # SIGINT/SIGTERM reached the run: stop here
+                raise KeyboardInterrupt(m.get("reason", "interrupted"))
         return done
     futures = {pool.submit(run_job, j.config, str(out / JOBS_DIR / j.id)): j for j in todo}
     for f in as_completed(futures):

@@ -563,3 +563,116 @@ def test_calibrate_out_must_be_a_file_path(tiny_config_file, tmp_path):
         app, ["calibrate", str(tiny_config_file), "--out", str(tmp_path / "no/c.yaml")]
     )
     assert res.exit_code == 2 and "does not exist" in res.output
+
+
+# ---- issue 16 item 3: signals reach the workers, no orphans, one sweep per directory ---------
+
+
+def _children(pid: int) -> list[int]:
+    """Live children of pid, from /proc (no ps needed)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] not in ("Z", "X"):
+            out.append(int(stat.parent.name))
+    return sorted(out)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    state = (
+        Path(f"/proc/{pid}/stat").read_text().split()[2] if Path(f"/proc/{pid}").exists() else "X"
+    )
+    return state not in ("Z", "X")  # a zombie has exited
+
+
+def _start_sweep(tmp_path, n=4, duration=30.0):
+    d = tiny_dict()
+    d["duration_s"] = duration
+    d["trajectory"]["waypoints"][-1]["t_s"] = duration
+    base = write_cfg(tmp_path, d, "base.yaml")
+    spec = {"base": str(base), "name": "sig", "grid": {"seed": list(range(n))}}
+    sweep = write_cfg(tmp_path, spec, "sweep.yaml")
+    out = tmp_path / "out"
+    cmd = [CLHBVS, "sweep", str(sweep), "--out", str(out), "--workers", "2", "--no-plots"]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    for line in proc.stderr:  # the workers exist once the job count is printed
+        if "to run on" in line:
+            break
+    workers = []
+    for _ in range(100):
+        workers = [
+            p for p in _children(proc.pid) if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()
+        ]
+        if len(workers) == 2:
+            break
+        subprocess.run(["sleep", "0.1"])
+    assert len(workers) == 2
+    return proc, workers, cmd, out
+
+
+def _wait_gone(pids, timeout=10.0):
+    import time
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    return [p for p in pids if _alive(p)]
+
+
+def test_sigterm_to_a_sweep_stops_its_workers_and_exits_130(tmp_path):
+    """ae52dcc: the parent died, its 2 workers simulated on and then blocked forever."""
+    proc, workers, _, out = _start_sweep(tmp_path)
+    subprocess.run(["sleep", "1"])
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=30) == 130
+    assert "interrupted" in proc.stderr.read()
+    assert _wait_gone(workers) == []
+
+
+def test_sigkill_to_a_sweep_leaves_no_worker(tmp_path):
+    proc, workers, _, _ = _start_sweep(tmp_path)
+    proc.kill()
+    proc.wait(timeout=10)
+    assert _wait_gone(workers, timeout=5) == []  # they notice within POLL_S
+
+
+def test_a_second_sweep_on_the_same_directory_is_refused(tmp_path):
+    proc, workers, cmd, out = _start_sweep(tmp_path)
+    try:
+        second = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        assert second.returncode == 2
+        assert "another `clhbvs sweep` is running" in second.stderr
+        assert f"pid {proc.pid}" in second.stderr
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    _wait_gone(workers)
+
+
+def test_sigterm_to_plot_takes_its_workers_along(tmp_path, tiny_config_file):
+    """ae52dcc: `clhbvs plot` died on SIGTERM and left its 2 figure workers hung."""
+    res = subprocess.run(
+        [CLHBVS, "run", str(tiny_config_file), "--runs-dir", str(tmp_path), "-q", "--no-rerun"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    run_dir = res.stdout.strip().splitlines()[-1]
+    proc = subprocess.Popen([CLHBVS, "plot", run_dir], stderr=subprocess.PIPE, text=True)
+    workers = []
+    for _ in range(300):  # the figure workers are forked once the log is loaded
+        workers = _children(proc.pid)
+        if len(workers) >= 2 or proc.poll() is not None:
+            break
+        subprocess.run(["sleep", "0.02"])
+    assert len(workers) >= 2, "plot ended before its workers could be seen"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=30) == 130
+    assert _wait_gone(workers) == []

@@ -274,8 +274,16 @@ def write_figures(run: RunData, out: Path, workers: int = 2) -> list[Path]:
     if workers <= 1:
         return [p for task in TASKS for p in _render(task, run, out)]
     import multiprocessing as mp
+    import os
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
-        futures = [pool.submit(_render, task, run, out) for task in TASKS]
-        return [p for f in futures for p in f.result()]
+    from clhbvs.children import TerminateAsInterrupt, pool_pids, worker_init
+
+    ctx = mp.get_context("fork")
+    parent = (os.getpid(),)
+    with ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=worker_init, initargs=parent
+    ) as pool:
+        with TerminateAsInterrupt(lambda: pool_pids(pool)):  # SIGTERM: workers go too
+            futures = [pool.submit(_render, task, run, out) for task in TASKS]
+            return [p for f in futures for p in f.result()]
