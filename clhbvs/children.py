@@ -1,11 +1,12 @@
 """Worker processes that never outlive their parent, and a parent that hands SIGTERM on.
 
-A pool worker calls ``die_with_parent()`` at start: a daemon thread exits the process as soon
-as its parent is gone (re-parented: ``getppid`` changed), so a parent killed by any signal —
-even SIGKILL — leaves no worker simulating on or blocked on a dead pipe. The parent wraps its
-pool in ``TerminateAsInterrupt``: a SIGTERM is sent on to the workers (a worker in a run ends
-it cleanly, "interrupted", as ``clhbvs run`` does) and raised in the parent as
-KeyboardInterrupt, so Ctrl-C and SIGTERM take the same, tidy way out.
+A pool worker calls ``worker_init(parent_pid)`` at start: a daemon thread exits the process as
+soon as that parent is gone, so a parent killed by any signal — even SIGKILL — leaves no worker
+simulating on or blocked on a dead pipe. The parent waits for its pool inside
+``ForwardTermination`` with this module's ``as_completed``: a SIGTERM is sent on to the workers
+(a worker in a run ends it cleanly, "interrupted", as ``clhbvs run`` does) and becomes a
+KeyboardInterrupt in the parent at a safe point, so Ctrl-C and SIGTERM take the same way out;
+``stop_workers`` then ends what is left of the pool.
 """
 
 from __future__ import annotations
@@ -43,23 +44,22 @@ def worker_init(parent: int) -> None:
     die_with_parent(parent)
 
 
-class TerminateAsInterrupt:
-    """Within the block (main thread only): SIGTERM → forwarded to ``pids()`` and raised here
-    as KeyboardInterrupt. The previous handler is restored on exit."""
+class ForwardTermination:
+    """Within the block (main thread only): SIGTERM is sent on to ``pids()`` and remembered in
+    ``signal``; ``as_completed`` (below) turns it into KeyboardInterrupt at a safe point, so no
+    exception is raised inside the pool's own locking. The previous handler is restored."""
 
     def __init__(self, pids: Callable[[], Iterable[int]]):
         self.pids = pids
+        self.signal: int | None = None
         self._old = None
 
     def _handler(self, signum, frame) -> None:
+        self.signal = signum
         for pid in self.pids():
-            try:
-                os.kill(pid, signal.SIGTERM)
-            except (ProcessLookupError, PermissionError):
-                pass
-        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+            _kill(pid, signal.SIGTERM)
 
-    def __enter__(self) -> TerminateAsInterrupt:
+    def __enter__(self) -> ForwardTermination:
         if threading.current_thread() is threading.main_thread():
             self._old = signal.signal(signal.SIGTERM, self._handler)
         return self
@@ -67,6 +67,56 @@ class TerminateAsInterrupt:
     def __exit__(self, *exc) -> None:
         if self._old is not None:
             signal.signal(signal.SIGTERM, self._old)
+
+    def check(self) -> None:
+        if self.signal is not None:
+            raise KeyboardInterrupt(f"signal {signal.Signals(self.signal).name}")
+
+
+def as_completed(futures, stop: ForwardTermination, poll_s: float = 0.1):
+    """concurrent.futures.as_completed that raises KeyboardInterrupt (pending futures
+    cancelled) once ``stop`` has seen a SIGTERM."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    pending = set(futures)
+    while pending:
+        done, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
+        for f in done:
+            yield f
+        if stop.signal is not None:
+            for f in pending:
+                f.cancel()
+            stop.check()
+
+
+def stop_workers(pool, timeout_s: float = 5.0) -> None:
+    """After an interrupt: cancel what has not started, ask the workers to stop (SIGTERM: a
+    run ends "interrupted"), and kill those still there after ``timeout_s``."""
+    pids = pool_pids(pool)
+    pool.shutdown(wait=False, cancel_futures=True)
+    for pid in pids:
+        _kill(pid, signal.SIGTERM)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s and any(_running(p) for p in pids):
+        time.sleep(0.05)
+    for pid in pids:
+        if _running(pid):
+            _kill(pid, signal.SIGKILL)
+
+
+def _kill(pid: int, sig: int) -> None:
+    try:
+        os.kill(pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except OSError:
+        return False
 
 
 def pool_pids(pool) -> list[int]:

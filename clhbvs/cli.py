@@ -332,14 +332,15 @@ def sweep(
     address: Annotated[str | None, typer.Option(help="Ray cluster address.")] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Sweep directory.")] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the plots.")] = False,
+    yes: Annotated[bool, typer.Option("--yes", help="Run a sweep of many jobs.")] = False,
 ) -> None:
     """Run every unfinished job of a sweep (resumable), then write sweep.csv, summary.md and
     plots into the sweep directory (default runs/sweeps/<name>/)."""
     from clhbvs.report.sweep_report import aggregate
-    from clhbvs.sweep import JOBS_DIR, job_done, load_sweep, run_sweep, stale_job_dirs
+    from clhbvs.sweep import CONFIRM_JOBS, JOBS_DIR, job_done, load_sweep, run_sweep, stale_job_dirs
 
     try:
-        spec, jobs = load_sweep(sweep_file)
+        spec, jobs = load_sweep(sweep_file, None if yes else CONFIRM_JOBS)
     except ConfigError as exc:
         _fail(str(exc))
     out = out or Path("runs") / "sweeps" / str(spec.get("name", sweep_file.stem))

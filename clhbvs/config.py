@@ -62,9 +62,14 @@ class BumpConfig(_Model):
     translation_m: Vec3 = [0.0, 0.0, 0.0]  # of the camera centre, in the base frame
 
 
+MAX_IMAGE_SIDE_PX = 8192  # a 67-MP sensor; a rendered frame is 4× supersampled on each side
+MAX_STEPS_PER_TICK = 10_000  # physics steps of one control period (the paper's: 33)
+MAX_TICKS = 1_000_000  # control ticks of one run (9.3 h at 30 fps; a tick's reference is kept)
+
+
 class CameraConfig(_Model):
-    width_px: Annotated[int, Field(strict=True, gt=0)] = 640
-    height_px: Annotated[int, Field(strict=True, gt=0)] = 480
+    width_px: Annotated[int, Field(strict=True, gt=0, le=MAX_IMAGE_SIDE_PX)] = 640
+    height_px: Annotated[int, Field(strict=True, gt=0, le=MAX_IMAGE_SIDE_PX)] = 480
     fps: PosFloat = 30.0
     K: Annotated[list[Vec3], Field(min_length=3, max_length=3)] = [
         [608.0, 0.0, 327.0],
@@ -109,6 +114,12 @@ class CameraConfig(_Model):
     def _check_K(cls, K: list[list[float]]) -> list[list[float]]:
         if K[2] != [0.0, 0.0, 1.0] or K[1][0] != 0.0 or K[0][0] <= 0 or K[1][1] <= 0:
             raise ValueError("K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0")
+        if not all(1.0 <= f <= 1e6 for f in (K[0][0], K[1][1])):  # no lens images so
+            raise ValueError(
+                f"K: focal lengths fx = {K[0][0]:g}, fy = {K[1][1]:g} px: not in [1, 1e6]"
+            )
+        if not all(abs(v) <= 1e6 for v in (K[0][1], K[0][2], K[1][2])):
+            raise ValueError("K: skew and principal point must be within ±1e6 px")
         return K
 
 
@@ -319,6 +330,17 @@ class ExperimentConfig(_Model):
             raise ValueError(
                 f"physics_hz ({self.physics_hz:g}) must be a whole multiple of camera.fps "
                 f"({self.camera.fps:g}) so that the controller runs on physics steps"
+            )
+        if round(ratio) > MAX_STEPS_PER_TICK:
+            raise ValueError(
+                f"physics_hz: {round(ratio)} physics steps per camera frame (physics_hz / "
+                f"camera.fps) is more than {MAX_STEPS_PER_TICK} (the paper's: 33)"
+            )
+        ticks, fps = self.duration_s * self.camera.fps, self.camera.fps
+        if ticks > MAX_TICKS:
+            raise ValueError(
+                f"duration_s: {self.duration_s:g} s at {fps:g} fps is {ticks:.3g} control "
+                f"ticks, more than {MAX_TICKS:,} (≈ {MAX_TICKS / fps / 3600:.1f} h)"
             )
         return self
 

@@ -36,6 +36,10 @@ def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = Fal
     keys = set()
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
+        if not isinstance(key, str | int | float | bool | type(None)):
+            raise ConfigError(
+                f"line {key_node.start_mark.line + 1}: a {type(key).__name__} cannot be a key"
+            )
         if key in keys:
             raise ConfigError(f"duplicate key {key!r} at line {key_node.start_mark.line + 1}")
         keys.add(key)
@@ -76,10 +80,21 @@ _Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 _Loader.add_constructor("tag:yaml.org,2002:float", _construct_float)
 
 
+MAX_CONFIG_BYTES = 1 << 20  # 1 MiB: the shipped configs are 2–4 kB
+MAX_NODES = 100_000  # YAML nodes after alias expansion (paper.yaml: ≈ 200)
+MAX_DEPTH = 64  # nesting (paper.yaml: 4)
+
+
 def read_text(path: str | Path) -> str:
     """A config's text, UTF-8 whatever the locale (a BOM is allowed); ConfigError for a file
-    that is not UTF-8 text."""
+    that is not UTF-8 text or larger than MAX_CONFIG_BYTES."""
     try:
+        size = Path(path).stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(
+                f"{path}: {size / 2**20:.1f} MiB, more than the {MAX_CONFIG_BYTES >> 20} MiB a "
+                "config may have"
+            )
         return Path(path).read_bytes().decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise ConfigError(
@@ -89,11 +104,47 @@ def read_text(path: str | Path) -> str:
         raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
 
 
+def _check_size(obj: Any, source: str) -> None:
+    """Refuse a document whose aliases expand it beyond MAX_NODES (a "billion laughs" of a
+    few kB) or that nests deeper than MAX_DEPTH; linear in the shared structure."""
+    sizes: dict[int, tuple[int, int]] = {}  # id → (expanded nodes, depth)
+
+    def walk(o: Any, level: int) -> tuple[int, int]:
+        if not isinstance(o, dict | list):
+            return 1, 0
+        if id(o) in sizes:
+            return sizes[id(o)]
+        if level > MAX_DEPTH:
+            raise ConfigError(f"{source}: nested more than {MAX_DEPTH} levels deep")
+        items = o.values() if isinstance(o, dict) else o
+        n, d = 1, 0
+        for v in items:
+            nv, dv = walk(v, level + 1)
+            n, d = n + nv, max(d, dv + 1)
+        if n > MAX_NODES:
+            raise ConfigError(
+                f"{source}: expands to more than {MAX_NODES:,} values (YAML aliases repeat "
+                "structure): not a config"
+            )
+        sizes[id(o)] = (n, d)
+        return n, d
+
+    walk(obj, 0)
+
+
 def parse_yaml(text: str, source: str) -> Any:
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{source}: more than the {MAX_CONFIG_BYTES >> 20} MiB a config may have")
     try:
-        return yaml.load(text, Loader=_Loader)
+        data = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{source}: not valid YAML: {exc}") from None
+    except ConfigError as exc:  # from the constructors: name the file
+        raise ConfigError(f"{source}: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: nested too deeply to be a config") from None
+    _check_size(data, source)
+    return data
 
 
 def _reject_nonfinite(obj: Any, path: str, source: str) -> None:

@@ -43,7 +43,7 @@ import numpy as np
 import yaml
 
 from clhbvs.camera import theta_from_D
-from clhbvs.children import TerminateAsInterrupt, pool_pids, worker_init
+from clhbvs.children import ForwardTermination, as_completed, pool_pids, stop_workers, worker_init
 from clhbvs.config import ConfigError
 from clhbvs.config_io import apply_override, build_config, config_to_yaml, parse_yaml, read_text
 from clhbvs.rundir import atomic_write_json
@@ -95,6 +95,44 @@ def _yaml_value(v: Any) -> str:
     return yaml.safe_dump(v, default_flow_style=True, width=10**6).strip().removesuffix("...")
 
 
+DRAW_KEYS = {  # the keys each draw kind takes (besides kind)
+    "uniform": ({"low", "high"}, {"size"}),
+    "normal": ({"mean", "std"}, {"size"}),
+    "integer": ({"low", "high"}, set()),
+    "choice": ({"values"}, set()),
+    "theta_relative_error": ({"low", "high"}, set()),
+}
+MAX_JOBS = 100_000  # refused above (the job list is built in memory)
+CONFIRM_JOBS = 2_000  # above this, `clhbvs sweep` asks for --yes
+
+
+def _check_draw(spec: Any, path: str) -> None:
+    where = f"random.draws.{path}"
+    if not isinstance(spec, dict):
+        raise ConfigError(f"{where}: a mapping with kind: and its parameters, got {spec!r}")
+    kind = spec.get("kind")
+    if kind not in DRAW_KEYS:
+        raise ConfigError(f"{where}.kind: unknown kind {kind!r} (one of {', '.join(DRAW_KEYS)})")
+    need, may = DRAW_KEYS[kind]
+    keys = set(spec) - {"kind"}
+    if need - keys or keys - need - may:
+        optional = f" and optionally {sorted(may)}" if may else ""
+        raise ConfigError(
+            f"{where}: kind {kind} takes {sorted(need)}{optional}, got {sorted(keys)}"
+        )
+    for k in need | (keys & may):
+        v = spec[k]
+        ok = (
+            isinstance(v, list)
+            if k == "values"
+            else isinstance(v, int | float) and not isinstance(v, bool)
+        )
+        if not ok or (k == "values" and not v):
+            raise ConfigError(
+                f"{where}.{k}: {'a non-empty list' if k == 'values' else 'a number'}, got {v!r}"
+            )
+
+
 def _draw(spec: dict, rng: np.random.Generator, theta_true: np.ndarray, path: str) -> Any:
     kind = spec.get("kind")
     size = spec.get("size")
@@ -115,8 +153,9 @@ def _draw(spec: dict, rng: np.random.Generator, theta_true: np.ndarray, path: st
     return x.tolist() if isinstance(x, np.ndarray) else float(x)
 
 
-def load_sweep(path: str | Path) -> tuple[dict, list[Job]]:
-    """The sweep spec and its jobs (deterministic: the same file gives the same jobs)."""
+def load_sweep(path: str | Path, confirm_above: int | None = None) -> tuple[dict, list[Job]]:
+    """The sweep spec and its jobs (deterministic: the same file gives the same jobs). More
+    than MAX_JOBS jobs, or than ``confirm_above``, are refused before any is built."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: sweep file not found")
@@ -147,14 +186,39 @@ def load_sweep(path: str | Path) -> tuple[dict, list[Job]]:
         if not isinstance(values, list) or not values:
             raise ConfigError(f"{path}: grid.{axis}: a non-empty list of values, got {values!r}")
     axes = list(grid)
-    points = [dict(zip(axes, combo)) for combo in itertools.product(*(grid[a] for a in axes))]
     rand = spec.get("random") or {}
-    rng = np.random.default_rng(spec.get("seed", 0))
-    draws = [
-        {p: _draw(d, rng, theta_true, p) for p, d in (rand.get("draws") or {}).items()}
-        for _ in range(int(rand.get("n", 0)))
-    ] or [{}]
+    if not isinstance(rand, dict) or set(rand) - {"n", "draws"}:
+        raise ConfigError(f"{path}: random: a mapping with n: and draws:, got {rand!r}")
+    n = rand.get("n", 0)
+    if not isinstance(n, int) or isinstance(n, bool) or not 0 <= n <= MAX_JOBS:
+        raise ConfigError(
+            f"{path}: random.n: a whole number of draws in [0, {MAX_JOBS}], got {n!r}"
+        )
+    draws_spec = rand.get("draws") or {}
+    if not isinstance(draws_spec, dict):
+        raise ConfigError(f"{path}: random.draws: a mapping of dotted.path to a draw")
+    for p_, d in draws_spec.items():
+        _check_draw(d, p_)
     cases = _cases(spec, path)
+    count = len(cases) * max(1, n) * int(np.prod([len(grid[a]) for a in axes], dtype=float))
+    if count > MAX_JOBS:
+        raise ConfigError(
+            f"{path}: {count:.3g} jobs (cases × grid × random.n), more than {MAX_JOBS:,}: "
+            "split the sweep"
+        )
+    if confirm_above is not None and count > confirm_above:
+        raise ConfigError(
+            f"{path}: {count:.0f} jobs (cases × grid × random.n), more than {confirm_above:,}: "
+            "pass --yes to run them"
+        )
+    points = [dict(zip(axes, combo)) for combo in itertools.product(*(grid[a] for a in axes))]
+    seed = spec.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ConfigError(f"{path}: seed: a whole number ≥ 0, got {seed!r}")
+    rng = np.random.default_rng(seed)
+    draws = [
+        {p: _draw(d, rng, theta_true, p) for p, d in draws_spec.items()} for _ in range(n)
+    ] or [{}]
     jobs, seen = [], set()
     for case, case_sets in cases.items():
         case_base = base
@@ -245,17 +309,23 @@ def run_sweep(
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
         raise
+    stop = ForwardTermination(lambda: pool_pids(pool) if pool else [])
     try:
-        with sweep_lock(Path(out)), TerminateAsInterrupt(lambda: pool_pids(pool) if pool else []):
+        with sweep_lock(Path(out)), stop:
             return _run_loaded(
-                spec, jobs, sweep_file, out, workers, backend, address, on_done, pool
+                spec, jobs, sweep_file, out, workers, backend, address, on_done, pool, stop
             )
+    except KeyboardInterrupt:
+        if pool is not None:
+            stop_workers(pool)
+            pool = None
+        raise
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
 
 
-def _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done, pool):
+def _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done, pool, stop):
 
     out = Path(out)
     (out / JOBS_DIR).mkdir(parents=True, exist_ok=True)
@@ -271,7 +341,7 @@ def _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done,
     if backend == "ray":
         results = _run_ray(todo, out, workers, address, on_done)
     else:
-        results = _run_processes(todo, out, pool, on_done)
+        results = _run_processes(todo, out, pool, on_done, stop)
     ran = [j.id for j in results]
     return jobs, ran
 
@@ -311,13 +381,15 @@ def _start_pool(workers: int):
     return pool
 
 
-def _run_processes(todo, out, pool, on_done):
-    """Run the jobs in this process (``pool`` None: one worker) or on the pool."""
-    from concurrent.futures import as_completed
+def _run_processes(todo, out, pool, on_done, stop: ForwardTermination):
+    """Run the jobs in this process (``pool`` None: one worker) or on the pool; a SIGTERM
+    (``stop``) or an interrupted job ends the sweep with KeyboardInterrupt."""
+    from concurrent.futures.process import BrokenProcessPool
 
     done = []
     if pool is None:
         for j in todo:
+            stop.check()
             m = run_job(j.config, str(out / JOBS_DIR / j.id))
             done.append(j)
             if on_done:
@@ -326,11 +398,16 @@ def _run_processes(todo, out, pool, on_done):
                 raise KeyboardInterrupt(m.get("reason", "interrupted"))
         return done
     futures = {pool.submit(run_job, j.config, str(out / JOBS_DIR / j.id)): j for j in todo}
-    for f in as_completed(futures):
+    for f in as_completed(futures, stop):
         j = futures[f]
+        try:
+            m = f.result()
+        except BrokenProcessPool:  # a worker was stopped: by our SIGTERM, or it died
+            stop.check()
+            raise
         done.append(j)
         if on_done:
-            on_done(j, f.result())
+            on_done(j, m)
     return done
 
 

@@ -676,3 +676,77 @@ def test_sigterm_to_plot_takes_its_workers_along(tmp_path, tiny_config_file):
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=30) == 130
     assert _wait_gone(workers) == []
+
+
+# ---- issue 16 items 5, 6, 8: bounded work from small inputs, no tracebacks ------------------
+
+
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("physics_hz=9.9e+8", "physics steps per camera frame"),  # 33 M steps a tick
+        ("duration_s=1.0e+12", "control ticks, more than"),  # 14.6 TiB of reference
+        ("camera.width_px=200000", "camera.width_px"),
+        ("camera.K=[[1.0e-300, 0, 320], [0, 1.0e-300, 240], [0, 0, 1]]", "focal lengths"),
+    ],
+)
+def test_unbounded_work_is_refused_at_validation(override, needle):
+    res = runner.invoke(app, ["validate", str(PAPER), "--set", override])
+    assert res.exit_code == 2 and needle in res.output
+
+
+def _bomb(levels: int = 12) -> str:
+    text = "a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1]\n"
+    for i in range(1, levels):
+        text += f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]\n"
+    return text
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        (_bomb(), "expands to more than"),  # 9^12 values from 1 kB
+        ("a: " + "[" * 50_000 + "]" * 50_000 + "\n", "nested too deeply"),
+        ("a: " + "[" * 100 + "]" * 100 + "\n", "nested more than"),
+        ("? [1, 2]\n: 3\n", "a list cannot be a key"),
+        ("? {a: 1}\n: 3\n", "a dict cannot be a key"),
+        ("# padding\n" * 120_000, "more than the 1 MiB"),
+    ],
+)
+def test_yaml_that_would_not_end_or_crash_exits_2(tmp_path, text, needle):
+    p = tmp_path / "c.yaml"
+    p.write_text(text)
+    res = subprocess.run([CLHBVS, "validate", str(p)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2, res.stderr
+    assert needle in res.stderr and str(p) in res.stderr and "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize(
+    "random, needle",
+    [
+        ({"n": "many"}, "random.n: a whole number"),
+        (
+            {"n": 2, "draws": {"seed": {"kind": "integer", "lo": 0, "high": 5}}},
+            "takes ['high', 'low']",
+        ),
+        ({"n": 2, "draws": {"seed": {"kind": "choice", "values": []}}}, "a non-empty list"),
+        ({"n": 2, "draws": {"seed": 5}}, "a mapping with kind"),
+    ],
+)
+def test_bad_random_draws_are_refused(tmp_path, random, needle):
+    sweep = write_cfg(tmp_path, {"base": str(PAPER), "random": random}, "s.yaml")
+    res = runner.invoke(app, ["sweep", str(sweep), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and needle in res.output
+
+
+def test_huge_sweeps_are_refused_or_need_yes(tmp_path):
+    grid = {f"controller.Kp.{i % 3}": [1e-5, 2e-5, 3e-5, 4e-5] for i in range(3)}
+    grid.update({"estimator.kappa": [1.0, 2.0, 3.0, 4.0], "estimator.gamma": [0.1, 0.2, 0.3, 0.4]})
+    big = write_cfg(tmp_path, {"base": str(PAPER), "grid": grid, "random": {"n": 50}}, "big.yaml")
+    res = runner.invoke(app, ["sweep", str(big), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "51200 jobs" in res.output and "pass --yes" in res.output
+    huge = {f"estimator.theta0.{i}": [0.1, 0.2, 0.3, 0.4] for i in range(10)}  # 4^10 jobs
+    p = write_cfg(tmp_path, {"base": str(PAPER), "grid": huge}, "huge.yaml")
+    res = runner.invoke(app, ["sweep", str(p), "--out", str(tmp_path / "o2")])
+    assert res.exit_code == 2 and "more than 100,000" in res.output
+    assert not (tmp_path / "o").exists() and not (tmp_path / "o2").exists()

@@ -277,13 +277,24 @@ def write_figures(run: RunData, out: Path, workers: int = 2) -> list[Path]:
     import os
     from concurrent.futures import ProcessPoolExecutor
 
-    from clhbvs.children import TerminateAsInterrupt, pool_pids, worker_init
+    from clhbvs.children import (
+        ForwardTermination,
+        as_completed,
+        pool_pids,
+        stop_workers,
+        worker_init,
+    )
 
-    ctx = mp.get_context("fork")
-    parent = (os.getpid(),)
-    with ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=worker_init, initargs=parent
-    ) as pool:
-        with TerminateAsInterrupt(lambda: pool_pids(pool)):  # SIGTERM: workers go too
+    ctx, parent = mp.get_context("fork"), (os.getpid(),)
+    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=worker_init, initargs=parent)
+    stop = ForwardTermination(lambda: pool_pids(pool))  # SIGTERM: the workers go too
+    try:
+        with stop:
             futures = [pool.submit(_render, task, run, out) for task in TASKS]
-            return [p for f in futures for p in f.result()]
+            list(as_completed(futures, stop))
+    except BaseException:
+        stop_workers(pool)
+        stop.check()  # a SIGTERM is the reason: say so
+        raise
+    pool.shutdown()
+    return [p for f in futures for p in f.result()]
