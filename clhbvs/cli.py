@@ -286,7 +286,7 @@ def design(
         f"{100 * d.crlb_before:.3g} % → {100 * d.crlb_after:.3g} %, kind ml's "
         f"{100 * d.crlb_ml_before:.3g} % → {100 * d.crlb_ml_after:.3g} %\n"
         f"# within: {lim.margin_px:g} px of the image border, {lim.max_speed_m_s:g} m/s, "
-        f"{lim.max_rate_deg_s:g} °/s, the joint limits (IK every 0.1 s), "
+        f"{lim.max_rate_deg_s:g} °/s, {lim.joint_margin_rad:g} rad inside the joint limits (IK), "
         f"{lim.joint_limit_fraction:g} × libfranka's q̇/q̈ limits (amplitudes × {d.shrink:.3g})\n"
     )
     text = header + config_to_yaml(designed)

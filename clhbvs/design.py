@@ -7,8 +7,9 @@ at 1 px for the chosen data (the paper's: Q_e in the window, d34 given; or kind 
 
 - visibility: every corner inside the image by ``margin_px`` and the tag facing the camera;
 - trackability by the 30-Hz servo: peak tag speed ≤ ``max_speed_m_s``, rate ≤ ``max_rate_deg_s``;
-- the robot: an IK solution within the joint limits every 0.1 s of the whole run, and joint
-  velocity / acceleration from those solutions ≤ ``joint_limit_fraction`` of libfranka's limits.
+- the robot: an IK solution every 0.1 s of the whole run at least ``joint_margin_rad`` inside
+  the joint limits, and joint velocity / acceleration from those solutions ≤
+  ``joint_limit_fraction`` of libfranka's limits.
 
 All three are checked inside a seeded differential evolution (scipy) — the robot's (IK at 5 Hz
 over the window) only for a candidate better than every one before —, and the robot's again on
@@ -44,6 +45,9 @@ class Limits:
     max_speed_m_s: float = 0.25
     max_rate_deg_s: float = 30.0
     joint_limit_fraction: float = 0.5  # of libfranka's q̇_max, q̈_max
+    # measured: designs whose IK path came within 0.05 rad of a joint limit drove the servo's
+    # joint 4 (the elbow) into its limit at 0.5–2 px of noise (configs/sweeps/information.yaml)
+    joint_margin_rad: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -106,6 +110,12 @@ def robot_feasible(
         q, err = solve_ik(robot, s.p, s.R, q)
         if err > REACH_TOL:
             return f"out of reach at t = {t:.1f} s (IK error {err:.3g})"
+        m = lim.joint_margin_rad
+        near = (q[:7] < robot.q_lower + m) | (q[:7] > robot.q_upper - m)
+        if near.any():
+            return (
+                f"joint {int(np.argmax(near)) + 1} within {m:g} rad of its limit at t = {t:.1f} s"
+            )
         qs.append(q[:7].copy())
     qd = np.diff(qs, axis=0) / dt
     qdd = np.diff(qd, axis=0) / dt

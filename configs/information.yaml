@@ -1,7 +1,7 @@
 # The paper's experiment (Sec. IV) with what issue 14 recommends: CL-HBVS whose data term comes
 # from the maximum-likelihood camera pose of all four tag corners (estimator.kind: ml), d34
-# estimated with it, and a learning-window motion designed for information (`clhbvs design`).
-# Copy this config to learn the extrinsics at the information limit.
+# estimated with it, on the paper's excitation (`clhbvs design` excitations are not yet robust in
+# closed loop: README). Copy this config to learn the extrinsics at the information limit.
 # What it gains: README, "Camera parameters at the information limit".
 # The paper's q(0) is in the real robot's joint convention and does not put the tag in view of
 # this camera in pybullet's Panda: robot.q0 below was chosen (by IK) so that it does.
@@ -62,13 +62,9 @@ trajectory:
     - {t_s: 30.0,  position_m: [0.30, -0.05, 0.56], rotation_deg: [0.0, 6.0, 8.0]}
     - {t_s: 60.0,  position_m: [0.40, -0.20, 0.44], rotation_deg: [5.0, -6.0, 0.0]}
     - {t_s: 100.0, position_m: [0.33, -0.10, 0.52], rotation_deg: [0.0, 0.0, -5.0]}
-  # the learning-window motion designed by `clhbvs design configs/information.yaml --data ml`:
-  # the predicted CRLB at 1 px (through D̂_r, [0, 25 s]) of kind ml's data 0.108 % → 0.048 %
-  # (the paper's data 6.24 % → 3.43 %), within 30 px of the image border, 0.25 m/s, 30 °/s, the
-  # joint limits and half of libfranka's q̇/q̈ limits
-  excitation:
+  excitation:              # genuinely 3-D motion inside the learning window (IE)
     until_s: 25.0
-    position_amplitude_m: [0.2357, 0.2234, 0.1145]
-    rotation_amplitude_deg: [8.81, 22.52, 6.09]
-    frequency_hz: [0.0888, 0.104, 0.0741]
+    position_amplitude_m: [0.12, 0.15, 0.12]
+    rotation_amplitude_deg: [6.0, 6.0, 6.0]
+    frequency_hz: [0.13, 0.21, 0.17]
   reference: {t_s: 0.0, position_m: [0.34, -0.12, 0.52], rotation_deg: [0.0, 0.0, 0.0]}
