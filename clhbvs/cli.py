@@ -268,8 +268,11 @@ def design(
         _fail(f"--out {out}: {'is a directory' if out.is_dir() else 'its folder does not exist'}")
     cfg, setup = _load(config, set_)
 
-    def progress(k: int, n: int, best: float) -> None:
-        typer.echo(f"  generation {k}/{n}: predicted CRLB at 1 px {100 * best:.3g} %", err=True)
+    def progress(k: int, n: int, best) -> None:
+        if k < 0:  # the result failed a check: its amplitudes shrink
+            typer.echo(f"  shrinking the amplitudes by 0.85: {best}", err=True)
+        else:
+            typer.echo(f"  generation {k}/{n}: predicted CRLB at 1 px {100 * best:.3g} %", err=True)
 
     model = PAPER_DATA if data is DesignData.paper else ML_WINDOW
     try:
@@ -287,7 +290,9 @@ def design(
         f"{100 * d.crlb_ml_before:.3g} % → {100 * d.crlb_ml_after:.3g} %\n"
         f"# within: {lim.margin_px:g} px of the image border, {lim.max_speed_m_s:g} m/s, "
         f"{lim.max_rate_deg_s:g} °/s, {lim.joint_margin_rad:g} rad inside the joint limits (IK), "
-        f"{lim.joint_limit_fraction:g} × libfranka's q̇/q̈ limits (amplitudes × {d.shrink:.3g})\n"
+        f"{lim.joint_limit_fraction:g} × libfranka's q̇/q̈ limits; the closed loop at "
+        f"{', '.join(f'{n:g}' for n in lim.check_noise_px)} px without a joint limit or a lost "
+        f"tag (amplitudes × {d.shrink:.3g})\n"
     )
     text = header + config_to_yaml(designed)
     build_config(yaml.safe_load(text), str(out))  # what is written must load

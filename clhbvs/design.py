@@ -25,7 +25,7 @@ from scipy.optimize import differential_evolution
 
 from clhbvs._pybullet import pb
 from clhbvs.camera import project
-from clhbvs.config import ExcitationConfig, ExperimentConfig
+from clhbvs.config import ConfigError, ExcitationConfig, ExperimentConfig
 from clhbvs.franka import MAX_ACC, MAX_VEL
 from clhbvs.information import PAPER_DATA, DataModel, theta_crlb_rel
 from clhbvs.robot import Panda, solve_ik
@@ -48,6 +48,13 @@ class Limits:
     # measured: designs whose IK path came within 0.05 rad of a joint limit drove the servo's
     # joint 4 (the elbow) into its limit at 0.5–2 px of noise (configs/sweeps/information.yaml)
     joint_margin_rad: float = 0.3
+    # the closed loop (the config's estimator, ideal camera) must follow the window plus 5 s at
+    # each of these pixel noise levels without a joint limit or a lost tag (the servo's joint
+    # path is not the IK path: its null-space drift took the elbow to its limit)
+    # measured: at 2 px no designed excitation of the paper config passed (seeds 0–2), even
+    # shrunk below the paper's own amplitudes, which pass
+    check_noise_px: tuple[float, ...] = (0.0, 1.0)
+    check_seeds: tuple[int, ...] = (0, 1, 2)  # noise seeds of each noisy check
 
 
 @dataclass(frozen=True)
@@ -127,6 +134,39 @@ def robot_feasible(
     return ""
 
 
+def closed_loop_problem(cfg: ExperimentConfig, exc: ExcitationConfig, lim: Limits) -> str:
+    """'' if the simulated closed loop follows the designed window (and 5 s more) at every
+    ``lim.check_noise_px`` without touching a joint limit or losing the tag, else why not."""
+    from clhbvs.config_io import build_config
+    from clhbvs.experiment import run_experiment
+    from clhbvs.recording.records import Event
+    from clhbvs.recording.sink import MemorySink
+
+    checks = [(n, s) for n in lim.check_noise_px for s in (lim.check_seeds if n else (0,))]
+    for noise, seed in checks:
+        data = cfg.model_dump(mode="json")
+        data["seed"] = seed
+        data["duration_s"] = min(cfg.duration_s, cfg.estimator.t_e_s + 5.0)
+        data["trajectory"]["excitation"] = exc.model_dump(mode="json")
+        data["camera"].update(model="ideal", pixel_noise_std_px=noise)
+        sink = MemorySink()
+        try:
+            res = run_experiment(build_config(data, "the design's closed-loop check"), sink)
+        except ConfigError as exc_:
+            return f"at {noise:g} px, seed {seed}: {exc_}"
+        bad = [
+            e
+            for e in sink.of(Event)
+            if e.event in ("joint_limit", "target_lost", "estimate_diverged")
+        ]
+        where = f"at {noise:g} px, seed {seed}"
+        if bad:
+            return f"{where}: {bad[0].event} at t = {bad[0].t:.1f} s ({bad[0].detail})"
+        if res.status != "completed":
+            return f"{where}: {res.reason}"
+    return ""
+
+
 def design_excitation(
     cfg: ExperimentConfig,
     S: Setup,
@@ -136,7 +176,8 @@ def design_excitation(
     seed: int = 0,
     progress=None,
 ) -> Design:
-    """``progress(generation, iterations, best predicted CRLB)`` after each generation."""
+    """``progress(generation, iterations, best predicted CRLB)`` after each generation, and
+    ``progress(-1, iterations, why)`` each time the result is shrunk."""
     t_e, fps = cfg.estimator.t_e_s, cfg.camera.fps
 
     def crlbs(excs):
@@ -190,23 +231,28 @@ def _design(cfg, S, data, lim, iterations, seed, progress, cost, crlbs, robot) -
         tol=1e-4,
         callback=report,
     )
-    x, shrink = np.array(res.x), 1.0
-    while robot_feasible(
-        robot, cfg, _trajectory(S, [_excitation(x * _amp(shrink), t_e)]), lim, cfg.duration_s, 10
-    ):
+    x0, shrink = np.array(res.x), 1.0
+    while True:
+        x = x0 * _amp(shrink)
+        x = np.r_[np.round(x[:3], 4), np.round(x[3:6], 2), np.round(x[6:], 4)]  # as the config
+        exc = ExcitationConfig(
+            from_s=0.0,
+            until_s=t_e,
+            position_amplitude_m=x[0:3].tolist(),
+            rotation_amplitude_deg=x[3:6].tolist(),
+            frequency_hz=x[6:9].tolist(),
+        )
+        traj = _trajectory(S, [_excitation(x, t_e)])
+        why = robot_feasible(robot, cfg, traj, lim, cfg.duration_s, 10)
+        why = why or closed_loop_problem(cfg, exc, lim)
+        if not why:
+            break
+        if progress is not None:
+            progress(-1, iterations, why)
         shrink *= 0.85
         if shrink < 0.2:
-            raise ValueError("no excitation found that the robot can follow within its limits")
-    x = x * _amp(shrink)
-    x = np.r_[np.round(x[:3], 4), np.round(x[3:6], 2), np.round(x[6:], 4)]  # as the config holds it
+            raise ValueError(f"no excitation the robot follows within its limits (last: {why})")
     after, ml_after = crlbs([_excitation(x, t_e)])
-    exc = ExcitationConfig(
-        from_s=0.0,
-        until_s=t_e,
-        position_amplitude_m=x[0:3].tolist(),
-        rotation_amplitude_deg=x[3:6].tolist(),
-        frequency_hz=x[6:9].tolist(),
-    )
     return Design(exc, before, after, ml_before, ml_after, shrink)
 
 

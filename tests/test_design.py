@@ -19,7 +19,8 @@ from clhbvs.setup import REACH_TOL, build_setup
 def designed():
     cfg = build_config(paper_dict(), "design-test")
     S = build_setup(cfg)
-    return cfg, S, design_excitation(cfg, S, PAPER_DATA, Limits(), iterations=4, seed=1)
+    lim = Limits(check_noise_px=(1.0,), check_seeds=(0,))  # one closed-loop check: CI time
+    return cfg, S, design_excitation(cfg, S, PAPER_DATA, lim, iterations=4, seed=1)
 
 
 def test_design_respects_its_limits(designed):
