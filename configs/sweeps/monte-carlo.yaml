@@ -4,7 +4,9 @@
 base: ../paper.yaml
 name: monte-carlo
 seed: 0
-set: ["estimator.d34=truth"]   # the d34 scale effect is studied elsewhere: measure learning itself
+# the d34 scale effect and the desired features' calibration error are studied elsewhere:
+# measure learning itself (as when the README's table was made, before issue 13)
+set: ["estimator.d34=truth", "trajectory.desired_through=truth"]
 grid:
   camera.pixel_noise_std_px: [0.0, 0.5, 1.0]
 random:
