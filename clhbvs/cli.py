@@ -7,6 +7,7 @@ Each command imports what it runs inside its body (deliberately lazy: ``clhbvs -
 from __future__ import annotations
 
 import json
+import signal
 import sys
 import time
 from enum import Enum
@@ -17,6 +18,15 @@ import typer
 
 from clhbvs.config import ConfigError
 from clhbvs.config_io import load_config
+
+
+def _exit_130(signum, frame) -> None:
+    raise SystemExit(130)
+
+
+# until a command installs its own handling (a run finishes its directory, a sweep stops its
+# workers), SIGTERM exits 130 like an interrupt: nothing has been written yet
+signal.signal(signal.SIGTERM, _exit_130)
 
 app = typer.Typer(
     add_completion=False,
@@ -117,7 +127,7 @@ def run(
 ) -> None:
     """Simulate CONFIG and write a run directory; its path is the last line printed."""
     from clhbvs.rundir import RunsDirError
-    from clhbvs.runner import run_to_dir
+    from clhbvs.runner import RunNotStarted, StopOnSignals, run_to_dir
 
     progress_mode = progress_mode.value
     cfg, _ = _load(config, set_)
@@ -144,11 +154,15 @@ def run(
             bar.update(task, completed=t)
 
     try:
-        run_dir, metrics = run_to_dir(
-            cfg, runs_dir, str(config), set_ or [], progress, rerun=not no_rerun
-        )
+        with StopOnSignals() as stop:  # from before the run directory exists to the metrics
+            run_dir, metrics = run_to_dir(
+                cfg, runs_dir, str(config), set_ or [], progress, not no_rerun, stop
+            )
     except (ConfigError, RunsDirError) as exc:
         _fail(str(exc))
+    except RunNotStarted as exc:
+        typer.echo(f"interrupted: {exc}", err=True)
+        raise typer.Exit(130) from None
     finally:
         if bar is not None:
             bar.stop()
@@ -157,6 +171,9 @@ def run(
     typer.echo(str(run_dir))
     if metrics["status"] == "interrupted":
         typer.echo(f"run interrupted ({metrics.get('reason', '')}); its data is kept", err=True)
+        raise typer.Exit(130)
+    if stop.requested():  # after the last tick: the run is complete, the signal still counts
+        typer.echo(f"{stop.requested()} after the run ended: its data is complete", err=True)
         raise typer.Exit(130)
     if metrics["status"] != "completed":
         typer.echo(f"error: run {metrics['status']}: {metrics.get('reason', '')}", err=True)

@@ -44,6 +44,10 @@ def log_manifest(manifest: dict) -> dict:
     return out
 
 
+class RunNotStarted(RuntimeError):
+    """A stop was requested (SIGINT/SIGTERM) before the run directory was made: none is."""
+
+
 def run_to_dir(
     cfg: ExperimentConfig,
     runs_root: str | Path,
@@ -51,11 +55,22 @@ def run_to_dir(
     overrides: list[str] | None = None,
     progress: Callable[[float], None] | None = None,
     rerun: bool = True,
+    stop: StopOnSignals | None = None,
 ) -> tuple[Path, dict]:
-    """Validate, create the run directory, simulate, write metrics. Returns (dir, metrics)."""
+    """Validate, create the run directory, simulate, write metrics. Returns (dir, metrics).
+
+    ``stop`` (entered by the caller, so that it covers everything from here on): a signal
+    before the directory exists raises RunNotStarted, nothing written; one during the run ends
+    it ``interrupted``; one after the last tick lets the metrics finish (the caller sees it in
+    ``stop.requested()``). A directory, once made, is always left complete."""
     setup = build_setup(cfg)  # every static check before anything is written
+    if stop is not None and (why := stop.requested()):
+        raise RunNotStarted(f"{why} before the run started: nothing was written")
     run_dir = create_run_dir(runs_root, cfg.name)
-    return run_dir, _simulate_into(cfg, setup, run_dir, config_path, overrides, progress, rerun)
+    metrics = _simulate_into(
+        cfg, setup, run_dir, config_path, overrides, progress, rerun, stop=stop
+    )
+    return run_dir, metrics
 
 
 def run_into_dir(cfg: ExperimentConfig, run_dir: Path, rerun: bool = False) -> dict:
@@ -70,7 +85,7 @@ def run_into_dir(cfg: ExperimentConfig, run_dir: Path, rerun: bool = False) -> d
 
 
 def _simulate_into(
-    cfg, setup, run_dir, config_path, overrides, progress, rerun, command=None
+    cfg, setup, run_dir, config_path, overrides, progress, rerun, command=None, stop=None
 ) -> dict:
     manifest = new_manifest(config_path, overrides or [], cfg.seed, command)
     atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
@@ -95,8 +110,8 @@ def _simulate_into(
     wall0 = time.perf_counter()
     status, reason = "failed", "the run did not start"
     try:
-        with StopOnSignals() as stop:
-            result = run_experiment(cfg, FanOut(sinks), setup, progress, stop.requested)
+        with stop or StopOnSignals() as own:
+            result = run_experiment(cfg, FanOut(sinks), setup, progress, own.requested)
         status, reason = result.status, result.reason
     except Exception as exc:
         status, reason = "failed", f"{type(exc).__name__}: {exc}"
@@ -121,11 +136,13 @@ def _simulate_into(
 
 class StopOnSignals:
     """SIGINT / SIGTERM set a flag that the loop checks every tick (so the log is finished
-    cleanly) instead of raising at an arbitrary point. Only in the main thread."""
+    cleanly) instead of raising at an arbitrary point. Only in the main thread. Re-entrant: the
+    handlers are installed by the outermost ``with`` and restored when it ends."""
 
     def __init__(self):
         self.signal: int | None = None
         self._old: dict = {}
+        self._depth = 0
 
     def requested(self) -> str | None:
         return None if self.signal is None else signal.Signals(self.signal).name
@@ -134,14 +151,18 @@ class StopOnSignals:
         self.signal = signum
 
     def __enter__(self) -> StopOnSignals:
-        if threading.current_thread() is threading.main_thread():
+        self._depth += 1
+        if self._depth == 1 and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._old[sig] = signal.signal(sig, self._handler)
         return self
 
     def __exit__(self, *exc) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
+        self._depth -= 1
+        if self._depth == 0:
+            for sig, old in self._old.items():
+                signal.signal(sig, old)
+            self._old = {}
 
 
 def _bound(meta: dict, log_path: Path):

@@ -750,3 +750,43 @@ def test_huge_sweeps_are_refused_or_need_yes(tmp_path):
     res = runner.invoke(app, ["sweep", str(p), "--out", str(tmp_path / "o2")])
     assert res.exit_code == 2 and "more than 100,000" in res.output
     assert not (tmp_path / "o").exists() and not (tmp_path / "o2").exists()
+
+
+# ---- issue 16 item 4 and the random-signal test: every ending leaves a complete directory -----
+
+
+def test_sigterm_at_random_instants_of_a_run_leaves_complete_directories(tmp_path):
+    """SIGTERM at 8 seeded instants across the whole life of `clhbvs run` (start-up, set-up,
+    the loop, the metrics, after the last tick): exit 130 whenever the signal arrived before
+    the process ended; each run directory left behind is complete — manifest interrupted or
+    completed, a readable log, metrics.json — and none is made once a stop was asked for first."""
+    import time
+
+    d = tiny_dict()
+    cfg = write_cfg(tmp_path, d)
+    base = [CLHBVS, "run", str(cfg), "-q", "--no-rerun"]
+    t0 = time.monotonic()
+    subprocess.run([*base, "--runs-dir", str(tmp_path / "ref")], check=True, capture_output=True)
+    life = time.monotonic() - t0
+    rng = np.random.default_rng(16)
+    for k, at in enumerate(rng.uniform(0.0, 1.1 * life, 8)):
+        runs = tmp_path / f"r{k}"
+        proc = subprocess.Popen([*base, "--runs-dir", str(runs)], stderr=subprocess.PIPE, text=True)
+        time.sleep(at)
+        ended_first = proc.poll() is not None
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=60)
+        err = proc.stderr.read()
+        assert "Traceback" not in err, err
+        made = list(runs.glob("*/")) if runs.exists() else []
+        # killed by the signal only while Python itself starts, before clhbvs is imported; 0
+        # only when it came as the process was already exiting (Python runs no handler then)
+        ok = code == 130 or (code == -signal.SIGTERM and not made)
+        ok = ok or (code == 0 and (ended_first or at > 0.8 * life) and len(made) == 1)
+        assert ok, (at, life, code, err)
+        for run_dir in made:
+            manifest = json.loads((run_dir / "manifest.json").read_text())
+            assert manifest["status"] in ("completed", "interrupted"), (at, manifest["status"])
+            metrics = json.loads((run_dir / "metrics.json").read_text())
+            assert metrics["status"] == manifest["status"]
+            assert len(read_log(run_dir / "log.mcap")["/clhbvs/tick"]["t"]) == metrics["n_ticks"]
