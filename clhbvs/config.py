@@ -28,6 +28,16 @@ FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 PosFloat = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
 Vec3 = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
+# a place in a lab: |x| ≤ 100 m (beyond it the set-up's IK and projections only overflow)
+LabFloat = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-100.0, le=100.0)]
+Position = Annotated[list[LabFloat], Field(min_length=3, max_length=3)]
+# a rotation vector in degrees: |r_i| ≤ 360
+Degrees = Annotated[
+    list[Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-360.0, le=360.0)]],
+    Field(min_length=3, max_length=3),
+]
+# on the hand: |x| ≤ 1 m
+HandFloat = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-1.0, le=1.0)]
 
 
 class ConfigError(ValueError):
@@ -58,8 +68,8 @@ class BumpConfig(_Model):
     """The camera is knocked at ``t_s``: its pose changes by a rotation and a translation."""
 
     t_s: NonNegFloat
-    rotation_deg: Vec3 = [0.0, 0.0, 0.0]  # rotation vector, applied in the base frame
-    translation_m: Vec3 = [0.0, 0.0, 0.0]  # of the camera centre, in the base frame
+    rotation_deg: Degrees = [0.0, 0.0, 0.0]  # rotation vector, applied in the base frame
+    translation_m: Position = [0.0, 0.0, 0.0]  # of the camera centre, in the base frame
 
 
 MAX_IMAGE_SIDE_PX = 8192  # a 67-MP sensor; a rendered frame is 4× supersampled on each side
@@ -76,8 +86,8 @@ class CameraConfig(_Model):
         [0.0, 608.0, 232.0],
         [0.0, 0.0, 1.0],
     ]
-    position_m: Vec3  # true camera position in {B} (simulator only)
-    look_at_m: Vec3  # a point on the optical axis, in {B}
+    position_m: Position  # true camera position in {B} (simulator only)
+    look_at_m: Position  # a point on the optical axis, in {B}
     # ideal: exact projection + pixel_noise_std_px; rendered: images synthesised and the
     # features detected in them (pixel_noise_std_px is not used then: see sensor)
     model: Literal[tuple(CAMERA_MODELS)] = "ideal"  # type: ignore[valid-type]
@@ -177,8 +187,12 @@ class CalibrationConfig(_Model):
 
 
 class TagConfig(_Model):
-    size_m: PosFloat = 0.2
-    center_in_hand_m: Vec3 = [0.07, 0.0, 0.06]
+    size_m: Annotated[float, Field(strict=True, gt=0, le=1.0, allow_inf_nan=False)] = 0.2
+    center_in_hand_m: Annotated[list[HandFloat], Field(min_length=3, max_length=3)] = [
+        0.07,
+        0.0,
+        0.06,
+    ]
 
 
 class FrankaInterfaceConfig(_Model):
@@ -276,15 +290,15 @@ class EstimatorConfig(_Model):
 
 class Waypoint(_Model):
     t_s: NonNegFloat
-    position_m: Vec3  # Q_e in {B}
-    rotation_deg: Vec3 = [0.0, 0.0, 0.0]  # rotation vector applied to the nominal orientation
+    position_m: Position  # Q_e in {B}
+    rotation_deg: Degrees = [0.0, 0.0, 0.0]  # rotation vector applied to the nominal orientation
 
 
 class ExcitationConfig(_Model):
     from_s: NonNegFloat = 0.0
     until_s: NonNegFloat = 25.0
-    position_amplitude_m: Vec3 = [0.0, 0.0, 0.0]
-    rotation_amplitude_deg: Vec3 = [0.0, 0.0, 0.0]
+    position_amplitude_m: Position = [0.0, 0.0, 0.0]
+    rotation_amplitude_deg: Degrees = [0.0, 0.0, 0.0]
     frequency_hz: Vec3 = [0.13, 0.21, 0.17]
 
 
