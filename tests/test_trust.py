@@ -629,11 +629,19 @@ def _wait_gone(pids, timeout=10.0):
 def test_sigterm_to_a_sweep_stops_its_workers_and_exits_130(tmp_path):
     """ae52dcc: the parent died, its 2 workers simulated on and then blocked forever."""
     proc, workers, _, out = _start_sweep(tmp_path)
-    subprocess.run(["sleep", "1"])
-    proc.send_signal(signal.SIGTERM)
-    assert proc.wait(timeout=30) == 130
-    assert "interrupted" in proc.stderr.read()
-    assert _wait_gone(workers) == []
+    try:
+        subprocess.run(["sleep", "1"])
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 130
+        assert "interrupted" in proc.stderr.read()
+        assert _wait_gone(workers) == []
+    finally:
+        proc.kill()
+        for pid in workers:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
 
 
 def test_sigkill_to_a_sweep_leaves_no_worker(tmp_path):
@@ -667,15 +675,22 @@ def test_sigterm_to_plot_takes_its_workers_along(tmp_path, tiny_config_file):
     run_dir = res.stdout.strip().splitlines()[-1]
     proc = subprocess.Popen([CLHBVS, "plot", run_dir], stderr=subprocess.PIPE, text=True)
     workers = []
-    for _ in range(300):  # the figure workers are forked once the log is loaded
-        workers = _children(proc.pid)
-        if len(workers) >= 2 or proc.poll() is not None:
-            break
-        subprocess.run(["sleep", "0.02"])
-    assert len(workers) >= 2, "plot ended before its workers could be seen"
-    proc.send_signal(signal.SIGTERM)
-    assert proc.wait(timeout=30) == 130
-    assert _wait_gone(workers) == []
+    try:
+        for _ in range(300):  # the figure workers are forked once the log is loaded
+            workers = _children(proc.pid)
+            if len(workers) >= 2 or proc.poll() is not None:
+                break
+            subprocess.run(["sleep", "0.02"])
+        assert len(workers) >= 2, "plot ended before its workers could be seen"
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 130
+        assert _wait_gone(workers) == []
+    finally:  # a failure must not leave the processes behind
+        for pid in [proc.pid, *workers]:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
 
 
 # ---- issue 16 items 5, 6, 8: bounded work from small inputs, no tracebacks ------------------
