@@ -144,3 +144,18 @@ def test_information_metrics_of_a_log(rng):
     m2 = information_metrics(tick, gt, visible, 2.0, K, tag_all, 0.01)
     assert m2["theta_crlb_rel_paper_data"] == pytest.approx(expect, rel=1e-12)
     assert m2["theta_crlb_rel"] < expect / 10  # four corners, every tick, six parameters
+
+
+def test_camera_from_tag_recovers_the_pose_from_any_pixel_layout(rng):
+    """Planar PnP of the four corners gives D exactly (one of its two solutions), also for a
+    strided pixel array such as the undistortion's output (a lab run failed on one)."""
+    from clhbvs.camera import tag_facing_camera
+    from clhbvs.estimators.rigid import camera_from_tag
+
+    R = rotvec_to_matrix([0.1, -0.05, 0.2]) @ tag_facing_camera(D)
+    corners = np.array([0.35, -0.1, 0.5]) + P_TAG @ R.T
+    pix, _ = project(K, D, corners)
+    strided = (np.c_[pix, np.ones(4)] @ np.eye(3))[:, :2]  # as undistort returns them
+    for p in (pix, strided):
+        cands = camera_from_tag(K, p, corners)
+        assert min(np.abs(c - D).max() for c in cands) < 1e-8

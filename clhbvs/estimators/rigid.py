@@ -51,8 +51,9 @@ def camera_from_tag(K: np.ndarray, pixels: np.ndarray, corners_base: np.ndarray)
     e3 /= np.linalg.norm(e3)
     B = np.vstack([e1, np.cross(e3, e1), e3])  # rows: the plane's axes in {B}
     local = (c - c[0]) @ B.T  # z = 0
+    pix = np.ascontiguousarray(pixels, float).reshape(-1, 1, 2)  # OpenCV: N contiguous 2-vectors
     ok, rvecs, tvecs, _ = cv2.solvePnPGeneric(
-        local, np.asarray(pixels, float), K, None, flags=cv2.SOLVEPNP_IPPE
+        np.ascontiguousarray(local).reshape(-1, 1, 3), pix, K, None, flags=cv2.SOLVEPNP_IPPE
     )
     out = []
     for rv, tv in zip(rvecs, tvecs) if ok else ():
