@@ -794,9 +794,10 @@ def test_sigterm_at_random_instants_of_a_run_leaves_complete_directories(tmp_pat
         err = proc.stderr.read()
         assert "Traceback" not in err, err
         made = list(runs.glob("*/")) if runs.exists() else []
-        # killed by the signal only while Python itself starts, before clhbvs is imported; 0
-        # only when it came as the process was already exiting (Python runs no handler then)
-        ok = code == 130 or (code == -signal.SIGTERM and not made)
+        # 130, or killed by the signal where Python runs no handler: while it starts (before
+        # clhbvs is imported, nothing made) or while it shuts down (the directory complete);
+        # exit 0 only if the signal came as the process was already exiting
+        ok = code == 130 or (code == -signal.SIGTERM and (not made or at > 0.8 * life))
         ok = ok or (code == 0 and (ended_first or at > 0.8 * life) and len(made) == 1)
         assert ok, (at, life, code, err)
         for run_dir in made:
