@@ -28,7 +28,24 @@ def _exit_130(signum, frame) -> None:
 # workers), SIGTERM exits 130 like an interrupt: nothing has been written yet
 signal.signal(signal.SIGTERM, _exit_130)
 
-app = typer.Typer(
+
+class _App(typer.Typer):
+    """The command line: an output it cannot write (stdout on a full disk or a closed pipe) is a
+    one-line error and exit 1, not a traceback (what was computed is already on disk)."""
+
+    def __call__(self, *args, **kwargs):
+        try:
+            return super().__call__(*args, **kwargs)
+        except OSError as exc:
+            where = exc.filename or "standard output"
+            try:
+                sys.stderr.write(f"error: cannot write to {where}: {exc.strerror or exc}\n")
+            except OSError:
+                pass
+            raise SystemExit(1) from None
+
+
+app = _App(
     add_completion=False,
     no_args_is_help=True,
     help="CL-HBVS experiment runner: simulate, log and measure adaptive visual servoing.",
@@ -209,11 +226,23 @@ def validate(
 def metrics(
     run_dir: Annotated[Path, typer.Argument(help="A run directory.")],
 ) -> None:
-    """Recompute metrics.json of RUN_DIR from its log and print it."""
+    """Recompute metrics.json of RUN_DIR from its log and print it. A damaged log is read
+    through a salvaged copy, as `plot` does, and metrics.json is then left as it is."""
     from clhbvs.runner import LOG_NAME, metrics_for_run
 
     if not (run_dir / LOG_NAME).is_file() or not (run_dir / "manifest.json").is_file():
         _fail(f"{run_dir}: not a run directory (needs manifest.json and {LOG_NAME})")
+    run = _load_run_or_exit(run_dir)  # a bad manifest or config: exit 2, named
+    if run.notes:  # the log on disk is damaged: report from the salvaged copy, write nothing
+        for note in run.notes:
+            typer.echo(f"warning: {note}", err=True)
+        typer.echo(
+            f"warning: {run_dir / 'metrics.json'} not rewritten; `clhbvs salvage {run_dir}` "
+            "repairs the log",
+            err=True,
+        )
+        typer.echo(json.dumps(run.computed_metrics(), indent=2))
+        return
     typer.echo(json.dumps(metrics_for_run(run_dir), indent=2))
 
 

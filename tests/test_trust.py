@@ -806,3 +806,46 @@ def test_sigterm_at_random_instants_of_a_run_leaves_complete_directories(tmp_pat
             metrics = json.loads((run_dir / "metrics.json").read_text())
             assert metrics["status"] == manifest["status"]
             assert len(read_log(run_dir / "log.mcap")["/clhbvs/tick"]["t"]) == metrics["n_ticks"]
+
+
+def test_stdout_on_a_full_device_is_an_error_line_not_a_traceback(tmp_path, tiny_config_file):
+    """ae52dcc: a completed run with stdout on /dev/full exited 1 with a traceback."""
+    runs = tmp_path / "runs"
+    with open("/dev/full", "w") as full:
+        res = subprocess.run(
+            [CLHBVS, "run", str(tiny_config_file), "--runs-dir", str(runs), "-q", "--no-rerun"],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+    assert res.returncode == 1
+    assert "error: cannot write to standard output" in res.stderr and "Traceback" not in res.stderr
+    (run_dir,) = runs.iterdir()  # the run itself is complete
+    assert json.loads((run_dir / "metrics.json").read_text())["status"] == "completed"
+
+
+def test_metrics_names_a_bad_manifest_and_reads_a_half_log_like_plot(tmp_path, tiny_config_file):
+    """ae52dcc: `metrics` gave tracebacks for both."""
+    res = subprocess.run(
+        [CLHBVS, "run", str(tiny_config_file), "--runs-dir", str(tmp_path), "-q", "--no-rerun"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    run_dir = Path(res.stdout.strip().splitlines()[-1])
+    bad = tmp_path / "bad-manifest"
+    shutil.copytree(run_dir, bad)
+    (bad / "manifest.json").write_text("{oops")
+    r = runner.invoke(app, ["metrics", str(bad)])
+    assert r.exit_code == 2 and "manifest.json: not valid JSON" in r.output
+    half = tmp_path / "half-log"
+    shutil.copytree(run_dir, half)
+    data = (run_dir / "log.mcap").read_bytes()
+    (half / "log.mcap").write_bytes(data[: len(data) // 2])
+    before = (half / "metrics.json").read_text()
+    r = subprocess.run([CLHBVS, "metrics", str(half)], capture_output=True, text=True)
+    assert r.returncode == 0 and "Traceback" not in r.stderr
+    assert "damaged" in r.stderr and "not rewritten" in r.stderr
+    m = json.loads(r.stdout)
+    assert 0 < m["n_ticks"] < json.loads(before)["n_ticks"]  # what the salvage recovered
+    assert (half / "metrics.json").read_text() == before  # left as it was
