@@ -664,15 +664,16 @@ def test_a_second_sweep_on_the_same_directory_is_refused(tmp_path):
     _wait_gone(workers)
 
 
+def _cli_run(config: Path, runs: Path) -> Path:
+    """A run made by the command line, as a user makes it; its directory."""
+    cmd = [CLHBVS, "run", str(config), "--runs-dir", str(runs), "-q", "--no-rerun"]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return Path(res.stdout.strip().splitlines()[-1])
+
+
 def test_sigterm_to_plot_takes_its_workers_along(tmp_path, tiny_config_file):
     """ae52dcc: `clhbvs plot` died on SIGTERM and left its 2 figure workers hung."""
-    res = subprocess.run(
-        [CLHBVS, "run", str(tiny_config_file), "--runs-dir", str(tmp_path), "-q", "--no-rerun"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    run_dir = res.stdout.strip().splitlines()[-1]
+    run_dir = str(_cli_run(tiny_config_file, tmp_path))
     proc = subprocess.Popen([CLHBVS, "plot", run_dir], stderr=subprocess.PIPE, text=True)
     workers = []
     try:
@@ -826,13 +827,7 @@ def test_stdout_on_a_full_device_is_an_error_line_not_a_traceback(tmp_path, tiny
 
 def test_metrics_names_a_bad_manifest_and_reads_a_half_log_like_plot(tmp_path, tiny_config_file):
     """ae52dcc: `metrics` gave tracebacks for both."""
-    res = subprocess.run(
-        [CLHBVS, "run", str(tiny_config_file), "--runs-dir", str(tmp_path), "-q", "--no-rerun"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    run_dir = Path(res.stdout.strip().splitlines()[-1])
+    run_dir = _cli_run(tiny_config_file, tmp_path)
     bad = tmp_path / "bad-manifest"
     shutil.copytree(run_dir, bad)
     (bad / "manifest.json").write_text("{oops")
