@@ -320,14 +320,13 @@ def design(
         else:
             typer.echo(f"  generation {k}/{n}: predicted CRLB at 1 px {100 * best:.3g} %", err=True)
 
-    model = PAPER_DATA if data is DesignData.paper else ML_WINDOW
+    model, lim = (PAPER_DATA if data is DesignData.paper else ML_WINDOW), Limits()
     try:
-        d = design_excitation(cfg, setup, model, Limits(), iterations, cfg.seed, progress)
+        d = design_excitation(cfg, setup, model, lim, iterations, cfg.seed, progress)
     except ValueError as exc:
         _fail(str(exc), 1)
     tr = cfg.trajectory.model_copy(update={"excitation": d.excitation})
     designed = cfg.model_copy(update={"trajectory": tr})
-    lim = Limits()
     header = (
         f"# {config} with the learning-window excitation designed by `clhbvs design` "
         f"(--data {data.value}):\n"

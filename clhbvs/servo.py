@@ -47,7 +47,7 @@ def learning_tick(
     p_h = homogeneous(pix[0])
     Y1_qd = Y1_times_qdot(K, pix[0], e_v, kin.J_v @ qd7, kin.J_w @ qd7, law.eta1, law.eta2)
     Y2_Kpe = Y2_times(kin.bx, law.pdot_er, law.eta1)
-    corners = None if P_tag is None else bx[:3] + P_tag @ ki.R_base_tag.T
+    corners = bx[:3] + P_tag @ ki.R_base_tag.T if P_tag is not None and est.uses_corners else None
     sample = LearningSample(
         t, Phi(K, p_h, bx), regressor_y(K, p_h, bx, est.d34), Y1_qd, Y2_Kpe, pix, corners, K
     )

@@ -41,6 +41,8 @@ class WindowedEstimator:
     freeze, divide θ̂ and d34 by the scale of R̂ (its singular values must be 1), fixing the
     d34 scale ambiguity of (8)."""
 
+    uses_corners = False  # does theta_dot read LearningSample.points_base (else not computed)
+
     def __init__(self, cfg: EstimatorConfig, theta0: np.ndarray, d34: float, dt: float):
         self.theta_hat = np.array(theta0, float)
         self.d34 = float(d34)

@@ -146,6 +146,8 @@ START_FRAMES = 15  # 0.5 s at 30 fps: enough motion to tell the two PnP solution
 class RigidML(CompositeLearning):
     """(34) with ξ_ml = Ψ_e(θ̂ − θ_ml), θ_ml the maximum-likelihood pose (module docstring)."""
 
+    uses_corners = True
+
     def __init__(self, cfg, theta0, d34, dt):
         super().__init__(cfg, theta0, d34, dt)
         self.points, self.every = cfg.ml_points, cfg.ml_every_ticks
