@@ -1,16 +1,22 @@
-"""``pb``: pybullet, imported without its "pybullet build time: …" banner on stderr.
+"""``pb``: pybullet, imported when first used and without its "pybullet build time: …" banner
+on stderr.
 
-The banner is printed by the C extension when it loads, so stderr's file descriptor is pointed
-at /dev/null for the import only (restored at once; where that is not possible, a plain import).
+``pb`` stands for the module: its first attribute access imports pybullet and copies the
+module's names onto it, so later accesses are plain attribute lookups (no cost per call), and
+a command that never simulates (``clhbvs --help``, ``validate``) never loads pybullet. The
+banner is printed by the C extension when it loads, so stderr's file descriptor is pointed at
+/dev/null for the import only (restored at once; where that is not possible, a plain import).
 """
 
 from __future__ import annotations
 
 import os
 import sys
+from types import ModuleType
+from typing import Any
 
 
-def _import_quietly():
+def _import_quietly() -> ModuleType:
     if "pybullet" in sys.modules:
         return sys.modules["pybullet"]
     try:
@@ -31,4 +37,14 @@ def _import_quietly():
     return pybullet
 
 
-pb = _import_quietly()
+class _Pybullet:
+    """pybullet, loaded on first use."""
+
+    def __getattr__(self, name: str) -> Any:  # only for names not copied yet
+        if name.startswith("__"):
+            raise AttributeError(name)
+        self.__dict__.update(vars(_import_quietly()))
+        return self.__dict__[name]
+
+
+pb: Any = _Pybullet()

@@ -17,14 +17,14 @@ import numpy as np
 from clhbvs._pybullet import pb
 from clhbvs.camera import project, tag_facing_camera
 from clhbvs.config_io import load_config
-from clhbvs.estimators import make_estimator
+from clhbvs.control import Gains, hbvs_law
+from clhbvs.estimators import Data, Tick, make_estimator
 from clhbvs.experiment import run_experiment
 from clhbvs.frames import rotvec_to_matrix
-from clhbvs.measurement import HomographyMeasurer
+from clhbvs.measurement import HomographyMeasurer, extended_errors
 from clhbvs.recording.sink import FanOut, Forward, Sink
 from clhbvs.robot import Panda, tag_mount
 from clhbvs.runner import LIVE_FLUSH_S, run_to_dir
-from clhbvs.servo import control_law_tick, learning_tick, make_gains
 from clhbvs.setup import build_setup
 from clhbvs.trajectory import desired_features
 from clhbvs.viewer import serve_live
@@ -66,7 +66,7 @@ def _cpu_model() -> str:
 def _physics_only(cfg, setup) -> float:
     client = pb.connect(pb.DIRECT)
     try:
-        robot = Panda(client, 1.0 / cfg.physics_hz, setup.T_hand_tag, cfg.robot.velocity_gain)
+        robot = Panda(client, 1.0 / cfg.physics_hz, setup.world.T_hand_tag, cfg.robot.velocity_gain)
         robot.reset(np.array(cfg.robot.q0))
         n = int(round(cfg.duration_s * cfg.camera.fps))
         t0 = time.perf_counter()
@@ -123,38 +123,46 @@ def tick_bench(n: int = 3000) -> dict:
     ((27), (28), (11) and one step of (34) inside the learning window), pybullet excluded."""
     cfg = load_config(ROOT / "configs" / "paper.yaml")
     S = build_setup(cfg)
+    lab, world = S.lab, S.world
     client = pb.connect(pb.DIRECT)
     try:
-        robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag)
+        robot = Panda(client, 1.0 / cfg.physics_hz, world.T_hand_tag)
         robot.reset(np.array(cfg.robot.q0))
         q9, qd9 = robot.joint_state()
         kin = robot.kinematics(q9)
     finally:
         pb.disconnect(client)
-    K, gains = S.K, make_gains(cfg.controller)
+    K, gains = lab.K, Gains.of(cfg.controller)
     live = cfg.estimator.model_copy(update={"t_e_s": 1e9})  # T_e never reached: window live
-    est = make_estimator(live, S.theta0, S.d34_used, 1.0 / cfg.camera.fps)
-    meas = HomographyMeasurer(K, S.p_ref)
-    meas.n_r = S.n_r
-    pix0, _ = project(K, S.D_true, kin.bx[:3] + S.P_tag @ kin.R_base_tag.T)
+    est = make_estimator(live, lab.theta0, lab.d34, 1.0 / cfg.camera.fps)
+    meas = HomographyMeasurer(K, lab.p_ref)
+    meas.n_r = lab.n_r
+    pix0, _ = project(K, world.D, kin.bx[:3] + lab.P_tag @ kin.R_base_tag.T)
     rng = np.random.default_rng(0)
     t_ctrl, t_est = [], []
     qd = rng.normal(0, 0.1, 7)
     t0 = time.perf_counter()  # the reference generator, run ahead of the loop as in the runs
     desired = [
         desired_features(
-            K, S.D_desired, S.P_tag, S.trajectory.sample(k / 30), S.R_cam_tag_ref, S.z_ref
+            K, lab.D_desired, lab.P_tag, lab.trajectory.sample(k / 30), lab.R_cam_tag_ref, lab.z_ref
         )
         for k in range(n)
     ]
     t_ref = (time.perf_counter() - t0) / n
     for k in range(n):
         pix = pix0 + rng.normal(0, 0.2, pix0.shape)
+        d = desired[k]
         t0 = time.perf_counter()
         m = meas.measure(pix)
-        e_v, _, law = control_law_tick(K, gains, est.theta_hat, est.d34, pix, m, kin, desired[k])
+        e_v, e_w = extended_errors(pix[0], m.alpha, m.vartheta, d.p_ed, d.vartheta_d)
+        D_hat = np.append(est.theta_hat, est.d34).reshape(3, 4)
+        law = hbvs_law(
+            K, D_hat, gains, pix[0], kin.bx, kin.J_v, kin.J_w, e_v, e_w, m.vartheta, d.pdot_ed,
+            d.varthetadot_d,
+        )  # fmt: skip
         t1 = time.perf_counter()
-        learning_tick(K, est, k / 30, pix, e_v, kin, qd, law)
+        tick = Tick(k / 30, pix, K, lab.P_tag, kin, kin, qd, e_v, law, est.d34)
+        est.step(k / 30, Data.provide(est.data, tick))
         t2 = time.perf_counter()
         t_ctrl.append(t1 - t0)
         t_est.append(t2 - t1)
@@ -203,73 +211,97 @@ def sweep_bench(jobs: int = 8, duration_s: float = 100.0, repeats: int = 3) -> d
     return out
 
 
-def measure(repeats: int = 3) -> dict:
-    """Every figure of `make bench` (medians of ``repeats``), as a dict; prints nothing but
-    progress on stderr."""
-    # heavy imports here, not at module level: spawned sweep workers re-import this module
+def _timed(walls: dict, key: str, fn, *args):
+    t0 = time.perf_counter()
+    out = fn(*args)
+    walls[key].append(time.perf_counter() - t0)
+    return out
+
+
+def _logged_runs(i: int, cfg, setup, tmp: str, server, walls: dict, in_sink: dict) -> None:
+    """The paper run into MCAP, MCAP + Rerun, and MCAP + Rerun + a live stream."""
     from clhbvs.recording.mcap_log import McapLog
     from clhbvs.recording.rerun_log import RerunRecorder
+
+    for key, rerun in (("closed loop + MCAP", False), ("closed loop + MCAP + Rerun", True)):
+        t0 = time.perf_counter()
+        sinks: list[Sink] = [McapLog(Path(tmp) / f"b{i}.mcap", "bench")]
+        if rerun:
+            sinks.append(RerunRecorder(Path(tmp) / f"b{i}.rrd", cfg, setup, f"b{i}"))
+        timed = _TimedSink(FanOut(sinks))
+        timed.seconds = time.perf_counter() - t0  # opening the outputs counts too
+        run_experiment(cfg, timed, setup)
+        timed.close()
+        walls[key].append(time.perf_counter() - t0)
+        in_sink[key].append(timed.seconds / (walls[key][-1] - timed.seconds))
+    t0 = time.perf_counter()  # --live: the stream to a gRPC server nobody watches
+    sinks = [McapLog(Path(tmp) / f"l{i}.mcap", "bench")]
+    sinks.append(RerunRecorder(Path(tmp) / f"l{i}.rrd", cfg, setup, f"l{i}"))
+    sinks.append(RerunRecorder(None, cfg, setup, f"l{i}", server.data_url, LIVE_FLUSH_S))
+    run_experiment(cfg, FanOut(sinks), setup)
+    FanOut(sinks).close()
+    walls["closed loop + MCAP + Rerun + live (no viewer)"].append(time.perf_counter() - t0)
+
+
+WALL_KEYS = (
+    "physics only",
+    "closed loop, no logging",
+    "closed loop + MCAP",
+    "closed loop + MCAP + Rerun",
+    "closed loop + MCAP + Rerun + live (no viewer)",
+    "clhbvs run (set-up, loop, logs, metrics)",
+    "rendered camera, no logging",
+    "rendered camera: clhbvs run",
+    "lab.yaml (every lab effect): clhbvs run",
+)
+
+
+def _run(cfg, tmp: str):
+    """What `clhbvs run` does after loading the config: the set-up, the run, the metrics."""
+    return run_to_dir(cfg, build_setup(cfg), tmp)
+
+
+def _repeat(i: int, configs: dict, tmp: str, server, walls, in_sink, plot_walls) -> None:
     from clhbvs.report.figures import write_figures
     from clhbvs.report.rundata import load_run
 
+    cfg, setup = configs["paper"]
+    walls["physics only"].append(_physics_only(cfg, setup))
+    _timed(walls, "closed loop, no logging", run_experiment, cfg, _NullSink(), setup)
+    _logged_runs(i, cfg, setup, tmp, server, walls, in_sink)
+    run_dir, _ = _timed(walls, "clhbvs run (set-up, loop, logs, metrics)", _run, cfg, tmp)
+    t0 = time.perf_counter()
+    write_figures(load_run(run_dir), run_dir / "figures")
+    plot_walls.append(time.perf_counter() - t0)
+    cfg_r, setup_r = configs["rendered"]
+    _timed(walls, "rendered camera, no logging", run_experiment, cfg_r, _NullSink(), setup_r)
+    _timed(walls, "rendered camera: clhbvs run", _run, cfg_r, tmp)
+    _timed(walls, "lab.yaml (every lab effect): clhbvs run", _run, configs["lab"][0], tmp)
+
+
+def measure(repeats: int = 3) -> dict:
+    """Every figure of `make bench` (medians of ``repeats``), as a dict; prints nothing but
+    progress on stderr."""
     cfg = load_config(ROOT / "configs" / "paper.yaml")
-    setup = build_setup(cfg)
-    sim = cfg.duration_s
-    walls = {
-        "physics only": [],
-        "closed loop, no logging": [],
-        "closed loop + MCAP": [],
-        "closed loop + MCAP + Rerun": [],
-        "closed loop + MCAP + Rerun + live (no viewer)": [],
-        "clhbvs run (set-up, loop, logs, metrics)": [],
-        "rendered camera, no logging": [],
-        "rendered camera: clhbvs run": [],
-        "lab.yaml (every lab effect): clhbvs run": [],
-    }
     cfg_r = cfg.model_copy(update={"camera": cfg.camera.model_copy(update={"model": "rendered"})})
     cfg_lab = load_config(ROOT / "configs" / "lab.yaml")
+    configs = {
+        "paper": (cfg, build_setup(cfg)),
+        "rendered": (cfg_r, build_setup(cfg_r)),
+        "lab": (cfg_lab, None),
+    }
+    walls: dict[str, list[float]] = {k: [] for k in WALL_KEYS}
     plot_walls: list[float] = []
     in_sink: dict[str, list[float]] = {"closed loop + MCAP": [], "closed loop + MCAP + Rerun": []}
     with tempfile.TemporaryDirectory() as tmp, serve_live() as server:
         for i in range(repeats):
             print(f"repeat {i + 1}/{repeats} …", file=sys.stderr, flush=True)
-            walls["physics only"].append(_physics_only(cfg, setup))
-            t0 = time.perf_counter()
-            run_experiment(cfg, _NullSink(), setup)
-            walls["closed loop, no logging"].append(time.perf_counter() - t0)
-            for key, rerun in (("closed loop + MCAP", False), ("closed loop + MCAP + Rerun", True)):
-                t0 = time.perf_counter()
-                sinks = [McapLog(Path(tmp) / f"b{i}.mcap", "bench")]
-                if rerun:
-                    sinks.append(RerunRecorder(Path(tmp) / f"b{i}.rrd", cfg, setup, f"b{i}"))
-                timed = _TimedSink(FanOut(sinks))
-                timed.seconds = time.perf_counter() - t0  # opening the outputs counts too
-                run_experiment(cfg, timed, setup)
-                timed.close()
-                walls[key].append(time.perf_counter() - t0)
-                in_sink[key].append(timed.seconds / (walls[key][-1] - timed.seconds))
-            t0 = time.perf_counter()  # --live: the stream to a gRPC server nobody watches
-            sinks = [McapLog(Path(tmp) / f"l{i}.mcap", "bench")]
-            sinks.append(RerunRecorder(Path(tmp) / f"l{i}.rrd", cfg, setup, f"l{i}"))
-            sinks.append(RerunRecorder(None, cfg, setup, f"l{i}", server.data_url, LIVE_FLUSH_S))
-            run_experiment(cfg, FanOut(sinks), setup)
-            FanOut(sinks).close()
-            walls["closed loop + MCAP + Rerun + live (no viewer)"].append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            run_dir, _ = run_to_dir(cfg, tmp)
-            walls["clhbvs run (set-up, loop, logs, metrics)"].append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            write_figures(load_run(run_dir), run_dir / "figures")
-            plot_walls.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            run_experiment(cfg_r, _NullSink(), build_setup(cfg_r))
-            walls["rendered camera, no logging"].append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            run_to_dir(cfg_r, tmp)
-            walls["rendered camera: clhbvs run"].append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            run_to_dir(cfg_lab, tmp)
-            walls["lab.yaml (every lab effect): clhbvs run"].append(time.perf_counter() - t0)
+            _repeat(i, configs, tmp, server, walls, in_sink, plot_walls)
+    return _result(cfg, repeats, walls, in_sink, plot_walls)
+
+
+def _result(cfg, repeats: int, walls: dict, in_sink: dict, plot_walls: list) -> dict:
+    sim = cfg.duration_s
     rows = {
         k: {
             "wall_s_median": statistics.median(v),
@@ -283,7 +315,7 @@ def measure(repeats: int = 3) -> dict:
     overhead = {k: statistics.median(v) for k, v in in_sink.items()}
     live = "closed loop + MCAP + Rerun + live (no viewer)"
     live_cost = rows[live]["wall_s_median"] / rows["closed loop + MCAP + Rerun"]["wall_s_median"]
-    result = {
+    return {
         "sim_duration_s": sim,
         "physics_hz": cfg.physics_hz,
         "control_hz": cfg.camera.fps,
@@ -303,7 +335,6 @@ def measure(repeats: int = 3) -> dict:
         "plot_wall_s_median": statistics.median(plot_walls),
         "plot_wall_s_all": plot_walls,
     }
-    return result
 
 
 def print_report(result: dict) -> None:

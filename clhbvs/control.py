@@ -7,10 +7,37 @@ D (3, 4), p (2,) pixel of Q_e, e_v, e_w (3,).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field, field_validator
 
 from clhbvs.frames import L_omega
+from clhbvs.options import Options, PosFloat, Vec3
+
+
+class ControllerConfig(Options):
+    """Gains of the HBVS law (24)–(25) (Sec. IV's values by default)."""
+
+    Kp: Vec3 = Field(
+        [4e-5, 4e-5, 0.2], description="K_p of (25), diagonal (the paper's 4e-5, 4e-5, 0.2)"
+    )
+    Komega: Vec3 = Field([0.2, 0.2, 0.2], description="K_ω of (25), diagonal")
+    lambda_v: PosFloat = Field(2.0, description="λ_v of (24) (1/s)")
+    lambda_omega: PosFloat = Field(2.0, description="λ_ω of (24) (1/s)")
+    joint_centering_rad_s: Annotated[float, Field(ge=0.0, le=2.0, allow_inf_nan=False)] = Field(
+        0.0,
+        description="not in the paper: null-space pull of the joints towards mid-range, this "
+        "speed at a limit (rad/s); 0: the paper, whose null space is free and where the "
+        'servo\'s joints drift (README, "Joint centering")',
+    )
+
+    @field_validator("Kp", "Komega")
+    @classmethod
+    def _positive(cls, v: list[float]) -> list[float]:
+        if min(v) <= 0:
+            raise ValueError("gains must be positive definite (every diagonal entry > 0)")
+        return v
 
 
 def A_e(K: np.ndarray, D: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -158,6 +185,10 @@ class Gains:
     Kw: np.ndarray  # (3,) diagonal of K_ω
     lambda_v: float
     lambda_w: float
+
+    @classmethod
+    def of(cls, c: ControllerConfig) -> Gains:
+        return cls(np.array(c.Kp), np.array(c.Komega), c.lambda_v, c.lambda_omega)
 
 
 @dataclass(slots=True)

@@ -1,6 +1,8 @@
 """Excitation design: the learning-window motion that minimises the predicted Cramér–Rao bound.
 
-The designer knows what a user knows: the calibrated D̂_r and K̂, the robot, the planned path.
+The designer knows what a lab knows (``lab.Lab``): the calibrated D̂_r and K̂, the nominal robot
+and tag, the planned path; its closed-loop check simulates the world as the lab believes it
+(the camera at D̂_r with K̂, ``setup.believed_setup``), never the simulator's truth.
 It chooses the amplitudes and frequencies of the excitation sinusoids on [0, T_e] (the
 trajectory's form, ``trajectory.excitation``) to minimise the bound on θ predicted through D̂_r
 at 1 px for the chosen data (the paper's: Q_e in the window, d34 given; or kind ml's), subject to
@@ -21,17 +23,23 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import differential_evolution
 
 from clhbvs._pybullet import pb
 from clhbvs.camera import project
-from clhbvs.config import ConfigError, ExcitationConfig, ExperimentConfig
+from clhbvs.cameras import faces_camera, in_image
+from clhbvs.config import ExperimentConfig
+from clhbvs.config_io import build_config
+from clhbvs.estimators import ESTIMATORS
+from clhbvs.experiment import run_experiment
 from clhbvs.franka import MAX_ACC, MAX_VEL
 from clhbvs.information import PAPER_DATA, DataModel, theta_crlb_rel
-from clhbvs.robot import Panda, solve_ik
-from clhbvs.sensing import faces_camera, in_image
-from clhbvs.setup import REACH_TOL, Setup
-from clhbvs.trajectory import Excitation, TagTrajectory
+from clhbvs.lab import Lab
+from clhbvs.options import ConfigError
+from clhbvs.recording.records import Event
+from clhbvs.recording.sink import MemorySink
+from clhbvs.robot import REACH_TOL, Panda, solve_ik
+from clhbvs.setup import believed_config, believed_setup
+from clhbvs.trajectory import Excitation, ExcitationConfig, TagTrajectory
 
 SAMPLE_HZ = 10.0  # the design's sampling of the window (the camera's 30 Hz: F × 3)
 # bounds of the search: amplitudes (m, m, m, deg, deg, deg) and frequencies (Hz)
@@ -62,22 +70,37 @@ class Limits:
 @dataclass(frozen=True)
 class Design:
     excitation: ExcitationConfig
-    crlb_before: float  # predicted √tr(CRLB)/‖θ‖ at 1 px of the paper's data, own excitation
-    crlb_after: float  # the same with the designed one
-    crlb_ml_before: float  # the same for kind ml's data (four corners, rigid, d34 estimated)
-    crlb_ml_after: float
+    # predicted √tr(CRLB)/‖θ‖ at 1 px in [0, T_e] of each distinct data model of the registered
+    # kinds (label → (the config's own excitation, the designed one))
+    crlb: dict[str, tuple[float, float]]
     shrink: float  # the factor the amplitudes were scaled by to pass the robot check
 
 
-ML_WINDOW = DataModel("tag", "learning", "rigid", False)
+def kind_data(cfg: ExperimentConfig, kind: str) -> DataModel:
+    """The data model of estimator ``kind``: the configured options' if it is the config's
+    kind, else its defaults' (the design predicts the bound over the learning window's
+    motion, whatever the kind's own window)."""
+    if cfg.estimator.kind == kind:
+        return cfg.estimator.data_model()
+    return ESTIMATORS[kind].options.model_construct().data_model()
+
+
+def kinds_by_data(cfg: ExperimentConfig) -> dict[str, DataModel]:
+    """One registered kind per distinct data model (label → data)."""
+    out: dict[str, DataModel] = {}
+    for kind, entry in ESTIMATORS.items():
+        data = kind_data(cfg, kind)
+        if data not in out.values():
+            out[entry.label] = data
+    return out
 
 
 def _excitation(x: np.ndarray, until_s: float) -> Excitation:
     return Excitation(0.0, until_s, x[0:3], np.deg2rad(x[3:6]), x[6:9])
 
 
-def _trajectory(S: Setup, excs: list[Excitation]) -> TagTrajectory:
-    tr = S.trajectory
+def _trajectory(lab: Lab, excs: list[Excitation]) -> TagTrajectory:
+    tr = lab.trajectory
     return TagTrajectory(tr.times, tr.positions, tr.rotvecs, tr.R0, excs)
 
 
@@ -85,24 +108,24 @@ def _window_samples(traj: TagTrajectory, t_e: float):
     return [traj.sample(float(t)) for t in np.arange(0.0, t_e, 1.0 / SAMPLE_HZ)]
 
 
-def predicted_crlb(S: Setup, samples, data: DataModel, fps: float) -> float:
+def predicted_crlb(lab: Lab, samples, data: DataModel, fps: float) -> float:
     """√tr(CRLB)/‖θ‖ at 1 px of the window's desired poses, through D̂_r (what a user knows)."""
     n = 1 if data.points == "qe" else 4
-    pts = np.concatenate([s.p + S.P_tag[:n] @ s.R.T for s in samples])
-    return theta_crlb_rel(S.K, S.D_ref, pts, 1.0, data) / np.sqrt(fps / SAMPLE_HZ)
+    pts = np.concatenate([s.p + lab.P_tag[:n] @ s.R.T for s in samples])
+    return theta_crlb_rel(lab.K, lab.D_ref, pts, 1.0, data) / np.sqrt(fps / SAMPLE_HZ)
 
 
-def feasible(S: Setup, cfg: ExperimentConfig, samples, lim: Limits) -> bool:
+def feasible(lab: Lab, samples, lim: Limits) -> bool:
     """Visible through D̂_r with the margin, and within the tracking speed limits."""
-    w, h, m = cfg.camera.width_px, cfg.camera.height_px, lim.margin_px
+    w, h, m = lab.width, lab.height, lim.margin_px
     for s in samples:
         if np.linalg.norm(s.v) > lim.max_speed_m_s:
             return False
         if np.rad2deg(np.linalg.norm(s.w)) > lim.max_rate_deg_s:
             return False
-        pix, z = project(S.K, S.D_ref, s.p + S.P_tag @ s.R.T)
+        pix, z = project(lab.K, lab.D_ref, s.p + lab.P_tag @ s.R.T)
         inside = np.all((pix > m) & (pix < [w - m, h - m]))
-        if not (inside and in_image(pix, z, w, h) and faces_camera(S.D_ref, s.p, s.R)):
+        if not (inside and in_image(pix, z, w, h) and faces_camera(lab.D_ref, s.p, s.R)):
             return False
     return True
 
@@ -141,14 +164,12 @@ def robot_feasible(
     return ""
 
 
-def closed_loop_problem(cfg: ExperimentConfig, exc: ExcitationConfig, lim: Limits) -> str:
-    """'' if the simulated closed loop follows the designed window (and 5 s more) at every
-    ``lim.check_noise_px`` without touching a joint limit or losing the tag, else why not."""
-    from clhbvs.config_io import build_config
-    from clhbvs.experiment import run_experiment
-    from clhbvs.recording.records import Event
-    from clhbvs.recording.sink import MemorySink
-
+def check_runs(cfg: ExperimentConfig, lab: Lab, exc: ExcitationConfig, lim: Limits):
+    """The closed-loop check's runs: (where, result, sink) of the loop following the designed
+    window (and 5 s more) at each of ``lim.check_noise_px`` (seeds ``lim.check_seeds``), in
+    the world the lab believes in (setup.believed_setup), ideal camera; ``cfg`` is read only as
+    the lab believes it (setup.believed_config). A ConfigError of a run is its result."""
+    cfg = believed_config(cfg, lab)
     checks = [(n, s) for n in lim.check_noise_px for s in (lim.check_seeds if n else (0,))]
     for noise, seed in checks:
         data = cfg.model_dump(mode="json")
@@ -158,15 +179,24 @@ def closed_loop_problem(cfg: ExperimentConfig, exc: ExcitationConfig, lim: Limit
         data["camera"].update(model="ideal", pixel_noise_std_px=noise)
         sink = MemorySink()
         try:
-            res = run_experiment(build_config(data, "the design's closed-loop check"), sink)
+            check = build_config(data, "the design's closed-loop check")
+            res = run_experiment(check, sink, believed_setup(check, lab))
         except ConfigError as exc_:
-            return f"at {noise:g} px, seed {seed}: {exc_}"
+            res = exc_
+        yield f"at {noise:g} px, seed {seed}", res, sink
+
+
+def closed_loop_problem(cfg: ExperimentConfig, lab: Lab, exc: ExcitationConfig, lim: Limits) -> str:
+    """'' if the simulated closed loop follows the designed window (and 5 s more) at every
+    ``lim.check_noise_px`` without touching a joint limit or losing the tag, else why not."""
+    for where, res, sink in check_runs(cfg, lab, exc, lim):
+        if isinstance(res, ConfigError):
+            return f"{where}: {res}"
         bad = [
             e
             for e in sink.of(Event)
             if e.event in ("joint_limit", "target_lost", "estimate_diverged")
         ]
-        where = f"at {noise:g} px, seed {seed}"
         if bad:
             return f"{where}: {bad[0].event} at t = {bad[0].t:.1f} s ({bad[0].detail})"
         if res.status != "completed":
@@ -176,34 +206,29 @@ def closed_loop_problem(cfg: ExperimentConfig, exc: ExcitationConfig, lim: Limit
 
 def design_excitation(
     cfg: ExperimentConfig,
-    S: Setup,
+    lab: Lab,
     data: DataModel = PAPER_DATA,
     lim: Limits = Limits(),
     iterations: int = 30,
     seed: int = 0,
     progress=None,
 ) -> Design:
-    """``progress(generation, iterations, best predicted CRLB)`` after each generation, and
-    ``progress(-1, iterations, why)`` each time the result is shrunk."""
+    """The excitation on [0, T_e] that minimises the predicted bound of ``data`` within
+    ``lim``, from the lab's knowledge. ``progress(generation, iterations, best predicted CRLB)``
+    after each generation, and ``progress(-1, iterations, why)`` each time the result is
+    shrunk."""
+    cfg = believed_config(cfg, lab)  # what the config says of the world: the lab's belief
     t_e, fps = cfg.estimator.t_e_s, cfg.camera.fps
-
-    def crlbs(excs):
-        samples = _window_samples(_trajectory(S, excs), t_e)
-        return (
-            float(predicted_crlb(S, samples, PAPER_DATA, fps)),
-            float(predicted_crlb(S, samples, ML_WINDOW, fps)),
-        )
-
     best = [np.inf]
 
     def cost(x: np.ndarray) -> float:
         """log CRLB; 1e3 where infeasible. The robot is checked (IK over the window at 5 Hz)
         only for a candidate better than every one so far: the minimum is always checked."""
-        traj = _trajectory(S, [_excitation(x, t_e)])
+        traj = _trajectory(lab, [_excitation(x, t_e)])
         samples = _window_samples(traj, t_e)
-        if not feasible(S, cfg, samples, lim):
+        if not feasible(lab, samples, lim):
             return 1e3
-        c = float(np.log(predicted_crlb(S, samples, data, fps)))
+        c = float(np.log(predicted_crlb(lab, samples, data, fps)))
         if c < best[0]:
             if robot_feasible(robot, cfg, traj, lim, t_e, 5.0):
                 return 1e3
@@ -211,16 +236,18 @@ def design_excitation(
         return c
 
     client = pb.connect(pb.DIRECT)
-    robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag)
+    robot = Panda(client, 1.0 / cfg.physics_hz, lab.T_hand_tag)
     try:
-        return _design(cfg, S, data, lim, iterations, seed, progress, cost, crlbs, robot)
+        x0 = _search(cost, iterations, seed, progress)
+        return _shrink_until_checked(cfg, lab, data, lim, x0, robot, progress, iterations)
     finally:
         pb.disconnect(client)
 
 
-def _design(cfg, S, data, lim, iterations, seed, progress, cost, crlbs, robot) -> Design:
-    t_e = cfg.estimator.t_e_s
-    before, ml_before = crlbs(S.trajectory.excitations)
+def _search(cost, iterations: int, seed: int, progress) -> np.ndarray:
+    """Seeded differential evolution of the amplitudes and frequencies (BOUNDS)."""
+    from scipy.optimize import differential_evolution
+
     generation = [0]
 
     def report(intermediate_result) -> None:
@@ -229,29 +256,35 @@ def _design(cfg, S, data, lim, iterations, seed, progress, cost, crlbs, robot) -
             progress(generation[0], iterations, float(np.exp(intermediate_result.fun)))
 
     res = differential_evolution(
-        cost,
-        BOUNDS,
-        seed=seed,
-        maxiter=iterations,
-        popsize=10,
-        polish=False,
-        tol=1e-4,
+        cost, BOUNDS, seed=seed, maxiter=iterations, popsize=10, polish=False, tol=1e-4,
         callback=report,
+    )  # fmt: skip
+    return np.array(res.x)
+
+
+def _as_config(x: np.ndarray, t_e: float) -> ExcitationConfig:
+    return ExcitationConfig(
+        from_s=0.0,
+        until_s=t_e,
+        position_amplitude_m=x[0:3].tolist(),
+        rotation_amplitude_deg=x[3:6].tolist(),
+        frequency_hz=x[6:9].tolist(),
     )
-    x0, shrink, last = np.array(res.x), 1.0, "none"
+
+
+def _shrink_until_checked(cfg, lab: Lab, data, lim, x0, robot, progress, iterations) -> Design:
+    """The search's result, its amplitudes shrunk by 0.85 until it passes the robot check over
+    the whole run and the closed-loop check; refused if that leaves it no better than the
+    config's own excitation."""
+    t_e, fps = cfg.estimator.t_e_s, cfg.camera.fps
+    shrink, last = 1.0, "none"
     while True:
         x = x0 * _amp(shrink)
         x = np.r_[np.round(x[:3], 4), np.round(x[3:6], 2), np.round(x[6:], 4)]  # as the config
-        exc = ExcitationConfig(
-            from_s=0.0,
-            until_s=t_e,
-            position_amplitude_m=x[0:3].tolist(),
-            rotation_amplitude_deg=x[3:6].tolist(),
-            frequency_hz=x[6:9].tolist(),
-        )
-        traj = _trajectory(S, [_excitation(x, t_e)])
+        exc = _as_config(x, t_e)
+        traj = _trajectory(lab, [_excitation(x, t_e)])
         why = robot_feasible(robot, cfg, traj, lim, cfg.duration_s, 10)
-        why = why or closed_loop_problem(cfg, exc, lim)
+        why = why or closed_loop_problem(cfg, lab, exc, lim)
         if not why:
             break
         if progress is not None:
@@ -260,21 +293,46 @@ def _design(cfg, S, data, lim, iterations, seed, progress, cost, crlbs, robot) -
         shrink *= 0.85
         if shrink < 0.2:
             raise ValueError(f"no excitation the robot follows within its limits (last: {why})")
-    after, ml_after = crlbs([_excitation(x, t_e)])
 
-    def own(excs) -> float:  # the bound of the data the design minimises
-        return predicted_crlb(S, _window_samples(_trajectory(S, excs), t_e), data, cfg.camera.fps)
+    def bound(excs, d: DataModel) -> float:
+        return float(predicted_crlb(lab, _window_samples(_trajectory(lab, excs), t_e), d, fps))
 
-    mine = own([_excitation(x, t_e)])
-    if mine >= own(S.trajectory.excitations):
+    own, designed = lab.trajectory.excitations, [_excitation(x, t_e)]
+    mine = bound(designed, data)
+    if mine >= bound(own, data):
         raise ValueError(
             f"the design passes its checks only shrunk × {shrink:.3g}, where its bound "
             f"({100 * mine:.3g} % at 1 px) is no better than the config's own excitation's "
             f"(last check that failed: {last})"
         )
-    return Design(exc, before, after, ml_before, ml_after, shrink)
+    crlb = {label: (bound(own, d), bound(designed, d)) for label, d in kinds_by_data(cfg).items()}
+    return Design(exc, crlb, shrink)
 
 
 def _amp(shrink: float) -> np.ndarray:
     """Scale the amplitudes, keep the frequencies."""
     return np.r_[np.full(6, shrink), np.ones(3)]
+
+
+def designed_config(
+    cfg: ExperimentConfig, source: str, kind: str, d: Design, lim: Limits
+) -> tuple[ExperimentConfig, str]:
+    """``cfg`` with the designed excitation, and its YAML text headed by what the design did
+    (``source``: where ``cfg`` came from)."""
+    from clhbvs.config import config_to_yaml
+
+    tr = cfg.trajectory.model_copy(update={"excitation": d.excitation})
+    designed = cfg.model_copy(update={"trajectory": tr})
+    bounds = "; ".join(f"{k} {100 * a:.3g} % → {100 * b:.3g} %" for k, (a, b) in d.crlb.items())
+    header = (
+        f"# {source} with the learning-window excitation designed by `clhbvs design` "
+        f"(--data {kind}):\n"
+        f"# predicted √tr(CRLB)/‖θ‖ at 1 px through D̂_r, in [0, T_e]: {bounds}\n"
+        f"# within: {lim.margin_px:g} px of the image border, {lim.max_speed_m_s:g} m/s, "
+        f"{lim.max_rate_deg_s:g} °/s, {lim.joint_margin_rad:g} rad inside the joint limits and "
+        f"the elbow {lim.elbow_margin_rad:g} rad short of full extension (IK), "
+        f"{lim.joint_limit_fraction:g} × libfranka's q̇/q̈ limits; the closed loop at "
+        f"{', '.join(f'{n:g}' for n in lim.check_noise_px)} px without a joint limit or a lost "
+        f"tag (amplitudes × {d.shrink:.3g})\n"
+    )
+    return designed, header + config_to_yaml(designed)

@@ -14,6 +14,10 @@ from __future__ import annotations
 
 import math
 
+from pydantic import Field
+
+from clhbvs.options import Options, PosFloat, StrictBool
+
 LIMIT_EPS = 1e-3  # kLimitEps
 PACKETS_LOST = 3.0  # kTolNumberPacketsLost
 DELTA_T = 1e-3  # kDeltaT, the period the velocity margin is defined with
@@ -25,6 +29,19 @@ MAX_VEL = [
 ]
 DEFAULT_CUTOFF_HZ = 100.0  # kDefaultCutoffFrequency
 MAX_CUTOFF_HZ = 1000.0  # kMaxCutoffFrequency: at or above it libfranka does not filter
+
+
+class FrankaInterfaceConfig(Options):
+    """libfranka's joint-velocity interface: the held 30-Hz q̇_c becomes a command per physics
+    step, low-passed and rate-limited with libfranka's published limits."""
+
+    cutoff_hz: PosFloat = Field(
+        DEFAULT_CUTOFF_HZ,
+        description="low-pass cutoff (Hz), franka::kDefaultCutoffFrequency; ≥ 1000: no filter",
+    )
+    rate_limit: StrictBool = Field(
+        True, description="apply franka::limitRate with libfranka's published q̇, q̈, q⃛ limits"
+    )
 
 
 def lowpass(dt: float, y: float, y_last: float, cutoff_hz: float) -> float:

@@ -127,6 +127,41 @@ def information_metrics(
     }
 
 
+def _table1(t, z_hat, z, z_d, rel, rel_ref) -> list[dict]:
+    """Table I's rows: the depths and the parameter errors at TABLE1_TIMES_S."""
+    rows = []
+    for ts in TABLE1_TIMES_S:
+        if ts > t[-1] + 1e-9:
+            continue
+        k = int(np.argmin(np.abs(t - ts)))
+        rows.append(
+            {
+                "t_s": ts,
+                "z_hat_m": float(z_hat[k]),
+                "z_m": float(z[k]),
+                "z_d_m": float(z_d[k]),
+                "theta_rel_error_pct": float(100.0 * rel[k]),
+                "theta_rel_error_vs_reference_pct": None
+                if rel_ref is None
+                else float(100.0 * rel_ref[k]),
+            }
+        )
+    return rows
+
+
+def _prediction_errors(tick: dict, t_frozen: float) -> dict:
+    """Mean ‖ε_p‖ after the learning window froze, with θ̂ and with the calibrated θ̂_r."""
+    after = tick["t"] >= t_frozen
+
+    def mean(x: np.ndarray) -> float | None:
+        return float(np.mean(np.linalg.norm(x[after], axis=1))) if after.any() else None
+
+    return {
+        "eps_p_mean_after_te": mean(tick["eps_p"]),
+        "eps_p_ref_mean_after_te": mean(tick["eps_p_ref"]),
+    }
+
+
 def compute_metrics(
     log: dict[str, dict[str, np.ndarray]],
     theta_ref: np.ndarray | None = None,
@@ -157,24 +192,7 @@ def compute_metrics(
     rel_ref = None
     if theta_ref is not None:
         rel_ref = np.linalg.norm(tick["theta_hat"] - theta_ref, axis=1) / np.linalg.norm(theta_ref)
-    table1 = []
-    for ts in TABLE1_TIMES_S:
-        if ts > t[-1] + 1e-9:
-            continue
-        k = int(np.argmin(np.abs(t - ts)))
-        table1.append(
-            {
-                "t_s": ts,
-                "z_hat_m": float(z_hat[k]),
-                "z_m": float(z[k]),
-                "z_d_m": float(z_d[k]),
-                "theta_rel_error_pct": float(100.0 * rel[k]),
-                "theta_rel_error_vs_reference_pct": None
-                if rel_ref is None
-                else float(100.0 * rel_ref[k]),
-            }
-        )
-    eps_after = t >= (float(t[frozen[0]]) if len(frozen) else np.inf)
+    table1 = _table1(t, z_hat, z, z_d, rel, rel_ref)
     return {
         "sim_duration_s": float(t[-1]),
         "n_ticks": len(t),
@@ -194,14 +212,7 @@ def compute_metrics(
         "depth_tracking_error_max_steady_m": steady_stat(np.abs(z - z_d), np.max),
         "depth_estimation_error_max_steady_m": steady_stat(np.abs(z_hat - z), np.max),
         "psi_min_eig_frozen": float(tick["psi_min_eig"][frozen[0]]) if len(frozen) else None,
-        "eps_p_mean_after_te": float(np.mean(np.linalg.norm(tick["eps_p"][eps_after], axis=1)))
-        if eps_after.any()
-        else None,
-        "eps_p_ref_mean_after_te": float(
-            np.mean(np.linalg.norm(tick["eps_p_ref"][eps_after], axis=1))
-        )
-        if eps_after.any()
-        else None,
+        **_prediction_errors(tick, float(t[frozen[0]]) if len(frozen) else np.inf),
         **_true_errors(tick, gt, steady_stat),
         **_path_error(gt, steady_stat),
         **(

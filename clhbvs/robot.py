@@ -7,29 +7,18 @@ The tag frame {E} is rigidly attached to ``panda_hand``: ``T_hand_tag``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pybullet_data
 
 from clhbvs._pybullet import pb
 from clhbvs.frames import matrix_to_rotvec, quat_xyzw_to_matrix, skew
+from clhbvs.kinematics import Kinematics
 
 ARM_JOINTS = list(range(7))
 FINGER_JOINTS = [9, 10]
 MOVABLE = ARM_JOINTS + FINGER_JOINTS  # pybullet's DoF order for dynamics calls
 HAND_LINK = 8
 FINGER_OPENING_M = 0.02
-
-
-@dataclass(frozen=True)
-class Kinematics:
-    """What the controller may know from the robot model, for Q_e (the tag-frame origin)."""
-
-    bx: np.ndarray  # homogeneous position of Q_e in {B} (4,)
-    J_v: np.ndarray  # (4, 7) homogeneous translational Jacobian (last row 0)
-    J_w: np.ndarray  # (3, 7) rotational Jacobian
-    R_base_tag: np.ndarray  # (3, 3)
 
 
 class Panda:
@@ -224,37 +213,52 @@ class Panda:
         self.tau = np.array(tau[:7])
 
 
-class JointReading:
-    """The joint positions as the controller reads them: q + fixed zero offsets (drawn once,
-    a kinematic calibration error) + white noise per tick; its kinematics come from a twin
-    Panda in a client of its own. With both at 0 the reading is the state itself."""
+class ArmModel:
+    """A kinematic model of the arm in a pybullet client of its own: the kinematics at any
+    configuration without touching the simulated robot. The controller's is built from the
+    lab's nominal arm and tag mount; the plant's (for past instants) from the world's."""
 
-    def __init__(self, noise_std_rad: float, offset_std_rad: float, seed: int):
-        self.sigma = noise_std_rad
-        self.rng = np.random.default_rng([seed, 2])  # its own stream: camera noise unchanged
-        self.offset = np.random.default_rng([seed, 3]).normal(0.0, offset_std_rad, 7)
-        self.exact = noise_std_rad == 0.0 and offset_std_rad == 0.0
-        self.client: int | None = None
-        self.twin: Panda | None = None
+    def __init__(self, physics_hz: float, T_hand_tag: np.ndarray):
+        self.client = pb.connect(pb.DIRECT)
+        self.panda = Panda(self.client, 1.0 / physics_hz, T_hand_tag)
+        self.q_lower, self.q_upper = self.panda.q_lower, self.panda.q_upper
 
-    def connect(self, physics_hz: float, T_hand_tag: np.ndarray, twin: bool = False) -> None:
-        """Start the twin if the reading needs one (or ``twin``: another user wants it)."""
-        if not self.exact or twin:
-            self.client = pb.connect(pb.DIRECT)
-            self.twin = Panda(self.client, 1.0 / physics_hz, T_hand_tag)
+    def kinematics(self, q9: np.ndarray) -> Kinematics:
+        return self.panda.kinematics_at(q9)
+
+    def limit_command(self, q: np.ndarray, qdot_c: np.ndarray) -> np.ndarray:
+        return self.panda.limit_command(q, qdot_c)
+
+    def centering(self, q: np.ndarray, speed: float) -> np.ndarray:
+        return self.panda.centering(q, speed)
+
+    def at_limit(self, q: np.ndarray) -> str:
+        return self.panda.at_limit(q)
 
     def close(self) -> None:
         if self.client is not None:
             pb.disconnect(self.client)
             self.client = None
 
-    def read(self, q9: np.ndarray, kin_true: Kinematics) -> tuple[np.ndarray, Kinematics]:
-        """(q as read (9,), the kinematics the controller computes from it)."""
+
+class JointReading:
+    """The joint positions as the controller reads them: q + the arm's fixed zero offsets (a
+    kinematic calibration error) + white noise per tick. With both at 0 the reading is the
+    state itself."""
+
+    def __init__(self, noise_std_rad: float, offsets: np.ndarray, rng: np.random.Generator):
+        self.sigma = noise_std_rad
+        self.rng = rng
+        self.offset = np.asarray(offsets, float)
+        self.exact = noise_std_rad == 0.0 and not self.offset.any()
+
+    def read(self, q9: np.ndarray) -> np.ndarray:
+        """q as read (9,)."""
         if self.exact:
-            return q9, kin_true
+            return q9
         q = q9.copy()
         q[:7] += self.offset + (self.rng.normal(0.0, self.sigma, 7) if self.sigma > 0 else 0.0)
-        return q, self.twin.kinematics_at(q)
+        return q
 
 
 def tag_mount(size_m: float, center_hand_m) -> tuple[np.ndarray, np.ndarray]:
@@ -272,6 +276,9 @@ def tag_mount(size_m: float, center_hand_m) -> tuple[np.ndarray, np.ndarray]:
     T[:3, 3] = np.asarray(center_hand_m, float) + R_hand_tag @ np.array([-s / 2, -s / 2, 0.0])
     P_tag = np.array([[0.0, 0.0, 0.0], [s, 0.0, 0.0], [s, s, 0.0], [0.0, s, 0.0]])
     return T, P_tag
+
+
+REACH_TOL = 2e-3  # ‖(position error m, rotation error rad)‖ a pose counts as reached by the IK
 
 
 def solve_ik(

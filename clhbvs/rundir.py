@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import platform
@@ -130,3 +131,8 @@ def new_manifest(
         "started_utc": datetime.now(UTC).isoformat(),
         "started_unix": time.time(),
     }
+
+
+def file_digest(path: str | Path) -> str:
+    """sha256 of a file's bytes (hex)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

@@ -16,16 +16,16 @@ from pathlib import Path
 import yaml
 
 from clhbvs import __version__
-from clhbvs.config import ConfigError, ExperimentConfig
-from clhbvs.config_io import config_to_yaml, run_config
-from clhbvs.estimators import ESTIMATORS
-from clhbvs.experiment import run_experiment
+from clhbvs.cameras import CAMERA_MODELS
+from clhbvs.config import ExperimentConfig, config_to_yaml
+from clhbvs.config_io import run_config
+from clhbvs.experiment import Setup, run_experiment
 from clhbvs.metrics import bound_inputs, compute_metrics, theta_ref_from_setup
+from clhbvs.options import ConfigError
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
 from clhbvs.recording.records import TickRecord
 from clhbvs.recording.sink import FanOut, Sink
 from clhbvs.rundir import atomic_write_json, atomic_write_text, create_run_dir, new_manifest
-from clhbvs.setup import build_setup
 
 LOG_NAME = "log.mcap"
 RRD_NAME = "recording.rrd"
@@ -85,6 +85,7 @@ class RealTimePacer(Sink):
 
 def run_to_dir(
     cfg: ExperimentConfig,
+    setup: Setup,
     runs_root: str | Path,
     config_path: str = "",
     overrides: list[str] | None = None,
@@ -93,13 +94,13 @@ def run_to_dir(
     stop: StopOnSignals | None = None,
     live: Live | None = None,
 ) -> tuple[Path, dict]:
-    """Validate, create the run directory, simulate, write metrics. Returns (dir, metrics).
+    """Create the run directory, simulate, write metrics. Returns (dir, metrics). ``setup``:
+    ``setup.build_setup(cfg)``, which makes every check before anything is written.
 
     ``stop`` (entered by the caller, so that it covers everything from here on): a signal
     before the directory exists raises RunNotStarted, nothing written; one during the run ends
     it ``interrupted``; one after the last tick lets the metrics finish (the caller sees it in
     ``stop.requested()``). A directory, once made, is always left complete."""
-    setup = build_setup(cfg)  # every static check before anything is written
     if stop is not None and (why := stop.requested()):
         raise RunNotStarted(f"{why} before the run started: nothing was written")
     run_dir = create_run_dir(runs_root, cfg.name)
@@ -109,9 +110,8 @@ def run_to_dir(
     return run_dir, metrics
 
 
-def run_into_dir(cfg: ExperimentConfig, run_dir: Path, rerun: bool = False) -> dict:
+def run_into_dir(cfg: ExperimentConfig, setup: Setup, run_dir: Path, rerun: bool = False) -> dict:
     """Like run_to_dir into a given directory (a sweep job's), replacing any partial content."""
-    setup = build_setup(cfg)
     if run_dir.exists():
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)
@@ -126,7 +126,7 @@ def _simulate_into(
     manifest = new_manifest(config_path, overrides or [], cfg.seed, command)
     atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
     atomic_write_json(run_dir / "manifest.json", manifest)
-    images = cfg.camera.model == "rendered"
+    images = CAMERA_MODELS[cfg.camera.model].images
     log = McapLog(run_dir / LOG_NAME, library=f"clhbvs/{__version__}", images=images)
     sinks: list[Sink] = [log]
     if rerun:
@@ -141,14 +141,15 @@ def _simulate_into(
     if live is not None and live.realtime:
         sinks.append(RealTimePacer())
     log.add_metadata("config", {"yaml": config_to_yaml(cfg)})
+    lab = setup.lab
     log.add_metadata(
         "setup",
         {
-            "d34_used": repr(setup.d34_used),
-            "D_ref": json.dumps(setup.D_ref.tolist()),
-            "p_ref": json.dumps(setup.p_ref.tolist()),
-            "n_r": json.dumps(setup.n_r.tolist()),
-            "K": json.dumps(setup.K.tolist()),
+            "d34_used": repr(lab.d34),
+            "D_ref": json.dumps(lab.D_ref.tolist()),
+            "p_ref": json.dumps(lab.p_ref.tolist()),
+            "n_r": json.dumps(lab.n_r.tolist()),
+            "K": json.dumps(lab.K.tolist()),
         },
     )
     wall0 = time.perf_counter()
@@ -272,42 +273,12 @@ def metrics_for_run(run_dir: str | Path) -> dict:
     return metrics
 
 
-def _code_version(manifest: dict) -> tuple:
-    git = manifest.get("git") or {}
-    return (git.get("commit"), git.get("dirty"), git.get("diff")), manifest.get("packages")
+def salvage_run(run_dir: str | Path):
+    """`clhbvs salvage`: recover a killed or damaged run's log in place and recompute its
+    metrics.json. Returns (report, outcome: intact | empty | salvaged)."""
+    from clhbvs.recording.salvage import salvage_run_dir
 
-
-def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[Path, bool]:
-    """A completed run of ``run_dir``'s experiment with ``estimator.kind = kind``: reused if an
-    identical one (same resolved config but the name, made by the same code: git commit, diff
-    and package versions) exists beside it, else run now.  Returns (directory, reused)."""
-    run_dir = Path(run_dir)
-    base = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8"))
-    code = _code_version(json.loads((run_dir / "manifest.json").read_text(encoding="utf-8")))
-    variant = {
-        **base,
-        "name": f"{base['name']}-{kind}",
-        "estimator": {**base["estimator"], "kind": kind, **ESTIMATORS[kind].baseline_set},
-    }
-    sets = [f"estimator.kind={kind}"]
-    sets += [f"estimator.{k}={v}" for k, v in ESTIMATORS[kind].baseline_set.items()]
-    cfg = run_config(variant, f"{run_dir / 'config.yaml'} with {', '.join(sets)}")
-    wanted = cfg.model_dump(exclude={"name"})
-    for other in sorted(run_dir.parent.iterdir()):
-        cfg_file, man_file = other / "config.yaml", other / "manifest.json"
-        if other == run_dir or not (cfg_file.is_file() and man_file.is_file()):
-            continue
-        try:
-            data = run_config(yaml.safe_load(cfg_file.read_text(encoding="utf-8")), str(cfg_file))
-            manifest = json.loads(man_file.read_text(encoding="utf-8"))
-        except (yaml.YAMLError, json.JSONDecodeError, OSError, ConfigError):
-            continue
-        if (
-            manifest.get("status") == "completed"
-            and _code_version(manifest) == code
-            and (other / "metrics.json").is_file()
-            and data.model_dump(exclude={"name"}) == wanted
-        ):
-            return other, True
-    new_dir, _ = run_to_dir(cfg, run_dir.parent, str(run_dir / "config.yaml"), sets, progress)
-    return new_dir, False
+    report, outcome = salvage_run_dir(run_dir, LOG_NAME)
+    if outcome == "salvaged":
+        metrics_for_run(run_dir)
+    return report, outcome

@@ -1,58 +1,86 @@
-"""What is built before the loop, from the config alone: true and calibrated extrinsics, the
-tag, the desired trajectory, the reference image, n_r; and every check made before a run."""
+"""What is built before the loop, from the config alone: the world (the simulator's truth), what
+the lab knows of it (its calibrations, the plan, the reference image it measured), and every
+check made before a run.
+
+The lab's knowledge is made as a lab makes it: K̂ and D̂_r are the outcomes of simulated
+calibrations (a seeded error of the configured size, or the calibration procedure run in this
+world), the reference image is taken through the camera model. The truth enters the lab only
+where the config asks for an idealisation (``Lab.oracles``).
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from clhbvs._pybullet import pb
-from clhbvs.calibration import procedure_calibration
-from clhbvs.calibration_file import file_digest, load_calibration
-from clhbvs.camera import Lens, project, tag_facing_camera, theta_from_D
-from clhbvs.config import ConfigError, ExperimentConfig
-from clhbvs.estimators import initial_theta
+from clhbvs.arm_model import PandaKinematics
+from clhbvs.calibration.cache import procedure_calibration
+from clhbvs.calibration.file import load_calibration
+from clhbvs.camera import (
+    camera_centre,
+    distort,
+    look_at_extrinsics,
+    project,
+    tag_facing_camera,
+    theta_from_D,
+)
+from clhbvs.cameras import faces_camera, in_image
+from clhbvs.config import ExperimentConfig
+from clhbvs.experiment import Setup
 from clhbvs.frames import rotvec_to_matrix
+from clhbvs.lab import Intrinsics, Lab
 from clhbvs.measurement import HomographyMeasurer
-from clhbvs.robot import Panda, solve_ik
-from clhbvs.scene import Scene, build_scene
-from clhbvs.sensing import faces_camera, in_image
-from clhbvs.trajectory import Excitation, TagTrajectory
+from clhbvs.options import ConfigError
+from clhbvs.robot import REACH_TOL, solve_ik, tag_mount
+from clhbvs.rundir import file_digest
+from clhbvs.streams import stream
+from clhbvs.trajectory import TagTrajectory, build_trajectory
+from clhbvs.world import World
+
+REACH_SAMPLE_S = 0.5
 
 
-@dataclass(frozen=True)
-class Setup:
-    """Everything fixed before the loop starts (derived from the config alone)."""
-
-    K: np.ndarray  # the intrinsics the controller uses: the calibrated K̂
-    K_true: np.ndarray  # the camera's own (camera.K)
-    lens: Lens  # raw image ↔ the controller's undistorted pixels
-    D_true: np.ndarray
-    D_ref: np.ndarray  # calibrated reference D̂_r
-    D_desired: np.ndarray  # the extrinsics the desired image trajectory is made through
-    d34_used: float
-    theta0: np.ndarray
-    P_tag: np.ndarray  # (4, 3) in the tag frame
-    T_hand_tag: np.ndarray
-    trajectory: TagTrajectory  # the designed desired tag pose in {B} (Fig. 3)
-    R_base_tag_ref: np.ndarray  # orientation of ℵ_r (the reference tag pose) in {B}
-    R_cam_tag_ref: np.ndarray  # orientation of ℵ_r in {C}, as seen through D_desired
-    z_ref: float  # depth of Q_r1 through D_desired
-    p_ref: np.ndarray  # (4, 2) reference pixels p_ri: the reference image, true camera
-    n_r: np.ndarray  # reference-plane normal inferred from the desired image trajectory
+def build_world(cfg: ExperimentConfig) -> World:
+    """The simulator's truth: the camera as placed, its intrinsics and lens, the tag as
+    mounted, the arm's joint offsets (drawn once per run)."""
+    try:
+        D = look_at_extrinsics(cfg.camera.position_m, cfg.camera.look_at_m)
+    except ValueError as exc:
+        raise ConfigError(f"camera: {exc}") from None
+    tag = cfg.robot.tag
+    T_hand_tag, P_tag = tag_mount(tag.size_m, tag.center_in_hand_m)
+    offsets = stream("joint_offsets", cfg.seed).normal(0.0, cfg.robot.joint_offset_std_rad, 7)
+    K = np.array(cfg.camera.K)
+    return World(D, K, tuple(cfg.camera.distortion), tag.size_m, P_tag, T_hand_tag, offsets)
 
 
-def calibrated_reference(D_true: np.ndarray, rot_deg: float, trans_m: float, seed: int):
-    """D̂_r: the true extrinsics perturbed by a seeded rotation and translation of given sizes."""
-    rng = np.random.default_rng([seed, 7919])
+def lab_intrinsics(cfg: ExperimentConfig) -> Intrinsics:
+    """(K̂, distortion estimate): the lab's intrinsic calibration, simulated as camera.K and
+    camera.distortion off by the configured errors, with seeded signs and direction."""
+    cal, K = cfg.calibration, np.array(cfg.camera.K, float)
+    rng = stream("intrinsics_error", cal.seed)
+    s_fx, s_fy = rng.choice([-1.0, 1.0], 2)
+    phi = rng.uniform(0.0, 2.0 * np.pi)
+    K_hat = K.copy()
+    K_hat[0, 0] *= 1.0 + s_fx * cal.focal_error_rel
+    K_hat[1, 1] *= 1.0 + s_fy * cal.focal_error_rel
+    K_hat[0, 2] += cal.principal_point_error_px * np.cos(phi)
+    K_hat[1, 2] += cal.principal_point_error_px * np.sin(phi)
+    signs = rng.choice([-1.0, 1.0], 5)
+    dist = [d * (1.0 + s * cal.distortion_error_rel) for d, s in zip(cfg.camera.distortion, signs)]
+    return Intrinsics(K_hat, tuple(dist))
+
+
+def perturbed_extrinsics(D_true: np.ndarray, rot_deg: float, trans_m: float, seed: int):
+    """D̂_r of a calibration whose error has these sizes: the true extrinsics perturbed by a
+    seeded rotation and translation."""
+    rng = stream("calibration_perturbation", seed)
     axis, direction = rng.normal(size=3), rng.normal(size=3)
     R = rotvec_to_matrix(axis / np.linalg.norm(axis) * np.deg2rad(rot_deg)) @ D_true[:, :3]
     t = D_true[:, 3] + direction / np.linalg.norm(direction) * trans_m
     return np.hstack([R, t[:, None]])
 
 
-def _calibrated_extrinsics(cfg: ExperimentConfig, scene: Scene) -> np.ndarray:
+def _calibrated_extrinsics(cfg, world: World, intr: Intrinsics, P_tag) -> np.ndarray:
     """D̂_r: from calibration.file, from the calibration procedure run in this lab (cached),
     or the seeded perturbation of the truth."""
     cal = cfg.calibration
@@ -69,10 +97,8 @@ def _calibrated_extrinsics(cfg: ExperimentConfig, scene: Scene) -> np.ndarray:
             )
         return D
     if cal.source == "procedure":
-        return procedure_calibration(cfg, scene)
-    return calibrated_reference(
-        scene.D_true, cal.rotation_error_deg, cal.translation_error_m, cal.seed
-    )
+        return procedure_calibration(cfg, world, intr, P_tag)
+    return perturbed_extrinsics(world.D, cal.rotation_error_deg, cal.translation_error_m, cal.seed)
 
 
 def _d34(cfg: ExperimentConfig, D_true: np.ndarray, D_ref: np.ndarray) -> float:
@@ -86,31 +112,9 @@ def _d34(cfg: ExperimentConfig, D_true: np.ndarray, D_ref: np.ndarray) -> float:
     return d34 * est.d34_scale
 
 
-def _trajectory(cfg: ExperimentConfig, R0: np.ndarray) -> TagTrajectory:
-    tr = cfg.trajectory
-    wps = tr.waypoints
-    excs = tr.excitation if isinstance(tr.excitation, list) else [tr.excitation]
-    return TagTrajectory(
-        times=[w.t_s for w in wps],
-        positions=[w.position_m for w in wps],
-        rotvecs=[np.deg2rad(w.rotation_deg) for w in wps],
-        R0=R0,
-        excitations=[
-            Excitation(
-                x.from_s,
-                x.until_s,
-                np.asarray(x.position_amplitude_m),
-                np.deg2rad(x.rotation_amplitude_deg),
-                np.asarray(x.frequency_hz),
-            )
-            for x in excs
-        ],
-    )
-
-
-def _plane_normal(cfg, K, D, P_tag, traj, p_ref) -> np.ndarray:
-    """n_r from the desired image trajectory made through D (no ground truth), which must stay
-    in view, against the reference image p_ref."""
+def _plane_normal(cfg, K, D, P_tag, traj: TagTrajectory, p_ref) -> np.ndarray:
+    """n_r from the desired image trajectory made through D (what the lab knows), which must
+    stay in view, against the reference image p_ref."""
     measurer = HomographyMeasurer(K, p_ref)
     frames = []
     for t in np.linspace(0.0, cfg.duration_s, 61):
@@ -128,24 +132,44 @@ def _plane_normal(cfg, K, D, P_tag, traj, p_ref) -> np.ndarray:
     return measurer.fix_normal(frames)
 
 
-def build_setup(cfg: ExperimentConfig) -> Setup:
-    scene = build_scene(cfg)
-    K, K_true, lens, D_true = scene.K, scene.K_true, scene.lens, scene.D_true
-    P_tag, T_hand_tag = scene.P_tag, scene.T_hand_tag
-    D_ref = _calibrated_extrinsics(cfg, scene)
-    theta0 = initial_theta(cfg.estimator, theta_from_D(D_ref))
-    R0 = tag_facing_camera(D_true)  # nominal tag orientation
-    traj = _trajectory(cfg, R0)
-    ref = cfg.trajectory.reference or cfg.trajectory.waypoints[0]
+def _reference_image(cfg, world: World, intr: Intrinsics, P_ref_base) -> np.ndarray:
+    """The reference image p_ri: the tag at the reference pose through the true camera, in
+    the controller's pixels."""
+    p_ref, z = project(world.K, world.D, P_ref_base)
+    if any(world.dist):
+        p_ref = distort(world.K, world.dist, p_ref)
+    if not in_image(p_ref, z, cfg.camera.width_px, cfg.camera.height_px):
+        raise ConfigError("trajectory.reference: the reference tag pose is not inside the image")
+    return intr.to_controller(p_ref)
+
+
+def build_lab(cfg: ExperimentConfig, world: World) -> Lab:
+    """What the lab knows before the loop: its calibrations, the plan and the reference."""
+    tag = cfg.robot.tag
+    T_hand_tag, P_tag = tag_mount(tag.size_m, tag.center_in_hand_m)  # nominal
+    intr = lab_intrinsics(cfg)
+    D_ref = _calibrated_extrinsics(cfg, world, intr, P_tag)
+    return plan_lab(cfg, world, intr, D_ref, P_tag, T_hand_tag)
+
+
+def plan_lab(cfg, world: World, intr: Intrinsics, D_ref, P_tag, T_hand_tag) -> Lab:
+    """The lab with the calibrations ``intr`` (K̂, lens) and ``D_ref`` (D̂_r): its plan (the
+    trajectory, the desired features' extrinsics, n_r) and the reference image it takes in
+    ``world``."""
+    K, oracles = intr.K, []
+    R0 = tag_facing_camera(world.D)  # nominal tag orientation
+    traj = build_trajectory(cfg.trajectory, R0)
+    ref = cfg.trajectory.reference_pose
     R_base_tag_ref = rotvec_to_matrix(np.deg2rad(ref.rotation_deg)) @ R0
     P_ref_base = np.asarray(ref.position_m) + P_tag @ R_base_tag_ref.T
-    p_ref, z_all = project(K_true, D_true, P_ref_base)  # the reference image, taken in the lab
-    p_ref = lens.raw(p_ref)
-    if not in_image(p_ref, z_all, cfg.camera.width_px, cfg.camera.height_px):
-        raise ConfigError("trajectory.reference: the reference tag pose is not inside the image")
-    p_ref = lens.to_controller(p_ref)  # as the controller reads it
+    p_ref = _reference_image(cfg, world, intr, P_ref_base)
     # desired features: through D̂_r, what a user knows (or the truth, the idealised study)
-    D_desired = D_ref if cfg.trajectory.desired_through == "reference" else D_true
+    D_desired = D_ref
+    if cfg.trajectory.desired_through == "truth":
+        D_desired = world.D.copy()
+        oracles.append("trajectory.desired_through")
+    if cfg.estimator.d34 == "truth":
+        oracles.append("estimator.d34")
     _, z_ref = project(K, D_desired, P_ref_base[:1])
     _, z_cal = project(K, D_ref, P_ref_base)
     if np.any(z_cal <= 0):
@@ -153,17 +177,14 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
             "calibration: D̂_r puts the reference tag behind the camera (depths "
             f"{np.round(z_cal, 3).tolist()} m): it is not a calibration of this camera"
         )
-    n_r = _plane_normal(cfg, K, D_desired, P_tag, traj, p_ref)
-    _check_start(cfg, K_true, D_true, T_hand_tag, P_tag, traj)
-    return Setup(
-        K=K,
-        K_true=K_true,
-        lens=lens,
-        D_true=D_true,
+    return Lab(
+        intrinsics=intr,
+        width=cfg.camera.width_px,
+        height=cfg.camera.height_px,
         D_ref=D_ref,
         D_desired=D_desired,
-        d34_used=_d34(cfg, D_true, D_ref),
-        theta0=theta0,
+        d34=_d34(cfg, world.D, D_ref),
+        theta0=cfg.estimator.initial_theta(theta_from_D(D_ref)),
         P_tag=P_tag,
         T_hand_tag=T_hand_tag,
         trajectory=traj,
@@ -171,21 +192,61 @@ def build_setup(cfg: ExperimentConfig) -> Setup:
         R_cam_tag_ref=D_desired[:, :3] @ R_base_tag_ref,
         z_ref=float(z_ref[0]),
         p_ref=p_ref,
-        n_r=n_r,
+        n_r=_plane_normal(cfg, K, D_desired, P_tag, traj, p_ref),
+        oracles=tuple(oracles),
     )
 
 
-REACH_SAMPLE_S = 0.5
-REACH_TOL = 2e-3  # ‖(position error m, rotation error rad)‖ accepted from the IK
+def believed_world(cfg: ExperimentConfig, lab: Lab) -> World:
+    """The world as the lab believes it is: the camera at D̂_r with K̂ and its lens model, the
+    nominal tag and arm (no joint offsets). What the excitation design simulates."""
+    dist = lab.intrinsics.dist
+    return World(
+        lab.D_ref, lab.K, dist, cfg.robot.tag.size_m, lab.P_tag, lab.T_hand_tag, np.zeros(7)
+    )
 
 
-def _check_reachable(cfg: ExperimentConfig, robot: Panda, traj: TagTrajectory, q0) -> None:
+def believed_config(cfg: ExperimentConfig, lab: Lab) -> ExperimentConfig:
+    """``cfg`` with what it says of the world replaced by the lab's belief: the camera's K,
+    lens and placement by K̂, its lens estimate and D̂_r's centre and optical axis, the arm's
+    joint offsets by none. What the excitation design is given to read."""
+    R, c = lab.D_ref[:, :3], camera_centre(lab.D_ref)
+    camera = cfg.camera.model_copy(
+        update={
+            "K": lab.K.tolist(),
+            "distortion": list(lab.intrinsics.dist),
+            "position_m": c.tolist(),
+            "look_at_m": (c + R[2]).tolist(),
+        }
+    )
+    robot = cfg.robot.model_copy(update={"joint_offset_std_rad": 0.0})
+    return cfg.model_copy(update={"camera": camera, "robot": robot})
+
+
+def believed_setup(cfg: ExperimentConfig, lab: Lab) -> Setup:
+    """``cfg``'s experiment in the world the lab believes in, with the lab's calibrations (so
+    its plan, reference image and n_r follow ``cfg``'s trajectory), checked as a run is."""
+    world = believed_world(cfg, lab)
+    planned = plan_lab(cfg, world, lab.intrinsics, lab.D_ref, lab.P_tag, lab.T_hand_tag)
+    check_start(cfg, world, planned.trajectory)
+    return Setup(world, planned)
+
+
+def build_setup(cfg: ExperimentConfig) -> Setup:
+    """The world, the lab, and every check made before a run (ConfigError names the field)."""
+    world = build_world(cfg)
+    lab = build_lab(cfg, world)
+    check_start(cfg, world, lab.trajectory)
+    return Setup(world, lab)
+
+
+def _check_reachable(cfg: ExperimentConfig, arm, traj: TagTrajectory, q0) -> None:
     """Every desired tag pose (sampled every 0.5 s) has an IK solution within the joint limits
     (continuation from q0), so an unreachable trajectory is refused before running."""
     q = np.array(q0, float)
     for t in np.arange(0.0, cfg.duration_s + 1e-9, REACH_SAMPLE_S):
         s = traj.sample(float(t))
-        q, err = solve_ik(robot, s.p, s.R, q)
+        q, err = solve_ik(arm, s.p, s.R, q)
         if err > REACH_TOL:
             raise ConfigError(
                 f"trajectory: the desired pose at t = {t:.1f} s (Q_e at "
@@ -195,33 +256,30 @@ def _check_reachable(cfg: ExperimentConfig, robot: Panda, traj: TagTrajectory, q
             )
 
 
-def _check_start(cfg: ExperimentConfig, K, D_true, T_hand_tag, P_tag, traj) -> None:
-    """robot.q0 within the joint limits and the tag in view of the camera at the start."""
-    client = pb.connect(pb.DIRECT)
-    try:
-        robot = Panda(client, 1.0 / cfg.physics_hz, T_hand_tag)
-        q0 = np.array(cfg.robot.q0)
-        bad = np.nonzero((q0 < robot.q_lower) | (q0 > robot.q_upper))[0]
-        if len(bad):
-            j = int(bad[0])
-            raise ConfigError(
-                f"robot.q0.{j}: {q0[j]:g} rad is outside the joint limits "
-                f"[{robot.q_lower[j]:g}, {robot.q_upper[j]:g}]"
-            )
-        robot.reset(q0)
-        p, R = robot.tag_pose()
-        pix, z = project(K, D_true, p + P_tag @ R.T)
-        if cfg.trajectory.check_reachability:
-            _check_reachable(cfg, robot, traj, q0)
-        if not (
-            in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px)
-            and faces_camera(D_true, p, R)
-        ):
-            raise ConfigError(
-                "robot.q0: the tag is not in view of the camera at the start (it must lie "
-                "inside the image and face the camera; its corners project to "
-                f"{np.round(pix, 1).tolist()} px, depths {np.round(z, 3).tolist()} m, image "
-                f"{cfg.camera.width_px}×{cfg.camera.height_px})"
-            )
-    finally:
-        pb.disconnect(client)
+def check_start(cfg: ExperimentConfig, world: World, traj: TagTrajectory) -> None:
+    """robot.q0 within the joint limits and the tag in view of the camera at the start; the
+    trajectory reachable (trajectory.check_reachability). The arm's kinematics from its URDF
+    (arm_model.py: no simulator is started)."""
+    arm = PandaKinematics(world.T_hand_tag)
+    q0 = np.array(cfg.robot.q0)
+    bad = np.nonzero((q0 < arm.q_lower) | (q0 > arm.q_upper))[0]
+    if len(bad):
+        j = int(bad[0])
+        raise ConfigError(
+            f"robot.q0.{j}: {q0[j]:g} rad is outside the joint limits "
+            f"[{arm.q_lower[j]:g}, {arm.q_upper[j]:g}]"
+        )
+    arm.reset(q0)
+    p, R = arm.tag_pose()
+    pix, z = project(world.K, world.D, p + world.P_tag @ R.T)
+    if cfg.trajectory.check_reachability:
+        _check_reachable(cfg, arm, traj, q0)
+    if not (
+        in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px) and faces_camera(world.D, p, R)
+    ):
+        raise ConfigError(
+            "robot.q0: the tag is not in view of the camera at the start (it must lie "
+            "inside the image and face the camera; its corners project to "
+            f"{np.round(pix, 1).tolist()} px, depths {np.round(z, 3).tolist()} m, image "
+            f"{cfg.camera.width_px}×{cfg.camera.height_px})"
+        )

@@ -4,22 +4,42 @@ divergence guard."""
 from __future__ import annotations
 
 from collections import deque
+from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
-from clhbvs.config import TargetLostConfig
-from clhbvs.recording.records import Event
-from clhbvs.recording.sink import Sink
+from clhbvs.options import NonNegFloat, Options, PosFloat
 
 COND_WARN = 1e4  # cond(Ĵ_p) above which the event log says the Jacobian is ill-conditioned
 DIVERGED = 50.0  # ‖θ̂ − θ̂(0)‖ beyond 50·max(1, ‖θ̂(0)‖) stops the run
 
 
-class FaultLog:
-    """Writes an event when a fault condition starts and when it ends (not every tick)."""
+class TargetLostConfig(Options):
+    """What the robot does while the tag is not seen: ``hold`` brakes (q̇_c = 0) until it is
+    re-detected; ``backoff`` holds for ``backoff_after_s`` and then returns, in joint space, to
+    the configuration it had ``lookback_s`` before the loss (where the tag was in view)."""
 
-    def __init__(self, sink: Sink):
-        self.sink = sink
+    policy: Literal["hold", "backoff"] = Field(
+        "hold",
+        description="hold: brake until the tag is seen again; backoff: then return to where it was",
+    )
+    backoff_after_s: NonNegFloat = Field(0.5, description="backoff: hold this long first (s)")
+    lookback_s: PosFloat = Field(
+        1.0, description="backoff: return to the configuration this long before the loss (s)"
+    )
+
+
+# (t, event name, detail): what the loop writes to the log as an Event
+EventTuple = tuple[float, str, str]
+
+
+class FaultLog:
+    """An event when a fault condition starts and when it ends (not every tick), appended to
+    ``events``."""
+
+    def __init__(self, events: list[EventTuple]):
+        self.events = events
         self.active: dict[str, bool] = {}
 
     def update(self, t: float, name: str, state: bool | str, detail: str = "") -> None:
@@ -28,7 +48,7 @@ class FaultLog:
         if on != self.active.get(name, False):
             self.active[name] = on
             text = state if isinstance(state, str) and state else detail
-            self.sink.write(Event(t, name if on else f"{name}_cleared", text if on else ""))
+            self.events.append((t, name if on else f"{name}_cleared", text if on else ""))
 
 
 class DivergenceGuard:

@@ -11,10 +11,81 @@ learning window and interval excitation (Definition 1) can hold. Velocities are 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field, field_validator
 
 from clhbvs.frames import L_omega, left_jacobian, matrix_to_rotvec, rotvec_to_matrix
+from clhbvs.options import Degrees, NonNegFloat, Options, Position, StrictBool, Vec3
+
+
+class Waypoint(Options):
+    """A desired pose of Q_e and the tag at a time."""
+
+    t_s: NonNegFloat = Field(description="time of the waypoint (s)")
+    position_m: Position = Field(description="Q_e in {B} (m)")
+    rotation_deg: Degrees = Field(
+        [0.0, 0.0, 0.0], description="rotation vector applied to the nominal tag orientation (°)"
+    )
+
+
+class ExcitationConfig(Options):
+    """Sinusoidal excitation added to the path on one interval (w = sin³ over it)."""
+
+    from_s: NonNegFloat = Field(0.0, description="start of the interval (s)")
+    until_s: NonNegFloat = Field(25.0, description="end of the interval (s)")
+    position_amplitude_m: Position = Field(
+        [0.0, 0.0, 0.0], description="amplitudes of the x, y, z sinusoids in {B} (m)"
+    )
+    rotation_amplitude_deg: Degrees = Field(
+        [0.0, 0.0, 0.0], description="amplitudes of the three rotation sinusoids (°)"
+    )
+    frequency_hz: Vec3 = Field(
+        [0.13, 0.21, 0.17], description="frequencies of the three sinusoids (Hz)"
+    )
+
+
+class TrajectoryConfig(Options):
+    """The desired motion of Q_e and the tag, and the reference plane ℵ_r."""
+
+    waypoints: Annotated[list[Waypoint], Field(min_length=1)] = Field(
+        description="desired poses of Q_e in {B}, from t = 0 with increasing times"
+    )
+    excitation: ExcitationConfig | list[ExcitationConfig] = Field(
+        ExcitationConfig(),
+        description="sinusoidal 3-D excitation added on intervals (one or a list)",
+    )
+    reference: Waypoint | None = Field(
+        None, description="pose of the reference plane ℵ_r (t_s ignored); default: first waypoint"
+    )
+    allow_leaving_view: StrictBool = Field(
+        False, description="permit a desired trajectory that leaves the camera's view"
+    )
+    desired_through: Literal["reference", "truth"] = Field(
+        "reference",
+        description="desired features made through the calibrated D̂_r (reference, as a lab "
+        "must) or the true camera (truth: the idealised study)",
+    )
+    check_reachability: StrictBool = Field(
+        True, description="check by IK that the robot can follow the trajectory"
+    )
+
+    @field_validator("waypoints")
+    @classmethod
+    def _increasing(cls, wps: list[Waypoint]) -> list[Waypoint]:
+        ts = [w.t_s for w in wps]
+        if ts[0] != 0.0 or any(b <= a for a, b in zip(ts, ts[1:])):
+            raise ValueError(f"waypoint times must start at 0 and increase strictly, got {ts}")
+        return wps
+
+    @property
+    def excitations(self) -> list[ExcitationConfig]:
+        return self.excitation if isinstance(self.excitation, list) else [self.excitation]
+
+    @property
+    def reference_pose(self) -> Waypoint:
+        return self.reference or self.waypoints[0]
 
 
 @dataclass(frozen=True)
@@ -89,6 +160,28 @@ class TagTrajectory:
             ep, ev, er, edr = exc(t)
             p, v, r, dr = p + ep, v + ev, r + er, dr + edr
         return PoseSample(p, v, rotvec_to_matrix(r) @ self.R0, left_jacobian(r) @ dr)
+
+
+def excitation_of(x: ExcitationConfig) -> Excitation:
+    return Excitation(
+        x.from_s,
+        x.until_s,
+        np.asarray(x.position_amplitude_m),
+        np.deg2rad(x.rotation_amplitude_deg),
+        np.asarray(x.frequency_hz),
+    )
+
+
+def build_trajectory(tr: TrajectoryConfig, R0: np.ndarray) -> TagTrajectory:
+    """The designed desired tag pose in {B} (Fig. 3); R0: the nominal tag orientation."""
+    wps = tr.waypoints
+    return TagTrajectory(
+        times=[w.t_s for w in wps],
+        positions=[w.position_m for w in wps],
+        rotvecs=[np.deg2rad(w.rotation_deg) for w in wps],
+        R0=R0,
+        excitations=[excitation_of(x) for x in tr.excitations],
+    )
 
 
 @dataclass(frozen=True)

@@ -47,15 +47,47 @@ def tiny_config_file(tmp_path: Path) -> Path:
 
 
 def estimator(kind="composite", theta0=None, d34=1.0, dt=1 / 30, **fields):
-    """An estimator of ``kind`` from an EstimatorConfig of the paper's gains (γ 0.4, κ 15, ϱ 3)
-    with T_e = τ_d = 25 s unless ``fields`` say otherwise."""
-    from clhbvs.config import EstimatorConfig
-    from clhbvs.estimators import make_estimator
+    """An estimator of ``kind`` with its options of the paper's gains (γ 0.4, κ 15, ϱ 3) and
+    T_e = τ_d = 25 s unless ``fields`` say otherwise (options the kind lacks are left out)."""
+    from clhbvs.estimators import ESTIMATORS, make_estimator, options_of
 
     base = {"kind": kind, "gamma": 0.4, "kappa": 15.0, "rho": 3.0, "t_e_s": 25.0, "tau_d_s": 25.0}
-    cfg = EstimatorConfig(**{**base, "theta0": [0.0] * 11, **fields})
+    opts = {**base, "theta0": [0.0] * 11, **fields}
+    cfg = ESTIMATORS[kind].options(**{k: v for k, v in opts.items() if k in options_of(kind)})
     th0 = np.zeros(11) if theta0 is None else np.asarray(theta0, float)
     return make_estimator(cfg, th0, d34, dt)
+
+
+def learning_data(Phi, y, Y1q=None, Y2e=None, pixels=None, points=None, K=None):
+    """The data items of one measured tick: Q_e's regressor (Y1 q̇, Y2 K_p e_v default 0) and,
+    given the corners' pixels, base points and K̂, the tag's corners."""
+    from clhbvs.estimators import Data, QeRegressor, TagCorners
+
+    zero = np.zeros(11)
+    items = {
+        QeRegressor: QeRegressor(
+            Phi, y, zero if Y1q is None else Y1q, zero if Y2e is None else Y2e
+        )
+    }
+    if pixels is not None:
+        items[TagCorners] = TagCorners(pixels, points, K)
+    return Data(items)
+
+
+def setup_of(cfg):
+    from clhbvs.setup import build_setup
+
+    return build_setup(cfg)
+
+
+def simulate(cfg, sink=None):
+    """run_experiment of ``cfg`` (its set-up built here) into ``sink`` (a MemorySink by
+    default); returns (result, sink)."""
+    from clhbvs.experiment import run_experiment
+    from clhbvs.recording.sink import MemorySink
+
+    sink = MemorySink() if sink is None else sink
+    return run_experiment(cfg, sink, setup_of(cfg)), sink
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -1,7 +1,7 @@
 """Beyond the paper: the excitation-triggered window, metric scale recovery, change detection."""
 
 import numpy as np
-from conftest import estimator
+from conftest import estimator, learning_data
 
 from clhbvs.camera import (
     Phi,
@@ -13,13 +13,11 @@ from clhbvs.camera import (
     theta_from_D,
 )
 from clhbvs.change import ChangeDetector
-from clhbvs.estimators import LearningSample
 
 K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
 D = look_at_extrinsics([1.808, 0.131, 0.726], [0.32, -0.05, 0.675])
 THETA, D34 = theta_from_D(D), D[2, 3]
 DT = 1 / 30
-ZERO = np.zeros(11)
 
 
 def sample(P, d34=D34):
@@ -47,7 +45,7 @@ def run(window, motion, n=1800, **kw):
     for k in range(n):
         t = k * DT
         Phi_k, y_k = sample(motion(t), est.d34)  # y uses the d34 it believes
-        est.step(LearningSample(t, Phi_k, y_k, ZERO, ZERO))
+        est.step(t, learning_data(Phi_k, y_k))
     return est
 
 

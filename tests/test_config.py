@@ -106,12 +106,12 @@ def test_setup_rejects_tag_out_of_view_and_bad_q0():
 def test_d34_choices():
     base = paper_dict()
     s_ref = build_setup(build_config(base, "x"))
-    assert s_ref.d34_used == pytest.approx(s_ref.D_ref[2, 3])
+    assert s_ref.lab.d34 == pytest.approx(s_ref.lab.D_ref[2, 3])
     d = copy.deepcopy(base)
     d["estimator"].update(d34="truth", d34_scale=1.05)
     s = build_setup(build_config(d, "x"))
-    assert s.d34_used == pytest.approx(1.05 * s.D_true[2, 3])
-    assert abs(s_ref.D_ref[2, 3] - s_ref.D_true[2, 3]) <= 0.02 + 1e-12  # translation_error_m
+    assert s.lab.d34 == pytest.approx(1.05 * s.world.D[2, 3])
+    assert abs(s_ref.lab.D_ref[2, 3] - s_ref.world.D[2, 3]) <= 0.02 + 1e-12  # translation_error_m
 
 
 def test_config_roundtrip_yaml():
@@ -134,11 +134,11 @@ def test_window_fixed_is_a_deprecated_alias_of_at_t_e():
 def test_kinds_and_models_come_from_their_registries():
     from conftest import paper_dict
 
+    from clhbvs.cameras import CAMERA_MODELS
     from clhbvs.estimators import ESTIMATORS
-    from clhbvs.sensing import CAMERA_MODELS
 
     schema = build_config(paper_dict(), "x").model_json_schema()
-    kinds = schema["$defs"]["EstimatorConfig"]["properties"]["kind"]["enum"]
+    kinds = list(schema["properties"]["estimator"]["discriminator"]["mapping"])
     models = schema["$defs"]["CameraConfig"]["properties"]["model"]["enum"]
     assert kinds == list(ESTIMATORS) and models == list(CAMERA_MODELS)
     d = paper_dict()
@@ -150,8 +150,9 @@ def test_kinds_and_models_come_from_their_registries():
 def test_cli_choices_refuse_bad_values_with_exit_2(tiny_config_file):
     from typer.testing import CliRunner
 
-    from clhbvs.calibration import METHODS
-    from clhbvs.cli import HandEyeMethod, app
+    from clhbvs.calibration.solve import METHODS
+    from clhbvs.cli import app
+    from clhbvs.cli.calibrate import HandEyeMethod
 
     assert {m.value for m in HandEyeMethod} == set(METHODS)
     res = CliRunner().invoke(app, ["run", str(tiny_config_file), "--progress", "fancy"])

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from clhbvs.cli import app
 from clhbvs.config import ExperimentConfig
-from clhbvs.config_docs import DOCS, SCHEMA_DIALECT, field_rows, json_schema, markdown_table
+from clhbvs.config_docs import SCHEMA_DIALECT, field_rows, json_schema, markdown_table
 
 
 def _properties(schema: dict):
@@ -23,16 +23,21 @@ def test_every_field_has_a_description_and_its_own_name_as_title():
     schema = json_schema(ExperimentConfig)
     assert schema["$schema"] == SCHEMA_DIALECT
     props = list(_properties(schema))
-    assert len(props) == len(field_rows(ExperimentConfig)) > 90
+    assert len(props) > 100
     for model, field, prop in props:
         assert prop.get("description"), f"{model}.{field}"
         assert prop["title"] == field
+    rows = field_rows(ExperimentConfig)
+    assert len(rows) > 90 and all(m.model_fields[f].description for _, m, f, _, _ in rows)
+    # every kind's options are listed once, with the kinds that have them
+    kinds = {p: k for p, _, _, _, k in rows if p.startswith("estimator.")}
+    assert kinds["estimator.kappa"] == ["composite", "ml"] and kinds["estimator.ml_points"] == ["ml"]
+    assert sorted(kinds["estimator.kind"]) == ["composite", "fixed", "gradient", "ml"]
 
 
-def test_no_description_of_a_field_that_does_not_exist():
-    fields = {(m.__name__, f) for _, m, f, _ in field_rows(ExperimentConfig)}
-    documented = {(m, f) for m, docs in DOCS.items() for f in docs}
-    assert documented == fields
+def test_a_config_may_extend_another_in_its_schema():
+    schema = json_schema(ExperimentConfig)
+    assert "extends" in schema["properties"] and "required" not in json.dumps(schema)
 
 
 def test_shipped_schema_file_and_readme_table_are_generated():

@@ -13,8 +13,8 @@ from clhbvs.config_io import build_config
 from clhbvs.design import Limits, _excitation, _trajectory, design_excitation
 from clhbvs.franka import MAX_VEL
 from clhbvs.information import PAPER_DATA, theta_crlb_rel
-from clhbvs.robot import Panda, solve_ik
-from clhbvs.setup import REACH_TOL, build_setup
+from clhbvs.robot import REACH_TOL, Panda, solve_ik
+from clhbvs.setup import build_setup
 
 
 @pytest.fixture(scope="module")
@@ -22,14 +22,14 @@ def designed():
     cfg = build_config(paper_dict(), "design-test")
     S = build_setup(cfg)
     lim = Limits(check_noise_px=(1.0,), check_seeds=(0,))  # one closed-loop check: CI time
-    return cfg, S, design_excitation(cfg, S, PAPER_DATA, lim, iterations=4, seed=1)
+    return cfg, S, design_excitation(cfg, S.lab, PAPER_DATA, lim, iterations=4, seed=1)
 
 
 def test_design_respects_its_limits(designed):
     cfg, S, d = designed
     lim, e = Limits(), d.excitation
     x = np.r_[e.position_amplitude_m, e.rotation_amplitude_deg, e.frequency_hz]
-    traj = _trajectory(S, [_excitation(x, e.until_s)])
+    traj = _trajectory(S.lab, [_excitation(x, e.until_s)])
     dt = 1.0 / 30
     ts = np.arange(0.0, e.until_s, dt)
     poses = [traj.sample(float(t)) for t in ts]
@@ -37,14 +37,14 @@ def test_design_respects_its_limits(designed):
     speed = np.linalg.norm(np.diff(P, axis=0), axis=1) / dt  # finite differences, not s.v
     assert speed.max() <= lim.max_speed_m_s * 1.01
     for s in poses:
-        pix, z = project(S.K, S.D_ref, s.p + S.P_tag @ s.R.T)
+        pix, z = project(S.lab.K, S.lab.D_ref, s.p + S.lab.P_tag @ s.R.T)
         assert np.all(z > 0)
         assert np.all(pix > lim.margin_px) and np.all(
             pix < [640 - lim.margin_px, 480 - lim.margin_px]
         )
     client = pb.connect(pb.DIRECT)  # the robot at 4 Hz over the window
     try:
-        robot = Panda(client, 1.0 / cfg.physics_hz, S.T_hand_tag)
+        robot = Panda(client, 1.0 / cfg.physics_hz, S.lab.T_hand_tag)
         q, qs = np.array(cfg.robot.q0, float), []
         for t in np.arange(0.0, e.until_s, 0.25):
             s = traj.sample(float(t))
@@ -69,11 +69,12 @@ def test_design_lowers_the_predicted_bound(designed):
 
     def bound(traj):
         P = np.array([traj.sample(float(t)).p for t in np.arange(0.0, 25.0, 1 / 30)])
-        return theta_crlb_rel(S.K, S.D_ref, P, 1.0, PAPER_DATA)
+        return theta_crlb_rel(S.lab.K, S.lab.D_ref, P, 1.0, PAPER_DATA)
 
-    before, after = bound(S.trajectory), bound(_trajectory(S, [_excitation(x, 25.0)]))
-    assert before == pytest.approx(d.crlb_before, rel=0.05)  # the design samples at 10 Hz
-    assert after == pytest.approx(d.crlb_after, rel=0.05)
+    before, after = bound(S.lab.trajectory), bound(_trajectory(S.lab, [_excitation(x, 25.0)]))
+    reported = d.crlb["CL-HBVS"]  # the paper's law's data (Q_e in the window, d34 given)
+    assert before == pytest.approx(reported[0], rel=0.05)  # the design samples at 10 Hz
+    assert after == pytest.approx(reported[1], rel=0.05)
     assert after < 0.6 * before
 
 

@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
-from conftest import estimator
+from conftest import estimator, learning_data
 
 from clhbvs.camera import Phi, look_at_extrinsics, project, regressor_y, theta_from_D
 from clhbvs.estimators import (
     ESTIMATORS,
     ExcitationWindow,
-    LearningSample,
+    QeRegressor,
     RegressorFilter,
     regularized_inverse,
 )
@@ -30,7 +30,7 @@ P_TAG = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.0], [0.2, 0.2, 0.0], [0.0, 0.2, 
 
 
 def tag_samples(rng, n, noise=0.0, t0=0.0, dt=1 / 30, Y=None):
-    """LearningSamples of a tag at n random poses in front of the camera: Φ, y of Q_e and the
+    """(t, data items) of a tag at n random poses in front of the camera: Φ, y of Q_e and the
     four corners' pixels (noise: std in px) and base positions; Y1 q̇, Y2 K_p e_v from ``Y``
     (a callable of rng, default zero)."""
     from clhbvs.camera import tag_facing_camera
@@ -45,8 +45,9 @@ def tag_samples(rng, n, noise=0.0, t0=0.0, dt=1 / 30, Y=None):
         pix = pix + rng.normal(0, noise, pix.shape) if noise else pix
         p, bx = np.array([*pix[0], 1.0]), np.append(corners[0], 1.0)
         g1, g2 = (np.zeros(11), np.zeros(11)) if Y is None else (Y(rng), Y(rng))
-        yield LearningSample(
-            t0 + k * dt, Phi(K, p, bx), regressor_y(K, p, bx, D34), g1, g2, pix, corners, K
+        yield (
+            t0 + k * dt,
+            learning_data(Phi(K, p, bx), regressor_y(K, p, bx, D34), g1, g2, pix, corners, K),
         )
 
 
@@ -99,9 +100,8 @@ def test_composite_term_alone_converges(rng):
     dt = 1 / 30
     th0 = THETA + rng.normal(0, 0.3, 11)
     est = estimator("composite", th0, 1.0, dt, t_e_s=5.0, tau_d_s=5.0)
-    zero = np.zeros(11)
     for k, (P, yy) in enumerate(samples(rng, 600)):
-        est.step(LearningSample(k * dt, P * 3, yy * 3, zero, zero))  # ×3: excitation above ϱ
+        est.step(k * dt, learning_data(P * 3, yy * 3))  # ×3: excitation above ϱ
     assert est.window.frozen and est.psi_min_eig > 3.0
     assert np.linalg.norm(est.theta_hat - THETA) / np.linalg.norm(THETA) < 1e-6
 
@@ -118,7 +118,7 @@ def test_update_is_the_law_of_its_kind(rng, kind):
     for k, (P, yy) in enumerate(data):
         Y1q, Y2e = rng.normal(size=11), rng.normal(size=11)
         before = est.theta_hat.copy()
-        xi = est.step(LearningSample(k * dt, P, yy, Y1q, Y2e))
+        xi = est.step(k * dt, learning_data(P, yy, Y1q, Y2e))
         Psi = sum(Pi @ Pi.T for Pi, _ in data[: k + 1]) * dt  # window not full, not frozen
         Psi_y = sum(Pi @ yi for Pi, yi in data[: k + 1]) * dt
         assert np.allclose(xi, Psi @ before - Psi_y, atol=1e-9)  # (32) at the θ̂ of the step
@@ -131,16 +131,18 @@ def test_update_is_the_law_of_its_kind(rng, kind):
         assert np.allclose(est.theta_hat, expect, rtol=1e-12, atol=1e-12)
 
 
-def test_every_kind_starts_where_its_entry_says(rng):
-    """θ̂(0): estimator.theta0 for the learning kinds, θ̂_r for the calibrated baseline."""
-    from clhbvs.config import EstimatorConfig
-    from clhbvs.estimators import initial_theta
+def test_every_kind_starts_where_its_options_say(rng):
+    """θ̂(0): estimator.theta0 for the kinds that have one, θ̂_r for the calibrated baseline
+    (which has no theta0 option)."""
+    from clhbvs.estimators import options_of
 
     theta_ref = rng.normal(size=11)
     for name, kind in ESTIMATORS.items():
-        cfg = EstimatorConfig(kind=name, theta0=[0.5] * 11)
-        th = initial_theta(cfg, theta_ref)
-        assert np.array_equal(th, theta_ref if kind.theta0 == "reference" else np.full(11, 0.5))
+        has = "theta0" in options_of(name)
+        cfg = kind.options(kind=name, **({"theta0": [0.5] * 11} if has else {}))
+        th = cfg.initial_theta(theta_ref)
+        assert np.array_equal(th, np.full(11, 0.5) if has else theta_ref)
+    assert "theta0" not in options_of("fixed")
 
 
 @pytest.mark.parametrize("kind", list(ESTIMATORS))
@@ -153,10 +155,11 @@ def test_contract_of_every_kind(rng, kind):
     dt = 1 / 30
     est = estimator(kind, THETA + rng.normal(0, 0.1, 11), D34, dt, t_e_s=1.0, tau_d_s=1.0)
     ref = estimator("composite", THETA, D34, dt, t_e_s=1.0, tau_d_s=1.0)
-    for s in tag_samples(rng, 45, Y=lambda r: r.normal(size=11)):
+    for t, data in tag_samples(rng, 45, Y=lambda r: r.normal(size=11)):
         before = est.theta_hat.copy()
-        xi = est.step(s)
-        ref.step(s)
+        xi = est.step(t, data)
+        ref.step(t, data)
+        s = data[QeRegressor]
         assert np.array_equal(est.window.Psi, ref.window.Psi)
         # the data term's target: ∫Φy (the paper), or the ML pose once it has started
         target = getattr(est, "theta_ml", None)

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import tiny_dict
+from conftest import simulate, tiny_dict
 
 from clhbvs._pybullet import pb
 from clhbvs.config_io import build_config
@@ -13,7 +13,7 @@ from clhbvs.franka import MAX_ACC, MAX_JERK, MAX_VEL, VelocityStream, lowpass
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import GroundTruth, TickRecord
 from clhbvs.recording.sink import MemorySink
-from clhbvs.robot import JointReading, Panda, tag_mount
+from clhbvs.robot import ArmModel, JointReading, Panda, tag_mount
 
 DT = 1 / 990
 
@@ -61,28 +61,40 @@ def test_stream_passes_a_feasible_command_unchanged():
 
 
 def test_joint_reading_noise_and_offsets():
+    from clhbvs.streams import stream
+
     q9 = np.r_[np.linspace(-1, 1, 7), 0.04, 0.04]
-    r = JointReading(1e-3, 2e-3, seed=4)
+    offsets = stream("joint_offsets", 4).normal(0.0, 2e-3, 7)  # as setup.build_world draws
+    r = JointReading(1e-3, offsets, stream("joint_noise", 4))
+    reads = np.array([r.read(q9)[:7] - q9[:7] for _ in range(4000)])
+    assert np.allclose(reads.mean(0), r.offset, atol=5e-5)  # 4σ/√4000 ≈ 6e-5
+    assert np.allclose(reads.std(0), 1e-3, rtol=0.05)
+    assert 1e-4 < np.abs(r.offset).max() < 1e-2  # drawn once, σ 2e-3
+    assert np.array_equal(r.read(q9)[7:], q9[7:])  # the fingers are read as they are
+    exact = JointReading(0.0, np.zeros(7), stream("joint_noise", 0))
+    assert exact.read(q9) is q9  # exact: untouched
+
+
+def test_an_arm_model_has_the_simulated_robots_kinematics_exactly(rng):
+    """The controller's kinematic model (its own client, reset to a configuration) gives the
+    bits the simulated robot gives at that state after physics steps: the loop may compute the
+    controller's kinematics from its reading without touching the world."""
     T, _ = tag_mount(0.2, [0.07, 0.0, 0.06])
-    r.connect(990.0, T)
+    c = pb.connect(pb.DIRECT)
+    model = ArmModel(990.0, T)
     try:
-        reads = np.array([r.read(q9, None)[0][:7] - q9[:7] for _ in range(4000)])
-        assert np.allclose(reads.mean(0), r.offset, atol=5e-5)  # 4σ/√4000 ≈ 6e-5
-        assert np.allclose(reads.std(0), 1e-3, rtol=0.05)
-        assert 1e-4 < np.abs(r.offset).max() < 1e-2  # drawn once, σ 2e-3
-        # the twin's kinematics at the reading equal the simulated robot's at that state
-        q, kin = r.read(q9, None)
-        c = pb.connect(pb.DIRECT)
-        try:
-            robot = Panda(c, 1 / 990, T)
-            robot.reset(q[:7])
-            ref = robot.kinematics(q)
-        finally:
-            pb.disconnect(c)
-        assert np.allclose(kin.bx, ref.bx, atol=1e-12) and np.allclose(kin.J_v, ref.J_v)
+        robot = Panda(c, 1 / 990, T)
+        robot.reset(np.array([-0.2048, -0.8899, -0.0216, -2.3135, 0.066, 1.5088, 0.3655]))
+        robot.qdot_c = rng.normal(0, 0.2, 7)
+        for _ in range(5):
+            robot.step(33)
+            q9, _ = robot.joint_state()
+            a, b = robot.kinematics(q9), model.kinematics(q9)
+            for f in ("bx", "J_v", "J_w", "R_base_tag"):
+                assert np.array_equal(getattr(a, f), getattr(b, f)), f
     finally:
-        r.close()
-    assert JointReading(0.0, 0.0, seed=0).read(q9, "kin") == (q9, "kin")  # exact: untouched
+        model.close()
+        pb.disconnect(c)
 
 
 def test_loop_with_the_panda_interface_still_learns():
@@ -90,7 +102,7 @@ def test_loop_with_the_panda_interface_still_learns():
     d = tiny_dict()
     d["robot"].update(interface="libfranka", joint_noise_std_rad=1e-4, joint_offset_std_rad=1e-4)
     sink = MemorySink()
-    assert run_experiment(build_config(d, "x"), sink).status == "completed"
+    assert simulate(build_config(d, 'x'), sink)[0].status == "completed"
     th = np.array([r.theta_hat for r in sink.of(TickRecord)])
     rel = theta_rel_error(th, np.array([g.theta for g in sink.of(GroundTruth)]))
     assert rel[0] > 0.5 and rel[-1] < 0.1
@@ -105,7 +117,7 @@ def test_the_stream_shapes_the_motion():
         d["duration_s"] = 0.2
         d["robot"]["interface"] = interface
         sink = MemorySink()
-        run_experiment(build_config(d, "x"), sink)
+        simulate(build_config(d, 'x'), sink)[0]
         q = np.array([r.q for r in sink.of(TickRecord)])
         moved[interface] = np.abs(q[1] - q[0]).max()
     assert 0 < moved["libfranka"] < 0.9 * moved["ideal"]

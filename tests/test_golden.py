@@ -3,7 +3,7 @@ every effect added later off) against the signals recorded by commit ae52dcc, th
 issues 12 and 13 (tests/data/paper-5s-ae52dcc.npz, made by that commit's run_experiment)."""
 
 import numpy as np
-from conftest import ROOT, paper_dict
+from conftest import ROOT, paper_dict, simulate
 
 from clhbvs.config_io import build_config
 from clhbvs.experiment import run_experiment
@@ -18,7 +18,7 @@ def test_paper_signals_match_the_recording_of_ae52dcc():
     d["duration_s"] = 5.0
     d["trajectory"]["desired_through"] = "truth"
     sink = MemorySink()
-    assert run_experiment(build_config(d, "golden"), sink).status == "completed"
+    assert simulate(build_config(d, 'golden'), sink)[0].status == "completed"
     golden = np.load(GOLDEN)
     for key in golden.files:
         kind, name = key.split(".")

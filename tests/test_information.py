@@ -7,7 +7,8 @@ from conftest import estimator
 from test_estimator import D34, P_TAG, THETA, D, K, tag_samples
 
 from clhbvs.camera import D_from_theta, project
-from clhbvs.estimators.rigid import PoseFit, rigid_from_dlt
+from clhbvs.estimators import TagCorners
+from clhbvs.estimators.ml import PoseFit, rigid_from_dlt
 from clhbvs.frames import rotvec_to_matrix
 from clhbvs.information import (
     PAPER_DATA,
@@ -84,8 +85,8 @@ def test_pose_fit_is_efficient(rng):
 
 def test_ml_kind_is_exact_without_noise(rng):
     est = estimator("ml", THETA * 1.3 + 0.05, D34 * 1.02, t_e_s=5.0, tau_d_s=5.0, gamma=0.4)
-    for s in tag_samples(rng, 600):
-        est.step(s)
+    for t, data in tag_samples(rng, 600):
+        est.step(t, data)
     assert np.linalg.norm(est.theta_hat - THETA) / np.linalg.norm(THETA) < 1e-6
     assert est.d34 == pytest.approx(D34, rel=1e-9)  # estimated, though the prior was 2 % off
     assert [e[1] for e in est.events] == ["ml_started", "learning_window_frozen"]
@@ -101,12 +102,13 @@ def test_ml_kind_within_the_bound_where_the_raw_law_is_not(rng):
         data = list(tag_samples(rng, 300, noise=2.0))
         ml = estimator("ml", THETA * 1.2, D34, t_e_s=5.0, tau_d_s=5.0)
         raw = estimator("composite", THETA * 1.2, D34, t_e_s=5.0, tau_d_s=5.0)
-        for s in data:
-            ml.step(s)
-            raw.step(s)
-        corners = np.concatenate([s.points_base for s in data])
+        for t, items in data:
+            ml.step(t, items)
+            raw.step(t, items)
+        points = [items[TagCorners].points_base for _, items in data]
+        corners = np.concatenate(points)
         ml_bound = theta_crlb_rel(K, D, corners, 2.0, DataModel("tag", "all", "rigid", False))
-        learning = np.array([s.points_base[0] for s in data[:150]])  # Q_e before T_e = 5 s
+        learning = np.array([p[0] for p in points[:150]])  # Q_e before T_e = 5 s
         raw_bound = theta_crlb_rel(K, D, learning, 2.0, PAPER_DATA)
         ratios.append((rel(ml.theta_hat) / ml_bound, rel(raw.theta_hat) / raw_bound))
     ml_ratio, raw_ratio = np.sqrt(np.mean(np.square(ratios), axis=0))
@@ -150,7 +152,7 @@ def test_camera_from_tag_recovers_the_pose_from_any_pixel_layout(rng):
     """Planar PnP of the four corners gives D exactly (one of its two solutions), also for a
     strided pixel array such as the undistortion's output (a lab run failed on one)."""
     from clhbvs.camera import tag_facing_camera
-    from clhbvs.estimators.rigid import camera_from_tag
+    from clhbvs.estimators.ml import camera_from_tag
 
     R = rotvec_to_matrix([0.1, -0.05, 0.2]) @ tag_facing_camera(D)
     corners = np.array([0.35, -0.1, 0.5]) + P_TAG @ R.T

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import paper_dict, tiny_dict
+from conftest import paper_dict, simulate, tiny_dict
 
 from clhbvs.camera import project
 from clhbvs.config_io import build_config
@@ -16,7 +16,7 @@ from clhbvs.setup import build_setup
 def run(d):
     cfg = build_config(d, "x")
     sink = MemorySink()
-    assert run_experiment(cfg, sink).status == "completed"
+    assert simulate(cfg, sink)[0].status == "completed"
     return cfg, sink
 
 
@@ -33,9 +33,9 @@ def test_the_image_is_the_one_exposed_latency_ago():
     x = np.array([g.x_base for g in truth])
     p_true = np.array([g.p_true for g in truth])[:, :2]
     exposed = np.r_[x[:1], x[:1], x[:-2]]  # the position at tick k − 2
-    expect, _ = project(S.K, S.D_true, exposed)
+    expect, _ = project(S.lab.K, S.world.D, exposed)
     assert np.allclose(p_true, expect, atol=1e-9)
-    _, z_now = project(S.K, S.D_true, x)  # the depth is the tick's own, for ẑ and z_d
+    _, z_now = project(S.lab.K, S.world.D, x)  # the depth is the tick's own, for ẑ and z_d
     assert np.allclose([g.z for g in truth], z_now, atol=1e-12)
     assert np.abs(np.diff(x, axis=0)).max() > 1e-4  # it moved: the test can tell
     t = np.array([r.t for r in ticks])

@@ -3,7 +3,7 @@
 import cv2
 import numpy as np
 import pytest
-from conftest import paper_dict, tiny_dict
+from conftest import paper_dict, simulate, tiny_dict
 
 from clhbvs.camera import distort, project, undistort
 from clhbvs.config_io import build_config
@@ -11,8 +11,7 @@ from clhbvs.experiment import run_experiment
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import GroundTruth, TickRecord
 from clhbvs.recording.sink import MemorySink
-from clhbvs.scene import calibrated_intrinsics
-from clhbvs.setup import build_setup
+from clhbvs.setup import build_setup, lab_intrinsics
 
 K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
 LENS = [-0.12, 0.05, 0.001, -0.0015, -0.01]
@@ -35,13 +34,14 @@ def test_calibrated_intrinsics_are_off_by_the_configured_sizes():
     d["calibration"].update(
         focal_error_rel=0.003, principal_point_error_px=1.5, distortion_error_rel=0.05
     )
-    K_hat, dist_hat = calibrated_intrinsics(build_config(d, "x"))
+    intr = lab_intrinsics(build_config(d, "x"))
+    K_hat, dist_hat = intr.K, intr.dist
     assert abs(K_hat[0, 0] / K[0, 0] - 1) == pytest.approx(0.003)
     assert abs(K_hat[1, 1] / K[1, 1] - 1) == pytest.approx(0.003)
     assert np.hypot(*(K_hat[:2, 2] - K[:2, 2])) == pytest.approx(1.5)
     assert np.allclose(np.abs(np.array(dist_hat) / np.array(LENS) - 1), 0.05)
     d["calibration"]["seed"] = 1
-    assert not np.array_equal(calibrated_intrinsics(build_config(d, "x"))[0], K_hat)
+    assert not np.array_equal(lab_intrinsics(build_config(d, "x")).K, K_hat)
 
 
 def test_a_calibrated_lens_costs_nothing():
@@ -52,10 +52,10 @@ def test_a_calibrated_lens_costs_nothing():
     cfg = build_config(d, "x")
     S = build_setup(cfg)
     sink = MemorySink()
-    assert run_experiment(cfg, sink).status == "completed"
+    assert simulate(cfg, sink)[0].status == "completed"
     truth = sink.of(GroundTruth)
     x = np.array([g.x_base for g in truth])
-    pin, _ = project(S.K_true, S.D_true, x)
+    pin, _ = project(S.world.K, S.world.D, x)
     assert np.allclose(np.array([g.p_true for g in truth])[:, :2], pin, atol=1e-9)
     rel = theta_rel_error(
         np.array([r.theta_hat for r in sink.of(TickRecord)]), np.array([g.theta for g in truth])
@@ -67,24 +67,27 @@ def test_the_rendered_camera_forms_the_distorted_image(rng):
     """Rendered through the lens: the detector finds the corners where OpenCV's model puts them
     in the raw image (measured 0.02 px RMS), and the controller's undistorted corners are the
     pinhole projection."""
+    from clhbvs.cameras import PinholeView, make_camera
     from clhbvs.frames import rotvec_to_matrix
-    from clhbvs.sensing import make_camera
 
     d = tiny_dict()
     d["camera"].update(model="rendered", distortion=LENS)
-    S = build_setup(build_config(d, "x"))
-    cam = make_camera(build_config(d, "x"), S, rng)
+    cfg = build_config(d, "x")
+    S = build_setup(cfg)
+    w = S.world
+    view = PinholeView(w.K, w.D, w.P_tag, 640, 480, w.dist)
+    cam = make_camera(cfg.camera, w.tag_size, view, rng)
     raw_err, pin_err = [], []
     for _ in range(15):
         p = np.array([0.35, -0.15, 0.5]) + rng.uniform(-0.08, 0.08, 3)
-        R = rotvec_to_matrix(rng.normal(scale=0.15, size=3)) @ S.trajectory.R0
-        cam.forget_track()
-        obs = cam.observe(p, R)
+        R = rotvec_to_matrix(rng.normal(scale=0.15, size=3)) @ S.lab.trajectory.R0
+        cam.reset()
+        obs = cam.observe(p, R).observation
         assert obs.pixels is not None
-        X = (p + S.P_tag @ R.T) @ S.D_true[:, :3].T + S.D_true[:, 3]
-        ref, _ = cv2.projectPoints(X, np.zeros(3), np.zeros(3), S.K_true, np.array(LENS))
+        X = (p + S.lab.P_tag @ R.T) @ S.world.D[:, :3].T + S.world.D[:, 3]
+        ref, _ = cv2.projectPoints(X, np.zeros(3), np.zeros(3), S.world.K, np.array(LENS))
         raw_err.append(obs.pixels - ref.reshape(-1, 2))
-        pin, _ = project(S.K_true, S.D_true, p + S.P_tag @ R.T)
-        pin_err.append(S.lens.to_controller(obs.pixels) - pin)
+        pin, _ = project(S.world.K, S.world.D, p + S.lab.P_tag @ R.T)
+        pin_err.append(S.lab.intrinsics.to_controller(obs.pixels) - pin)
     assert np.sqrt(np.mean(np.square(raw_err))) < 0.05
     assert np.sqrt(np.mean(np.square(pin_err))) < 0.06

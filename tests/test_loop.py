@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import ROOT, paper_dict, tiny_dict
+from conftest import ROOT, paper_dict, simulate, tiny_dict
 
 from clhbvs.config_io import build_config
 from clhbvs.experiment import ClosedLoop, run_experiment
@@ -26,7 +26,7 @@ from clhbvs.setup import build_setup
 
 def run(d: dict) -> tuple[MemorySink, object]:
     sink = MemorySink()
-    result = run_experiment(build_config(d, "test"), sink)
+    result = simulate(build_config(d, 'test'), sink)[0]
     return sink, result
 
 
@@ -53,7 +53,7 @@ def test_step_writes_a_tick_in_order_and_ends_it():
             assert sink.records[n + 1] is rec and rec.t == pytest.approx(k / 30)
             assert sink.ticks_ended[-1] == rec.t
             loop.advance()
-    assert loop.client is None  # pybullet disconnected on exit
+    assert loop.plant.client is None and loop.agent.arm.client is None  # disconnected
 
 
 def test_noise_free_paper_experiment_converges():
@@ -167,18 +167,18 @@ def test_desired_features_are_made_through_the_chosen_camera(through):
     d["trajectory"]["desired_through"] = through
     cfg = build_config(d, "x")
     S = build_setup(cfg)
-    D = S.D_ref if through == "reference" else S.D_true
+    D = S.lab.D_ref if through == "reference" else S.world.D
     loop = ClosedLoop(cfg, S, MemorySink())
     ref = cfg.trajectory.reference  # the tiny config has one
     for k in (0, 50, 120):
-        pose = S.trajectory.sample(k / 30)
-        pix, z = project(S.K, D, pose.p + S.P_tag @ pose.R.T)
-        des = loop.desired[k]
+        pose = S.lab.trajectory.sample(k / 30)
+        pix, z = project(S.lab.K, D, pose.p + S.lab.P_tag @ pose.R.T)
+        des = loop.agent.desired[k]
         assert np.allclose(des.p_d, pix, atol=1e-9) and des.z_d == pytest.approx(z[0], abs=1e-12)
-        assert des.alpha_d == pytest.approx(S.z_ref / z[0], rel=1e-12)
-    p_ref_true, _ = project(S.K, S.D_true, np.asarray(ref.position_m)[None])
-    assert np.allclose(S.p_ref[0], p_ref_true[0])
-    assert np.array_equal(S.D_desired, D)
+        assert des.alpha_d == pytest.approx(S.lab.z_ref / z[0], rel=1e-12)
+    p_ref_true, _ = project(S.lab.K, S.world.D, np.asarray(ref.position_m)[None])
+    assert np.allclose(S.lab.p_ref[0], p_ref_true[0])
+    assert np.array_equal(S.lab.D_desired, D)
 
 
 def test_joint_centering_keeps_the_shoulder_off_its_limit():

@@ -47,7 +47,7 @@ def test_expansion_is_deterministic_with_content_ids(tmp_path):
     _, again = load_sweep(p)
     assert len(jobs) == 2 * 3 and [j.id for j in jobs] == [j.id for j in again]
     assert len({j.id for j in jobs}) == 6
-    theta = theta_from_D(build_setup(load_config(PAPER)).D_true)
+    theta = theta_from_D(build_setup(load_config(PAPER)).world.D)
     for j in jobs:
         rel = np.linalg.norm(np.array(j.overrides["estimator.theta0"]) - theta) / np.linalg.norm(
             theta

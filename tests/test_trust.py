@@ -337,7 +337,7 @@ def test_calibration_files_are_validated(tmp_path, defect, message):
 
     d = tiny_dict()
     S = build_setup(build_config(d, "x"))
-    D = S.D_true.copy()
+    D = S.world.D.copy()
     if defect == "zeros":
         D = np.zeros((3, 4))
     elif defect == "negative_d34":
@@ -367,7 +367,7 @@ def test_a_relative_calibration_file_means_the_file_the_run_used(tmp_path, monke
 
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir(), b.mkdir()
-    D = build_setup(build_config(tiny_dict(), "x")).D_true.copy()
+    D = build_setup(build_config(tiny_dict(), "x")).world.D.copy()
     D[2, 3] += 0.01
     _calibration_file(a / "cal.yaml", D)
     other = D.copy()
@@ -501,7 +501,7 @@ def test_absurd_theta0_is_refused_and_a_numerical_failure_ends_the_run(tmp_path,
     failed, with an event, the reason and its metrics."""
     from conftest import tiny_dict
 
-    import clhbvs.servo as servo
+    import clhbvs.agent as servo
 
     bad = tiny_dict()
     bad["estimator"]["theta0"] = [1.0e308] + [1.0] * 10

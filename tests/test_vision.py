@@ -6,8 +6,7 @@ import yaml
 from conftest import paper_dict, tiny_dict
 from typer.testing import CliRunner
 
-from clhbvs.calibration import calibrate
-from clhbvs.calibration_file import load_calibration
+from clhbvs.calibration.file import load_calibration
 from clhbvs.cli import app
 from clhbvs.config import ConfigError
 from clhbvs.config_io import build_config
@@ -92,10 +91,9 @@ def test_sensor_effects_are_seeded():
 
 
 def test_calibration_recovers_extrinsics():
-    cfg = build_config(paper_dict(), "paper")
-    S = build_setup(cfg)
-    res = calibrate(cfg, 6, np.random.default_rng(1))
-    err = res.errors_against(S.D_true)
+    from clhbvs.setup import calibrate_lab
+
+    res, err = calibrate_lab(build_config(paper_dict(), "paper"), 6)
     assert res.n_poses == 6
     assert err["rotation_error_deg"] < 0.2 and err["translation_error_mm"] < 2.0
     assert max(res.residuals_px) < 0.2
@@ -113,7 +111,7 @@ def test_calibrate_command_and_calibration_file(tmp_path):
     d = paper_dict()
     d["calibration"]["file"] = str(out)
     S = build_setup(build_config(d, "x"))
-    assert np.array_equal(S.D_ref, D) and S.d34_used == pytest.approx(D[2, 3])
+    assert np.array_equal(S.lab.D_ref, D) and S.lab.d34 == pytest.approx(D[2, 3])
     d["calibration"]["file"] = str(tmp_path / "missing.yaml")
     with pytest.raises(ConfigError, match="calibration.file: .*not found"):
         build_setup(build_config(d, "x"))
@@ -197,7 +195,7 @@ def test_motion_blur_is_the_exposure_average_of_a_moving_edge(blur_px):
     finds the corners where the mid-exposure pose puts them at 4 px of blur (< 0.3 px); at 8 px
     its corners lag by ≈ 2.5 px along the motion (measured): a bias of the detector under
     blur, not of the image, whose edge stays centred."""
-    from clhbvs.sensing import exposed
+    from clhbvs.cameras.rendered import exposed
 
     r = Renderer(K, 640, 480, TEX, background=80)
     R, t = np.diag([1.0, -1.0, -1.0]), np.array([-0.1, -0.1, 1.5])
@@ -239,20 +237,36 @@ def test_procedure_calibration_is_run_once_per_lab_and_used(tmp_path, monkeypatc
     """calibration.source: procedure — D̂_r is what `clhbvs calibrate`'s procedure finds in
     this lab (here: rendered images at 2 grey levels, 8 poses: within 0.05° and 1 mm of the
     truth), written to the cache once and read back for the next run of the same lab."""
-    import clhbvs.calibration as cal_mod
-    from clhbvs.calibration import _cache_dir
+    import clhbvs.calibration.cache as cal_mod
+    from clhbvs.calibration.cache import cache_dir
 
     monkeypatch.setenv("CLHBVS_CACHE", str(tmp_path))
     d = tiny_dict()
     d["calibration"].update(source="procedure", poses=8)
     cfg = build_config(d, "x")
     S = build_setup(cfg)
-    files = list(_cache_dir().glob("*.yaml"))
-    assert len(files) == 1 and np.array_equal(load_calibration(files[0]), S.D_ref)
-    R_err = S.D_ref[:, :3] @ S.D_true[:, :3].T
+    files = list(cache_dir().glob("*.yaml"))
+    assert len(files) == 1 and np.array_equal(load_calibration(files[0]), S.lab.D_ref)
+    R_err = S.lab.D_ref[:, :3] @ S.world.D[:, :3].T
     assert np.degrees(np.arccos(np.clip((np.trace(R_err) - 1) / 2, -1, 1))) < 0.05
-    assert np.linalg.norm(S.D_ref[:, 3] - S.D_true[:, 3]) < 1e-3
+    assert np.linalg.norm(S.lab.D_ref[:, 3] - S.world.D[:, 3]) < 1e-3
     monkeypatch.setattr(cal_mod, "calibrate", lambda *a, **k: pytest.fail("not cached"))
-    assert np.array_equal(build_setup(cfg).D_ref, S.D_ref)  # another run of this lab: cached
+    assert np.array_equal(build_setup(cfg).lab.D_ref, S.lab.D_ref)  # the same lab: cached
     d["estimator"]["gamma"] = 1.0  # the estimator is not part of the lab
-    assert np.array_equal(build_setup(build_config(d, "x")).D_ref, S.D_ref)
+    assert np.array_equal(build_setup(build_config(d, "x")).lab.D_ref, S.lab.D_ref)
+
+
+def test_calibrate_command_is_the_procedure_of_the_lab(tmp_path, monkeypatch):
+    """`clhbvs calibrate` of a lab and the procedure calibration of the same lab (the same
+    settings, the same random stream) give the same D̂_r, bit for bit."""
+    monkeypatch.setenv("CLHBVS_CACHE", str(tmp_path / "cache"))
+    d = tiny_dict()
+    d["calibration"].update(source="procedure", poses=6, joint_noise_std_deg=0.01)
+    d["robot"]["joint_offset_std_rad"] = 1e-4
+    cfg_file = tmp_path / "lab.yaml"
+    cfg_file.write_text(yaml.safe_dump(d))
+    out = tmp_path / "cal.yaml"
+    res = CliRunner().invoke(app, ["calibrate", str(cfg_file), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    S = build_setup(build_config(d, "x"))
+    assert np.array_equal(load_calibration(out), S.lab.D_ref)

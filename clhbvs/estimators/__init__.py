@@ -1,33 +1,43 @@
-"""Estimator kinds: one table that the config, the run labels, the figures and ``compare`` read.
+"""Estimator kinds: one table that the config, the run labels, the figures, the excitation
+design and ``compare`` read.
 
-A new kind is a module with a ``WindowedEstimator`` subclass (it supplies ``theta_dot``) and
-one line in ``ESTIMATORS``.
+A new kind is a module with its options (a ``WindowOptions`` subclass with a ``kind`` literal)
+and a ``WindowedEstimator`` subclass (it supplies ``theta_dot`` and declares the ``data`` it
+reads), plus one line in ``ESTIMATORS``. This package imports nothing from the config: the
+config takes ``EstimatorConfig`` from here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from typing import Annotated, Any, Union
 
 import numpy as np
+from pydantic import Field
 
-from clhbvs.estimators.base import LearningSample, WindowedEstimator
-from clhbvs.estimators.composite import CompositeLearning, GradientAdaptive
-from clhbvs.estimators.fixed import CalibratedReference
-from clhbvs.estimators.rigid import RigidML
+from clhbvs.estimators import composite, fixed, gradient, ml
+from clhbvs.estimators.base import (
+    Data,
+    QeRegressor,
+    TagCorners,
+    Tick,
+    WindowedEstimator,
+    WindowOptions,
+)
 from clhbvs.estimators.window import ExcitationWindow, RegressorFilter, regularized_inverse
-from clhbvs.information import PAPER_DATA, DataModel
-
-if TYPE_CHECKING:
-    from clhbvs.config import EstimatorConfig
+from clhbvs.information import DataModel
 
 __all__ = [
     "ESTIMATORS",
+    "Data",
+    "EstimatorConfig",
     "EstimatorKind",
     "ExcitationWindow",
-    "LearningSample",
+    "QeRegressor",
     "RegressorFilter",
+    "TagCorners",
+    "Tick",
+    "WindowOptions",
     "WindowedEstimator",
     "baseline_kinds",
     "data_model",
@@ -39,47 +49,60 @@ __all__ = [
 @dataclass(frozen=True)
 class EstimatorKind:
     cls: type[WindowedEstimator]
+    options: type[WindowOptions]  # its config section (kind literal, own options)
     label: str  # run labels, legends and tables
-    theta0: Literal["config", "reference"]  # θ̂(0): estimator.theta0, or the calibrated θ̂_r
     baseline: bool = False  # `clhbvs compare RUN` runs it beside a run of another kind
     # estimator fields a baseline run sets (its own tuning instead of the compared run's)
     baseline_set: dict = field(default_factory=dict)
-    # the data it is given, for its Cramér–Rao bound (metrics' theta_crlb_rel)
-    data: Callable[[EstimatorConfig], DataModel] = lambda cfg: PAPER_DATA
-
-
-def _ml_data(cfg: EstimatorConfig) -> DataModel:
-    return DataModel(cfg.ml_points, "all", "rigid", cfg.ml_d34 == "given")
 
 
 ESTIMATORS: dict[str, EstimatorKind] = {
-    "composite": EstimatorKind(CompositeLearning, "CL-HBVS", "config"),
-    "fixed": EstimatorKind(CalibratedReference, "calibrated (ViSP-style)", "reference", True),
+    "composite": EstimatorKind(composite.CompositeLearning, composite.CompositeOptions, "CL-HBVS"),
+    "fixed": EstimatorKind(
+        fixed.CalibratedReference, fixed.FixedOptions, "calibrated (ViSP-style)", True
+    ),
     # γ = 50: the best of configs/sweeps/gradient-gain.yaml (0.4 … 250, 5 seeds; 250 diverges)
     "gradient": EstimatorKind(
-        GradientAdaptive, "adaptive HBVS (gradient)", "config", True, {"gamma": 50.0}
+        gradient.GradientAdaptive,
+        gradient.GradientOptions,
+        "adaptive HBVS (gradient)",
+        True,
+        {"gamma": 50.0},
     ),
-    "ml": EstimatorKind(RigidML, "CL-HBVS, ML pose", "config", data=_ml_data),
+    "ml": EstimatorKind(ml.RigidML, ml.MLOptions, "CL-HBVS, ML pose"),
 }
 
+DEFAULT_KIND = "composite"
 
-def data_model(cfg: EstimatorConfig) -> DataModel:
+# estimator: the options of one kind, told apart by ``kind``
+EstimatorConfig = Annotated[
+    Union[tuple(k.options for k in ESTIMATORS.values())],  # type: ignore[misc]  # noqa: UP007
+    Field(discriminator="kind"),
+]
+
+
+def options_of(kind: str) -> set[str]:
+    """The option names of ``kind`` (its config section's fields)."""
+    return set(ESTIMATORS[kind].options.model_fields)
+
+
+def switch_kind(section: dict[str, Any], kind: str) -> dict[str, Any]:
+    """The estimator section with its kind switched to ``kind`` (as a Hydra config group is
+    switched): the options the new kind shares are kept, the others dropped."""
+    keep = options_of(kind) if kind in ESTIMATORS else set(section)
+    return {**{k: v for k, v in section.items() if k in keep}, "kind": kind}
+
+
+def data_model(cfg: WindowOptions) -> DataModel:
     """What the configured kind learns from (its CRLB's data)."""
-    return ESTIMATORS[cfg.kind].data(cfg)
+    return cfg.data_model()
 
 
 def baseline_kinds() -> list[str]:
     return [name for name, kind in ESTIMATORS.items() if kind.baseline]
 
 
-def initial_theta(cfg: EstimatorConfig, theta_ref: np.ndarray) -> np.ndarray:
-    """θ̂(0) of the configured kind (theta_ref: θ̂_r of the calibrated D̂_r)."""
-    if ESTIMATORS[cfg.kind].theta0 == "reference":
-        return np.array(theta_ref, float)
-    return np.array(cfg.theta0, float)
-
-
 def make_estimator(
-    cfg: EstimatorConfig, theta0: np.ndarray, d34: float, dt: float
+    cfg: WindowOptions, theta0: np.ndarray, d34: float, dt: float
 ) -> WindowedEstimator:
     return ESTIMATORS[cfg.kind].cls(cfg, theta0, d34, dt)

@@ -120,7 +120,7 @@ class RerunRecorder(Sink):
     def _pinhole(self, **style) -> rr.Pinhole:
         c = self.cfg.camera
         return rr.Pinhole(
-            image_from_camera=self.S.K,
+            image_from_camera=self.S.lab.K,
             width=c.width_px,
             height=c.height_px,
             camera_xyz=rr.ViewCoordinates.RDF,
@@ -130,10 +130,10 @@ class RerunRecorder(Sink):
 
     def _log_cameras(self) -> None:
         """The true camera (static), the θ̂ ghost's frustum and the reference points p_ri."""
-        rec, S = self.rec, self.S
-        R_base_cam = S.D_true[:, :3].T
+        rec, world, p_ref = self.rec, self.S.world, self.S.lab.p_ref
+        R_base_cam = world.D[:, :3].T
         quat = Rotation.from_matrix(R_base_cam).as_quat()  # xyzw, as the per-tick poses
-        pose = rr.Transform3D(translation=camera_centre(S.D_true), quaternion=quat)
+        pose = rr.Transform3D(translation=camera_centre(world.D), quaternion=quat)
         # a bumped camera moves: its pose is then logged per tick (a static one would hide it)
         rec.set_time(TIMELINE, duration=0.0)
         rec.log("world/camera", pose, static=self.cfg.camera.bump is None)
@@ -143,10 +143,10 @@ class RerunRecorder(Sink):
         w, h = self.cfg.camera.width_px, self.cfg.camera.height_px
         frame = rr.LineStrips2D([[[0, 0], [w, 0], [w, h], [0, h], [0, 0]]], colors=[[40, 40, 40]])
         rec.log("world/camera/image/frame", frame, static=True)
-        labels = [f"Q_r{i + 1}" for i in range(len(S.p_ref))]
-        ref = rr.Points2D(S.p_ref, radii=4.0, colors=REFERENCE, labels=labels)
+        labels = [f"Q_r{i + 1}" for i in range(len(p_ref))]
+        ref = rr.Points2D(p_ref, radii=4.0, colors=REFERENCE, labels=labels)
         rec.log("world/camera/image/reference", ref, static=True)
-        outline = rr.LineStrips2D([np.vstack([S.p_ref, S.p_ref[:1]])], colors=[REFERENCE])
+        outline = rr.LineStrips2D([np.vstack([p_ref, p_ref[:1]])], colors=[REFERENCE])
         rec.log("world/camera/image/reference/outline", outline, static=True)
 
     def _log_tag(self) -> None:
@@ -160,7 +160,7 @@ class RerunRecorder(Sink):
         )
         self.rec.log("world/tag/plate", plate, static=True)
         labels = [f"Q_{i + 1}" for i in range(4)]
-        points = rr.Points3D(self.S.P_tag, radii=0.006, colors=[255, 40, 40], labels=labels)
+        points = rr.Points3D(self.S.world.P_tag, radii=0.006, colors=[255, 40, 40], labels=labels)
         self.rec.log("world/tag/features", points, static=True)
 
     def _send_blueprint(self) -> None:

@@ -348,3 +348,11 @@ def write_figures(run: RunData, out: Path, workers: int = 2, size: str = "page")
         raise
     pool.shutdown()
     return [p for f in futures for p in f.result()]
+
+
+def plot_run(run: RunData, out: Path, workers: int = 2, size: str = "page") -> list[Path]:
+    """`clhbvs plot`: every figure and Table I of ``run`` into ``out``; Table I from metrics
+    computed afresh from the log (the current definitions, also for old runs)."""
+    from clhbvs.report.table1 import write_table1
+
+    return write_figures(run, out, workers, size) + write_table1(run.computed_metrics(), out)

@@ -6,13 +6,13 @@ factor S, a fine pixel centre x_f maps to u = (x_f + ½)/S − ½, i.e. x_f = S(
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from clhbvs.camera import undistort
 from clhbvs.vision.tag import TagTexture
 
 
@@ -79,11 +79,13 @@ class Renderer:
         return img
 
 
-def distortion_maps(K, dist, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """cv2.remap maps that turn a pinhole frame of K into the frame the lens ``dist`` forms:
-    raw pixel (u, v) takes the pinhole image at undistort(K, dist, (u, v))."""
+def distortion_maps(
+    undistort: Callable[[np.ndarray], np.ndarray], width: int, height: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """cv2.remap maps that turn a pinhole frame into the frame a lens forms: raw pixel (u, v)
+    takes the pinhole image at ``undistort``((u, v)) (pixels (N, 2) → (N, 2))."""
     u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
-    src = undistort(K, dist, np.c_[u.ravel(), v.ravel()])
+    src = undistort(np.c_[u.ravel(), v.ravel()])
     return (
         src[:, 0].reshape(height, width).astype(np.float32),
         src[:, 1].reshape(height, width).astype(np.float32),
@@ -144,3 +146,14 @@ def jpeg(img: np.ndarray, quality: int) -> np.ndarray:
     if not ok:
         raise RuntimeError("JPEG encoding failed")
     return cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+
+
+def encode_image(img: np.ndarray, fmt: str = "jpeg", quality: int = 80) -> bytes:
+    """A frame encoded for the logs (JPEG, or PNG at fast compression)."""
+    if fmt == "png":
+        ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    else:
+        ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise RuntimeError("image encoding failed")
+    return buf.tobytes()

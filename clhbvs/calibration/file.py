@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -52,8 +51,3 @@ def check_extrinsics(D: np.ndarray, source: str) -> None:
         raise ValueError(
             f"{source}: d34 = {D[2, 3]:.4g} ≤ 0 puts the robot's base behind the camera"
         )
-
-
-def file_digest(path: str | Path) -> str:
-    """sha256 of a file's bytes (hex)."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

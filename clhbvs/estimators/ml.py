@@ -23,13 +23,37 @@ bounded (Ψ_ϱ⁺Ψ_e ⪯ I).
 
 from __future__ import annotations
 
-import cv2
-import numpy as np
+from typing import Annotated, Literal
 
-from clhbvs.estimators.base import LearningSample
-from clhbvs.estimators.composite import CompositeLearning
+import numpy as np
+from pydantic import Field
+
+from clhbvs.estimators.base import Data, QeRegressor, TagCorners
+from clhbvs.estimators.composite import CompositeLearning, CompositeOptions
 from clhbvs.frames import rotvec_to_matrix
-from clhbvs.information import jacobian_rigid
+from clhbvs.information import DataModel, jacobian_rigid
+
+
+class MLOptions(CompositeOptions):
+    """estimator.kind ml (beyond the paper): ξ from the maximum-likelihood pose D = [R t]."""
+
+    kind: Literal["ml"] = Field(  # type: ignore[assignment]
+        "ml", description="the estimator kind (estimators/: composite, fixed, gradient, ml)"
+    )
+    ml_points: Literal["tag", "qe"] = Field(
+        "tag", description="the pixels it uses, tag (four corners) or qe (Q_e's only)"
+    )
+    ml_d34: Literal["estimate", "given"] = Field(
+        "estimate",
+        description="d34 estimated with the pose, or given (the configured d34)",
+    )
+    ml_every_ticks: Annotated[int, Field(strict=True, ge=1, le=1000)] = Field(
+        3, description="one Levenberg–Marquardt step on all data every n ticks"
+    )
+
+    def data_model(self) -> DataModel:
+        """What it learns from, for its Cramér–Rao bound: every measured tick, rigid D."""
+        return DataModel(self.ml_points, "all", "rigid", self.ml_d34 == "given")
 
 
 def rigid_from_dlt(D_lin: np.ndarray) -> np.ndarray:
@@ -45,6 +69,8 @@ def rigid_from_dlt(D_lin: np.ndarray) -> np.ndarray:
 def camera_from_tag(K: np.ndarray, pixels: np.ndarray, corners_base: np.ndarray) -> list:
     """The camera poses D = [R t] that put the tag's four corners (known in {B}) at ``pixels``:
     the two solutions of planar PnP (IPPE; a nearly fronto-parallel tag is ambiguous)."""
+    import cv2  # here, not at import: the config imports every kind
+
     c = np.asarray(corners_base, float)
     e1 = (c[1] - c[0]) / np.linalg.norm(c[1] - c[0])
     e3 = np.cross(e1, c[3] - c[0])
@@ -146,9 +172,9 @@ START_FRAMES = 15  # 0.5 s at 30 fps: enough motion to tell the two PnP solution
 class RigidML(CompositeLearning):
     """(34) with ξ_ml = Ψ_e(θ̂ − θ_ml), θ_ml the maximum-likelihood pose (module docstring)."""
 
-    uses_corners = True
+    data = (QeRegressor, TagCorners)
 
-    def __init__(self, cfg, theta0, d34, dt):
+    def __init__(self, cfg: MLOptions, theta0, d34, dt):
         super().__init__(cfg, theta0, d34, dt)
         self.points, self.every = cfg.ml_points, cfg.ml_every_ticks
         self.fit = PoseFit(np.eye(3), None if cfg.ml_d34 == "estimate" else float(d34))
@@ -169,39 +195,37 @@ class RigidML(CompositeLearning):
             return super().xi()
         return self.window.Psi @ (self.theta_hat - theta_ml)
 
-    def step(self, s: LearningSample) -> np.ndarray:
-        self._learn(s)
-        return super().step(s)
+    def step(self, t: float, data: Data) -> np.ndarray:
+        self._learn(t, data[TagCorners])
+        return super().step(t, data)
 
-    def _first_pose(self, s: LearningSample):
+    def _first_pose(self, c: TagCorners) -> tuple[np.ndarray | None, str]:
         """(D to start from, how) or (None, ""): with the four corners, planar PnP of this
         frame once ``START_FRAMES`` frames are stored (the stored motion picks between the two
         solutions); with Q_e alone, the DLT Ψ_e⁻¹∫Φy projected onto SE(3) once λ_min(Ψ_e) ≥ σ."""
         if self.points == "tag":
             if self._n < START_FRAMES:
                 return None, ""
-            cands = camera_from_tag(s.K, s.pixels, s.points_base)
+            cands = camera_from_tag(c.K, c.pixels, c.points_base)
             return min(cands, key=self.fit.cost_of), "the tag's pose (planar PnP)"
         if self._lam_min < self.sigma:
             return None, ""
         theta_lin = np.linalg.solve(self.window.Psi, self.window.Psi_y)
         return rigid_from_dlt(np.append(theta_lin, self.d34).reshape(3, 4)), "the DLT"
 
-    def _learn(self, s: LearningSample) -> None:
-        if s.pixels is None:
-            raise ValueError("estimator.kind ml needs the sample's pixels and base points")
-        n = 1 if self.points == "qe" else len(s.pixels)
-        self.fit.K = s.K
-        self.fit.add(s.pixels[:n], s.points_base[:n])
+    def _learn(self, t: float, c: TagCorners) -> None:
+        n = 1 if self.points == "qe" else len(c.pixels)
+        self.fit.K = c.K
+        self.fit.add(c.pixels[:n], c.points_base[:n])
         self._n += 1
         if self.fit.D is None:
-            D0, how = self._first_pose(s)
+            D0, how = self._first_pose(c)
             if D0 is None:
                 return
             self.fit.start(D0)
             self.fit.iterate(10)
             why = f"from {how}, σ̂ = {self.fit.sigma_hat:.3g} px"
-            self.events.append((s.t, "ml_started", why))
+            self.events.append((t, "ml_started", why))
         elif self._n % self.every == 0:
             self.fit.iterate(1)
         else:

@@ -1,0 +1,88 @@
+"""The Panda's kinematics from its URDF, in numpy: forward kinematics, Q_e's Jacobians and the
+joint limits, for the checks made before a run (reachability, the tag in view at the start)
+without loading pybullet. It has the interface robot.solve_ik drives; the loop itself computes
+its kinematics with pybullet (robot.py), which this model matches to ≈ 1e-15 m (tested)."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from clhbvs.frames import rpy_to_matrix, skew
+from clhbvs.kinematics import Kinematics
+
+URDF = "franka_panda/panda.urdf"
+BASE, HAND = "panda_link0", "panda_hand"
+
+
+@lru_cache(maxsize=1)
+def _chain() -> tuple[tuple[np.ndarray, np.ndarray | None, float, float], ...]:
+    """(T_parent_joint (4, 4), revolute axis in the joint frame or None if fixed, lower, upper)
+    of each joint from the base to the hand, read from pybullet_data's URDF."""
+    import pybullet_data  # the data files only: no pybullet
+
+    root = ET.parse(Path(pybullet_data.getDataPath()) / URDF).getroot()
+    by_child = {j.find("child").get("link"): j for j in root.iter("joint")}
+    out, link = [], HAND
+    while link != BASE:
+        j = by_child[link]
+        o = j.find("origin")
+        T = np.eye(4)
+        T[:3, 3] = [float(v) for v in o.get("xyz", "0 0 0").split()]
+        T[:3, :3] = rpy_to_matrix(*(float(v) for v in o.get("rpy", "0 0 0").split()))
+        axis, lo, hi = None, 0.0, 0.0
+        if j.get("type") == "revolute":
+            axis = np.array([float(v) for v in j.find("axis").get("xyz").split()])
+            lim = j.find("limit")
+            lo, hi = float(lim.get("lower")), float(lim.get("upper"))
+        out.append((T, axis, lo, hi))
+        link = j.find("parent").get("link")
+    return tuple(reversed(out))
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    K = skew(axis)
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
+
+
+class PandaKinematics:
+    """The arm's kinematic model (what solve_ik and the set-up checks need of a robot)."""
+
+    def __init__(self, T_hand_tag: np.ndarray):
+        self.T_hand_tag = np.asarray(T_hand_tag, float)
+        joints = [j for j in _chain() if j[1] is not None]
+        self.q_lower = np.array([j[2] for j in joints])
+        self.q_upper = np.array([j[3] for j in joints])
+        self.q = np.zeros(7)
+
+    def reset(self, q: np.ndarray) -> None:
+        self.q = np.asarray(q, float)[:7].copy()
+
+    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+        """T_base_tag and (origin, axis in {B}) of each revolute joint at q."""
+        T, axes, i = np.eye(4), [], 0
+        for T_joint, axis, _, _ in _chain():
+            T = T @ T_joint
+            if axis is not None:
+                axes.append((T[:3, 3].copy(), T[:3, :3] @ axis))
+                R = np.eye(4)
+                R[:3, :3] = _rotation(axis, float(q[i]))
+                T = T @ R
+                i += 1
+        return T @ self.T_hand_tag, axes
+
+    def tag_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position of Q_e, R_base_tag) in {B} at the configuration set by ``reset``."""
+        T, _ = self._frames(self.q)
+        return T[:3, 3], T[:3, :3]
+
+    def kinematics(self, q9: np.ndarray) -> Kinematics:
+        T, axes = self._frames(np.asarray(q9, float))
+        p = T[:3, 3]
+        J_w = np.array([z for _, z in axes]).T
+        J_v = np.zeros((4, 7))
+        J_v[:3] = np.array([np.cross(z, p - o) for o, z in axes]).T
+        return Kinematics(np.append(p, 1.0), J_v, J_w, T[:3, :3])

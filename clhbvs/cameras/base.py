@@ -1,0 +1,103 @@
+"""What every camera model shares: the observation the controller gets, the ground truth the
+log gets, the view of the tag through the true camera, and the checks of visibility.
+
+``observe`` returns a ``Shot``: the ``Observation`` (the four feature pixels Q_1..Q_4 of the raw
+image, or None when the target is lost — out of view, facing away, not detected, dropped frame;
+never NaN — and the frame itself for a model that forms images) and the noise-free truth, which
+only the log reads.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from clhbvs.camera import distort, project
+from clhbvs.observation import Observation
+
+
+@dataclass(frozen=True)
+class Shot:
+    """One frame: the observation and the simulator's truth of it."""
+
+    observation: Observation
+    pixels_true: np.ndarray  # (4, 2) noise-free raw-image pixels
+    depths_true: np.ndarray  # (4,)
+
+
+class Camera(Protocol):
+    D: np.ndarray  # true extrinsics [R_cam_base, t_cam_base] (3, 4), read-only outside
+
+    def observe(
+        self, p_base: np.ndarray, R_base_tag: np.ndarray, motion: list | None = None
+    ) -> Shot:
+        """The tag at (p_base, R_base_tag) at the image's timestamp; ``motion``: its poses over
+        the exposure [(p, R), …] for a model that forms images (motion blur)."""
+        ...
+
+    def set_extrinsics(self, D: np.ndarray) -> None:
+        """Move the camera (the bump)."""
+        ...
+
+    def reset(self) -> None:
+        """Forget what earlier frames taught it (the next frame is searched whole)."""
+        ...
+
+
+def in_image(pix: np.ndarray, z: np.ndarray, width: int, height: int, margin: float = 2.0) -> bool:
+    return bool(
+        np.all(z > 0)
+        and np.all(pix >= margin)
+        and np.all(pix[:, 0] <= width - 1 - margin)
+        and np.all(pix[:, 1] <= height - 1 - margin)
+    )
+
+
+def faces_camera(D: np.ndarray, p_base: np.ndarray, R_base_tag: np.ndarray) -> bool:
+    """The tag's front (its +z normal) is turned towards the camera, by more than ≈ 6°."""
+    n_cam = D[:, :3] @ R_base_tag[:, 2]
+    X = D[:, :3] @ p_base + D[:, 3]
+    return bool(n_cam @ X < -0.1 * np.linalg.norm(X))
+
+
+class PinholeView:
+    """Where the tag's points fall in the true camera: the ground truth every model shares.
+    K is the camera's own pinhole; ``dist`` its lens (Brown–Conrady, OpenCV's order), which
+    distorts the raw image (all zero: none)."""
+
+    def __init__(
+        self,
+        K: np.ndarray,
+        D: np.ndarray,
+        P_tag: np.ndarray,
+        width: int,
+        height: int,
+        dist: Sequence[float] = (0.0,) * 5,
+    ):
+        self.K, self.D, self.P_tag, self.w, self.h = K, D, P_tag, width, height
+        self.dist = tuple(float(d) for d in dist)
+        self.lens = any(self.dist)
+
+    def truth(self, p_base: np.ndarray, R_base_tag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free raw-image pixels (4, 2) and depths (4,) of the tag's points."""
+        pix, z = project(self.K, self.D, p_base + self.P_tag @ R_base_tag.T)
+        return (distort(self.K, self.dist, pix) if self.lens else pix), z
+
+
+class OnView:
+    """A camera model over a PinholeView: the true extrinsics are the view's."""
+
+    view: PinholeView
+
+    @property
+    def D(self) -> np.ndarray:
+        return self.view.D
+
+    def set_extrinsics(self, D: np.ndarray) -> None:
+        self.view.D = D
+
+    def reset(self) -> None:
+        pass

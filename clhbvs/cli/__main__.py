@@ -1,0 +1,3 @@
+from clhbvs.cli import app
+
+app()

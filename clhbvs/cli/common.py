@@ -1,0 +1,102 @@
+"""What the commands share: the error exit, config loading with its warnings, the options used
+by several commands. Imports nothing heavy (``clhbvs --help`` loads only typer)."""
+
+from __future__ import annotations
+
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, NoReturn
+
+import typer
+
+if TYPE_CHECKING:
+    from clhbvs.config import ExperimentConfig
+    from clhbvs.report.rundata import RunData
+
+SetOpt = Annotated[
+    list[str] | None,
+    typer.Option("--set", help="Override a config field: dotted.path=value (value is YAML)."),
+]
+ConfigArg = Annotated[Path, typer.Argument(help="Experiment config (YAML).")]
+RunDirArg = Annotated[Path, typer.Argument(help="A run directory.")]
+
+
+class ProgressMode(str, Enum):
+    auto = "auto"
+    bar = "bar"
+    plain = "plain"
+    none = "none"
+
+
+def fail(msg: str, code: int = 2) -> NoReturn:
+    typer.echo(f"error: {msg}", err=True)
+    raise typer.Exit(code)
+
+
+def load(config: Path, overrides: list[str] | None) -> ExperimentConfig:
+    """The config (exit 2 naming the problem); deprecated spellings warn, one line each."""
+    import warnings
+
+    from clhbvs.config_io import load_config
+    from clhbvs.options import ConfigError
+
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", FutureWarning)
+            cfg = load_config(config, overrides or [])
+    except ConfigError as exc:
+        fail(str(exc))
+    for w in caught:
+        typer.echo(f"warning: {config}: {w.message}", err=True)
+    return cfg
+
+
+def load_setup(config: Path, overrides: list[str] | None):
+    """(config, setup.build_setup of it): every check of a run (exit 2 naming the problem)."""
+    from clhbvs.options import ConfigError
+    from clhbvs.setup import build_setup
+
+    cfg = load(config, overrides)
+    try:
+        return cfg, build_setup(cfg)
+    except ConfigError as exc:
+        fail(str(exc))
+
+
+def check_out_file(out: Path) -> None:
+    if out.is_dir() or not out.parent.is_dir():
+        fail(f"--out {out}: {'is a directory' if out.is_dir() else 'its folder does not exist'}")
+
+
+def load_run_or_exit(path: Path) -> RunData:
+    from clhbvs.report.rundata import RunDirError, load_run
+
+    try:
+        return load_run(path)
+    except RunDirError as exc:
+        fail(str(exc))
+
+
+def progress_printer(mode: str, quiet: bool, name: str, total: float):
+    """(progress callback or None, a rich bar to stop or None) for a run of ``total`` s."""
+    if mode == "plain":
+
+        def plain(t: float) -> None:
+            print(f"sim t = {t:.3f} s", file=sys.stderr, flush=True)
+
+        return plain, None
+    if quiet or mode == "none" or not (mode == "bar" or sys.stderr.isatty()):
+        return None, None
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    bar = Progress(
+        TextColumn(f"[bold]{name}"),
+        BarColumn(),
+        TextColumn("{task.completed:.0f}/{task.total:.0f} s sim"),
+        TimeRemainingColumn(),
+        transient=True,
+    )
+    task = bar.add_task("run", total=total)
+    bar.start()
+    return (lambda t: bar.update(task, completed=t)), bar

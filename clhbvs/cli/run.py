@@ -1,0 +1,155 @@
+"""``clhbvs run``: simulate a config into a run directory (runner.run_to_dir)."""
+
+from __future__ import annotations
+
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from clhbvs.cli.common import ConfigArg, ProgressMode, SetOpt, fail, load_setup, progress_printer
+
+SUMMARY_KEYS = (
+    "status",
+    "sim_duration_s",
+    "wall_time_s",
+    "real_time_factor",
+    "theta_rel_error_final",
+    "theta_convergence_time_s",
+    "theta_rel_error_vs_reference_final",
+    "steady_from_s",
+    "pixel_error_rms_steady",
+    "pixel_error_true_rms_steady",
+    "rotation_error_mean_steady",
+    "rotation_error_true_mean_steady",
+    "depth_tracking_error_max_steady_m",
+    "depth_estimation_error_max_steady_m",
+    "base_path_error_max_steady_m",
+    "psi_min_eig_frozen",
+    "d34_true",
+    "d34_used",
+)
+
+
+def summary(metrics: dict) -> str:
+    lines = []
+    for k in SUMMARY_KEYS:
+        v = metrics.get(k)
+        lines.append(f"  {k:36s} {v:.6g}" if isinstance(v, float) else f"  {k:36s} {v}")
+    return "\n".join(lines)
+
+
+def run(
+    config: ConfigArg,
+    set_: SetOpt = None,
+    runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Where run dirs go.")] = Path("runs"),
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress, no summary.")] = False,
+    no_rerun: Annotated[bool, typer.Option("--no-rerun", help="Skip recording.rrd.")] = False,
+    progress_mode: Annotated[
+        ProgressMode,
+        typer.Option(
+            "--progress",
+            help="auto (a bar on a terminal), bar, plain (a line per simulated "
+            "second on stderr) or none.",
+        ),
+    ] = ProgressMode.auto,
+    live: Annotated[
+        bool,
+        typer.Option(
+            "--live",
+            help="Stream the recording while the run goes on: Rerun's web viewer on 127.0.0.1 "
+            "(the URL is printed; it serves until Ctrl-C after the run).",
+        ),
+    ] = False,
+    live_connect: Annotated[
+        str | None,
+        typer.Option(
+            help="Stream to a Rerun viewer or server already running, e.g. "
+            "rerun+http://127.0.0.1:9876/proxy (a native `rerun`).",
+        ),
+    ] = None,
+    live_port: Annotated[
+        int | None, typer.Option(min=1, max=65535, help="--live: the web viewer's port.")
+    ] = None,
+    realtime: Annotated[
+        bool, typer.Option("--realtime", help="Pace the simulation at real time (to watch it).")
+    ] = False,
+) -> None:
+    """Simulate CONFIG and write a run directory; its path is the last line printed."""
+    if live and live_connect:
+        fail("--live serves a viewer, --live-connect streams to one: give one of them")
+    if live_connect and not live_connect.startswith(
+        ("rerun://", "rerun+http://", "rerun+https://")
+    ):
+        fail(f"--live-connect {live_connect!r}: a rerun+http://HOST:PORT/proxy URL")
+    cfg, setup = load_setup(config, set_)  # every check before anything is written
+    with ExitStack() as stack:
+        served = _serve(stack, live_port) if live else None
+        if served is not None:
+            live_connect = served.data_url
+        metrics, stop = _simulate(
+            cfg, setup, runs_dir, config, set_ or [], quiet, no_rerun, progress_mode,
+            live_connect, realtime,
+        )  # fmt: skip
+        if served is not None and not stop.requested():
+            try:  # the message inside: a Ctrl-C right after it is still a clean end
+                typer.echo("live: the run is over; the viewer serves it until Ctrl-C", err=True)
+                served.proc.wait()
+            except KeyboardInterrupt:
+                pass
+    _exit_status(metrics, stop)
+
+
+def _serve(stack: ExitStack, port: int | None):
+    from clhbvs.viewer import PortTaken, ViewerDied, serve_live
+
+    try:
+        served = stack.enter_context(serve_live(port))
+    except PortTaken as exc:
+        fail(f"--live-port {port}: {exc}; choose another, or leave it out")
+    except ViewerDied as exc:
+        fail(f"the live viewer did not start ({exc})", 1)
+    typer.echo(f"live: open {served.url}", err=True)
+    typer.echo(f"  from another machine: {served.tunnel_hint()}", err=True)
+    return served
+
+
+def _simulate(cfg, setup, runs_dir, config, sets, quiet, no_rerun, mode, connect, realtime):
+    from clhbvs.options import ConfigError
+    from clhbvs.rundir import RunsDirError
+    from clhbvs.runner import DiskFull, Live, RunNotStarted, StopOnSignals, run_to_dir
+
+    progress, bar = progress_printer(mode.value, quiet, cfg.name, cfg.duration_s)
+    stream = Live(connect, realtime) if (connect or realtime) else None
+    try:
+        with StopOnSignals() as stop:  # from before the run directory exists to the metrics
+            run_dir, metrics = run_to_dir(
+                cfg, setup, runs_dir, str(config), sets, progress, not no_rerun, stop, stream
+            )
+    except (ConfigError, RunsDirError) as exc:
+        fail(str(exc))
+    except DiskFull as exc:
+        fail(str(exc), 1)
+    except RunNotStarted as exc:
+        typer.echo(f"interrupted: {exc}", err=True)
+        raise typer.Exit(130) from None
+    finally:
+        if bar is not None:
+            bar.stop()
+    if not quiet:
+        typer.echo(summary(metrics))
+    typer.echo(str(run_dir))
+    return metrics, stop
+
+
+def _exit_status(metrics: dict, stop) -> None:
+    if metrics["status"] == "interrupted":
+        typer.echo(f"run interrupted ({metrics.get('reason', '')}); its data is kept", err=True)
+        raise typer.Exit(130)
+    if stop.requested():  # after the last tick: the run is complete, the signal still counts
+        typer.echo(f"{stop.requested()} after the run ended: its data is complete", err=True)
+        raise typer.Exit(130)
+    if metrics["status"] != "completed":
+        typer.echo(f"error: run {metrics['status']}: {metrics.get('reason', '')}", err=True)
+        raise typer.Exit(1)

@@ -1,0 +1,125 @@
+"""The commands on run directories: ``metrics``, ``salvage``, ``plot``, ``compare``."""
+
+from __future__ import annotations
+
+import json
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from clhbvs.cli.common import RunDirArg, fail, load_run_or_exit
+
+
+class FigureSize(str, Enum):
+    column = "column"
+    page = "page"
+
+
+def _need_run_dir(run_dir: Path) -> None:
+    from clhbvs.runner import LOG_NAME
+
+    if not (run_dir / LOG_NAME).is_file() or not (run_dir / "manifest.json").is_file():
+        fail(f"{run_dir}: not a run directory (needs manifest.json and {LOG_NAME})")
+
+
+def metrics(run_dir: RunDirArg) -> None:
+    """Recompute metrics.json of RUN_DIR from its log and print it. A damaged log is read
+    through a salvaged copy, as `plot` does, and metrics.json is then left as it is."""
+    from clhbvs.runner import metrics_for_run
+
+    _need_run_dir(run_dir)
+    run = load_run_or_exit(run_dir)  # a bad manifest or config: exit 2, named
+    if run.notes:  # the log on disk is damaged: report from the salvaged copy, write nothing
+        for note in run.notes:
+            typer.echo(f"warning: {note}", err=True)
+        typer.echo(
+            f"warning: {run_dir / 'metrics.json'} not rewritten; `clhbvs salvage {run_dir}` "
+            "repairs the log",
+            err=True,
+        )
+        typer.echo(json.dumps(run.computed_metrics(), indent=2))
+        return
+    typer.echo(json.dumps(metrics_for_run(run_dir), indent=2))
+
+
+def salvage(run_dir: RunDirArg) -> None:
+    """Recover a killed or damaged run: keep log.mcap as log.damaged.mcap, write every intact
+    chunk into a new, indexed log.mcap, mark the manifest and recompute metrics.json."""
+    from clhbvs.recording.salvage import DAMAGED_NAME
+    from clhbvs.runner import LOG_NAME, salvage_run
+
+    _need_run_dir(run_dir)
+    report, outcome = salvage_run(run_dir)
+    if outcome == "intact":
+        typer.echo(report.summary() + ": nothing to do")
+        return
+    if outcome == "empty":
+        fail(f"{run_dir / LOG_NAME}: nothing could be recovered ({report.stopped_at})", 1)
+    typer.echo(report.summary())
+    original = run_dir / DAMAGED_NAME
+    typer.echo(f"wrote {run_dir / LOG_NAME} (the original is {original}) and metrics.json")
+
+
+def plot(
+    run_dir: RunDirArg,
+    workers: Annotated[int, typer.Option(help="Processes drawing figures.")] = 2,
+    size: Annotated[
+        FigureSize,
+        typer.Option(help="Print width: an IEEE column (3.5 in) or the page (7.16 in)."),
+    ] = FigureSize.page,
+) -> None:
+    """Draw Fig. 3, Fig. 4 (a)–(h), Fig. 5, extra panels and Table I into RUN_DIR/figures/
+    (PNG and PDF at print size, fonts ≥ 8 pt; Fig. 4 is page-wide at either size)."""
+    import time
+
+    from clhbvs.report.figures import plot_run
+
+    t0 = time.perf_counter()
+    run = load_run_or_exit(run_dir)
+    for note in run.notes:
+        typer.echo(f"warning: {note}", err=True)
+    out = run_dir / "figures"
+    try:
+        files = plot_run(run, out, workers, size.value)
+    except KeyboardInterrupt:
+        typer.echo(f"interrupted: {out} may hold only some of the figures", err=True)
+        raise typer.Exit(130) from None
+    typer.echo(f"{len(files)} files in {out} ({time.perf_counter() - t0:.1f} s)")
+
+
+def compare(
+    run_dirs: Annotated[list[Path], typer.Argument(help="Run directories of one experiment.")],
+    out: Annotated[Path | None, typer.Option("--out", help="Output directory.")] = None,
+) -> None:
+    """Compare runs; with one run, also run (or reuse) its baselines (the estimator kinds
+    registered as baselines: the calibrated and the gradient law)."""
+    from clhbvs.estimators import baseline_kinds
+    from clhbvs.options import ConfigError
+    from clhbvs.report.baselines import find_or_run_variant
+    from clhbvs.report.compare import compare as do_compare
+    from clhbvs.report.compare import incomplete
+    from clhbvs.report.rundata import RunDirError
+
+    runs = [load_run_or_exit(d) for d in run_dirs]
+    if len(runs) == 1:
+        for kind in baseline_kinds():
+            if runs[0].config.estimator.kind == kind:
+                continue
+            try:
+                path, reused = find_or_run_variant(run_dirs[0], kind)
+            except ConfigError as exc:
+                fail(f"{kind} baseline of {run_dirs[0]}: {exc}")
+            typer.echo(f"{'reusing' if reused else 'ran'} {kind} baseline: {path}")
+            runs.append(load_run_or_exit(path))
+    out = out or (run_dirs[0] / "compare")
+    for run in runs:
+        if why := incomplete(run):
+            typer.echo(f"warning: {why}: its final values are not comparable", err=True)
+    try:
+        files, rows = do_compare(runs, out)
+    except RunDirError as exc:
+        fail(str(exc))
+    typer.echo((out / "compare.md").read_text(encoding="utf-8"))
+    typer.echo(f"{len(files)} files in {out}")

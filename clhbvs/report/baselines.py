@@ -1,0 +1,64 @@
+"""The baselines of a run: the same experiment with each estimator kind registered as a
+baseline, reused when an identical run made by the same code lies beside it, else run now."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import yaml
+
+from clhbvs.config_io import apply_override, run_config
+from clhbvs.estimators import ESTIMATORS
+from clhbvs.options import ConfigError
+from clhbvs.runner import run_to_dir
+from clhbvs.setup import build_setup
+
+
+def _code_version(manifest: dict) -> tuple:
+    git = manifest.get("git") or {}
+    return (git.get("commit"), git.get("dirty"), git.get("diff")), manifest.get("packages")
+
+
+def variant_sets(kind: str) -> list[str]:
+    """The overrides that make a run's experiment one with estimator ``kind`` (its kind switched,
+    its registered baseline tuning applied)."""
+    sets = [f"estimator.kind={kind}"]
+    return sets + [f"estimator.{k}={v}" for k, v in ESTIMATORS[kind].baseline_set.items()]
+
+
+def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[Path, bool]:
+    """A completed run of ``run_dir``'s experiment with ``estimator.kind = kind``: reused if an
+    identical one (same resolved config but the name, made by the same code: git commit, diff
+    and package versions) exists beside it, else run now.  Returns (directory, reused)."""
+    run_dir = Path(run_dir)
+    base = run_config(yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")), "")
+    code = _code_version(json.loads((run_dir / "manifest.json").read_text(encoding="utf-8")))
+    data = base.model_dump(mode="json")
+    sets = variant_sets(kind)
+    for s in sets:
+        data = apply_override(data, s)
+    data["name"] = f"{base.name}-{kind}"
+    cfg = run_config(data, f"{run_dir / 'config.yaml'} with {', '.join(sets)}")
+    wanted = cfg.model_dump(exclude={"name"})
+    for other in sorted(run_dir.parent.iterdir()):
+        cfg_file, man_file = other / "config.yaml", other / "manifest.json"
+        if other == run_dir or not (cfg_file.is_file() and man_file.is_file()):
+            continue
+        try:
+            found = run_config(yaml.safe_load(cfg_file.read_text(encoding="utf-8")), str(cfg_file))
+            manifest = json.loads(man_file.read_text(encoding="utf-8"))
+        except (yaml.YAMLError, json.JSONDecodeError, OSError, ConfigError):
+            continue
+        if (
+            manifest.get("status") == "completed"
+            and _code_version(manifest) == code
+            and (other / "metrics.json").is_file()
+            and found.model_dump(exclude={"name"}) == wanted
+        ):
+            return other, True
+    setup = build_setup(cfg)
+    new_dir, _ = run_to_dir(
+        cfg, setup, run_dir.parent, str(run_dir / "config.yaml"), sets, progress
+    )
+    return new_dir, False
