@@ -15,6 +15,8 @@ import numpy as np
 from clhbvs.arm_model import PandaKinematics
 from clhbvs.calibration.cache import procedure_calibration
 from clhbvs.calibration.file import load_calibration
+from clhbvs.calibration.procedure import calibrate
+from clhbvs.calibration.solve import CalibrationResult
 from clhbvs.camera import (
     camera_centre,
     distort,
@@ -283,3 +285,17 @@ def check_start(cfg: ExperimentConfig, world: World, traj: TagTrajectory) -> Non
             f"{np.round(pix, 1).tolist()} px, depths {np.round(z, 3).tolist()} m, image "
             f"{cfg.camera.width_px}×{cfg.camera.height_px})"
         )
+
+
+def calibrate_lab(
+    cfg: ExperimentConfig, n_poses: int | None = None, method: str | None = None
+) -> tuple[CalibrationResult, dict]:
+    """`clhbvs calibrate`: the calibration procedure in ``cfg``'s world, with its calibration
+    settings unless ``n_poses`` or ``method`` say otherwise (with both as configured, the
+    D̂_r of ``calibration.source: procedure``). Returns (result, its errors against the
+    simulator's truth)."""
+    world = build_world(cfg)
+    tag = cfg.robot.tag
+    _, P_tag = tag_mount(tag.size_m, tag.center_in_hand_m)  # nominal
+    result = calibrate(cfg, world, lab_intrinsics(cfg), P_tag, n_poses, method)
+    return result, result.errors_against(world.D)

@@ -65,9 +65,7 @@ def learning_data(Phi, y, Y1q=None, Y2e=None, pixels=None, points=None, K=None):
 
     zero = np.zeros(11)
     items = {
-        QeRegressor: QeRegressor(
-            Phi, y, zero if Y1q is None else Y1q, zero if Y2e is None else Y2e
-        )
+        QeRegressor: QeRegressor(Phi, y, zero if Y1q is None else Y1q, zero if Y2e is None else Y2e)
     }
     if pixels is not None:
         items[TagCorners] = TagCorners(pixels, points, K)

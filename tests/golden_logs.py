@@ -80,7 +80,7 @@ def _summary(run_dir: Path) -> dict:
     n = 0
     with open(log, "rb") as f:
         reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(log_time_order=False):
+        for _schema, channel, message in reader.iter_messages(log_time_order=False):
             messages.update(channel.topic.encode() + b"\0")
             messages.update(message.log_time.to_bytes(8, "little"))
             messages.update(message.data)
@@ -103,8 +103,10 @@ def compare(old: Path, new: Path) -> int:
         a, b = _summary(Path(a_path.read_text())), _summary(Path(b_path.read_text()))
         same = [k for k in ("bytes", "messages") if a[k] == b[k]]
         meta = sorted(k for k in a["metadata"] if a["metadata"][k] != b["metadata"].get(k))
-        status = "identical bytes" if "bytes" in same else (
-            "identical messages" if "messages" in same else "MESSAGES DIFFER"
+        status = (
+            "identical bytes"
+            if "bytes" in same
+            else ("identical messages" if "messages" in same else "MESSAGES DIFFER")
         )
         print(f"{name}: {status}; {a['messages']}; metadata differing: {meta or 'none'}")
         if "messages" not in same:

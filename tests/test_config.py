@@ -2,7 +2,7 @@ import copy
 
 import pytest
 import yaml
-from conftest import PAPER, paper_dict
+from conftest import PAPER, ROOT, paper_dict
 
 from clhbvs.config import ConfigError
 from clhbvs.config_io import apply_override, build_config, load_config
@@ -157,3 +157,50 @@ def test_cli_choices_refuse_bad_values_with_exit_2(tiny_config_file):
     assert {m.value for m in HandEyeMethod} == set(METHODS)
     res = CliRunner().invoke(app, ["run", str(tiny_config_file), "--progress", "fancy"])
     assert res.exit_code == 2 and "--progress" in res.output
+
+
+def test_a_config_states_its_difference_from_another(tmp_path):
+    """extends: the base's fields merged in (mappings key by key, lists replaced), the
+    extending file's win; chains; a kind switched by the child drops the base kind's options;
+    loops and missing bases are named errors."""
+    base = paper_dict()
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(base))
+    child = {
+        "extends": "base.yaml",
+        "name": "child",
+        "camera": {"pixel_noise_std_px": 0.5},
+        "trajectory": {"waypoints": base["trajectory"]["waypoints"][:2]},
+    }
+    (tmp_path / "child.yaml").write_text(yaml.safe_dump(child))
+    grand = {"extends": "child.yaml", "estimator": {"kind": "fixed"}}
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "grand.yaml").write_text(
+        yaml.safe_dump({**grand, "extends": "../child.yaml"})
+    )
+    cfg = load_config(tmp_path / "child.yaml")
+    ref = build_config(base, "x")
+    assert cfg.name == "child" and cfg.camera.pixel_noise_std_px == 0.5
+    assert cfg.camera.position_m == ref.camera.position_m  # merged key by key
+    assert len(cfg.trajectory.waypoints) == 2  # a list is replaced
+    g = load_config(tmp_path / "sub" / "grand.yaml")  # relative to the extending file
+    assert g.estimator.kind == "fixed" and g.name == "child" and not hasattr(g.estimator, "kappa")
+    (tmp_path / "a.yaml").write_text("extends: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\n")
+    with pytest.raises(ConfigError, match="extends: a loop"):
+        load_config(tmp_path / "a.yaml")
+    (tmp_path / "c.yaml").write_text("extends: nowhere.yaml\nname: c\n")
+    with pytest.raises(ConfigError, match=r"c.yaml: extends: .*nowhere.yaml not found"):
+        load_config(tmp_path / "c.yaml")
+
+
+def test_shipped_configs_are_differences_that_resolve_as_stated():
+    """Every shipped experiment but paper.yaml extends another; what it resolves to is what the
+    run directory keeps (the resolved config has no extends, and loads alone)."""
+    from clhbvs.config_io import config_to_yaml
+
+    for path in sorted((ROOT / "configs").glob("*.yaml")):
+        text = yaml.safe_load(path.read_text())
+        assert ("extends" in text) == (path.name != "paper.yaml"), path.name
+        cfg = load_config(path)
+        again = build_config(yaml.safe_load(config_to_yaml(cfg)), "resolved")
+        assert again == cfg

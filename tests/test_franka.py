@@ -8,7 +8,6 @@ from conftest import simulate, tiny_dict
 
 from clhbvs._pybullet import pb
 from clhbvs.config_io import build_config
-from clhbvs.experiment import run_experiment
 from clhbvs.franka import MAX_ACC, MAX_JERK, MAX_VEL, VelocityStream, lowpass
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import GroundTruth, TickRecord
@@ -102,7 +101,7 @@ def test_loop_with_the_panda_interface_still_learns():
     d = tiny_dict()
     d["robot"].update(interface="libfranka", joint_noise_std_rad=1e-4, joint_offset_std_rad=1e-4)
     sink = MemorySink()
-    assert simulate(build_config(d, 'x'), sink)[0].status == "completed"
+    assert simulate(build_config(d, "x"), sink)[0].status == "completed"
     th = np.array([r.theta_hat for r in sink.of(TickRecord)])
     rel = theta_rel_error(th, np.array([g.theta for g in sink.of(GroundTruth)]))
     assert rel[0] > 0.5 and rel[-1] < 0.1
@@ -117,7 +116,7 @@ def test_the_stream_shapes_the_motion():
         d["duration_s"] = 0.2
         d["robot"]["interface"] = interface
         sink = MemorySink()
-        simulate(build_config(d, 'x'), sink)[0]
+        simulate(build_config(d, "x"), sink)[0]
         q = np.array([r.q for r in sink.of(TickRecord)])
         moved[interface] = np.abs(q[1] - q[0]).max()
     assert 0 < moved["libfranka"] < 0.9 * moved["ideal"]

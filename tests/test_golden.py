@@ -6,7 +6,6 @@ import numpy as np
 from conftest import ROOT, paper_dict, simulate
 
 from clhbvs.config_io import build_config
-from clhbvs.experiment import run_experiment
 from clhbvs.recording.records import GroundTruth, TickRecord
 from clhbvs.recording.sink import MemorySink
 
@@ -18,7 +17,7 @@ def test_paper_signals_match_the_recording_of_ae52dcc():
     d["duration_s"] = 5.0
     d["trajectory"]["desired_through"] = "truth"
     sink = MemorySink()
-    assert simulate(build_config(d, 'golden'), sink)[0].status == "completed"
+    assert simulate(build_config(d, "golden"), sink)[0].status == "completed"
     golden = np.load(GOLDEN)
     for key in golden.files:
         kind, name = key.split(".")

@@ -7,7 +7,6 @@ from conftest import paper_dict, simulate, tiny_dict
 
 from clhbvs.camera import distort, project, undistort
 from clhbvs.config_io import build_config
-from clhbvs.experiment import run_experiment
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import GroundTruth, TickRecord
 from clhbvs.recording.sink import MemorySink

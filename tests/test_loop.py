@@ -11,7 +11,7 @@ import yaml
 from conftest import ROOT, paper_dict, simulate, tiny_dict
 
 from clhbvs.config_io import build_config
-from clhbvs.experiment import ClosedLoop, run_experiment
+from clhbvs.experiment import ClosedLoop
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import (
     CameraInfo,
@@ -26,7 +26,7 @@ from clhbvs.setup import build_setup
 
 def run(d: dict) -> tuple[MemorySink, object]:
     sink = MemorySink()
-    result = simulate(build_config(d, 'test'), sink)[0]
+    result = simulate(build_config(d, "test"), sink)[0]
     return sink, result
 
 
