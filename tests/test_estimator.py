@@ -180,3 +180,40 @@ def test_contract_of_every_kind(rng, kind):
     est.restart_learning(2.0, "test")
     assert not est.window.frozen and not est.window.Psi.any() and est.psi_min_eig == 0.0
     assert est.events[-1] == (2.0, "learning_restarted", "test")
+
+
+def test_a_new_kind_with_its_own_data_item_is_one_module_and_one_entry(monkeypatch):
+    """tests/toy_kind.py declares a data item nothing else provides (the joint speed); with one
+    registry entry the closed loop builds it, provides exactly that item at every measured tick,
+    and the kind learns."""
+    from conftest import setup_of, tiny_dict
+    from toy_kind import JointSpeed, Toy, ToyOptions
+
+    from clhbvs.config_io import build_config
+    from clhbvs.estimators import EstimatorKind
+    from clhbvs.experiment import run_experiment
+    from clhbvs.recording.records import GroundTruth, TickRecord
+    from clhbvs.recording.sink import MemorySink
+
+    monkeypatch.setitem(ESTIMATORS, "toy", EstimatorKind(Toy, ToyOptions, "toy"))
+    cfg = build_config(tiny_dict(), "x")
+    opts = ToyOptions(**{**cfg.estimator.model_dump(), "kind": "toy", "speed_scale": 0.5})
+    cfg = cfg.model_copy(update={"estimator": opts})
+    sink = MemorySink()
+    built: list = []
+    real = ESTIMATORS["toy"].cls
+
+    class Spy(real):
+        def __init__(self, *a):
+            super().__init__(*a)
+            built.append(self)
+
+    monkeypatch.setitem(ESTIMATORS, "toy", EstimatorKind(Spy, ToyOptions, "toy"))
+    assert run_experiment(cfg, sink, setup_of(cfg)).status == "completed"
+    ticks = sink.of(TickRecord)
+    speeds = [float(np.linalg.norm(r.qd)) for r in ticks]
+    assert JointSpeed in built[0].data and np.allclose(built[0].seen, speeds, atol=1e-12)
+    th = np.array([r.theta_hat for r in ticks])
+    truth = np.array([g.theta for g in sink.of(GroundTruth)])
+    rel = np.linalg.norm(th - truth, axis=1) / np.linalg.norm(truth, axis=1)
+    assert rel[-1] < 0.2 * rel[0]
