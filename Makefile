@@ -4,22 +4,33 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: help install test paper beyond sweep bench screenshots lint clean
+.PHONY: help install lock test test-fast paper beyond sweep bench screenshots lint docs clean
 
 help:  ## list the targets
-	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (set PYTHON=...)"; exit 2; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev]'
 	@touch $(STAMP)
 
-install: $(STAMP)  ## make .venv/ and install clhbvs with its dependencies
+install: $(STAMP)  ## make .venv/ and install clhbvs with the versions of constraints.txt
 
-test: $(STAMP)  ## run the test suite
+lock:  ## refresh constraints.txt: the newest versions pyproject.toml allows, in a fresh venv
+	rm -rf .lock-venv && $(PYTHON) -m venv .lock-venv
+	.lock-venv/bin/python -m pip install --quiet --upgrade pip
+	.lock-venv/bin/python -m pip install --quiet -e '.[dev]'
+	{ head -n 2 constraints.txt; .lock-venv/bin/python -m pip freeze --exclude-editable; } > constraints.new
+	mv constraints.new constraints.txt && rm -rf .lock-venv
+	@echo "constraints.txt refreshed: run make test, then commit it"
+
+test: $(STAMP)  ## the whole test suite (what CI runs)
 	$(BIN)/python -m pytest
+
+test-fast: $(STAMP)  ## the unit tests only (no closed-loop runs, subprocesses, sweeps or figures)
+	$(BIN)/python -m pytest -m "not system"
 
 paper: $(STAMP)  ## run the paper experiment, draw its figures and Table I, compare with baselines
 	$(BIN)/clhbvs run configs/paper.yaml | tee runs/.paper-last.txt
@@ -47,8 +58,15 @@ screenshots: $(STAMP)  ## the README's Rerun web-viewer screenshot (needs chromi
 	$(BIN)/python -m clhbvs.report.viewer_screenshot "$$(tail -n 1 runs/.screenshot-last.txt)" \
 	    --out docs/rerun-paper.png
 
-lint: $(STAMP)  ## ruff
+lint: $(STAMP)  ## ruff (lint and format) and mypy on the package
 	$(BIN)/ruff check clhbvs tests
+	$(BIN)/ruff format --check clhbvs tests
+	$(BIN)/mypy
+
+docs: $(STAMP)  ## regenerate configs/schema.json and the README's config table from the fields
+	$(BIN)/clhbvs config schema > configs/schema.json
+	$(BIN)/python -c "from clhbvs.config import ExperimentConfig as E; \
+	    from clhbvs.config_docs import write_readme_table; write_readme_table('README.md', E)"
 
 clean:  ## remove the virtual environment and caches (keeps runs/)
-	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info
+	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache *.egg-info

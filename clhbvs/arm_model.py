@@ -25,21 +25,25 @@ def _chain() -> tuple[tuple[np.ndarray, np.ndarray | None, float, float], ...]:
     import pybullet_data  # the data files only: no pybullet
 
     root = ET.parse(Path(pybullet_data.getDataPath()) / URDF).getroot()
-    by_child = {j.find("child").get("link"): j for j in root.iter("joint")}
+
+    def attr(j: ET.Element, tag: str, name: str, default: str = "") -> str:
+        e = j.find(tag)
+        return default if e is None else e.get(name, default)
+
+    by_child = {attr(j, "child", "link"): j for j in root.iter("joint")}
     out, link = [], HAND
     while link != BASE:
         j = by_child[link]
-        o = j.find("origin")
         T = np.eye(4)
-        T[:3, 3] = [float(v) for v in o.get("xyz", "0 0 0").split()]
-        T[:3, :3] = rpy_to_matrix(*(float(v) for v in o.get("rpy", "0 0 0").split()))
+        T[:3, 3] = [float(v) for v in attr(j, "origin", "xyz", "0 0 0").split()]
+        rpy = (float(v) for v in attr(j, "origin", "rpy", "0 0 0").split())
+        T[:3, :3] = rpy_to_matrix(*rpy)
         axis, lo, hi = None, 0.0, 0.0
         if j.get("type") == "revolute":
-            axis = np.array([float(v) for v in j.find("axis").get("xyz").split()])
-            lim = j.find("limit")
-            lo, hi = float(lim.get("lower")), float(lim.get("upper"))
+            axis = np.array([float(v) for v in attr(j, "axis", "xyz").split()])
+            lo, hi = float(attr(j, "limit", "lower")), float(attr(j, "limit", "upper"))
         out.append((T, axis, lo, hi))
-        link = j.find("parent").get("link")
+        link = attr(j, "parent", "link")
     return tuple(reversed(out))
 
 

@@ -93,7 +93,8 @@ def vision_bench(n: int = 200) -> dict:
         R = rotvec_to_matrix(rng.normal(scale=0.3, size=3)) @ R0
         t = np.array([rng.uniform(-0.3, 0.2), rng.uniform(-0.2, 0.1), rng.uniform(1.35, 1.6)])
         true, _ = project(K, np.hstack([R, t[:, None]]), P)
-        found = det_noisy.detect(apply_sensor(rend.render(R, t), sensor, rng))
+        frame = apply_sensor(rend.render(R, t), sensor, rng)
+        found = None if frame is None else det_noisy.detect(frame)
         if found is not None:
             err_noisy.append(found - true)
         clean = det_clean.detect(rend.render(R, t))
@@ -106,7 +107,9 @@ def vision_bench(n: int = 200) -> dict:
         R = rotvec_to_matrix(0.2 * np.array([np.sin(a), np.cos(a), 0.5 * np.sin(2 * a)])) @ R0
         t = np.array([0.15 * np.sin(a), 0.1 * np.cos(a), 1.5 + 0.1 * np.sin(a)])
         t0 = time.perf_counter()
-        det.detect(apply_sensor(rend.render(R, t), sensor, rng))
+        frame = apply_sensor(rend.render(R, t), sensor, rng)
+        if frame is not None:
+            det.detect(frame)
         cost.append(time.perf_counter() - t0)
     return {
         "frames": n,

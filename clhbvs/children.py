@@ -16,6 +16,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterable
+from typing import Any
 
 POLL_S = 0.2
 ORPHAN_EXIT = 128 + signal.SIGTERM  # as if terminated
@@ -52,7 +53,7 @@ class ForwardTermination:
     def __init__(self, pids: Callable[[], Iterable[int]]):
         self.pids = pids
         self.signal: int | None = None
-        self._old = None
+        self._old: Any = None
 
     def _handler(self, signum, frame) -> None:
         self.signal = signum

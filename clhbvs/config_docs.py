@@ -111,3 +111,16 @@ def markdown_table(root: type[BaseModel]) -> str:
             doc += f" (kind{'s' if len(kinds) > 1 else ''} {', '.join(kinds)})"
         lines.append(f"| `{path}` | {_default(default)} | {doc.replace('|', '∣')} |")
     return "\n".join(lines) + "\n"
+
+
+def write_readme_table(readme: str, root: type[BaseModel]) -> None:
+    """Replace the README's configuration table (between its config-table markers) by
+    ``markdown_table(root)``."""
+    from pathlib import Path
+
+    path = Path(readme)
+    text = path.read_text(encoding="utf-8")
+    begin, end = "<!-- config-table:begin -->\n", "<!-- config-table:end -->"
+    head, rest = text.split(begin)
+    _, tail = rest.split(end)
+    path.write_text(head + begin + markdown_table(root) + end + tail, encoding="utf-8")

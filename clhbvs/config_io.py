@@ -277,6 +277,8 @@ def build_config(data: Any, source: str) -> ExperimentConfig:
 # one was made with the old behaviour (see run_config).
 LEGACY_DEFAULTS: dict[tuple[str, ...], Any] = {
     ("trajectory", "desired_through"): "truth",  # runs made before the field: the truth made p_d
+    ("trajectory", "orientation_from"): "truth",  # … the true camera oriented the path
+    ("trajectory", "reference_image"): "exact",  # … p_ref was the exact projection
 }
 
 

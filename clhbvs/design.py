@@ -30,7 +30,7 @@ from clhbvs.cameras import faces_camera, in_image
 from clhbvs.config import ExperimentConfig
 from clhbvs.config_io import build_config
 from clhbvs.estimators import ESTIMATORS
-from clhbvs.experiment import run_experiment
+from clhbvs.experiment import RunResult, run_experiment
 from clhbvs.franka import MAX_ACC, MAX_VEL
 from clhbvs.information import PAPER_DATA, DataModel, theta_crlb_rel
 from clhbvs.lab import Lab
@@ -82,7 +82,7 @@ def kind_data(cfg: ExperimentConfig, kind: str) -> DataModel:
     motion, whatever the kind's own window)."""
     if cfg.estimator.kind == kind:
         return cfg.estimator.data_model()
-    return ESTIMATORS[kind].options.model_construct().data_model()
+    return ESTIMATORS[kind].options.model_construct(kind=kind).data_model()
 
 
 def kinds_by_data(cfg: ExperimentConfig) -> dict[str, DataModel]:
@@ -178,6 +178,7 @@ def check_runs(cfg: ExperimentConfig, lab: Lab, exc: ExcitationConfig, lim: Limi
         data["trajectory"]["excitation"] = exc.model_dump(mode="json")
         data["camera"].update(model="ideal", pixel_noise_std_px=noise)
         sink = MemorySink()
+        res: RunResult | ConfigError
         try:
             check = build_config(data, "the design's closed-loop check")
             res = run_experiment(check, sink, believed_setup(check, lab))

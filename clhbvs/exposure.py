@@ -30,7 +30,10 @@ class Exposure:
 
     def state(self, q_now: np.ndarray, m: int) -> np.ndarray:
         """The joint state m physics steps before the tick (m = 0: q_now)."""
-        return q_now if m == 0 else np.array(self.history[-m])
+        if m == 0:
+            return q_now
+        assert self.history is not None, "attach() first"
+        return np.array(self.history[-m])
 
     def mid(self, q_now: np.ndarray) -> np.ndarray:
         """The state at the image's timestamp."""

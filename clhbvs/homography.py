@@ -205,6 +205,7 @@ def infer_plane_normal(solution_sets: list[list[HomographySolution]]) -> np.ndar
         )
         if cost < best_cost:
             best, best_cost = cand.n, cost
+    assert best is not None  # sets[0] holds candidates
     return best / np.linalg.norm(best)
 
 

@@ -77,8 +77,9 @@ class HomographyMeasurer:
     def fix_normal(self, frames: list[np.ndarray]) -> np.ndarray:
         """Infer n_r from several pixel frames (e.g. the known desired trajectory)."""
         sets = [decompose(self.H_alpha(p)[0], self.x_ref) for p in frames]
-        self.n_r = infer_plane_normal(sets)
-        return self.n_r
+        n_r = infer_plane_normal(sets)
+        self.n_r = n_r
+        return n_r
 
     def measure(self, p: np.ndarray) -> PoseMeasurement:
         """Raises DegenerateMeasurement for near-collinear points (a tag seen edge-on)."""

@@ -7,11 +7,14 @@ The tag frame {E} is rigidly attached to ``panda_hand``: ``T_hand_tag``.
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 import pybullet_data
 
 from clhbvs._pybullet import pb
 from clhbvs.frames import matrix_to_rotvec, quat_xyzw_to_matrix, skew
+from clhbvs.franka import VelocityStream
 from clhbvs.kinematics import Kinematics
 
 ARM_JOINTS = list(range(7))
@@ -79,8 +82,10 @@ class Panda:
         self._T_inertial_tag[:3, 3] = R_hand_inertial.T @ (self.T_hand_tag[:3, 3] - dyn[3])
         self.qdot_c = np.zeros(7)
         self.tau = np.zeros(7)
-        self.stream = None  # a franka.VelocityStream between q̇_c and the velocity loop, or None
-        self.history = None  # a deque that receives q (9,) at the start of every physics step
+        # a franka.VelocityStream between q̇_c and the velocity loop, or None
+        self.stream: VelocityStream | None = None
+        # a deque that receives q (9,) at the start of every physics step, or None
+        self.history: deque | None = None
         n_links = pb.getNumJoints(self.body, physicsClientId=client)
         self._links = list(range(n_links))
         self.link_names = [

@@ -19,13 +19,12 @@ from clhbvs.calibration.procedure import calibrate
 from clhbvs.calibration.solve import CalibrationResult
 from clhbvs.camera import (
     camera_centre,
-    distort,
     look_at_extrinsics,
     project,
     tag_facing_camera,
     theta_from_D,
 )
-from clhbvs.cameras import faces_camera, in_image
+from clhbvs.cameras import PinholeView, faces_camera, in_image, make_camera
 from clhbvs.config import ExperimentConfig
 from clhbvs.experiment import Setup
 from clhbvs.frames import rotvec_to_matrix
@@ -45,7 +44,7 @@ def build_world(cfg: ExperimentConfig) -> World:
     """The simulator's truth: the camera as placed, its intrinsics and lens, the tag as
     mounted, the arm's joint offsets (drawn once per run)."""
     try:
-        D = look_at_extrinsics(cfg.camera.position_m, cfg.camera.look_at_m)
+        D = look_at_extrinsics(np.array(cfg.camera.position_m), np.array(cfg.camera.look_at_m))
     except ValueError as exc:
         raise ConfigError(f"camera: {exc}") from None
     tag = cfg.robot.tag
@@ -134,15 +133,27 @@ def _plane_normal(cfg, K, D, P_tag, traj: TagTrajectory, p_ref) -> np.ndarray:
     return measurer.fix_normal(frames)
 
 
-def _reference_image(cfg, world: World, intr: Intrinsics, P_ref_base) -> np.ndarray:
-    """The reference image p_ri: the tag at the reference pose through the true camera, in
-    the controller's pixels."""
-    p_ref, z = project(world.K, world.D, P_ref_base)
-    if any(world.dist):
-        p_ref = distort(world.K, world.dist, p_ref)
-    if not in_image(p_ref, z, cfg.camera.width_px, cfg.camera.height_px):
+def _reference_image(cfg, world: World, intr: Intrinsics, p_base, R_base_tag) -> np.ndarray:
+    """The reference image p_ri in the controller's pixels: the tag at the reference pose
+    through the true camera — the mean of ``trajectory.reference_frames`` frames of the camera
+    model (with the noise of its own stream), or for ``reference_image: exact`` the exact
+    projection."""
+    c = cfg.camera
+    view = PinholeView(world.K, world.D, world.P_tag, c.width_px, c.height_px, world.dist)
+    pix, z = view.truth(p_base, R_base_tag)
+    if not in_image(pix, z, c.width_px, c.height_px):
         raise ConfigError("trajectory.reference: the reference tag pose is not inside the image")
-    return intr.to_controller(p_ref)
+    if cfg.trajectory.reference_image == "measured":
+        camera = make_camera(c, world.tag_size, view, stream("reference_image", cfg.seed))
+        n = cfg.trajectory.reference_frames
+        frames = [camera.observe(p_base, R_base_tag).observation for _ in range(n)]
+        seen = [o.pixels for o in frames if o.pixels is not None]
+        if not seen:
+            raise ConfigError(
+                f"trajectory.reference: the camera does not see the tag there ({frames[0].reason})"
+            )
+        pix = seen[0] if len(seen) == 1 else np.mean(seen, axis=0)
+    return intr.to_controller(pix)
 
 
 def build_lab(cfg: ExperimentConfig, world: World) -> Lab:
@@ -158,13 +169,18 @@ def plan_lab(cfg, world: World, intr: Intrinsics, D_ref, P_tag, T_hand_tag) -> L
     """The lab with the calibrations ``intr`` (K̂, lens) and ``D_ref`` (D̂_r): its plan (the
     trajectory, the desired features' extrinsics, n_r) and the reference image it takes in
     ``world``."""
-    K, oracles = intr.K, []
-    R0 = tag_facing_camera(world.D)  # nominal tag orientation
-    traj = build_trajectory(cfg.trajectory, R0)
-    ref = cfg.trajectory.reference_pose
+    K, oracles, tr = intr.K, [], cfg.trajectory
+    R0 = tag_facing_camera(D_ref)  # the nominal tag orientation: facing the camera it knows
+    if tr.orientation_from == "truth":
+        R0 = tag_facing_camera(world.D)
+        oracles.append("trajectory.orientation_from")
+    traj = build_trajectory(tr, R0)
+    ref = tr.reference_pose
     R_base_tag_ref = rotvec_to_matrix(np.deg2rad(ref.rotation_deg)) @ R0
     P_ref_base = np.asarray(ref.position_m) + P_tag @ R_base_tag_ref.T
-    p_ref = _reference_image(cfg, world, intr, P_ref_base)
+    p_ref = _reference_image(cfg, world, intr, P_ref_base[0], R_base_tag_ref)
+    if tr.reference_image == "exact":
+        oracles.append("trajectory.reference_image")
     # desired features: through D̂_r, what a user knows (or the truth, the idealised study)
     D_desired = D_ref
     if cfg.trajectory.desired_through == "truth":

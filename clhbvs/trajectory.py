@@ -10,6 +10,7 @@ learning window and interval excitation (Definition 1) can hold. Velocities are 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Annotated, Literal
 
@@ -69,6 +70,23 @@ class TrajectoryConfig(Options):
     )
     check_reachability: StrictBool = Field(
         True, description="check by IK that the robot can follow the trajectory"
+    )
+    orientation_from: Literal["reference", "truth"] = Field(
+        "reference",
+        description="the nominal tag orientation, which the waypoints' rotations turn, faces "
+        "the camera as calibrated (reference: D̂_r, what a lab can know) or the true camera "
+        "(truth: the idealised study; runs made before this field)",
+    )
+    reference_image: Literal["measured", "exact"] = Field(
+        "measured",
+        description="the reference image p_ri: taken through the camera model with its noise "
+        "(measured, as a lab takes it) or the exact projection (exact: the idealised study; "
+        "runs made before this field)",
+    )
+    reference_frames: Annotated[int, Field(strict=True, ge=1, le=1000)] = Field(
+        1,
+        description="measured reference image: the mean feature pixels of this many frames of "
+        "the static tag (the noise falls as 1/√n; 30 = one second of frames); 1: one frame",
     )
 
     @field_validator("waypoints")
@@ -133,7 +151,7 @@ class Excitation:
 
 
 class TagTrajectory:
-    def __init__(self, times, positions, rotvecs, R0, excitations: list[Excitation] = ()):
+    def __init__(self, times, positions, rotvecs, R0, excitations: Sequence[Excitation] = ()):
         """times (M,), positions (M, 3), rotvecs (M, 3) [rad, applied on the left of R0]."""
         self.times = np.asarray(times, float)
         self.positions = np.asarray(positions, float)

@@ -205,6 +205,7 @@ def open_native(rrd: Path, settle_s: float = 3.0) -> subprocess.Popen:
     try:
         proc.wait(settle_s)
     except subprocess.TimeoutExpired:
-        proc.stderr.close()
+        if proc.stderr is not None:
+            proc.stderr.close()
         return proc
     raise ViewerDied(_tail(proc))

@@ -1,12 +1,14 @@
 """Golden logs for refactors: run the paper experiment and eight cases that cover every code path
 of the loop, and compare the logs of two code versions record by record.
 
-    python tests/golden_logs.py record OUT_DIR            # with the clhbvs on sys.path
+    python tests/golden_logs.py record OUT_DIR [--set PATH=VALUE …] [CASE …]
     python tests/golden_logs.py compare OLD_DIR NEW_DIR
 
 Run each version from a copy without .git (``git archive``), so that the manifest in both logs
-holds the same git fields (none); ``compare`` reports the log bytes, every message, every
-metadata record and, where the resolved config text differs, the lines that differ.
+holds the same git fields (none). ``--set`` adds overrides to every case (the fields that keep
+an old behaviour where a new default changed it). ``compare`` reports the log bytes, every
+message, every metadata record and, where the resolved config text differs, the lines that
+differ.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ CASES: dict[str, tuple[str, list[str]]] = {
 }
 
 
-def record(out: Path, only: list[str] | None = None) -> None:
+def record(out: Path, only: list[str] | None = None, extra: list[str] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     for name, (config, sets) in CASES.items():
         if only and name not in only:
@@ -57,7 +59,7 @@ def record(out: Path, only: list[str] | None = None) -> None:
         runs = out / name
         args = [sys.executable, "-c", "from clhbvs.cli import app; app()", "run"]
         args += [str(ROOT / "configs" / config), "--runs-dir", str(runs), "-q", "--no-rerun"]
-        for s in sets:
+        for s in [*sets, *(extra or [])]:
             args += ["--set", s]
         res = subprocess.run(args, capture_output=True, text=True, cwd=out)
         if res.returncode != 0:
@@ -121,7 +123,11 @@ def compare(old: Path, new: Path) -> int:
 
 if __name__ == "__main__":
     if len(sys.argv) >= 3 and sys.argv[1] == "record":
-        record(Path(sys.argv[2]).resolve(), sys.argv[3:] or None)
+        rest, sets, cases = sys.argv[3:], [], []
+        while rest:
+            a = rest.pop(0)
+            (sets.append(rest.pop(0)) if a == "--set" else cases.append(a))
+        record(Path(sys.argv[2]).resolve(), cases or None, sets)
     elif len(sys.argv) == 4 and sys.argv[1] == "compare":
         raise SystemExit(compare(Path(sys.argv[2]), Path(sys.argv[3])))
     else:

@@ -3,7 +3,11 @@ time here): small versions of its parts run and give sane, finite results."""
 
 import math
 
+import pytest
+
 from clhbvs.bench import tick_bench, vision_bench
+
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
 
 
 def test_tick_bench_runs_the_real_ticks():

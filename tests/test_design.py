@@ -16,6 +16,8 @@ from clhbvs.information import PAPER_DATA, theta_crlb_rel
 from clhbvs.robot import REACH_TOL, Panda, solve_ik
 from clhbvs.setup import build_setup
 
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
+
 
 @pytest.fixture(scope="module")
 def designed():

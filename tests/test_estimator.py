@@ -182,6 +182,7 @@ def test_contract_of_every_kind(rng, kind):
     assert est.events[-1] == (2.0, "learning_restarted", "test")
 
 
+@pytest.mark.system
 def test_a_new_kind_with_its_own_data_item_is_one_module_and_one_entry(monkeypatch):
     """tests/toy_kind.py declares a data item nothing else provides (the joint speed); with one
     registry entry the closed loop builds it, provides exactly that item at every measured tick,

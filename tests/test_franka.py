@@ -96,6 +96,7 @@ def test_an_arm_model_has_the_simulated_robots_kinematics_exactly(rng):
         pb.disconnect(c)
 
 
+@pytest.mark.system
 def test_loop_with_the_panda_interface_still_learns():
     """tiny run through the libfranka stream with joint noise and offsets: completes, learns."""
     d = tiny_dict()
@@ -107,6 +108,7 @@ def test_loop_with_the_panda_interface_still_learns():
     assert rel[0] > 0.5 and rel[-1] < 0.1
 
 
+@pytest.mark.system
 def test_the_stream_shapes_the_motion():
     """The first control period after a command step: the filtered, rate-limited stream
     lags the held command, so the joints move less than under the ideal hold."""

@@ -5,11 +5,14 @@ import signal
 import time
 
 import numpy as np
+import pytest
 import yaml
 from conftest import PAPER
 from typer.testing import CliRunner
 
 from clhbvs.cli import app
+
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
 
 runner = CliRunner()
 ODD_VALUES = [

@@ -1,6 +1,7 @@
-"""Today's signals stay today's: the paper experiment (5 s, desired features through the truth,
-every effect added later off) against the signals recorded by commit ae52dcc, the code before
-issues 12 and 13 (tests/data/paper-5s-ae52dcc.npz, made by that commit's run_experiment)."""
+"""Today's signals stay today's: the paper experiment (5 s; desired features, the path's
+orientation and the reference image from the truth; every effect added later off) against
+the signals recorded by commit ae52dcc, the code before issues 12 and 13
+(tests/data/paper-5s-ae52dcc.npz, made by that commit's run_experiment)."""
 
 import numpy as np
 from conftest import ROOT, paper_dict, simulate
@@ -15,7 +16,10 @@ GOLDEN = ROOT / "tests" / "data" / "paper-5s-ae52dcc.npz"
 def test_paper_signals_match_the_recording_of_ae52dcc():
     d = paper_dict()
     d["duration_s"] = 5.0
-    d["trajectory"]["desired_through"] = "truth"
+    # the behaviour of then: the truth made p_d, oriented the path, and the reference image
+    d["trajectory"].update(
+        desired_through="truth", orientation_from="truth", reference_image="exact"
+    )
     sink = MemorySink()
     assert simulate(build_config(d, "golden"), sink)[0].status == "completed"
     golden = np.load(GOLDEN)

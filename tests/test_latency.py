@@ -11,6 +11,8 @@ from clhbvs.recording.records import GroundTruth, TickRecord
 from clhbvs.recording.sink import MemorySink
 from clhbvs.setup import build_setup
 
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
+
 
 def run(d):
     cfg = build_config(d, "x")

@@ -43,6 +43,7 @@ def test_calibrated_intrinsics_are_off_by_the_configured_sizes():
     assert not np.array_equal(lab_intrinsics(build_config(d, "x")).K, K_hat)
 
 
+@pytest.mark.system
 def test_a_calibrated_lens_costs_nothing():
     """Distortion known exactly: the controller's undistorted pixels are the pinhole's, so a
     noise-free run learns as well as without a lens, and p_true is the pinhole projection."""
@@ -62,6 +63,7 @@ def test_a_calibrated_lens_costs_nothing():
     assert rel[-1] < 0.025  # as without a lens (0.0194, test_run)
 
 
+@pytest.mark.system
 def test_the_rendered_camera_forms_the_distorted_image(rng):
     """Rendered through the lens: the detector finds the corners where OpenCV's model puts them
     in the raw image (measured 0.02 px RMS), and the controller's undistorted corners are the

@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from conftest import ROOT, paper_dict, simulate, tiny_dict
 
-from clhbvs.config_io import build_config
+from clhbvs.config_io import build_config, load_config
 from clhbvs.experiment import ClosedLoop
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import (
@@ -22,6 +21,8 @@ from clhbvs.recording.records import (
 from clhbvs.recording.schema import EVENT_KINDS, TICK_FIELDS, TRUTH_FIELDS
 from clhbvs.recording.sink import MemorySink
 from clhbvs.setup import build_setup
+
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
 
 
 def run(d: dict) -> tuple[MemorySink, object]:
@@ -84,7 +85,7 @@ def test_noise_free_paper_experiment_converges():
 
 def test_lost_and_reacquired_events():
     """The tag turned 100° about its normal leaves the image; hold, then tracking resumes."""
-    d = yaml.safe_load((ROOT / "configs" / "leave-view.yaml").read_text())
+    d = load_config(ROOT / "configs" / "leave-view.yaml").model_dump(mode="json")
     d["camera"]["model"] = "ideal"
     sink, result = run(d)
     assert result.status == "completed"
@@ -189,6 +190,9 @@ def test_joint_centering_keeps_the_shoulder_off_its_limit():
     d.update(seed=1, duration_s=56.0)
     d["camera"]["pixel_noise_std_px"] = 2.0
     d["estimator"]["kind"] = "ml"
+    # as when it was measured: the reference image exact (one frame at 2 px would offset the
+    # tracking by itself) and the path facing the true camera
+    d["trajectory"].update(reference_image="exact", orientation_from="truth")
     limits = {}
     for speed in (0.0, 0.3):
         d["controller"]["joint_centering_rad_s"] = speed
@@ -198,3 +202,46 @@ def test_joint_centering_keeps_the_shoulder_off_its_limit():
         assert np.median(np.abs(e_v[len(e_v) // 2 :, :2])) < 3.0  # px: tracking either way
     assert limits[0.0] and "joint 2" in limits[0.0][0]
     assert limits[0.3] == []
+
+
+def test_the_reference_image_is_measured_through_the_camera():
+    """trajectory.reference_image: measured — p_ri is the exact projection plus the camera's
+    noise (σ per coordinate, its own stream, independent of the run's), and the mean of
+    reference_frames frames has σ/√n; exact — the projection itself, an oracle of the lab."""
+    from clhbvs.camera import project, tag_facing_camera
+    from clhbvs.setup import _reference_image, build_world, lab_intrinsics
+
+    d = tiny_dict()
+    d["camera"]["pixel_noise_std_px"] = 0.5
+    errs = {1: [], 16: []}
+    for seed in range(60):
+        for n in errs:
+            d.update(seed=seed)
+            d["trajectory"].update(reference_image="measured", reference_frames=n)
+            cfg = build_config(d, "x")
+            w = build_world(cfg)
+            R = tag_facing_camera(w.D)
+            p = np.array(cfg.trajectory.reference.position_m)
+            exact, _ = project(w.K, w.D, p + w.P_tag @ R.T)
+            errs[n].append(_reference_image(cfg, w, lab_intrinsics(cfg), p, R) - exact)
+    for n, e in errs.items():  # 480 coordinates: the std within ±10 %
+        assert np.std(e) == pytest.approx(0.5 / np.sqrt(n), rel=0.1), n
+        assert abs(np.mean(e)) < 4 * 0.5 / np.sqrt(n * 480)
+    d["trajectory"]["reference_image"] = "exact"
+    S = build_setup(build_config(d, "x"))
+    assert "trajectory.reference_image" in S.lab.oracles
+
+
+def test_the_path_faces_the_camera_the_lab_knows():
+    """trajectory.orientation_from: reference — the nominal tag orientation faces D̂_r; truth
+    faces the true camera and is recorded as an oracle."""
+    from clhbvs.camera import tag_facing_camera
+
+    d = tiny_dict()
+    d["estimator"]["d34"] = "reference"
+    S = build_setup(build_config(d, "x"))
+    assert np.array_equal(S.lab.trajectory.R0, tag_facing_camera(S.lab.D_ref)) and not S.lab.oracles
+    d["trajectory"]["orientation_from"] = "truth"
+    S = build_setup(build_config(d, "x"))
+    assert np.array_equal(S.lab.trajectory.R0, tag_facing_camera(S.world.D))
+    assert S.lab.oracles == ("trajectory.orientation_from",)

@@ -5,12 +5,15 @@ baselines."""
 import json
 import shutil
 
+import pytest
 import yaml
 from conftest import ROOT
 from typer.testing import CliRunner
 
 from clhbvs.cli import app
 from clhbvs.report.rundata import load_run
+
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
 
 OLD = ROOT / "tests" / "data" / "run-ae52dcc"
 runner = CliRunner()
@@ -21,7 +24,10 @@ def test_old_run_directory_plots_and_compares(tmp_path):
     shutil.copytree(OLD, run)
     loaded = load_run(run)
     # made before the fields existed: the behaviour it was made with
-    assert loaded.config.trajectory.desired_through == "truth"
+    tr = loaded.config.trajectory
+    assert (tr.desired_through, tr.orientation_from, tr.reference_image) == ("truth",) * 2 + (
+        "exact",
+    )
     assert loaded.config.estimator.window == "at_t_e"  # was spelt `fixed`
     assert "vartheta_true" not in loaded.truth  # a field logged since
     res = runner.invoke(app, ["plot", str(run)])
@@ -41,3 +47,4 @@ def test_old_run_directory_plots_and_compares(tmp_path):
     for d in baselines:
         cfg = yaml.safe_load((d / "config.yaml").read_text())
         assert cfg["trajectory"]["desired_through"] == "truth"  # like the run it serves
+        assert cfg["trajectory"]["reference_image"] == "exact"

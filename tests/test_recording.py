@@ -18,6 +18,8 @@ from typer.testing import CliRunner
 from clhbvs.cli import app
 from clhbvs.recording.rerun_view import MARKS, PANELS, blueprint_views, make_blueprint, series_style
 
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
+
 RERUN = str(Path(sys.executable).with_name("rerun"))
 runner = CliRunner()
 

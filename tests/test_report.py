@@ -27,6 +27,8 @@ from clhbvs.report.figures import (
 from clhbvs.report.rundata import load_run
 from clhbvs.report.table1 import PAPER_TABLE1
 
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
+
 runner = CliRunner()
 
 

@@ -13,6 +13,8 @@ from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.mcap_log import read_log, read_metadata
 from clhbvs.recording.schema import TICK_FIELDS, TRUTH_FIELDS
 
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
+
 runner = CliRunner()
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import PAPER
+from conftest import PAPER, ROOT
 
 from clhbvs.camera import theta_from_D
 from clhbvs.config import ConfigError
@@ -17,6 +17,8 @@ from clhbvs.config_io import load_config
 from clhbvs.report.sweep_report import aggregate
 from clhbvs.setup import build_setup
 from clhbvs.sweep import load_sweep, run_sweep
+
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
 
 CLHBVS = str(Path(sys.executable).with_name("clhbvs"))
 
@@ -253,3 +255,14 @@ def test_cases_cross_the_grid_and_keep_their_identity(tmp_path):
     p.write_text(yaml.safe_dump(spec))
     with pytest.raises(ConfigError, match="cases.bad"):
         load_sweep(p)
+
+
+@pytest.mark.parametrize(
+    "path", sorted((ROOT / "configs" / "sweeps").rglob("*.yaml")), ids=lambda p: p.name
+)
+def test_every_shipped_sweep_loads(path):
+    spec, jobs = load_sweep(path, None)
+    n = spec.random.n if spec.random else 1
+    assert jobs and len(jobs) <= (len(spec.cases) if spec.cases else 1) * max(1, n) * int(
+        np.prod([len(v) for v in spec.grid.values()])
+    )

@@ -21,6 +21,8 @@ from clhbvs.measurement import DegenerateMeasurement, HomographyMeasurer
 from clhbvs.recording.mcap_log import read_events, read_log
 from clhbvs.rundir import atomic_write_json, create_run_dir
 
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
+
 runner = CliRunner()
 CLHBVS = str(Path(sys.executable).with_name("clhbvs"))
 K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
@@ -98,15 +100,14 @@ def run20(tmp_path_factory):
     return base / res.output.strip().splitlines()[-1].split("/")[-1]
 
 
-@pytest.mark.parametrize("damage", ["cut30", "cut50", "cut90", "flip"])
-def test_plot_salvages_damaged_logs(run20, tmp_path, damage):
-    run = tmp_path / "run"
-    shutil.copytree(run20, run)
+def _damage(run: Path, damage: str) -> None:
+    """Cut the log at a fraction of its ticks' data (not the summary, nor the /plots/* written
+    at close after them), or flip a byte in the middle of it."""
     from mcap.reader import make_reader
 
     data = bytearray((run / "log.mcap").read_bytes())
-    with open(run / "log.mcap", "rb") as f:  # cut within the ticks' data, not the summary
-        summary = make_reader(f).get_summary()  # nor the /plots/* written at close after them
+    with open(run / "log.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
     (tick_id,) = (c.id for c in summary.channels.values() if c.topic == "/clhbvs/tick")
     chunks = [c for c in summary.chunk_indexes if tick_id in c.message_index_offsets]
     data_end = max(c.chunk_start_offset + c.chunk_length for c in chunks)
@@ -115,18 +116,39 @@ def test_plot_salvages_damaged_logs(run20, tmp_path, damage):
     else:
         data = data[: int(data_end * int(damage[3:]) / 100)]
     (run / "log.mcap").write_bytes(bytes(data))
-    res = runner.invoke(app, ["plot", str(run), "--workers", "1"])
-    assert res.exit_code == 0, res.output
-    assert "damaged — recovered" in res.output
-    assert (run / "figures" / "fig4.png").is_file()
+
+
+@pytest.mark.parametrize("damage", ["cut30", "cut50", "cut90", "flip"])
+def test_a_damaged_log_is_read_through_a_salvaged_copy(run20, tmp_path, damage):
+    """load_run (what plot, metrics and compare read a run with) recovers every intact chunk
+    into log.salvaged.mcap and says so; a cut keeps a prefix of the ticks, exactly."""
+    from clhbvs.report.rundata import load_run
+
+    run = tmp_path / "run"
+    shutil.copytree(run20, run)
+    _damage(run, damage)
+    loaded = load_run(run)
+    assert any("damaged — recovered" in note for note in loaded.notes)
     tick = read_log(run / "log.salvaged.mcap")["/clhbvs/tick"]
     ref = read_log(run20 / "log.mcap")["/clhbvs/tick"]
     n = len(tick["t"])
-    assert 0 < n < len(ref["t"])
+    assert 0 < n < len(ref["t"]) and len(loaded.t) == n
     if damage != "flip":  # a cut keeps a prefix, exactly
         assert np.array_equal(tick["theta_hat"], ref["theta_hat"][:n])
         frac = int(damage[3:]) / 100
         assert n >= frac * len(ref["t"]) - 2 * 30  # at most ≈ 1 s more than the cut is lost
+
+
+@pytest.mark.system
+def test_plot_salvages_a_damaged_log(run20, tmp_path):
+    """End to end: `clhbvs plot` of a cut log warns, draws every figure, exits 0."""
+    run = tmp_path / "run"
+    shutil.copytree(run20, run)
+    _damage(run, "cut50")
+    res = runner.invoke(app, ["plot", str(run), "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    assert "damaged — recovered" in res.output
+    assert (run / "figures" / "fig4.png").is_file()
 
 
 def test_plot_on_garbage_fails_clearly(run20, tmp_path):
@@ -474,21 +496,43 @@ def test_runs_dir_that_is_a_file_exits_2(tiny_config_file, tmp_path):
     assert f.read_text() == "x"
 
 
-@pytest.mark.parametrize("metrics", ["{not json", "[1, 2, 3]"])
-def test_plot_with_a_damaged_metrics_json_warns_and_plots(tmp_path, metrics):
-    """16.8: plot with a corrupt or list-valued metrics.json: a warning, the figures from the
-    log (metrics recomputed), exit 0."""
+@pytest.fixture(scope="module")
+def run1(tmp_path_factory):
+    """A 1-s tiny run (its directory)."""
     from conftest import tiny_dict
 
+    base = tmp_path_factory.mktemp("r1")
     d = tiny_dict()
     d["duration_s"] = 1.0
-    cfg = tmp_path / "t.yaml"
-    cfg.write_text(yaml.safe_dump(d))
     res = runner.invoke(
-        app, ["run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--no-rerun"]
+        app, ["run", str(write_cfg(base, d)), "--runs-dir", str(base / "r"), "-q", "--no-rerun"]
     )
-    run = Path(res.output.strip().splitlines()[-1])
+    assert res.exit_code == 0, res.output
+    return Path(res.output.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("metrics", ["{not json", "[1, 2, 3]", ""])
+def test_a_damaged_metrics_json_is_a_note_and_metrics_come_from_the_log(run1, tmp_path, metrics):
+    """16.8: a corrupt or list-valued metrics.json: load_run notes it and the metrics are
+    recomputed from the log (what plot reports with)."""
+    from clhbvs.report.rundata import load_run
+
+    run = tmp_path / "run"
+    shutil.copytree(run1, run)
+    good = json.loads((run / "metrics.json").read_text())
     (run / "metrics.json").write_text(metrics)
+    loaded = load_run(run)
+    assert any("metrics recomputed from the log" in n for n in loaded.notes)
+    again = loaded.computed_metrics()
+    assert again["theta_rel_error_final"] == good["theta_rel_error_final"]
+
+
+@pytest.mark.system
+def test_plot_with_a_damaged_metrics_json_warns_and_plots(run1, tmp_path):
+    """End to end: a warning, the figures from the log, exit 0."""
+    run = tmp_path / "run"
+    shutil.copytree(run1, run)
+    (run / "metrics.json").write_text("{not json")
     res = runner.invoke(app, ["plot", str(run)])
     assert res.exit_code == 0, res.output
     assert "warning:" in res.output and "metrics recomputed from the log" in res.output

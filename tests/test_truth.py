@@ -156,6 +156,7 @@ def lab_loop():
         yield loop, S
 
 
+@pytest.mark.system
 def test_no_truth_is_reachable_from_the_controller(lab_loop):
     """After a run, nothing the agent holds (its estimator, measurer, arm model, lab, …) is a
     world object, a config, or an array equal to a piece of the truth."""
@@ -181,6 +182,7 @@ def test_no_truth_is_reachable_from_the_controller(lab_loop):
     assert loop.agent.arm.client != loop.plant.client
 
 
+@pytest.mark.system
 def test_the_agent_acts_the_same_in_another_world():
     """The controller's commands depend on its readings and the lab's knowledge alone: one
     run's readings, replayed to the agent of a loop whose world (camera, lens, arm) differs,
@@ -213,6 +215,7 @@ def _other_world(w):
     )
 
 
+@pytest.mark.system
 def test_the_design_is_blind_to_the_truth():
     """The excitation design's objective and its closed-loop check, given one lab and configs
     whose true cameras (placement, K, lens) and arms differ, compute the same numbers and

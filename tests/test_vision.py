@@ -17,6 +17,8 @@ from clhbvs.vision.detect import TagDetector
 from clhbvs.vision.render import Renderer, SensorModel, apply_sensor
 from clhbvs.vision.tag import make_texture
 
+pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
+
 K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
 P_TAG = np.array([[0.0, 0, 0], [0.2, 0, 0], [0.2, 0.2, 0], [0, 0.2, 0]])
 TEX = make_texture(0.2)

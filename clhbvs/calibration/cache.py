@@ -52,7 +52,8 @@ def code_digest(module: str = "clhbvs.calibration.procedure") -> str:
         h.update(name.encode() + b"\0" + source)
         for node in ast.walk(ast.parse(source)):
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("clhbvs"):
-                todo += [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+                mod = node.module or ""
+                todo += [mod] + [f"{mod}.{a.name}" for a in node.names]
             elif isinstance(node, ast.Import):
                 todo += [a.name for a in node.names if a.name.startswith("clhbvs")]
     return h.hexdigest()

@@ -29,7 +29,10 @@ class Shot:
 
 
 class Camera(Protocol):
-    D: np.ndarray  # true extrinsics [R_cam_base, t_cam_base] (3, 4), read-only outside
+    @property
+    def D(self) -> np.ndarray:
+        """True extrinsics [R_cam_base, t_cam_base] (3, 4)."""
+        ...
 
     def observe(
         self, p_base: np.ndarray, R_base_tag: np.ndarray, motion: list | None = None

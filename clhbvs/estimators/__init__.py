@@ -10,7 +10,7 @@ config takes ``EstimatorConfig`` from here.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated, Any, Union
+from typing import TYPE_CHECKING, Annotated, Any, Union
 
 import numpy as np
 from pydantic import Field
@@ -74,11 +74,15 @@ ESTIMATORS: dict[str, EstimatorKind] = {
 
 DEFAULT_KIND = "composite"
 
-# estimator: the options of one kind, told apart by ``kind``
-EstimatorConfig = Annotated[
-    Union[tuple(k.options for k in ESTIMATORS.values())],  # type: ignore[misc]  # noqa: UP007
-    Field(discriminator="kind"),
-]
+# estimator: the options of one kind, told apart by ``kind`` (for a type checker: the options
+# every kind's derive from)
+if TYPE_CHECKING:
+    EstimatorConfig = WindowOptions
+else:
+    EstimatorConfig = Annotated[
+        Union[tuple(k.options for k in ESTIMATORS.values())],  # noqa: UP007
+        Field(discriminator="kind"),
+    ]
 
 
 def options_of(kind: str) -> set[str]:

@@ -265,7 +265,9 @@ class WindowedEstimator:
 
     def _maybe_recover_scale(self, t: float) -> None:
         w = self.window
-        if not (self.scale_recovery and w.frozen and t >= w.t_frozen + self.scale_delay):
+        if not (self.scale_recovery and w.t_frozen is not None):
+            return
+        if t < w.t_frozen + self.scale_delay:
             return
         R_hat = np.vstack([self.theta_hat[0:3], self.theta_hat[4:7], self.theta_hat[8:11]])
         c = float(np.mean(np.linalg.svd(R_hat, compute_uv=False)))

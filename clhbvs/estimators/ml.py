@@ -96,7 +96,8 @@ class PoseFit:
     def __init__(self, K: np.ndarray, d34: float | None = None):
         self.K = np.asarray(K, float)
         self.d34 = d34  # None: t_z estimated
-        self._P, self._p = [], []
+        self._P: list[np.ndarray] = []
+        self._p: list[np.ndarray] = []
         self.D: np.ndarray | None = None
         self.mu = 1e-3
         self.cost = np.inf
@@ -154,6 +155,7 @@ class PoseFit:
         self.cost = cost
 
     def _step(self, delta: np.ndarray) -> np.ndarray:
+        assert self.D is not None
         D = self.D.copy()
         D[:, :3] = rotvec_to_matrix(delta[:3]) @ D[:, :3]
         D[: len(delta) - 3, 3] += delta[3:]
@@ -230,5 +232,5 @@ class RigidML(CompositeLearning):
             self.fit.iterate(1)
         else:
             return
-        if self.fit.d34 is None:
+        if self.fit.d34 is None and self.fit.D is not None:
             self.d34 = float(self.fit.D[2, 3])

@@ -22,7 +22,9 @@ The resolved config, the set-up and the final manifest are MCAP metadata records
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
@@ -111,7 +113,7 @@ class McapLog(Sink):
             GroundTruth: (topics.GROUND_TRUTH, self._classes["GroundTruth"]),
             Event: (topics.EVENTS, self._classes["Event"]),
         }
-        self._others = {
+        self._others: dict[type, Callable[[Any], None]] = {
             Transforms: self._transforms,
             Image: self._image,
             CameraInfo: self._calibration,
@@ -178,7 +180,7 @@ class McapLog(Sink):
                 pose = PoseInFrame(
                     timestamp=stamp,
                     frame_id=parent,
-                    pose={"position": translation, "orientation": rotation},
+                    pose={"position": translation, "orientation": rotation},  # type: ignore[arg-type]
                 )
                 self._add(topics.TAG_POSE, t, pose.SerializeToString())
         self._add(topics.TF, t, msg.SerializeToString())

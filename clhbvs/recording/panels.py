@@ -8,6 +8,7 @@ Norms that span decades (‖ε_p‖, ‖θ̃‖/‖θ‖) are given as log₁₀
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -17,7 +18,7 @@ class Panel:
     key: str
     title: str
     series: tuple[tuple[str, str], ...]  # (entity leaf, legend name with unit)
-    legend: str = "RightTop"  # the corner the data leave free
+    legend: Literal["LeftBottom", "LeftTop", "RightBottom", "RightTop"] = "RightTop"  # free
 
 
 def _theta(i: int) -> tuple[str, str]:

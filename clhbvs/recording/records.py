@@ -8,6 +8,7 @@ of floats, as protobuf takes them.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -72,8 +73,8 @@ class Event:
 class FrameTransform(NamedTuple):
     parent: str
     child: str
-    translation: np.ndarray  # (3,)
-    quat_xyzw: np.ndarray  # (4,)
+    translation: np.ndarray | Sequence[float]  # (3,)
+    quat_xyzw: np.ndarray | Sequence[float]  # (4,)
 
 
 @dataclass

@@ -57,8 +57,8 @@ def robot_visuals(urdf: str = "franka_panda/panda.urdf") -> list[tuple[str, str,
             if origin is not None:
                 T[:3, 3] = [float(v) for v in origin.get("xyz", "0 0 0").split()]
                 T[:3, :3] = rpy_to_matrix(*(float(v) for v in origin.get("rpy", "0 0 0").split()))
-            mesh_file = path.parent / mesh.get("filename").split("://")[-1]  # package:// → here
-            out.append((link.get("name"), str(mesh_file), T))
+            mesh_file = path.parent / mesh.get("filename", "").split("://")[-1]  # package://
+            out.append((link.get("name", ""), str(mesh_file), T))
     return out
 
 
@@ -177,27 +177,26 @@ class RerunRecorder(Sink):
 
     # ---- per tick -----------------------------------------------------------------------
     def write(self, record: Record) -> None:
-        kind = type(record)
-        if kind is TickRecord:
+        if isinstance(record, TickRecord):
             self.t.append(record.t)
             for k, v in vars(record).items():
                 self.tick[k].append(v)
-        elif kind is GroundTruth:  # written after its tick's TickRecord
+        elif isinstance(record, GroundTruth):  # written after its tick's TickRecord
             for k, v in vars(record).items():
                 self.truth[k].append(v)
             if self.flush_every_s and time.perf_counter() - self.last_flush >= self.flush_every_s:
                 self._flush()
                 self.last_flush = time.perf_counter()
-        elif kind is Transforms:
+        elif isinstance(record, Transforms):
             for _parent, child, p, q in record.frames:
                 self.tf[child].append((record.t, p, q))
-        elif kind is Image:
+        elif isinstance(record, Image):
             self.rec.set_time(TIMELINE, duration=record.t)
             self.rec.log(
                 "world/camera/image",
                 rr.EncodedImage(contents=record.data, media_type=f"image/{record.fmt}"),
             )
-        elif kind is Event:
+        elif isinstance(record, Event):
             if record.event == "learning_window_frozen":
                 self.frozen.append(record.t)
             self.rec.set_time(TIMELINE, duration=record.t)

@@ -30,7 +30,8 @@ def series_style(panel: Panel) -> list[tuple[str, str, tuple[int, ...], float]]:
     translucent band, its entity named to sort (and be drawn) before the measured one on it."""
     out = []
     for i, (leaf, name) in enumerate(panel.series):
-        color, width = PALETTE[i % len(PALETTE)], 1.5
+        color: tuple[int, ...] = PALETTE[i % len(PALETTE)]
+        width = 1.5
         if leaf.startswith("desired_"):
             color, width = (*color, 110), 5.0
         out.append((f"plots/{panel.key}/{leaf}", name, color, width))

@@ -5,11 +5,12 @@ whole run, from the run's log (its true θ and the corners it logged):
 from __future__ import annotations
 
 import json
+from typing import Literal
 
 import numpy as np
 
 from clhbvs.camera import D_from_theta
-from clhbvs.information import DataModel, theta_crlb_rel
+from clhbvs.information import DataModel, Model, theta_crlb_rel
 from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import read_log, read_metadata
 
@@ -28,8 +29,10 @@ def bound_table(run_dir: str, sigma_px: float = 1.0, t_e_s: float = 25.0) -> lis
     seen = tick["target_visible"][:n] > 0.5
     spans = {f"0–{t_e_s:g} s": seen & (tick["t"][:n] < t_e_s - 1e-9), "whole run": seen}
     lines = [f"√tr(CRLB)/‖θ‖ at {sigma_px:g} px per coordinate, {run_dir}"]
-    for points in ("qe", "tag"):
-        for model, given in (("dlt", True), ("rigid", True), ("rigid", False)):
+    point_sets: tuple[Literal["qe", "tag"], ...] = ("qe", "tag")
+    for points in point_sets:
+        models: tuple[tuple[Model, bool], ...] = (("dlt", True), ("rigid", True), ("rigid", False))
+        for model, given in models:
             cells = []
             for span, used in spans.items():
                 P = corners[used][:, : 1 if points == "qe" else 4].reshape(-1, 3)

@@ -106,7 +106,7 @@ def write_overlays(runs: list[RunData], out: Path) -> list[Path]:
         ("$\\|\\tilde\\theta\\| / \\|\\theta\\|$", True, lambda r: r.theta_rel_error),
         ("$\\|\\epsilon_p\\|$", True, lambda r: np.linalg.norm(r.tick["eps_p"], axis=1)),
     ]
-    written = []
+    written: list[Path] = []
     with plt.rc_context(STYLE):
         fig, axs = plt.subplots(len(series), 1, figsize=(7.0, 10.5), sharex=True)
         for ax, (label, log, fn) in zip(axs, series):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -15,7 +16,7 @@ from matplotlib.axes import Axes
 from clhbvs.report.rundata import RunData
 
 # print sizes (IEEE): fonts of 8 pt and more at the size the figure is printed
-STYLE = {
+STYLE: dict[Any, Any] = {
     "font.size": 8,
     "axes.titlesize": 8,
     "axes.labelsize": 8,
@@ -35,7 +36,7 @@ MIN_FONT_PT = 8.0
 # IEEE Transactions: one column 3.5 in, the page (two columns) 7.16 in wide
 WIDTHS_IN = {"column": 3.5, "page": 7.16}
 SUBTASK_COLORS = ("tab:red", "tab:blue", "black", "tab:green", "tab:purple")
-DESIRED_BAND = {"lw": 3.0, "alpha": 0.35, "solid_capstyle": "butt", "zorder": 1}
+DESIRED_BAND: dict[str, Any] = {"lw": 3.0, "alpha": 0.35, "solid_capstyle": "butt", "zorder": 1}
 
 
 def subtask_bounds(run: RunData) -> list[float]:

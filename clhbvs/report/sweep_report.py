@@ -58,7 +58,7 @@ def collect(out: Path) -> tuple[list[dict], list[str]]:
         )
         ok = (
             metrics.get("status") == "completed"
-            and (metrics.get("theta_rel_error_final") or np.inf) < SUCCESS_REL_ERROR
+            and float(metrics.get("theta_rel_error_final") or np.inf) < SUCCESS_REL_ERROR
         )
         rows.append(
             {
@@ -81,11 +81,12 @@ def write_csv(rows: list[dict], axes: list[str], path: Path) -> None:
     path.write_text(buf.getvalue())
 
 
-def _q(x: list[float]) -> tuple[float, float, float]:
+def _q(x: list[float | None]) -> tuple[float, float, float]:
     a = np.asarray([v for v in x if v is not None], float)
     if len(a) == 0:
         return (np.nan, np.nan, np.nan)
-    return tuple(float(v) for v in np.percentile(a, [25, 50, 75]))
+    q25, q50, q75 = (float(v) for v in np.percentile(a, [25, 50, 75]))
+    return q25, q50, q75
 
 
 def _text(value) -> str:
@@ -127,7 +128,7 @@ def summary(rows: list[dict], axes: list[str]) -> list[dict]:
     cell of those axes: jobs, success rate, median and IQR of the final error, of the
     convergence time and of the tracking metrics."""
     out = []
-    for axis in axes or [None]:
+    for axis in axes or [None]:  # type: ignore[list-item]  # None: one group of every job
         values = _ordered({_text(r[axis]) for r in rows}, axis, rows) if axis else ["all"]
         for v in values:
             sel = [r for r in rows if axis is None or _text(r[axis]) == v]
@@ -171,7 +172,8 @@ def write_summary(summ: list[dict], path: Path) -> None:
 def error_curves(out: Path, rows: list[dict], every: int = 15):
     """t (T,) and ‖θ̃‖/‖θ‖ (jobs, T) decimated to 2 Hz, from each finished job's log."""
 
-    curves, t_ref = [], None
+    curves: list[np.ndarray | None] = []
+    t_ref = None
     for r in rows:
         log_path = out / "jobs" / r["job_id"] / "log.mcap"
         if r["status"] != "completed" or not log_path.is_file():
@@ -193,7 +195,7 @@ def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
     group_axis = axes[0] if axes else None
     groups = sorted({json.dumps(r[group_axis]) for r in rows}) if group_axis else ["all"]
     t, curves = error_curves(out, rows)
-    written = []
+    written: list[Path] = []
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(7, 4))
         for g in groups:

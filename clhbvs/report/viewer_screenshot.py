@@ -109,7 +109,7 @@ def screenshot(run_dir: Path, out: Path, size=(1920, 1080), settle_s=4.0, timeou
                 time.sleep(settle_s)
             else:
                 print(f"warning: the page kept changing for {timeout_s:g} s", file=sys.stderr)
-            out.write_bytes(base64.b64decode(last))
+            out.write_bytes(base64.b64decode(last or ""))
         finally:
             chrome.close()
     print(out)

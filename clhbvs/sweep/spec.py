@@ -19,8 +19,9 @@ Draw kinds: ``uniform`` / ``normal`` (low/high or mean/std; ``size`` for vectors
 (low ≤ x < high), ``choice`` (values), ``theta_relative_error`` (θ + ‖θ‖·e·u with e ~ U(low,
 high) and u a random unit vector: θ̂(0) at a relative error e from the truth).
 
-Each job's id is a content hash of its resolved config, so a restarted sweep skips finished jobs
-and never renumbers.
+A swept estimator option that the job's kind does not have (θ̂(0) drawn for every case, one of
+them the calibrated baseline) is left out of that job. Each job's id is a content hash of its
+resolved config, so a restarted sweep skips finished jobs and never renumbers.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from clhbvs.config_io import (
     read_text,
     resolve_extends,
 )
+from clhbvs.estimators import ESTIMATORS, options_of
 from clhbvs.options import ConfigError
 from clhbvs.streams import stream
 
@@ -136,7 +138,7 @@ def _overrides(v: Any, where: str) -> list[str]:
 class SweepSpec(BaseModel):
     """The sweep file (module docstring). ``base`` is relative to the file."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
     base: str
     name: str = ""
     seed: Any = 0
@@ -218,6 +220,18 @@ def _yaml_value(v: Any) -> str:
     return yaml.safe_dump(v, default_flow_style=True, width=10**6).strip().removesuffix("...")
 
 
+def _foreign_option(data: dict, path: str) -> bool:
+    """Whether ``path`` is an estimator option of another kind than the job's (a draw of θ̂(0)
+    crossed with the calibrated baseline's case, which has none): such a value is not applied."""
+    parts = path.split(".")
+    if len(parts) < 2 or parts[0] != "estimator" or parts[1] == "kind":
+        return False
+    kind = str(data.get("estimator", {}).get("kind", "composite"))
+    if kind not in ESTIMATORS or parts[1] in options_of(kind):
+        return False
+    return any(parts[1] in options_of(k) for k in ESTIMATORS)
+
+
 def _count(spec: SweepSpec) -> float:
     n = spec.random.n if spec.random else 0
     cases = len(spec.cases) if spec.cases else 1
@@ -275,7 +289,8 @@ def _jobs(spec: SweepSpec, path: Path, base: dict, base_name: str, theta_true) -
                 overrides = {**point, **draw}
                 data = case_base
                 for k, v in overrides.items():
-                    data = apply_override(data, f"{k}={_yaml_value(v)}")
+                    if not _foreign_option(data, k):
+                        data = apply_override(data, f"{k}={_yaml_value(v)}")
                 data = {**data, "name": spec.name or base_name}
                 label = f"{path} (job {overrides}{f', case {case}' if case else ''})"
                 cfg = build_config(data, label)

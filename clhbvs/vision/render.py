@@ -127,7 +127,7 @@ def apply_sensor(
         return None
     if sensor.blur_sigma_px == 0 and sensor.gain == 1.0 and sensor.noise_std == 0:
         return jpeg(img, sensor.jpeg_quality)
-    out = img.astype(np.float32)
+    out: np.ndarray = img.astype(np.float32)
     if sensor.blur_sigma_px > 0:
         out = cv2.GaussianBlur(out, (0, 0), sensor.blur_sigma_px)
     if sensor.gain != 1.0:
@@ -145,7 +145,10 @@ def jpeg(img: np.ndarray, quality: int) -> np.ndarray:
     ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
         raise RuntimeError("JPEG encoding failed")
-    return cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+    out = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+    if out is None:
+        raise RuntimeError("JPEG decoding failed")
+    return out
 
 
 def encode_image(img: np.ndarray, fmt: str = "jpeg", quality: int = 80) -> bytes:
