@@ -22,6 +22,7 @@ from clhbvs.estimators import Data, Tick, make_estimator
 from clhbvs.experiment import run_experiment
 from clhbvs.frames import rotvec_to_matrix
 from clhbvs.measurement import HomographyMeasurer, extended_errors
+from clhbvs.physics_floor import step_alone
 from clhbvs.recording.sink import FanOut, Forward, Sink
 from clhbvs.robot import Panda, tag_mount
 from clhbvs.runner import LIVE_FLUSH_S, run_to_dir
@@ -61,20 +62,6 @@ def _cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine()
-
-
-def _physics_only(cfg, setup) -> float:
-    client = pb.connect(pb.DIRECT)
-    try:
-        robot = Panda(client, 1.0 / cfg.physics_hz, setup.world.T_hand_tag, cfg.robot.velocity_gain)
-        robot.reset(np.array(cfg.robot.q0))
-        n = int(round(cfg.duration_s * cfg.camera.fps))
-        t0 = time.perf_counter()
-        for _ in range(n):
-            robot.step(cfg.substeps)
-        return time.perf_counter() - t0
-    finally:
-        pb.disconnect(client)
 
 
 def vision_bench(n: int = 200) -> dict:
@@ -269,7 +256,7 @@ def _repeat(i: int, configs: dict, tmp: str, server, walls, in_sink, plot_walls)
     from clhbvs.report.rundata import load_run
 
     cfg, setup = configs["paper"]
-    walls["physics only"].append(_physics_only(cfg, setup))
+    walls["physics only"].append(step_alone(cfg))
     _timed(walls, "closed loop, no logging", run_experiment, cfg, _NullSink(), setup)
     _logged_runs(i, cfg, setup, tmp, server, walls, in_sink)
     run_dir, _ = _timed(walls, "clhbvs run (set-up, loop, logs, metrics)", _run, cfg, tmp)

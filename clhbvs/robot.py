@@ -1,4 +1,4 @@
-"""The simulated Franka Panda: the only module that imports pybullet.
+"""The Franka Panda in pybullet: the simulated arm, its kinematic twins and IK.
 
 Boundary conventions: pybullet quaternions are (x, y, z, w); ``calculateJacobian`` takes its
 point relative to the link's centre of mass, expressed in the link's inertial frame.
@@ -7,7 +7,13 @@ The tag frame {E} is rigidly attached to ``panda_hand``: ``T_hand_tag``.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import re
+import tempfile
 from collections import deque
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pybullet_data
@@ -22,6 +28,26 @@ FINGER_JOINTS = [9, 10]
 MOVABLE = ARM_JOINTS + FINGER_JOINTS  # pybullet's DoF order for dynamics calls
 HAND_LINK = 8
 FINGER_OPENING_M = 0.02
+
+
+URDF = "franka_panda/panda.urdf"  # in pybullet_data
+
+
+@lru_cache(maxsize=1)
+def panda_urdf() -> str:
+    """pybullet_data's Panda without its visual and collision shapes, the file the simulation
+    loads: nothing collides (there is nothing else, self-collision is off) and the inertia is
+    the file's, so the dynamics and kinematics are the same bits, and it loads in < 1 ms instead
+    of 75–200 ms (the meshes). Written once into the temporary directory, named by its hash."""
+    text = (Path(pybullet_data.getDataPath()) / URDF).read_text(encoding="utf-8")
+    text = re.sub(r"<(visual|collision)>.*?</\1>", "", text, flags=re.S)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    path = Path(tempfile.gettempdir()) / f"clhbvs-panda-{digest}.urdf"
+    if not path.is_file():
+        tmp = path.with_name(f".{path.name}.{os.getpid()}")
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)  # atomic: concurrent workers write the same bytes
+    return str(path)
 
 
 class Panda:
@@ -47,7 +73,7 @@ class Panda:
         pb.setGravity(0, 0, -9.81, physicsClientId=client)
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
         self.body = pb.loadURDF(
-            "franka_panda/panda.urdf",
+            panda_urdf(),
             useFixedBase=True,
             flags=pb.URDF_USE_INERTIA_FROM_FILE,
             physicsClientId=client,
@@ -114,8 +140,10 @@ class Panda:
     def kinematics_at(self, q9: np.ndarray) -> Kinematics:
         """``kinematics`` at configuration q9, for a kinematic model: it moves this body there
         (use a twin in its own client, never the simulated robot)."""
-        for j, qj in zip(MOVABLE, q9.tolist()):
-            pb.resetJointState(self.body, j, qj, 0.0, physicsClientId=self.client)
+        values = [[v] for v in q9.tolist()]
+        pb.resetJointStatesMultiDof(
+            self.body, MOVABLE, values, [[0.0]] * len(values), physicsClientId=self.client
+        )
         return self.kinematics(q9)
 
     def hand_pose(self) -> tuple[np.ndarray, np.ndarray]:

@@ -5,7 +5,9 @@
 base: ../paper-designed.yaml
 name: designed
 seed: 0
-set: ["estimator.d34=truth"]
+# the reference image exact and the path facing the true camera, as the README's tables were
+# measured (configs/sweeps/reference-knowledge.yaml measures what the lab's way costs)
+set: ["estimator.d34=truth", trajectory.reference_image=exact, trajectory.orientation_from=truth]
 cases:
   paper, filtered: []
   ml, four corners: [estimator.kind=ml]

@@ -7,7 +7,9 @@
 base: ../information-designed.yaml
 name: information-methods-designed
 seed: 0
-set: ["estimator.d34=truth"]
+# the reference image exact and the path facing the true camera, as the README's tables were
+# measured (configs/sweeps/reference-knowledge.yaml measures what the lab's way costs)
+set: ["estimator.d34=truth", trajectory.reference_image=exact, trajectory.orientation_from=truth]
 cases:
   paper, raw: [estimator.kind=composite, estimator.regressor_filter_s=0.0]
   paper, filtered: [estimator.kind=composite]

@@ -7,7 +7,9 @@
 base: ../paper.yaml
 name: information-methods
 seed: 0
-set: ["estimator.d34=truth"]
+# the reference image exact and the path facing the true camera, as the README's tables were
+# measured (configs/sweeps/reference-knowledge.yaml measures what the lab's way costs)
+set: ["estimator.d34=truth", trajectory.reference_image=exact, trajectory.orientation_from=truth]
 cases:
   paper, raw: [estimator.regressor_filter_s=0.0]
   paper, filtered: []

@@ -4,6 +4,9 @@
 #   clhbvs sweep configs/sweeps/information.yaml --workers 2
 base: ../information.yaml
 name: information
+# the reference image exact and the path facing the true camera, as the README's tables were
+# measured (configs/sweeps/reference-knowledge.yaml measures what the lab's way costs)
+set: [trajectory.reference_image=exact, trajectory.orientation_from=truth]
 seed: 0
 grid:
   camera.pixel_noise_std_px: [0.0, 0.25, 0.5, 1.0, 2.0]

@@ -4,6 +4,9 @@
 #   clhbvs sweep configs/sweeps/lab-effects.yaml --workers 2
 base: ../lab.yaml
 name: lab-effects
+# the reference image exact and the path facing the true camera, as the README's tables were
+# measured (configs/sweeps/reference-knowledge.yaml measures what the lab's way costs)
+set: [trajectory.reference_image=exact, trajectory.orientation_from=truth]
 cases:
   ideal: [trajectory.desired_through=truth, camera.latency_s=0.0, "camera.distortion=[0, 0, 0, 0, 0]",
           calibration.focal_error_rel=0.0, calibration.principal_point_error_px=0.0,

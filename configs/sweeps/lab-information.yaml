@@ -5,6 +5,9 @@
 #   clhbvs sweep configs/sweeps/lab-information.yaml --workers 2
 base: ../lab.yaml
 name: lab-information
+# the reference image exact and the path facing the true camera, as the README's tables were
+# measured (configs/sweeps/reference-knowledge.yaml measures what the lab's way costs)
+set: [trajectory.reference_image=exact, trajectory.orientation_from=truth]
 grid:
   estimator.kind: [composite, ml, fixed]
   camera.pixel_noise_std_px: [0.2, 0.5, 1.0, 2.0]

@@ -4,7 +4,9 @@
 #   clhbvs sweep configs/sweeps/lab-rendered.yaml --workers 2
 base: ../lab.yaml
 name: lab-rendered
-set: [camera.model=rendered, camera.sensor.jpeg_quality=80, camera.log_images_every=0]
+# the reference image exact and the path facing the true camera, as the README's tables were
+# measured (configs/sweeps/reference-knowledge.yaml measures what the lab's way costs)
+set: [camera.model=rendered, camera.sensor.jpeg_quality=80, camera.log_images_every=0, trajectory.reference_image=exact, trajectory.orientation_from=truth]
 grid:
   estimator.kind: [composite, fixed]
   seed: [0, 1, 2, 3, 4]

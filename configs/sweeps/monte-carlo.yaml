@@ -6,7 +6,9 @@ name: monte-carlo
 seed: 0
 # the d34 scale effect and the desired features' calibration error are studied elsewhere:
 # measure learning itself (as when the README's table was made, before issue 13)
-set: ["estimator.d34=truth", "trajectory.desired_through=truth"]
+# the reference image exact and the path facing the true camera, as the README's tables were
+# measured (configs/sweeps/reference-knowledge.yaml measures what the lab's way costs)
+set: ["estimator.d34=truth", "trajectory.desired_through=truth", trajectory.reference_image=exact, trajectory.orientation_from=truth]
 grid:
   camera.pixel_noise_std_px: [0.0, 0.5, 1.0]
 random:

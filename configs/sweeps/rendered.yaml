@@ -3,7 +3,9 @@
 #   clhbvs sweep configs/sweeps/rendered.yaml --workers 2
 base: ../paper.yaml
 name: rendered
-set: [camera.log_images_every=0]
+# the reference image exact and the path facing the true camera, as the README's tables were
+# measured (configs/sweeps/reference-knowledge.yaml measures what the lab's way costs)
+set: [camera.log_images_every=0, trajectory.reference_image=exact, trajectory.orientation_from=truth]
 cases:
   ideal, 0.2 px noise: []
   rendered, 2 grey levels: [camera.model=rendered]
