@@ -1,11 +1,13 @@
 """Short closed-loop runs through the CLI: run directory, log, metrics, determinism."""
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 import yaml
-from conftest import tiny_dict
+from conftest import ROOT, tiny_dict
 from typer.testing import CliRunner
 
 from clhbvs.cli import app
@@ -129,3 +131,22 @@ def test_validate_and_metrics_commands(tiny_config_file, tiny_run, tmp_path):
     assert res.exit_code == 2 and "duration_s" in res.output
     res = runner.invoke(app, ["metrics", str(tmp_path)])
     assert res.exit_code == 2 and "not a run directory" in res.output
+
+
+@pytest.mark.parametrize(
+    "args", [["--help"], ["validate", "configs/paper.yaml"], ["config", "schema"]]
+)
+def test_commands_that_do_not_simulate_load_no_simulator(args):
+    """`clhbvs --help`, `validate` and `config schema` load neither pybullet nor OpenCV, SciPy,
+    matplotlib or Rerun (they start in a fraction of a second)."""
+    code = (
+        "import sys\nfrom clhbvs.cli import app\nsys.argv = ['clhbvs', *sys.argv[1:]]\n"
+        "try:\n    app()\nexcept SystemExit:\n    pass\n"
+        "heavy = ('pybullet', 'cv2', 'scipy', 'matplotlib', 'rerun')\n"
+        "print('LOADED', sorted(m for m in sys.modules if m.split('.')[0] in heavy))\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().splitlines()[-1] == "LOADED []", res.stdout[-500:]

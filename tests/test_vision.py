@@ -272,3 +272,27 @@ def test_calibrate_command_is_the_procedure_of_the_lab(tmp_path, monkeypatch):
     assert res.exit_code == 0, res.output
     S = build_setup(build_config(d, "x"))
     assert np.array_equal(load_calibration(out), S.lab.D_ref)
+
+
+def test_the_calibration_cache_key_follows_the_code(tmp_path, monkeypatch):
+    """The cache key hashes the source of every module the procedure runs: a change of one of
+    them (here the solver) is a new key, a change of a module it does not run is not."""
+    import shutil
+
+    import clhbvs.calibration.cache as cache
+
+    pkg = tmp_path / "clhbvs"
+    shutil.copytree(cache.PACKAGE, pkg)
+    monkeypatch.setattr(cache, "PACKAGE", pkg)
+    cache.code_digest.cache_clear()
+    try:
+        before = cache.code_digest()
+        (pkg / "report" / "table1.py").write_text("# not run by the procedure\n")
+        cache.code_digest.cache_clear()
+        assert cache.code_digest() == before
+        solve = pkg / "calibration" / "solve.py"
+        solve.write_text(solve.read_text() + "\n# a change\n")
+        cache.code_digest.cache_clear()
+        assert cache.code_digest() != before
+    finally:
+        cache.code_digest.cache_clear()
