@@ -111,3 +111,14 @@ def theta_crlb_rel(
     C = theta_covariance_bound(F, D, data)
     theta = np.asarray(D, float).reshape(-1)[:11]
     return float(np.sqrt(np.trace(C)) / np.linalg.norm(theta))
+
+
+def d34_crlb(
+    K: np.ndarray, D: np.ndarray, P_base: np.ndarray, sigma_px: float, data: DataModel
+) -> float | None:
+    """The Cramér–Rao bound on the standard deviation of d34 (= t_z, m) for an estimator that
+    estimates it (rigid model, d34 not given); None for one that is given it."""
+    if data.model != "rigid" or data.d34_given:
+        return None
+    F = fisher_information(K, D, P_base, sigma_px, "rigid")
+    return float(np.sqrt(np.linalg.inv(F)[5, 5]))

@@ -17,7 +17,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from clhbvs.camera import undistort
-from clhbvs.options import NonNegFloat, Options
+from clhbvs.options import NonNegFloat, Options, StrictBool
 from clhbvs.rundir import file_digest
 from clhbvs.trajectory import TagTrajectory
 
@@ -69,6 +69,12 @@ class CalibrationConfig(Options):
     )
     method: Literal["shah", "li"] = Field(
         "shah", description="procedure: OpenCV's robot-world/hand-eye method (shah or li)"
+    )
+    undistort: StrictBool = Field(
+        True,
+        description="procedure: undistort the detected corners with the lab's lens estimate "
+        "before PnP and the refinement; false: the raw pixels as a pinhole's (biased where the "
+        "lens is not negligible)",
     )
     joint_noise_std_deg: NonNegFloat = Field(
         0.0,

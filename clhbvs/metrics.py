@@ -15,7 +15,7 @@ import numpy as np
 
 from clhbvs.camera import D_from_theta
 from clhbvs.estimators import data_model
-from clhbvs.information import PAPER_DATA, DataModel, theta_crlb_rel
+from clhbvs.information import PAPER_DATA, DataModel, d34_crlb, theta_crlb_rel
 from clhbvs.recording import topics
 
 STEADY_FROM_S = 30.0  # start of the steady window when Ψ_e never froze
@@ -101,29 +101,43 @@ def _bound(tick: dict, gt: dict, used: np.ndarray, K: np.ndarray, data: DataMode
         return {}
     noise = (tick["p"] - gt["p_true"])[used][:, : 2 * n_pts]
     sigma = float(np.sqrt(np.mean(noise**2)))
-    out = {"pixel_noise_std_measured": sigma}
+    out: dict[str, float | None] = {"pixel_noise_std_measured": sigma}
     if sigma <= 0.0:  # noise-free: no bound to speak of
         return out
     D = D_from_theta(gt["theta"][-1], float(gt["d34"][-1]))
     out["crlb"] = theta_crlb_rel(K, D, P[used].reshape(-1, 3), sigma, data)
+    out["d34_crlb"] = d34_crlb(K, D, P[used].reshape(-1, 3), sigma, data)
     return out
 
 
 def information_metrics(
-    tick: dict, gt: dict, visible, t_frozen: float | None, K, data: DataModel, rel_final: float
+    tick: dict,
+    gt: dict,
+    visible,
+    t_frozen: float | None,
+    K,
+    data: DataModel,
+    rel_final: float,
+    d34_error: float | None,
 ) -> dict:
     """theta_crlb_rel (the estimator's own data), theta_crlb_rel_paper_data (the paper's: Q_e
-    inside the learning window, d34 given) and theta_efficiency = final ‖θ̃‖/‖θ‖ over the first."""
+    inside the learning window, d34 given), theta_error_over_bound = this run's final ‖θ̃‖/‖θ‖
+    over the first (one draw of a ratio whose RMS over runs is the efficiency, ≥ 1 for an
+    unbiased estimator), and d34's bound (m) and error over it for a kind that estimates d34."""
     t = tick["t"]
     learning = visible & (t < (np.inf if t_frozen is None else t_frozen - 1e-9))
     own = _bound(tick, gt, learning if data.window == "learning" else visible, K, data)
     paper = own if data == PAPER_DATA else _bound(tick, gt, learning, K, PAPER_DATA)
-    crlb = own.get("crlb")
+    crlb, d34_bound = own.get("crlb"), own.get("d34_crlb")
     return {
         "pixel_noise_std_measured": own.get("pixel_noise_std_measured"),
         "theta_crlb_rel": crlb,
         "theta_crlb_rel_paper_data": paper.get("crlb"),
-        "theta_efficiency": float(rel_final / crlb) if crlb else None,
+        "theta_error_over_bound": float(rel_final / crlb) if crlb else None,
+        "d34_crlb_m": d34_bound,
+        "d34_error_over_bound": float(abs(d34_error) / d34_bound)
+        if d34_bound and d34_error is not None
+        else None,
     }
 
 
@@ -162,6 +176,20 @@ def _prediction_errors(tick: dict, t_frozen: float) -> dict:
     }
 
 
+def _d_errors(tick: dict, gt: dict) -> dict:
+    """The errors θ leaves out: d34's (m, signed: d̂34 − d34) and ‖D̂ − D‖/‖D‖ over all 12
+    entries of D = [θ; d34]."""
+    if "d34_hat" not in tick:  # logs made before d34_hat was logged
+        return {}
+    d34_hat, d34 = float(tick["d34_hat"][-1]), float(gt["d34"][-1])
+    D_hat = np.append(tick["theta_hat"][-1], d34_hat)
+    D = np.append(gt["theta"][-1], d34)
+    return {
+        "d34_error_final_m": d34_hat - d34,
+        "D_rel_error_final": float(np.linalg.norm(D_hat - D) / np.linalg.norm(D)),
+    }
+
+
 def compute_metrics(
     log: dict[str, dict[str, np.ndarray]],
     theta_ref: np.ndarray | None = None,
@@ -169,7 +197,8 @@ def compute_metrics(
 ) -> dict:
     """Every metric of metrics.json from a decoded log; ``theta_ref`` (θ̂_r of D̂_r) adds the
     paper's ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (Table I's last row); ``bound`` = (K̂, the estimator's data) adds
-    the Cramér–Rao bound and the efficiency."""
+    the Cramér–Rao bounds of θ and d34 and this run's errors over them. ``theta_rel_error_*``
+    leaves d34 out: ``d34_error_final_m`` and ``D_rel_error_final`` (all 12 entries) say it."""
     tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
     n = min(len(tick["t"]), len(gt["t"]))  # a cut log may end between a tick's messages
     tick, gt = {k: v[:n] for k, v in tick.items()}, {k: v[:n] for k, v in gt.items()}
@@ -204,6 +233,7 @@ def compute_metrics(
         **_scale_fit(tick["theta_hat"][-1], theta[-1]),
         "d34_true": float(gt["d34"][-1]),
         "d34_final": float(tick["d34_hat"][-1]) if "d34_hat" in tick else None,
+        **_d_errors(tick, gt),
         "theta_convergence_time_s": convergence_time(t, rel),
         "pixel_error_rms_steady": steady_stat(pix_err, lambda x: np.sqrt(np.mean(x**2))),
         "pixel_error_max_steady": steady_stat(pix_err, np.max),
@@ -219,7 +249,13 @@ def compute_metrics(
             {}
             if bound is None
             else information_metrics(
-                tick, gt, visible, float(t[frozen[0]]) if len(frozen) else None, *bound, rel[-1]
+                tick,
+                gt,
+                visible,
+                float(t[frozen[0]]) if len(frozen) else None,
+                *bound,
+                rel[-1],
+                _d_errors(tick, gt).get("d34_error_final_m"),
             )
         ),
         "target_lost_time_s": float(np.sum(~visible) * (t[1] - t[0])) if len(t) > 1 else 0.0,

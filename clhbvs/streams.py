@@ -24,6 +24,7 @@ STREAMS: dict[str, int | str | None] = {
     "calibration_procedure": 31337,  # the procedure's poses, images, readings (calibration.seed)
     "reference_image": NAMED,  # the noise of the measured reference image
     "sweep_draws": None,  # a sweep file's random draws (the sweep's seed)
+    "bootstrap": NAMED,  # the reports' bootstrap resamples (seed 0: the same report each time)
 }
 
 

@@ -135,17 +135,26 @@ def test_information_metrics_of_a_log(rng):
     }
     visible = np.ones(n, bool)
     visible[10] = False
-    m = information_metrics(tick, gt, visible, 2.0, K, PAPER_DATA, 0.01)
+    m = information_metrics(tick, gt, visible, 2.0, K, PAPER_DATA, 0.01, 0.002)
     used = visible & (t < 2.0 - 1e-9)
     assert m["pixel_noise_std_measured"] == pytest.approx(np.sqrt(np.mean(noise[used][:, :2] ** 2)))
     expect = theta_crlb_rel(K, D, corners[used][:, :3], m["pixel_noise_std_measured"], PAPER_DATA)
     assert m["theta_crlb_rel"] == pytest.approx(expect, rel=1e-12)
     assert m["theta_crlb_rel_paper_data"] == m["theta_crlb_rel"]
-    assert m["theta_efficiency"] == pytest.approx(0.01 / expect)
+    assert m["theta_error_over_bound"] == pytest.approx(0.01 / expect)
+    assert m["d34_crlb_m"] is None and m["d34_error_over_bound"] is None  # d34 given
     tag_all = DataModel("tag", "all", "rigid", False)
-    m2 = information_metrics(tick, gt, visible, 2.0, K, tag_all, 0.01)
+    m2 = information_metrics(tick, gt, visible, 2.0, K, tag_all, 0.01, 0.002)
     assert m2["theta_crlb_rel_paper_data"] == pytest.approx(expect, rel=1e-12)
     assert m2["theta_crlb_rel"] < expect / 10  # four corners, every tick, six parameters
+    # d34's bound, independently: the Fisher information of (w, t) from finite differences of
+    # the projection of every corner the kind used, inverted, its t_z entry
+    P = corners[visible].reshape(-1, 3)
+    J = numeric_jacobian(lambda phi: project(K, rigid_D(phi), P)[0].ravel(), np.zeros(6))
+    s = m2["pixel_noise_std_measured"]
+    expect_d34 = np.sqrt(np.linalg.inv(J.T @ J / s**2)[5, 5])
+    assert m2["d34_crlb_m"] == pytest.approx(expect_d34, rel=1e-4)
+    assert m2["d34_error_over_bound"] == pytest.approx(0.002 / expect_d34, rel=1e-4)
 
 
 def test_camera_from_tag_recovers_the_pose_from_any_pixel_layout(rng):
@@ -161,3 +170,20 @@ def test_camera_from_tag_recovers_the_pose_from_any_pixel_layout(rng):
     for p in (pix, strided):
         cands = camera_from_tag(K, p, corners)
         assert min(np.abs(c - D).max() for c in cands) < 1e-8
+
+
+def test_efficiency_is_the_rms_over_runs(rng):
+    """Draws of an efficient unbiased estimator whose covariance is dominated by two directions:
+    the per-run ratios' median is well below 1, their RMS over runs is 1 (its bootstrap interval
+    covers it); a biased estimator's RMS is above 1."""
+    from clhbvs.report.efficiency import rms_over_runs
+
+    sd = np.r_[1.0, 0.8, np.full(9, 0.05)]  # two directions carry 98 % of tr C
+    draws = rng.normal(0, sd, (400, 11))
+    ratios = np.linalg.norm(draws, axis=1) / np.sqrt(np.sum(sd**2))
+    rms, lo, hi = rms_over_runs(list(ratios))
+    assert np.median(ratios) < 0.9 and lo < 1.0 < hi and abs(rms - 1) < 0.08
+    biased = np.linalg.norm(draws + 0.8, axis=1) / np.sqrt(np.sum(sd**2))
+    assert rms_over_runs(list(biased))[1] > 1.5
+    assert rms_over_runs([1.0]) is None and rms_over_runs([None, 2.0]) is None
+    assert rms_over_runs(list(ratios)) == (rms, lo, hi)  # seeded: the same report each time

@@ -229,7 +229,8 @@ def test_summary_joint_cells_and_tracking_medians(tmp_path):
     )
     write_summary(summ, tmp_path / "s.md")
     text = (tmp_path / "s.md").read_text()
-    cell = '| "fixed" · "reference" | — | — | — | 0.4 [0.35, 0.45]'  # no CRLB, efficiency, θ_r
+    # no d34 or D error, CRLB, ratio to it, θ_r in these rows
+    cell = '| "fixed" · "reference" | — | — | — | — | — | 0.4 [0.35, 0.45]'
     assert "| estimator.kind × trajectory.desired_through " + cell in text
     assert "| — | 14 [13, 15] |" in text  # |z − z_d| median 14 mm [13, 15] for the reference cells
 
@@ -265,4 +266,34 @@ def test_every_shipped_sweep_loads(path):
     n = spec.random.n if spec.random else 1
     assert jobs and len(jobs) <= (len(spec.cases) if spec.cases else 1) * max(1, n) * int(
         np.prod([len(v) for v in spec.grid.values()])
+    )
+
+
+def test_the_summary_reports_the_efficiency_over_runs(tmp_path):
+    """The efficiency of a group is the RMS of its runs' error-over-bound ratios with a bootstrap
+    interval, not the median of the ratios."""
+    from clhbvs.report.efficiency import rms_over_runs
+    from clhbvs.report.sweep_report import summary, write_summary
+
+    ratios = [0.5, 0.7, 0.9, 1.1, 2.5]
+    rows = [
+        {
+            "seed": i,
+            "status": "completed",
+            "success": True,
+            "theta_rel_error_final": 0.001,
+            "theta_convergence_time_s": 10.0,
+            "theta_error_over_bound": r,
+        }
+        for i, r in enumerate(ratios)
+    ]
+    summ = summary(rows, ["seed"])
+    allrows = summary(rows, [])
+    rms, lo, hi = allrows[0]["efficiency"]["theta_error_over_bound"]
+    assert rms == pytest.approx(np.sqrt(np.mean(np.square(ratios)))) and lo < rms < hi
+    assert rms > np.median(ratios)
+    assert (rms, lo, hi) == rms_over_runs(ratios)
+    write_summary(allrows + summ, tmp_path / "s.md")
+    assert (
+        f"| (all) | all | {rms:.3g} [{lo:.3g}, {hi:.3g}] | — |" in (tmp_path / "s.md").read_text()
     )

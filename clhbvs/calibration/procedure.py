@@ -31,7 +31,7 @@ POSE_TILT_DEG = 30.0  # each axis, about the tag turned squarely towards the cam
 def collect(
     cfg: ExperimentConfig,
     world: World,
-    K_hat: np.ndarray,
+    intr: Intrinsics,
     n_poses: int,
     rng: np.random.Generator,
     max_tries: int = 400,
@@ -63,7 +63,7 @@ def collect(
             pixels = camera.observe(p_tag, R_base_tag).observation.pixels
             if pixels is None:
                 continue
-            A = tag_pose(K_hat, size, pixels)
+            A = tag_pose(intr, size, pixels)
             if A is None:
                 continue
             if sigma_q > 0 or offset.any():  # the robot is at q; it reports q + offset + noise
@@ -95,8 +95,10 @@ def calibrate(
     random stream of ``calibration.seed``), solved from the lab's K̂ and nominal tag P_tag."""
     cal = cfg.calibration
     rng = stream("calibration_procedure", cal.seed)
-    obs = collect(cfg, world, intrinsics.K, n_poses or cal.poses, rng)
-    return solve(intrinsics.K, P_tag, obs, method or cal.method)
+    # the lens as the lab models it, or (undistort: false) none: the raw pixels as a pinhole's
+    intr = intrinsics if cal.undistort else Intrinsics(intrinsics.K, (0.0,) * 5)
+    obs = collect(cfg, world, intr, n_poses or cal.poses, rng)
+    return solve(intr, P_tag, obs, method or cal.method)
 
 
 def write_calibration(path, result: CalibrationResult, cfg: ExperimentConfig, truth: dict) -> None:

@@ -1,8 +1,9 @@
-"""The calibration solver: from what the lab knows (K̂, the tag's nominal size) and what it
-observed (the tag's corners in each image, the hand pose its kinematic model computes from each
-joint reading) to D̂_r — the tag's pose by PnP (IPPE_SQUARE), OpenCV's robot-world/hand-eye
-solution, then a bundle adjustment of both unknown transforms on the corner reprojection error
-(what ViSP's calibration does after its closed-form start).
+"""The calibration solver: from what the lab knows (K̂ and its lens estimate, the tag's nominal
+size) and what it observed (the tag's corners in each image, the hand pose its kinematic model
+computes from each joint reading) to D̂_r — the corners undistorted with the lab's lens
+estimate, the tag's pose by PnP (IPPE_SQUARE), OpenCV's robot-world/hand-eye solution, then a
+bundle adjustment of both unknown transforms on the corner reprojection error (what ViSP's
+calibration does after its closed-form start).
 
 With the tag on the hand and the camera fixed: T_cam_tag,i = T_cam_base · T_base_hand,i ·
 T_hand_tag, i.e. OpenCV's A_i X = Z B_i with A_i = T_cam_tag,i ("world2cam"), B_i =
@@ -17,6 +18,7 @@ import numpy as np
 
 from clhbvs.camera import camera_centre, project
 from clhbvs.frames import matrix_to_rotvec, rotvec_to_matrix
+from clhbvs.lab import Intrinsics
 
 # calibration.method → OpenCV's robot-world/hand-eye method (OpenCV is imported when solving)
 METHODS = {"shah": "CALIB_ROBOT_WORLD_HAND_EYE_SHAH", "li": "CALIB_ROBOT_WORLD_HAND_EYE_LI"}
@@ -63,14 +65,14 @@ def _object_points(size: float) -> np.ndarray:
     return np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], float)
 
 
-def tag_pose(K: np.ndarray, size: float, pixels: np.ndarray):
-    """(R_cam_tag, t_cam_tag) of the tag frame (origin Q_1) from its four corners' pixels, or
-    None when PnP fails."""
+def tag_pose(intr: Intrinsics, size: float, pixels: np.ndarray):
+    """(R_cam_tag, t_cam_tag) of the tag frame (origin Q_1) from its four corners' raw pixels
+    (undistorted with the lab's lens estimate), or None when PnP fails."""
     import cv2
 
-    corners = pixels[[3, 2, 1, 0]]  # Q4, Q3, Q2, Q1 = TL, TR, BR, BL
+    corners = intr.to_controller(pixels)[[3, 2, 1, 0]]  # Q4, Q3, Q2, Q1 = TL, TR, BR, BL
     ok, rvec, tvec = cv2.solvePnP(
-        _object_points(size), corners, K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
+        _object_points(size), corners, intr.K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
     )
     if not ok:
         return None
@@ -79,9 +81,13 @@ def tag_pose(K: np.ndarray, size: float, pixels: np.ndarray):
     return R_ct, tvec.reshape(3) + R_ct @ np.array([-size / 2, -size / 2, 0.0])
 
 
-def solve(K: np.ndarray, P_tag: np.ndarray, obs: Observations, method: str) -> CalibrationResult:
-    """D̂_r and T̂_hand_tag from the observations (≥ 3 poses), K̂ and the nominal tag points."""
+def solve(intr: Intrinsics, P_tag: np.ndarray, obs: Observations, method: str) -> CalibrationResult:
+    """D̂_r and T̂_hand_tag from the observations (≥ 3 poses), K̂ with its lens estimate and the
+    nominal tag points."""
     import cv2
+
+    K = intr.K
+    pixels = [intr.to_controller(p) for p in obs.pixels]
 
     if len(obs) < 3:
         raise RuntimeError(f"only {len(obs)} usable calibration poses (need ≥ 3)")
@@ -96,18 +102,18 @@ def solve(K: np.ndarray, P_tag: np.ndarray, obs: Observations, method: str) -> C
     T_tag_hand = np.eye(4)
     T_tag_hand[:3, :3], T_tag_hand[:3, 3] = R_tag_hand, t_tag_hand.reshape(3)
     T_hand_tag = np.linalg.inv(T_tag_hand)
-    D, T_hand_tag = _refine(K, P_tag, obs, D, T_hand_tag)
+    D, T_hand_tag = _refine(K, P_tag, obs, pixels, D, T_hand_tag)
     residuals = [
         float(np.sqrt(np.mean(r.reshape(-1, 2) ** 2)))
-        for r in _reprojection(K, P_tag, obs, D, T_hand_tag)
+        for r in _reprojection(K, P_tag, obs, pixels, D, T_hand_tag)
     ]
     how = f"opencv-robot-world-hand-eye-{method}+reprojection-refinement"
     return CalibrationResult(D, T_hand_tag, residuals, len(obs), how)
 
 
-def _reprojection(K, P_tag, obs: Observations, D, T_hand_tag) -> list[np.ndarray]:
+def _reprojection(K, P_tag, obs: Observations, pixels, D, T_hand_tag) -> list[np.ndarray]:
     out = []
-    for Rb, tb, pix in zip(obs.B_R, obs.B_t, obs.pixels):
+    for Rb, tb, pix in zip(obs.B_R, obs.B_t, pixels):
         R_bt = Rb @ T_hand_tag[:3, :3]
         p_bt = Rb @ T_hand_tag[:3, 3] + tb
         pred, _ = project(K, D, p_bt + P_tag @ R_bt.T)
@@ -115,7 +121,7 @@ def _reprojection(K, P_tag, obs: Observations, D, T_hand_tag) -> list[np.ndarray
     return out
 
 
-def _refine(K, P_tag, obs: Observations, D0, T0):
+def _refine(K, P_tag, obs: Observations, pixels, D0, T0):
     """Bundle adjustment of both unknown transforms on the corner reprojection error,
     Levenberg–Marquardt."""
     from scipy.optimize import least_squares
@@ -130,6 +136,8 @@ def _refine(K, P_tag, obs: Observations, D0, T0):
         [matrix_to_rotvec(D0[:, :3]), D0[:, 3], matrix_to_rotvec(T0[:3, :3]), T0[:3, 3]]
     )
     sol = least_squares(
-        lambda x: np.concatenate(_reprojection(K, P_tag, obs, *unpack(x))), x0, method="lm"
+        lambda x: np.concatenate(_reprojection(K, P_tag, obs, pixels, *unpack(x))),
+        x0,
+        method="lm",
     )
     return unpack(sol.x)

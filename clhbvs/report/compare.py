@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from clhbvs.report.efficiency import format_rms, rms_over_runs
 from clhbvs.report.figures import STYLE, mark_subtasks, plt, save_figure
 from clhbvs.report.rundata import RunData, RunDirError
 
@@ -26,6 +27,9 @@ TABLE_COLUMNS = [
     ("depth_tracking_error_max_steady_m", "max |z − z_d| (m)"),
     ("depth_estimation_error_max_steady_m", "max |ẑ − z| (m)"),
     ("theta_rel_error_final", "final ‖θ̃‖/‖θ‖"),
+    ("d34_error_final_m", "final d̂34 − d34 (m)"),
+    ("D_rel_error_final", "final ‖D̂ − D‖/‖D‖"),
+    ("theta_error_over_bound", "‖θ̃‖/‖θ‖ ÷ CRLB (this run)"),
     ("theta_rel_error_vs_reference_final", "final ‖θ̂ − θ̂_r‖/‖θ̂_r‖"),
     ("theta_convergence_time_s", "θ convergence (< 1 %) (s)"),
     ("eps_p_mean_after_te", "mean ‖ε_p‖ after T_e"),
@@ -76,6 +80,23 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def _efficiency_table(rows: list[dict]) -> list[str]:
+    """Per method with two runs or more: the efficiency, the RMS over its runs of the error over
+    the bound (≥ 1 for an unbiased estimator) with its 95 % interval."""
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    lines = []
+    for m in methods:
+        sel = [r for r in rows if r["method"] == m]
+        theta = rms_over_runs([r.get("theta_error_over_bound") for r in sel])
+        d34 = rms_over_runs([r.get("d34_error_over_bound") for r in sel])
+        if theta or d34:
+            lines.append(f"| {m} | {len(sel)} | {format_rms(theta)} | {format_rms(d34)} |")
+    if not lines:
+        return []
+    head = "| method | runs | θ efficiency, RMS over runs [95 % CI] | d34 efficiency, the same |"
+    return ["", head, "|---|---|---|---|", *lines]
+
+
 def write_table(rows: list[dict], out: Path) -> list[Path]:
     md = [
         "| " + " | ".join(h.replace("|", "\\|") for _, h in TABLE_COLUMNS) + " |",
@@ -83,6 +104,7 @@ def write_table(rows: list[dict], out: Path) -> list[Path]:
     ]
     for r in rows:
         md.append("| " + " | ".join(_fmt(r.get(k)) for k, _ in TABLE_COLUMNS) + " |")
+    md += _efficiency_table(rows)
     (out / "compare.md").write_text("\n".join(md) + "\n")
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

@@ -11,12 +11,15 @@ import numpy as np
 
 from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import read_log
+from clhbvs.report.efficiency import format_rms, rms_over_runs
 
 SUCCESS_REL_ERROR = 0.01  # a job succeeds when ‖θ̃‖/‖θ‖ < 1 % at the end
 # tracking metrics summarised per group as median [IQR] (name in metrics.json → column title)
 TRACKING = {
+    "d34_error_final_m": "final d̂34 − d34 (mm)",
+    "D_rel_error_final": "final ‖D̂ − D‖/‖D‖, d34 included (%)",
     "theta_crlb_rel": "CRLB √tr/‖θ‖ (%)",
-    "theta_efficiency": "efficiency (‖θ̃‖/‖θ‖ ÷ CRLB)",
+    "theta_error_over_bound": "one run's ‖θ̃‖/‖θ‖ ÷ CRLB",
     "theta_rel_error_vs_reference_final": "final ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (%)",
     "pixel_error_rms_steady": "pixel RMS (px)",
     "pixel_error_true_rms_steady": "true pixel RMS (px)",
@@ -27,13 +30,20 @@ TRACKING = {
     "base_path_error_max_steady_m": "max ‖x − x_d‖ in {B} (mm)",
 }
 MILLI = {k for k in TRACKING if k.endswith("_m")}  # shown in mm
-PERCENT = {"theta_rel_error_vs_reference_final", "theta_crlb_rel"}  # shown in %
+PERCENT = {"theta_rel_error_vs_reference_final", "theta_crlb_rel", "D_rel_error_final"}  # in %
+# efficiency over the runs of a group: RMS of the runs' error-over-bound ratios [95 % CI]
+EFFICIENCY = {
+    "theta_error_over_bound": "θ efficiency, RMS over runs [95 % CI]",
+    "d34_error_over_bound": "d34 efficiency, RMS over runs [95 % CI]",
+}
 METRIC_COLUMNS = [
     "status",
     "theta_rel_error_initial",
     "theta_rel_error_final",
     "theta_convergence_time_s",
     *TRACKING,
+    "d34_crlb_m",
+    "d34_error_over_bound",
     "psi_min_eig_frozen",
 ]
 
@@ -120,6 +130,7 @@ def _group(axis: str, value: str, sel: list[dict]) -> dict:
         "convergence_time_iqr_s": (c25, c75),
         "converged": sum(r["theta_convergence_time_s"] is not None for r in done),
         "tracking": {k: _q([r.get(k) for r in done]) for k in TRACKING},  # (q25, q50, q75)
+        "efficiency": {k: rms_over_runs([r.get(k) for r in done]) for k in EFFICIENCY},
     }
 
 
@@ -165,6 +176,12 @@ def write_summary(summ: list[dict], path: Path) -> None:
         for k, (a, m, b) in (s.get("tracking") or {}).items():
             f = 1e3 if k in MILLI else 100.0 if k in PERCENT else 1.0
             cells.append("—" if np.isnan(m) else f"{f * m:.3g} [{f * a:.3g}, {f * b:.3g}]")
+        lines.append(f"| {s['axis']} | {s['value']} | " + " | ".join(cells) + " |")
+    lines += ["", "| axis | value | " + " | ".join(EFFICIENCY.values()) + " |"]
+    lines.append("|---|---|" + "---|" * len(EFFICIENCY))
+    for s in summ:
+        eff = s.get("efficiency") or {}
+        cells = [format_rms(eff.get(k)) for k in EFFICIENCY]
         lines.append(f"| {s['axis']} | {s['value']} | " + " | ".join(cells) + " |")
     path.write_text("\n".join(lines) + "\n")
 
