@@ -22,6 +22,21 @@ class TagConfig(Options):
     center_in_hand_m: Annotated[list[HandFloat], Field(min_length=3, max_length=3)] = Field(
         [0.07, 0.0, 0.06], description="plate centre in the hand frame (m)"
     )
+    size_error_std_m: NonNegFloat = Field(
+        0.0,
+        description="the tag as made: its true side differs from size_m by a draw of this std "
+        "per run (m); the lab knows size_m",
+    )
+    mount_error_std_m: NonNegFloat = Field(
+        0.0,
+        description="the tag as mounted: its centre off center_in_hand_m by a draw of this std "
+        "per axis, per run (m)",
+    )
+    mount_error_std_deg: NonNegFloat = Field(
+        0.0,
+        description="the tag as mounted: turned about its centre by a rotation vector drawn with "
+        "this std per axis, per run (°)",
+    )
 
 
 @dataclass(frozen=True)
@@ -67,4 +82,16 @@ class RobotConfig(Options):
         0.0,
         description="the arm as built: fixed joint zero offsets of the reading, drawn per run "
         "(rad); a kinematic calibration error",
+    )
+    joint_velocity: Literal["simulator", "differenced"] = Field(
+        "simulator",
+        description="the q̇ the controller reads: the simulator's; differenced: (q_read(t) − "
+        "q_read(t − T)) / T over the control period T = 1 / camera.fps, what a controller "
+        "computes from its readings (it lags by T / 2 and carries √2 σ_q / T of noise)",
+    )
+    link_error_std_m: NonNegFloat = Field(
+        0.0,
+        description="the arm as built: every joint origin from the base to the hand off its "
+        "URDF position by a draw of this std per axis, per run (m); the controller's model is "
+        "the URDF",
     )

@@ -86,6 +86,14 @@ class ExperimentConfig(Options):
                 f"physics_hz: {round(ratio)} physics steps per camera frame (physics_hz / "
                 f"camera.fps) is more than {MAX_STEPS_PER_TICK} (the paper's: 33)"
             )
+        c = self.camera
+        lead = max(c.clock_offset_s, c.clock_offset_s + 1e-6 * c.clock_drift_ppm * self.duration_s)
+        if lead > c.latency_s + 1e-12:
+            raise ValueError(
+                f"camera.clock_offset_s: an image stamped {lead:g} s late (clock_offset_s + "
+                f"clock_drift_ppm × 1e-6 × duration_s) would be paired with a joint state after "
+                f"the tick's: set camera.latency_s ≥ {lead:g}"
+            )
         ticks, fps = self.duration_s * self.camera.fps, self.camera.fps
         if ticks > MAX_TICKS:
             raise ValueError(

@@ -84,7 +84,13 @@ class ClosedLoop:
         self.n_ticks = int(round(cfg.duration_s * cfg.camera.fps)) + 1
         self.agent = make_agent(cfg, setup, self.n_ticks)
         self.plant = Plant(
-            setup.world, cfg.camera, cfg.robot, cfg.physics_hz, cfg.substeps, cfg.seed
+            setup.world,
+            cfg.camera,
+            cfg.robot,
+            cfg.physics_hz,
+            cfg.substeps,
+            cfg.seed,
+            cfg.duration_s,
         )
 
     # ---- life cycle ----------------------------------------------------------------------

@@ -13,7 +13,7 @@ from clhbvs._pybullet import pb
 from clhbvs.arm import INTERFACES, RobotConfig
 from clhbvs.camera import bumped_extrinsics, project
 from clhbvs.cameras import CameraConfig, PinholeView, Shot, make_camera
-from clhbvs.exposure import Exposure
+from clhbvs.exposure import Clock, Exposure
 from clhbvs.kinematics import Kinematics
 from clhbvs.observation import Reading
 from clhbvs.robot import ArmModel, JointReading, Panda
@@ -42,8 +42,11 @@ class Plant:
         physics_hz: float,
         substeps: int,
         seed: int,
+        horizon_s: float = 0.0,
     ):
+        """``horizon_s``: how long it will run (the camera clock's error grows over it)."""
         self.world, self.cam_cfg, self.robot_cfg = world, camera, robot
+        self.horizon_s = horizon_s
         self.physics_hz, self.substeps, self.seed = physics_hz, substeps, seed
         self.client: int | None = None
         self.twin: ArmModel | None = None
@@ -55,14 +58,18 @@ class Plant:
         self.camera = make_camera(c, w.tag_size, view, stream("camera", self.seed))
         self.client = pb.connect(pb.DIRECT)
         dt = 1.0 / self.physics_hz
-        self.robot = Panda(self.client, dt, w.T_hand_tag, r.velocity_gain)
+        self.robot = Panda(self.client, dt, w.T_hand_tag, r.velocity_gain, urdf=w.urdf)
         self.robot.reset(np.array(r.q0))
         self.robot.stream = INTERFACES[r.interface].stream(r, dt)
         rng = stream("joint_noise", self.seed)
         self.joints = JointReading(r.joint_noise_std_rad, w.joint_offsets, rng)
-        self.exposure = Exposure(c.latency_s, c.sensor.exposure_s, self.physics_hz)
+        self.q_last: np.ndarray | None = None  # the last tick's reading (differenced q̇)
+        clock = Clock(c.clock_offset_s, c.clock_drift_ppm)
+        self.exposure = Exposure(
+            c.latency_s, c.sensor.exposure_s, self.physics_hz, c.readout_s, clock, self.horizon_s
+        )
         if self.exposure.active:  # the true kinematics at past instants
-            self.twin = ArmModel(self.physics_hz, w.T_hand_tag)
+            self.twin = ArmModel(self.physics_hz, w.T_hand_tag, w.urdf)
         self.exposure.attach(self.robot)
 
     def close(self) -> None:
@@ -84,20 +91,43 @@ class Plant:
         q9, qd9 = self.robot.joint_state()
         kin = self.robot.kinematics(q9)  # the truth: where the tag is
         q_read = self.joints.read(q9)
-        kin_exp, q_image = kin, None
-        if self.exposure.latency:
-            q_exp = self.exposure.mid(q9)
-            kin_exp = self.twin.kinematics(q_exp)  # type: ignore[union-attr]
-            if self.cam_cfg.timestamps:  # paired with the joint state at the exposure
-                q_image = self.joints.read(q_exp)
-        shot = self.camera.observe(kin_exp.bx[:3], kin_exp.R_base_tag, self._motion(q9))
-        t_image = t - self.exposure.latency / self.physics_hz
-        reading = Reading(t, q_read, qd9, q_image, t_image, shot.observation)
+        kin_exp, q_image, ex = kin, None, self.exposure
+        if ex.latency:
+            kin_exp = self.twin.kinematics(ex.mid(q9))  # type: ignore[union-attr]
+        if self.cam_cfg.timestamps and (ex.latency or ex.clock):
+            q_image = self.joints.read(ex.stamped(q9, t))  # the joint state at the stamp
+        pose_at = self._pose_at(q9) if ex.readout else None
+        shot = self.camera.observe(kin_exp.bx[:3], kin_exp.R_base_tag, self._motion(q9), pose_at)
+        t_image = t - ex.latency / self.physics_hz + (ex.clock.error(t) if ex.clock else 0.0)
+        reading = Reading(
+            t, q_read, self._velocity(q_read, qd9), q_image, t_image, shot.observation
+        )
         return reading, Truth(kin, kin_exp, shot)
 
+    def _velocity(self, q_read: np.ndarray, qd9: np.ndarray) -> np.ndarray:
+        """q̇ as the controller reads it (robot.joint_velocity); at rest before the first tick."""
+        if self.robot_cfg.joint_velocity == "simulator":
+            return qd9
+        last, self.q_last = self.q_last, q_read
+        if last is None:
+            return np.zeros_like(q_read)
+        return (q_read - last) * (self.physics_hz / self.substeps)
+
+    def _pose_at(self, q9: np.ndarray):
+        """The tag's true pose dt s after the image's timestamp (a rolling shutter's rows)."""
+        ex, twin = self.exposure, self.twin
+        assert twin is not None
+
+        def pose_at(dt: float) -> tuple[np.ndarray, np.ndarray]:
+            k = twin.kinematics(ex.state_at(q9, ex.latency - dt * self.physics_hz))
+            return k.bx[:3], k.R_base_tag
+
+        return pose_at
+
     def _motion(self, q9: np.ndarray) -> list | None:
-        """The tag's true poses over the exposure, for a blurred frame (None: no exposure)."""
-        if not self.exposure.half:
+        """The tag's true poses over the exposure, for a blurred frame (None: no exposure, or
+        a rolling shutter, whose frame samples the motion itself)."""
+        if not self.exposure.half or self.exposure.readout:
             return None
         kins = [self.twin.kinematics(q) for q in self.exposure.during(q9)]  # type: ignore[union-attr]
         return [(k.bx[:3], k.R_base_tag) for k in kins]

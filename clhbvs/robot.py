@@ -7,47 +7,22 @@ The tag frame {E} is rigidly attached to ``panda_hand``: ``T_hand_tag``.
 
 from __future__ import annotations
 
-import hashlib
-import os
-import re
-import tempfile
 from collections import deque
-from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import pybullet_data
 
 from clhbvs._pybullet import pb
-from clhbvs.frames import matrix_to_rotvec, quat_xyzw_to_matrix, skew
+from clhbvs.frames import matrix_to_rotvec, quat_xyzw_to_matrix, rotvec_to_matrix, skew
 from clhbvs.franka import VelocityStream
 from clhbvs.kinematics import Kinematics
+from clhbvs.urdf import panda_urdf
 
 ARM_JOINTS = list(range(7))
 FINGER_JOINTS = [9, 10]
 MOVABLE = ARM_JOINTS + FINGER_JOINTS  # pybullet's DoF order for dynamics calls
 HAND_LINK = 8
 FINGER_OPENING_M = 0.02
-
-
-URDF = "franka_panda/panda.urdf"  # in pybullet_data
-
-
-@lru_cache(maxsize=1)
-def panda_urdf() -> str:
-    """pybullet_data's Panda without its visual and collision shapes, the file the simulation
-    loads: nothing collides (there is nothing else, self-collision is off) and the inertia is
-    the file's, so the dynamics and kinematics are the same bits, and it loads in < 1 ms instead
-    of 75–200 ms (the meshes). Written once into the temporary directory, named by its hash."""
-    text = (Path(pybullet_data.getDataPath()) / URDF).read_text(encoding="utf-8")
-    text = re.sub(r"<(visual|collision)>.*?</\1>", "", text, flags=re.S)
-    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
-    path = Path(tempfile.gettempdir()) / f"clhbvs-panda-{digest}.urdf"
-    if not path.is_file():
-        tmp = path.with_name(f".{path.name}.{os.getpid()}")
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)  # atomic: concurrent workers write the same bytes
-    return str(path)
 
 
 class Panda:
@@ -64,7 +39,9 @@ class Panda:
         T_hand_tag: np.ndarray,
         velocity_gain: float = 150.0,
         limit_margin_rad: float = 0.05,
+        urdf: str = "",
     ):
+        """``urdf``: the file to load (urdf.panda_urdf: nominal by default, or the arm as built)."""
         self.client = client
         self.dt = physics_dt
         self.kv = velocity_gain
@@ -73,7 +50,7 @@ class Panda:
         pb.setGravity(0, 0, -9.81, physicsClientId=client)
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
         self.body = pb.loadURDF(
-            panda_urdf(),
+            urdf or panda_urdf(),
             useFixedBase=True,
             flags=pb.URDF_USE_INERTIA_FROM_FILE,
             physicsClientId=client,
@@ -251,9 +228,9 @@ class ArmModel:
     configuration without touching the simulated robot. The controller's is built from the
     lab's nominal arm and tag mount; the plant's (for past instants) from the world's."""
 
-    def __init__(self, physics_hz: float, T_hand_tag: np.ndarray):
+    def __init__(self, physics_hz: float, T_hand_tag: np.ndarray, urdf: str = ""):
         self.client = pb.connect(pb.DIRECT)
-        self.panda = Panda(self.client, 1.0 / physics_hz, T_hand_tag)
+        self.panda = Panda(self.client, 1.0 / physics_hz, T_hand_tag, urdf=urdf)
         self.q_lower, self.q_upper = self.panda.q_lower, self.panda.q_upper
 
     def kinematics(self, q9: np.ndarray) -> Kinematics:
@@ -294,16 +271,21 @@ class JointReading:
         return q
 
 
-def tag_mount(size_m: float, center_hand_m) -> tuple[np.ndarray, np.ndarray]:
+def tag_mount(
+    size_m: float, center_hand_m, turn_rad: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """T_hand_tag (4, 4) and the tag points P_tag (4, 3) in the tag frame.
 
     The square plate is mounted on the side of the hand, facing along hand +x (tag z = hand x),
     its "up" (tag y) along hand −z, so that with the hand pointing down the tag faces forward.
-    ``center_hand_m`` is the plate centre in the hand frame. Q_1 = Q_e is the corner at
+    ``center_hand_m`` is the plate centre in the hand frame; ``turn_rad`` (a rotation vector in
+    the tag frame) turns the plate about its centre (a mount error). Q_1 = Q_e is the corner at
     (−s/2, −s/2): Q_1..Q_4 run bottom-left, bottom-right, top-right, top-left as seen facing it.
     """
     s = size_m
     R_hand_tag = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    if turn_rad is not None and np.any(turn_rad):
+        R_hand_tag = R_hand_tag @ rotvec_to_matrix(np.asarray(turn_rad, float))
     T = np.eye(4)
     T[:3, :3] = R_hand_tag
     T[:3, 3] = np.asarray(center_hand_m, float) + R_hand_tag @ np.array([-s / 2, -s / 2, 0.0])

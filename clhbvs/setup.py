@@ -35,6 +35,7 @@ from clhbvs.robot import REACH_TOL, solve_ik, tag_mount
 from clhbvs.rundir import file_digest
 from clhbvs.streams import stream
 from clhbvs.trajectory import TagTrajectory, build_trajectory
+from clhbvs.urdf import N_LINKS
 from clhbvs.world import World
 
 REACH_SAMPLE_S = 0.5
@@ -47,11 +48,25 @@ def build_world(cfg: ExperimentConfig) -> World:
         D = look_at_extrinsics(np.array(cfg.camera.position_m), np.array(cfg.camera.look_at_m))
     except ValueError as exc:
         raise ConfigError(f"camera: {exc}") from None
-    tag = cfg.robot.tag
-    T_hand_tag, P_tag = tag_mount(tag.size_m, tag.center_in_hand_m)
-    offsets = stream("joint_offsets", cfg.seed).normal(0.0, cfg.robot.joint_offset_std_rad, 7)
+    size, T_hand_tag, P_tag = _tag_as_mounted(cfg)
+    r = cfg.robot
+    offsets = stream("joint_offsets", cfg.seed).normal(0.0, r.joint_offset_std_rad, 7)
+    links = stream("link_lengths", cfg.seed).normal(0.0, r.link_error_std_m, (N_LINKS, 3))
     K = np.array(cfg.camera.K)
-    return World(D, K, tuple(cfg.camera.distortion), tag.size_m, P_tag, T_hand_tag, offsets)
+    return World(D, K, tuple(cfg.camera.distortion), size, P_tag, T_hand_tag, offsets, links)
+
+
+def _tag_as_mounted(cfg: ExperimentConfig) -> tuple[float, np.ndarray, np.ndarray]:
+    """(the true side, T_hand_tag, P_tag) of the tag as made and mounted: the nominal ones moved
+    by draws of the configured errors (robot.tag.*_error_std_*)."""
+    tag = cfg.robot.tag
+    if not (tag.size_error_std_m or tag.mount_error_std_m or tag.mount_error_std_deg):
+        return (tag.size_m, *tag_mount(tag.size_m, tag.center_in_hand_m))
+    rng = stream("tag_as_made", cfg.seed)
+    size = tag.size_m + rng.normal(0.0, tag.size_error_std_m)
+    centre = np.asarray(tag.center_in_hand_m) + rng.normal(0.0, tag.mount_error_std_m, 3)
+    turn = np.deg2rad(rng.normal(0.0, tag.mount_error_std_deg, 3))
+    return (size, *tag_mount(size, centre, turn))
 
 
 def lab_intrinsics(cfg: ExperimentConfig) -> Intrinsics:
@@ -219,8 +234,9 @@ def believed_world(cfg: ExperimentConfig, lab: Lab) -> World:
     """The world as the lab believes it is: the camera at D̂_r with K̂ and its lens model, the
     nominal tag and arm (no joint offsets). What the excitation design simulates."""
     dist = lab.intrinsics.dist
+    nominal_arm = (np.zeros(7), np.zeros((N_LINKS, 3)))
     return World(
-        lab.D_ref, lab.K, dist, cfg.robot.tag.size_m, lab.P_tag, lab.T_hand_tag, np.zeros(7)
+        lab.D_ref, lab.K, dist, cfg.robot.tag.size_m, lab.P_tag, lab.T_hand_tag, *nominal_arm
     )
 
 

@@ -24,6 +24,8 @@ STREAMS: dict[str, int | str | None] = {
     "calibration_procedure": 31337,  # the procedure's poses, images, readings (calibration.seed)
     "reference_image": NAMED,  # the noise of the measured reference image
     "sweep_draws": None,  # a sweep file's random draws (the sweep's seed)
+    "tag_as_made": NAMED,  # the tag's true size and mount
+    "link_lengths": NAMED,  # the arm as built: its link errors
     "bootstrap": NAMED,  # the reports' bootstrap resamples (seed 0: the same report each time)
 }
 

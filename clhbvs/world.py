@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from clhbvs.urdf import panda_urdf
+
 
 @dataclass(frozen=True)
 class World:
@@ -19,3 +21,9 @@ class World:
     P_tag: np.ndarray  # (4, 3) the tag's points in its frame
     T_hand_tag: np.ndarray  # (4, 4) the tag as mounted on the hand
     joint_offsets: np.ndarray  # (7,) the arm as built: zero offsets of the joint readings
+    link_errors: np.ndarray  # (9, 3) the arm as built: its joint origins' errors (m)
+
+    @property
+    def urdf(self) -> str:
+        """The arm as built, the file pybullet loads for it."""
+        return panda_urdf(self.link_errors)

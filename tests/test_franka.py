@@ -122,3 +122,39 @@ def test_the_stream_shapes_the_motion():
         q = np.array([r.q for r in sink.of(TickRecord)])
         moved[interface] = np.abs(q[1] - q[0]).max()
     assert 0 < moved["libfranka"] < 0.9 * moved["ideal"]
+
+
+def test_a_differenced_joint_velocity_is_the_readings_motion_over_a_tick():
+    """robot.joint_velocity = differenced: q̇ read = (q_read(t) − q_read(t − T)) · fps, from the
+    readings themselves, zero at the first tick: noise-free it is the true state's motion over
+    the tick; with encoder noise σ_q its error has the std √2 σ_q · fps."""
+    from clhbvs.plant import Plant
+    from clhbvs.setup import build_setup
+
+    for noise in (1e-4, 0.0):
+        d = tiny_dict()
+        d["robot"].update(joint_velocity="differenced", joint_noise_std_rad=noise)
+        cfg = build_config(d, "x")
+        S = build_setup(cfg)
+        plant = Plant(S.world, cfg.camera, cfg.robot, cfg.physics_hz, cfg.substeps, cfg.seed)
+        plant.reset()
+        try:
+            reads, trues = [], []
+            for k in range(120):
+                reads.append(plant.sense(k / cfg.camera.fps)[0])
+                trues.append(plant.robot.joint_state()[0])
+                plant.actuate(np.r_[0.3 * np.sin(0.2 * k), 0.2, -0.1, 0.1, 0.0, 0.2, -0.3])
+        finally:
+            plant.close()
+        assert np.array_equal(reads[0].qd, np.zeros(9))
+        fps = cfg.physics_hz / cfg.substeps
+        assert fps == cfg.camera.fps
+        for a, b in zip(reads, reads[1:]):
+            assert np.array_equal(b.qd, (b.q - a.q) * fps)
+        err = np.array(
+            [r.qd[:7] - (b - a)[:7] * fps for r, a, b in zip(reads[1:], trues, trues[1:])]
+        )
+        if noise == 0.0:
+            assert np.array_equal(err, np.zeros_like(err))
+        else:
+            assert np.std(err) == pytest.approx(np.sqrt(2) * noise * fps, rel=0.1)  # 833 draws

@@ -258,13 +258,52 @@ def test_cases_cross_the_grid_and_keep_their_identity(tmp_path):
         load_sweep(p)
 
 
+def test_effects_switch_on_one_after_the_other(tmp_path):
+    """effects: "ideal" has every effect off, "+ e_i" the effects up to e_i on (the last is the
+    base itself), a detour is the case after its effect plus its own set."""
+    p = sweep_file(tmp_path, n=1, grid=(0.0,))
+    spec = yaml.safe_load(p.read_text())
+    spec["set"] += ["camera.latency_s=0.05", "robot.joint_noise_std_rad=0.0001"]
+    spec["effects"] = {
+        "desired": ["trajectory.desired_through=truth"],
+        "latency": ["camera.latency_s=0.0"],
+        "noise": ["robot.joint_noise_std_rad=0.0"],
+    }
+    spec["detours"] = {"untimed": {"after": "latency", "set": ["camera.timestamps=false"]}}
+    p.write_text(yaml.safe_dump(spec, sort_keys=False))
+    _, jobs = load_sweep(p)
+    by = {j.overrides["case"]: j.config for j in jobs}
+    assert list(by) == ["ideal", "+ desired", "+ latency", "(untimed)", "+ noise"]
+    on = {
+        c: (d["trajectory"]["desired_through"] != "truth", d["camera"]["latency_s"] > 0,
+            d["robot"]["joint_noise_std_rad"] > 0, d["camera"]["timestamps"])
+        for c, d in by.items()
+    }  # fmt: skip
+    assert on == {
+        "ideal": (False, False, False, True),
+        "+ desired": (True, False, False, True),
+        "+ latency": (True, True, False, True),
+        "(untimed)": (True, True, False, False),
+        "+ noise": (True, True, True, True),
+    }
+    for bad, message in [
+        ({"cases": {"a": []}}, "give one"),
+        ({"detours": {"x": {"after": "nope", "set": []}}}, "'nope' is not one of the effects"),
+        ({"detours": {"x": {"after": "latency"}}}, "a mapping with after: and set:"),
+    ]:
+        p.write_text(yaml.safe_dump({**spec, **bad}, sort_keys=False))
+        with pytest.raises(ConfigError, match=message):
+            load_sweep(p)
+
+
 @pytest.mark.parametrize(
     "path", sorted((ROOT / "configs" / "sweeps").rglob("*.yaml")), ids=lambda p: p.name
 )
 def test_every_shipped_sweep_loads(path):
     spec, jobs = load_sweep(path, None)
     n = spec.random.n if spec.random else 1
-    assert jobs and len(jobs) <= (len(spec.cases) if spec.cases else 1) * max(1, n) * int(
+    cases = spec.case_sets()
+    assert jobs and len(jobs) <= (len(cases) if cases else 1) * max(1, n) * int(
         np.prod([len(v) for v in spec.grid.values()])
     )
 

@@ -144,7 +144,8 @@ def _reachable(root) -> list:
 @pytest.fixture(scope="module")
 def lab_loop():
     """lab.yaml for 2 s: K̂, the lens estimate and D̂_r differ from the truth, the arm has
-    joint offsets — every unknown of the truth differs from what the lab knows."""
+    joint offsets and link errors, the tag size and mount errors — every unknown of the truth
+    differs from what the lab knows."""
     cfg = load_config(ROOT / "configs" / "lab.yaml", ["duration_s=2.0"])
     S = build_setup(cfg)
     assert S.lab.oracles == ()
@@ -167,6 +168,9 @@ def test_no_truth_is_reachable_from_the_controller(lab_loop):
         "K": w.K,
         "lens": np.array(w.dist),
         "joint offsets": w.joint_offsets,
+        "link errors": w.link_errors,
+        "tag as mounted": w.T_hand_tag,
+        "tag as made": w.P_tag,
         "theta": w.D.reshape(-1)[:11],
     }
     for name, arr in truths.items():  # the lab knows estimates, all different
@@ -211,8 +215,9 @@ def _other_world(w):
     K = w.K.copy()
     K[0, 0] *= 1.02
     return replace(
-        w, D=D, K=K, dist=(-0.1, 0.05, 0.0, 0.0, 0.0), joint_offsets=w.joint_offsets + 1e-3
-    )
+        w, D=D, K=K, dist=(-0.1, 0.05, 0.0, 0.0, 0.0), joint_offsets=w.joint_offsets + 1e-3,
+        link_errors=w.link_errors + 1e-3, tag_size=w.tag_size * 1.01,
+    )  # fmt: skip
 
 
 @pytest.mark.system

@@ -4,7 +4,8 @@ The result plays the paper's ViSP-calibrated D̂_r.
 
 This module is the world side of the procedure: the simulated robot moves, the camera images the
 tag (rendered images with the camera's sensor effects and lens), the encoders read the joints
-with the arm's offsets and noise. The poses are chosen as an operator would, looking at the
+with the arm's offsets and noise, and the lab's model of the arm (the URDF, not the arm as built)
+turns the reading into the hand's pose. The poses are chosen as an operator would, looking at the
 camera: the tag turned towards it.
 """
 
@@ -48,7 +49,8 @@ def collect(
     obs = Observations()
     client = pb.connect(pb.DIRECT)
     try:
-        robot = Panda(client, 1.0 / cfg.physics_hz, world.T_hand_tag)
+        robot = Panda(client, 1.0 / cfg.physics_hz, world.T_hand_tag, urdf=world.urdf)
+        model = Panda(client, 1.0 / cfg.physics_hz, world.T_hand_tag)  # the lab's: the URDF's
         q_seed = np.array(cfg.robot.q0)
         for _ in range(max_tries):
             if len(obs) == n_poses:
@@ -66,17 +68,17 @@ def collect(
             A = tag_pose(intr, size, pixels)
             if A is None:
                 continue
-            if sigma_q > 0 or offset.any():  # the robot is at q; it reports q + offset + noise
-                noise = rng.normal(0.0, sigma_q, 7) if sigma_q > 0 else 0.0
-                robot.reset(q + offset + noise)
-            # the hand pose the lab's kinematic model computes from the reading (any fixed
-            # hand-attached frame will do)
-            p_hand, R_hand = robot.hand_pose()
+            # the robot is at q; it reports q + offset + noise, and the hand pose is what the
+            # lab's kinematic model computes from that reading (any hand-fixed frame will do)
+            q_read = q + offset + (rng.normal(0.0, sigma_q, 7) if sigma_q > 0 else 0.0)
+            model.reset(q_read)
+            p_hand, R_hand = model.hand_pose()
             obs.A_R.append(A[0])
             obs.A_t.append(A[1])
             obs.B_R.append(R_hand)
             obs.B_t.append(p_hand)
             obs.pixels.append(pixels)
+            obs.q_read.append(q_read)
             q_seed = q
     finally:
         pb.disconnect(client)

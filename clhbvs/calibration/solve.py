@@ -27,13 +27,14 @@ METHODS = {"shah": "CALIB_ROBOT_WORLD_HAND_EYE_SHAH", "li": "CALIB_ROBOT_WORLD_H
 @dataclass
 class Observations:
     """What the procedure saw, pose by pose: the tag's pose from its image (A), the hand pose
-    from the joint reading (B), the tag's four corners (Q_1..Q_4, pixels)."""
+    from the joint reading (B), the tag's four corners (Q_1..Q_4, pixels), the reading itself."""
 
     A_R: list[np.ndarray] = field(default_factory=list)
     A_t: list[np.ndarray] = field(default_factory=list)
     B_R: list[np.ndarray] = field(default_factory=list)
     B_t: list[np.ndarray] = field(default_factory=list)
     pixels: list[np.ndarray] = field(default_factory=list)
+    q_read: list[np.ndarray] = field(default_factory=list)  # (7,) the joint readings
 
     def __len__(self) -> int:
         return len(self.A_R)

@@ -54,13 +54,13 @@ class CameraModel:
 
 CAMERA_MODELS: dict[str, CameraModel] = {
     "ideal": CameraModel(
-        lambda c, size, view, rng: ideal.IdealCamera(view, c.pixel_noise_std_px, rng),
+        lambda c, size, view, rng: ideal.IdealCamera(view, c.pixel_noise_std_px, rng, c.readout_s),
         False,
         "exact projection + pixel noise",
     ),
     "rendered": CameraModel(
         lambda c, size, view, rng: rendered.build(
-            c.sensor, c.supersample, c.background_gray, size, view, rng
+            c.sensor, c.supersample, c.background_gray, size, view, rng, c.readout_s
         ),
         True,
         "rendered images, features detected",
@@ -150,6 +150,26 @@ class CameraConfig(Options):
         "(image timestamps); false: with the tick's joint state, latency_s later",
     )
 
+    readout_s: Annotated[float, Field(strict=True, ge=0, le=0.1, allow_inf_nan=False)] = Field(
+        0.0,
+        description="rolling shutter: the time from the first row's exposure to the last's (s); "
+        "row v is exposed (v / (height − 1) − ½) · readout_s after the image's timestamp, so "
+        "latency_s ≥ readout_s / 2 + sensor.exposure_s / 2; 0: a global shutter",
+    )
+    clock_offset_s: Annotated[float, Field(strict=True, ge=-0.1, le=0.1, allow_inf_nan=False)] = (
+        Field(
+            0.0,
+            description="the camera's clock against the robot's: an image's timestamp reads its "
+            "true exposure time + this (s), which the controller does not know",
+        )
+    )
+    clock_drift_ppm: Annotated[
+        float, Field(strict=True, ge=-1000, le=1000, allow_inf_nan=False)
+    ] = Field(
+        0.0,
+        description="… and + this × 1e-6 × t: the camera's clock runs fast by this rate (ppm)",
+    )
+
     @model_validator(mode="after")
     def _exposure(self) -> CameraConfig:
         e = self.sensor.exposure_s
@@ -163,6 +183,18 @@ class CameraConfig(Options):
             raise ValueError(
                 f"sensor.exposure_s: an exposure of {e:g} s ends {e / 2:g} s after its "
                 f"middle, which must not be after the tick: set latency_s ≥ {e / 2:g}"
+            )
+        end = e / 2 + self.readout_s / 2
+        if self.readout_s and end > self.latency_s + 1e-12:
+            raise ValueError(
+                f"readout_s: the last row's exposure ends {end:g} s after the image's timestamp "
+                f"(readout_s / 2 + sensor.exposure_s / 2), which must not be after the tick: "
+                f"set latency_s ≥ {end:g}"
+            )
+        if (self.clock_offset_s or self.clock_drift_ppm) and not self.timestamps:
+            raise ValueError(
+                "clock_offset_s, clock_drift_ppm: images without timestamps (timestamps: false) "
+                "have no clock to be off"
             )
         return self
 

@@ -9,7 +9,7 @@ only the log reads.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -28,6 +28,10 @@ class Shot:
     depths_true: np.ndarray  # (4,)
 
 
+# the tag's true pose dt seconds after the image's timestamp (dt ≤ the latency): (p, R_base_tag)
+PoseAt = Callable[[float], tuple[np.ndarray, np.ndarray]]
+
+
 class Camera(Protocol):
     @property
     def D(self) -> np.ndarray:
@@ -35,10 +39,15 @@ class Camera(Protocol):
         ...
 
     def observe(
-        self, p_base: np.ndarray, R_base_tag: np.ndarray, motion: list | None = None
+        self,
+        p_base: np.ndarray,
+        R_base_tag: np.ndarray,
+        motion: list | None = None,
+        pose_at: PoseAt | None = None,
     ) -> Shot:
         """The tag at (p_base, R_base_tag) at the image's timestamp; ``motion``: its poses over
-        the exposure [(p, R), …] for a model that forms images (motion blur)."""
+        the exposure [(p, R), …] for a model that forms images (motion blur); ``pose_at``: its
+        pose at any instant about the stamp, for a rolling shutter (None: it stood still)."""
         ...
 
     def set_extrinsics(self, D: np.ndarray) -> None:
@@ -88,6 +97,28 @@ class PinholeView:
         """Noise-free raw-image pixels (4, 2) and depths (4,) of the tag's points."""
         pix, z = project(self.K, self.D, p_base + self.P_tag @ R_base_tag.T)
         return (distort(self.K, self.dist, pix) if self.lens else pix), z
+
+
+def row_time(v: np.ndarray, height: int, readout_s: float) -> np.ndarray:
+    """When rows v (px, fractional) are exposed, from the image's timestamp (its middle row's)."""
+    return (np.asarray(v, float) / (height - 1) - 0.5) * readout_s
+
+
+def rolling_truth(
+    view: PinholeView, p_base: np.ndarray, R_base_tag: np.ndarray, pose_at: PoseAt, readout_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each point where the tag was when the row it falls on was exposed: the fixed point of
+    v ↦ the point's row at the time of row v, from the stamp's pose (each pass shrinks the
+    error by (row speed × readout / height), ≲ 1e-2 here: three passes leave < 1e-6 px)."""
+    pix, z = view.truth(p_base, R_base_tag)
+    for _ in range(3):
+        out_pix, out_z = np.empty_like(pix), np.empty_like(z)
+        for i, dt in enumerate(row_time(pix[:, 1], view.h, readout_s)):
+            p, R = pose_at(float(dt))
+            pi, zi = view.truth(p, R)
+            out_pix[i], out_z[i] = pi[i], zi[i]
+        pix, z = out_pix, out_z
+    return pix, z
 
 
 class OnView:

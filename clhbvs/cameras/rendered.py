@@ -12,7 +12,15 @@ import numpy as np
 from pydantic import Field
 
 from clhbvs.camera import undistort
-from clhbvs.cameras.base import Observation, OnView, PinholeView, Shot
+from clhbvs.cameras.base import (
+    Observation,
+    OnView,
+    PinholeView,
+    PoseAt,
+    Shot,
+    rolling_truth,
+    row_time,
+)
 from clhbvs.options import NonNegFloat, Options, PosFloat
 
 
@@ -40,35 +48,81 @@ class SensorConfig(Options):
     )
 
 
+ROLLING_SAMPLES = 13  # renders a rolling-shutter frame is blended from, over readout + exposure
+WINDOW_POINTS = 8  # points that average a row's exposure window over the blend
+
+
 class RenderedCamera(OnView):
-    def __init__(self, view: PinholeView, renderer, detector, sensor, rng, lens_maps=None):
+    def __init__(
+        self, view: PinholeView, renderer, detector, sensor, rng, lens_maps=None, readout=(0, 0)
+    ):
+        """``readout``: (the rolling shutter's readout time, the exposure time) (s)."""
         self.view, self.rng = view, rng
         self.renderer, self.detector, self.sensor = renderer, detector, sensor
         self.lens_maps = lens_maps  # distortion maps of the true lens, or None
+        self.readout_s, self.exposure_s = readout
 
     def reset(self) -> None:
         """The next frame is searched whole (unrelated static poses, as in a calibration)."""
         self.detector.reset()
 
     def observe(
-        self, p_base: np.ndarray, R_base_tag: np.ndarray, motion: list | None = None
+        self,
+        p_base: np.ndarray,
+        R_base_tag: np.ndarray,
+        motion: list | None = None,
+        pose_at: PoseAt | None = None,
     ) -> Shot:
-        from clhbvs.vision.render import apply_sensor, through_lens
+        from clhbvs.vision.render import apply_sensor
 
-        D = self.view.D
-        pix, z = self.view.truth(p_base, R_base_tag)
-        poses = motion or [(p_base, R_base_tag)]
-        frames = [self.renderer.render(D[:, :3] @ R, D[:, :3] @ p + D[:, 3]) for p, R in poses]
-        frame = frames[0] if len(frames) == 1 else exposed(frames)
-        if self.lens_maps is not None:  # the optics, before the sensor's effects
-            frame = through_lens(frame, self.lens_maps, self.renderer.background[0, 0])
-        frame = apply_sensor(frame, self.sensor, self.rng)
+        if self.readout_s and pose_at is not None:
+            pix, z = rolling_truth(self.view, p_base, R_base_tag, pose_at, self.readout_s)
+            optical = self._rolling(pose_at)
+        else:
+            pix, z = self.view.truth(p_base, R_base_tag)
+            poses = motion or [(p_base, R_base_tag)]
+            frames = [self._render(p, R) for p, R in poses]
+            optical = self._lens(frames[0] if len(frames) == 1 else exposed(frames))
+        frame = apply_sensor(optical, self.sensor, self.rng)
         if frame is None:
             return Shot(Observation(None, reason="frame dropped"), pix, z)
         found = self.detector.detect(frame)
         if found is None:
             return Shot(Observation(None, frame, reason="tag not detected"), pix, z)
         return Shot(Observation(found, frame), pix, z)
+
+    def _render(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+        D = self.view.D
+        return self.renderer.render(D[:, :3] @ R, D[:, :3] @ p + D[:, 3])
+
+    def _lens(self, frame: np.ndarray) -> np.ndarray:
+        """The optics, before the sensor's effects."""
+        from clhbvs.vision.render import through_lens
+
+        if self.lens_maps is None:
+            return frame
+        return through_lens(frame, self.lens_maps, self.renderer.background[0, 0])
+
+    def _rolling(self, pose_at: PoseAt) -> np.ndarray:
+        """A rolling-shutter frame: renders of the scene (through the lens, on the sensor's
+        rows) at instants τ_j spread over readout + exposure, each row v the mean over its
+        exposure window [t_v − E/2, t_v + E/2] of the linear interpolation in time between them."""
+        R, E, h = self.readout_s, self.exposure_s, self.view.h
+        taus = np.linspace(-(R + E) / 2, (R + E) / 2, ROLLING_SAMPLES)
+        frames = np.array([self._lens(self._render(*pose_at(float(t)))) for t in taus], np.float32)
+        W = rolling_weights(row_time(np.arange(h), h, R), E, taus)  # (h, samples)
+        out = np.einsum("vj,jvu->vu", W.astype(np.float32), frames)
+        return (out + 0.5).astype(np.uint8)
+
+
+def rolling_weights(t_rows: np.ndarray, exposure_s: float, taus: np.ndarray) -> np.ndarray:
+    """(rows, samples) weights: row v's mean over its exposure window of the samples' linear
+    interpolation in time (the hat function of each τ_j), rows sum to 1."""
+    offsets = np.linspace(-0.5, 0.5, WINDOW_POINTS) * exposure_s if exposure_s else np.zeros(1)
+    s = np.clip(t_rows[:, None] + offsets[None, :], taus[0], taus[-1])  # (rows, points)
+    step = taus[1] - taus[0]
+    hat = np.clip(1.0 - np.abs(s[:, :, None] - taus[None, None, :]) / step, 0.0, None)
+    return hat.mean(axis=1)
 
 
 def exposed(frames: list[np.ndarray]) -> np.ndarray:
@@ -77,7 +131,13 @@ def exposed(frames: list[np.ndarray]) -> np.ndarray:
 
 
 def build(
-    s: SensorConfig, supersample: int, background: int, tag_size_m: float, view: PinholeView, rng
+    s: SensorConfig,
+    supersample: int,
+    background: int,
+    tag_size_m: float,
+    view: PinholeView,
+    rng,
+    readout_s: float = 0.0,
 ) -> RenderedCamera:
     """The camera over ``view`` with the sensor ``s``, ``supersample`` samples per pixel side
     and a scene of grey level ``background`` behind the tag of side ``tag_size_m``."""
@@ -94,4 +154,5 @@ def build(
     if view.lens:
         K, dist = view.K, view.dist
         maps = distortion_maps(lambda pix: undistort(K, dist, pix), view.w, view.h)
-    return RenderedCamera(view, renderer, TagDetector(), sensor, rng, maps)
+    readout = (readout_s, s.exposure_s)
+    return RenderedCamera(view, renderer, TagDetector(), sensor, rng, maps, readout)

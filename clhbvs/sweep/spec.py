@@ -7,6 +7,12 @@
     cases:                       # optional: named override sets, each crossed with the rest
       ideal: [trajectory.desired_through=truth]
       lab: [camera.latency_s=0.05, robot.interface=libfranka]
+    effects:                     # optional, instead of cases: effects of the base config in
+      latency: [camera.latency_s=0.0]     # order, each with the overrides that switch it off;
+      lens: ["camera.distortion=[0, 0, 0, 0, 0]"]   # the cases are "ideal" (all off), then
+    detours:                     # "+ latency", "+ lens" … (each on with those before it; the
+      untimed: {after: latency, set: [camera.timestamps=false]}   # last is the base itself);
+                                 # a detour is the case after its effect, plus its own set
     grid:                        # every combination of the listed values
       camera.pixel_noise_std_px: [0.0, 0.5, 1.0]
     random:                      # n draws, each combined with every grid point
@@ -35,7 +41,7 @@ from typing import Any
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
 
 from clhbvs.config_io import (
     apply_override,
@@ -144,6 +150,8 @@ class SweepSpec(BaseModel):
     seed: Any = 0
     set: Any = []
     cases: Any = None
+    effects: Any = None
+    detours: Any = None
     grid: Any = None
     random: RandomSpec | None = None
 
@@ -175,6 +183,50 @@ class SweepSpec(BaseModel):
         if not isinstance(cases, dict) or not cases:
             raise ValueError("cases: a mapping of names to lists of dotted.path=value")
         return {str(k): _overrides(v, f"cases.{k}") for k, v in cases.items()}
+
+    @field_validator("effects")
+    @classmethod
+    def _effects(cls, effects: Any) -> dict[str, list[str]] | None:
+        if effects is None:
+            return None
+        if not isinstance(effects, dict) or not effects:
+            raise ValueError("effects: a mapping of effect names to the overrides that switch "
+                             "each off")  # fmt: skip
+        return {str(k): _overrides(v, f"effects.{k}") for k, v in effects.items()}
+
+    @model_validator(mode="after")
+    def _detours(self) -> SweepSpec:
+        if self.effects is not None and self.cases is not None:
+            raise ValueError("cases, effects: give one (effects make the cases)")
+        for name, d in (self.detours or {}).items():
+            if self.effects is None:
+                raise ValueError(f"detours.{name}: detours need effects")
+            if not isinstance(d, dict) or set(d) != {"after", "set"}:
+                raise ValueError(f"detours.{name}: a mapping with after: and set:, got {d!r}")
+            if d["after"] not in self.effects:
+                raise ValueError(
+                    f"detours.{name}.after: {d['after']!r} is not one of the effects "
+                    f"({', '.join(self.effects)})"
+                )
+            _overrides(d["set"], f"detours.{name}.set")
+        return self
+
+    def case_sets(self) -> dict[str, list[str]] | None:
+        """The named override sets of the jobs: ``cases``, or those the effects make."""
+        if self.effects is None:
+            return self.cases
+        names = list(self.effects)
+
+        def off(after: int) -> list[str]:  # every effect after the first `after` switched off
+            return [ov for n in names[after:] for ov in self.effects[n]]
+
+        out = {"ideal": off(0)}
+        for i, name in enumerate(names, start=1):
+            out[f"+ {name}"] = off(i)
+            for detour, d in (self.detours or {}).items():
+                if d["after"] == name:
+                    out[f"({detour})"] = off(i) + list(d["set"])
+        return out
 
     @field_validator("grid")
     @classmethod
@@ -234,7 +286,8 @@ def _foreign_option(data: dict, path: str) -> bool:
 
 def _count(spec: SweepSpec) -> float:
     n = spec.random.n if spec.random else 0
-    cases = len(spec.cases) if spec.cases else 1
+    sets = spec.case_sets()
+    cases = len(sets) if sets else 1
     return cases * max(1, n) * float(np.prod([len(v) for v in spec.grid.values()], dtype=float))
 
 
@@ -280,7 +333,7 @@ def _jobs(spec: SweepSpec, path: Path, base: dict, base_name: str, theta_true) -
         {p: d.draw(rng, theta_true) for p, d in draws_spec.items()} for _ in range(rand.n)
     ] or [{}]
     jobs, seen = [], set()
-    for case, case_sets in (spec.cases or {"": []}).items():
+    for case, case_sets in (spec.case_sets() or {"": []}).items():
         case_base = base
         for ov in case_sets:
             case_base = apply_override(case_base, ov)
