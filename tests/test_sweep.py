@@ -286,6 +286,14 @@ def test_effects_switch_on_one_after_the_other(tmp_path):
         "(untimed)": (True, True, False, False),
         "+ noise": (True, True, True, True),
     }
+    from clhbvs.report.sweep_report import collect
+
+    out = tmp_path / "out"
+    (out / "jobs").mkdir(parents=True)
+    jobs_data = [{"id": j.id, "overrides": j.overrides} for j in jobs]
+    (out / "sweep.json").write_text(json.dumps({"spec": spec, "jobs": jobs_data}))
+    rows, axes = collect(out)  # the cases the effects make are the summary's first axis
+    assert axes[0] == "case" and [r["case"] for r in rows] == list(by)
     for bad, message in [
         ({"cases": {"a": []}}, "give one"),
         ({"detours": {"x": {"after": "nope", "set": []}}}, "'nope' is not one of the effects"),

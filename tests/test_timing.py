@@ -144,10 +144,12 @@ def test_rolling_weights_interpolate_in_time_and_average_the_exposure():
 
 
 @pytest.mark.system
-def test_a_rendered_rolling_shutter_frame_shears_the_moving_tag():
-    """A tag moving fast along image x, rolling shutter of 30 ms: the detector finds the corners
-    where rolling_truth puts them (< 0.2 px, the detector's accuracy), not where the stamp's
-    pose does (> 1.5 px off: the rows' delays times the motion)."""
+@pytest.mark.parametrize("lens", [(0.0,) * 5, (-0.1, 0.08, 5e-4, -5e-4, 0.0)])
+def test_a_rendered_rolling_shutter_frame_shears_the_moving_tag(lens):
+    """A tag moving fast along image x, rolling shutter of 30 ms, with and without the lab's
+    lens: the detector finds the corners where rolling_truth puts them (< 0.2 px, the detector's
+    accuracy), not where the stamp's pose does (> 1.5 px off: the rows' delays times the
+    motion)."""
     from clhbvs.cameras import PinholeView
     from clhbvs.cameras.base import rolling_truth
     from clhbvs.cameras.rendered import SensorConfig, build
@@ -155,7 +157,7 @@ def test_a_rendered_rolling_shutter_frame_shears_the_moving_tag():
     K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
     D = np.c_[np.eye(3), np.zeros(3)]
     P_tag = np.array([[0.0, 0, 0], [0.2, 0, 0], [0.2, 0.2, 0], [0, 0.2, 0]])
-    view = PinholeView(K, D, P_tag, 640, 480)
+    view = PinholeView(K, D, P_tag, 640, 480, lens)
     cam = build(SensorConfig(noise_std_gray=0.0), 4, 80, 0.2, view, np.random.default_rng(0), 0.03)
     R, p = np.diag([1.0, -1.0, -1.0]), np.array([-0.1, 0.1, 1.5])
     v = np.array([2.0, 0.0, 0.0])  # m/s: 810 px/s along x, ±2 px over the rows' delays

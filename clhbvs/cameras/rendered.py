@@ -11,7 +11,7 @@ from typing import Annotated
 import numpy as np
 from pydantic import Field
 
-from clhbvs.camera import undistort
+from clhbvs.camera import distort, undistort
 from clhbvs.cameras.base import (
     Observation,
     OnView,
@@ -50,6 +50,7 @@ class SensorConfig(Options):
 
 ROLLING_SAMPLES = 13  # renders a rolling-shutter frame is blended from, over readout + exposure
 WINDOW_POINTS = 8  # points that average a row's exposure window over the blend
+ROW_STEP = 1 / 16  # px: a row's time read from a table at this spacing (readout / h / 16 apart)
 
 
 class RenderedCamera(OnView):
@@ -61,6 +62,7 @@ class RenderedCamera(OnView):
         self.renderer, self.detector, self.sensor = renderer, detector, sensor
         self.lens_maps = lens_maps  # distortion maps of the true lens, or None
         self.readout_s, self.exposure_s = readout
+        self._rows: np.ndarray | None = None  # the sensor row of each pinhole pixel (lazy)
 
     def reset(self) -> None:
         """The next frame is searched whole (unrelated static poses, as in a calibration)."""
@@ -104,15 +106,41 @@ class RenderedCamera(OnView):
         return through_lens(frame, self.lens_maps, self.renderer.background[0, 0])
 
     def _rolling(self, pose_at: PoseAt) -> np.ndarray:
-        """A rolling-shutter frame: renders of the scene (through the lens, on the sensor's
-        rows) at instants τ_j spread over readout + exposure, each row v the mean over its
-        exposure window [t_v − E/2, t_v + E/2] of the linear interpolation in time between them."""
-        R, E, h = self.readout_s, self.exposure_s, self.view.h
+        """A rolling-shutter frame: renders of the scene at instants τ_j spread over readout +
+        exposure, each pixel the mean over its sensor row's exposure window [t_v − E/2,
+        t_v + E/2] of the linear interpolation in time between them (the row through the lens:
+        where the pixel lands on the sensor). Blended where the plate is in some render (the
+        renders agree elsewhere), then through the lens once."""
+        R, E, h, D = self.readout_s, self.exposure_s, self.view.h, self.view.D
         taus = np.linspace(-(R + E) / 2, (R + E) / 2, ROLLING_SAMPLES)
-        frames = np.array([self._lens(self._render(*pose_at(float(t)))) for t in taus], np.float32)
-        W = rolling_weights(row_time(np.arange(h), h, R), E, taus)  # (h, samples)
-        out = np.einsum("vj,jvu->vu", W.astype(np.float32), frames)
-        return (out + 0.5).astype(np.uint8)
+        cams = [(D[:, :3] @ Rt, D[:, :3] @ p + D[:, 3]) for p, Rt in map(pose_at, taus)]
+        frames = [self.renderer.render(*c) for c in cams]
+        boxes = [self.renderer.footprint(self.renderer.image_homography(*c)) for c in cams]
+        boxes = [b for b in boxes if b is not None]
+        out = frames[0].copy()
+        if boxes:
+            x0, y0 = min(b[0] for b in boxes), min(b[1] for b in boxes)
+            x1, y1 = max(b[2] for b in boxes), max(b[3] for b in boxes)
+            box = self._sensor_rows()[y0:y1, x0:x1]
+            rows = box.ravel()
+            # the weights on a grid of ROW_STEP px over the rows, read at each pixel's row
+            lo = np.floor(rows.min())
+            grid = lo + ROW_STEP * np.arange(int((rows.max() - lo) / ROW_STEP) + 2)
+            table = rolling_weights(row_time(grid, h, R), E, taus)
+            W = table[np.rint((rows - lo) / ROW_STEP).astype(int)]  # (pixels, samples)
+            stack = np.array([f[y0:y1, x0:x1].ravel() for f in frames], np.float64)
+            blend = np.einsum("ij,ji->i", W, stack) + 0.5
+            out[y0:y1, x0:x1] = blend.astype(np.uint8).reshape(box.shape)
+        return self._lens(out)
+
+    def _sensor_rows(self) -> np.ndarray:
+        """(h, w): the sensor row each pixel of the pinhole image lands on through the lens."""
+        if self._rows is None:
+            v = self.view
+            grid = np.stack(np.meshgrid(np.arange(v.w), np.arange(v.h)), -1).reshape(-1, 2)
+            rows = distort(v.K, v.dist, grid.astype(float))[:, 1] if v.lens else grid[:, 1]
+            self._rows = np.asarray(rows, float).reshape(v.h, v.w)
+        return self._rows
 
 
 def rolling_weights(t_rows: np.ndarray, exposure_s: float, taus: np.ndarray) -> np.ndarray:

@@ -57,7 +57,8 @@ def _cell(v):
 def collect(out: Path) -> tuple[list[dict], list[str]]:
     """One row per job (overrides + metrics) and the grid axes, from sweep.json and the jobs."""
     sweep = json.loads((out / "sweep.json").read_text(encoding="utf-8"))
-    axes = (["case"] if sweep["spec"].get("cases") else []) + list(sweep["spec"].get("grid") or {})
+    cased = any("case" in job["overrides"] for job in sweep["jobs"])  # cases, or effects'
+    axes = (["case"] if cased else []) + list(sweep["spec"].get("grid") or {})
     rows = []
     for job in sweep["jobs"]:
         mfile = out / "jobs" / job["id"] / "metrics.json"

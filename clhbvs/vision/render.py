@@ -51,19 +51,26 @@ class Renderer:
         P = np.column_stack([R_cam_tag[:, 0], R_cam_tag[:, 1], t_cam_tag])
         return self.K @ P @ self.tex.A_plate_texel
 
-    def render(self, R_cam_tag: np.ndarray, t_cam_tag: np.ndarray) -> np.ndarray:
-        """The noise-free frame (height, width) uint8."""
-        img = self.background.copy()
-        H = self.image_homography(R_cam_tag, t_cam_tag)
+    def footprint(self, H: np.ndarray) -> tuple[int, int, int, int] | None:
+        """The pixels (x0, y0, x1, y1; ends excluded) the plate can touch through ``H`` (None:
+        none, or the plate's plane crosses behind the camera)."""
         c = H @ self._tex_corners
         if np.any(c[2] <= 1e-6):
-            return img  # the plate plane crosses behind the camera
+            return None
         uv = c[:2] / c[2]
         x0, y0 = np.floor(uv.min(axis=1)).astype(int) - 1
         x1, y1 = np.ceil(uv.max(axis=1)).astype(int) + 2
         x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, self.w), min(y1, self.h)
-        if x1 <= x0 or y1 <= y0:
+        return None if x1 <= x0 or y1 <= y0 else (int(x0), int(y0), int(x1), int(y1))
+
+    def render(self, R_cam_tag: np.ndarray, t_cam_tag: np.ndarray) -> np.ndarray:
+        """The noise-free frame (height, width) uint8."""
+        img = self.background.copy()
+        H = self.image_homography(R_cam_tag, t_cam_tag)
+        box = self.footprint(H)
+        if box is None:
             return img
+        x0, y0, x1, y1 = box
         S = self.S
         M = np.array([[S, 0.0, S * (0.5 - x0) - 0.5], [0.0, S, S * (0.5 - y0) - 0.5], [0, 0, 1]])
         fine_bg = np.repeat(np.repeat(img[y0:y1, x0:x1], S, axis=0), S, axis=1)
