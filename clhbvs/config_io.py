@@ -10,6 +10,7 @@ shares are kept and the others dropped.
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from pathlib import Path
 from typing import Any
@@ -55,6 +56,15 @@ def _format_validation_error(err: ValidationError, source: str) -> str:
 
 class _Loader(yaml.SafeLoader):
     """SafeLoader that rejects duplicate keys."""
+
+
+# YAML 1.1 reads 1e-4 (an exponent without a dot) as the string "1e-4"; YAML 1.2 and every
+# reader of numbers take it as a float: so does this loader
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
 
 
 def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> dict:

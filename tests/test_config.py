@@ -42,6 +42,18 @@ def test_overrides_parse_values_as_yaml():
     assert load_config(PAPER, ["estimator.d34=1.9"]).estimator.d34 == 1.9
 
 
+def test_an_exponent_without_a_dot_is_a_number():
+    """1e-4 is a float (YAML 1.2, and what a user means), not YAML 1.1's string; quoted, a
+    string; integers stay integers."""
+    from clhbvs.config_io import parse_yaml
+
+    data = parse_yaml("a: 1e-4\nb: -2E+3\nc: 12\nd: '1e-4'\ne: 1.0e-4\nf: 1_0e1", "x")
+    assert data == {"a": 1e-4, "b": -2000.0, "c": 12, "d": "1e-4", "e": 1e-4, "f": 100.0}
+    assert type(data["c"]) is int
+    cfg = load_config(PAPER, ["robot.joint_noise_std_rad=1e-4"])
+    assert cfg.robot.joint_noise_std_rad == 1e-4
+
+
 @pytest.mark.parametrize(
     "override, needle",
     [
@@ -53,7 +65,7 @@ def test_overrides_parse_values_as_yaml():
         ("duration_s=0", "duration_s"),
         ("duration_s=.nan", "duration_s"),
         ("camera.fps=.inf", "camera.fps"),
-        ("estimator.gamma=1e-3", "estimator.gamma"),  # YAML 1.1 reads 1e-3 as a string
+        ("estimator.gamma=-1e-3", "estimator.gamma"),  # a number (YAML 1.2), not positive
         ("camera.pixel_noise_std_px=on", "camera.pixel_noise_std_px"),
         ("physics_hz=1000", "physics_hz"),
         ("controller.Kp=[1, 0, 1]", "controller.Kp"),
