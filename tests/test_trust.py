@@ -41,7 +41,7 @@ def write_cfg(tmp_path, d, name="c.yaml") -> Path:
     "line, replacement, needle",
     [
         ("seed: 0", "seed: 0755", "octal"),
-        ("duration_s: 100.0", "duration_s: 1e-3", "duration_s"),  # YAML 1.1: a string
+        ("duration_s: 100.0", "duration_s: 1:40", "base-60"),  # YAML 1.1: 100 in base 60
         ("  fps: 30.0", "  fps: 0", "camera.fps"),
         ("physics_hz: 990.0", "physics_hz: -990", "physics_hz"),
         ("name: paper", "name: on", "name"),  # YAML 1.1: a boolean
