@@ -13,6 +13,7 @@
     detours:                     # "+ latency", "+ lens" … (each on with those before it; the
       untimed: {after: latency, set: [camera.timestamps=false]}   # last is the base itself);
                                  # a detour is the case after its effect, plus its own set
+    base_case: ideal             # the name of the case with every effect off
     grid:                        # every combination of the listed values
       camera.pixel_noise_std_px: [0.0, 0.5, 1.0]
     random:                      # n draws, each combined with every grid point
@@ -152,6 +153,7 @@ class SweepSpec(BaseModel):
     cases: Any = None
     effects: Any = None
     detours: Any = None
+    base_case: str = "ideal"
     grid: Any = None
     random: RandomSpec | None = None
 
@@ -220,7 +222,7 @@ class SweepSpec(BaseModel):
         def off(after: int) -> list[str]:  # every effect after the first `after` switched off
             return [ov for n in names[after:] for ov in self.effects[n]]
 
-        out = {"ideal": off(0)}
+        out = {self.base_case: off(0)}
         for i, name in enumerate(names, start=1):
             out[f"+ {name}"] = off(i)
             for detour, d in (self.detours or {}).items():
