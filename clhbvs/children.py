@@ -75,8 +75,10 @@ class ForwardTermination:
 
 
 def as_completed(futures, stop: ForwardTermination, poll_s: float = 0.1):
-    """concurrent.futures.as_completed that raises KeyboardInterrupt (pending futures
-    cancelled) once ``stop`` has seen a SIGTERM."""
+    """concurrent.futures.as_completed that raises KeyboardInterrupt once ``stop`` has seen a
+    SIGTERM. It cancels nothing itself: a future cancelled from this thread while the pool's
+    manager thread marks it broken raises InvalidStateError there (CPython 3.11), so the
+    pending ones are cancelled by ``stop_workers``' shutdown, in the manager thread."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
     pending = set(futures)
@@ -84,16 +86,16 @@ def as_completed(futures, stop: ForwardTermination, poll_s: float = 0.1):
         done, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
         for f in done:
             yield f
-        if stop.signal is not None:
-            for f in pending:
-                f.cancel()
-            stop.check()
+        stop.check()
 
 
 def stop_workers(pool, timeout_s: float = 5.0) -> None:
     """After an interrupt: cancel what has not started, ask the workers to stop (SIGTERM: a
-    run ends "interrupted"), and kill those still there after ``timeout_s``."""
+    run ends "interrupted"), kill those still there after ``timeout_s``, and wait for the
+    pool's manager thread to close its pipes — else the interpreter's exit hook may write to a
+    pipe that thread is closing (EBADF, a traceback at exit in CPython 3.11)."""
     pids = pool_pids(pool)
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     for pid in pids:
         _kill(pid, signal.SIGTERM)
@@ -103,6 +105,8 @@ def stop_workers(pool, timeout_s: float = 5.0) -> None:
     for pid in pids:
         if _running(pid):
             _kill(pid, signal.SIGKILL)
+    if manager is not None:
+        manager.join(timeout_s)
 
 
 def _kill(pid: int, sig: int) -> None:

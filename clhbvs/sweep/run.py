@@ -103,7 +103,7 @@ def run_sweep(
         spec, jobs = loaded or load_sweep(sweep_file)  # while the workers start up
     except BaseException:
         if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)
+            stop_workers(pool)
         raise
     stop = ForwardTermination(lambda: pool_pids(pool) if pool else [])
     try:
