@@ -13,10 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from clhbvs.camera import D_from_theta, homogeneous, prediction_error, theta_from_D
+from clhbvs.camera import D_from_theta, homogeneous, prediction_error, project, theta_from_D
 from clhbvs.change import ChangeDetector
 from clhbvs.control import ControllerConfig, Gains, hbvs_law
 from clhbvs.estimators import Data, Tick, WindowedEstimator
+from clhbvs.feature_filter import FeatureFilter
 from clhbvs.kinematics import KinematicModel, Kinematics
 from clhbvs.lab import Lab
 from clhbvs.measurement import DegenerateMeasurement, HomographyMeasurer, extended_errors
@@ -74,6 +75,9 @@ class Agent:
             for pose in self.reference
         ]
         self.arm = arm  # the nominal arm (lab.T_hand_tag), in a client of its own
+        tau = controller.feature_filter_s
+        self.features = FeatureFilter(tau, dt, lab.K, lab.P_tag) if tau > 0 else None
+        self.features_from = controller.feature_filter_from
 
     def reset(self) -> None:
         lab = self.lab
@@ -105,31 +109,54 @@ class Agent:
         obs = reading.observation
         pix = None if obs.pixels is None else self.lab.intrinsics.to_controller(obs.pixels)
         meas, reason = None, obs.reason
-        if pix is not None:
+        law_pix, measurer = self._law_features(pix, kin, kin_image)
+        if law_pix is not None:
             try:
-                meas = self.measurer.measure(pix)
+                meas = measurer.measure(law_pix)
             except DegenerateMeasurement as exc:
                 pix, reason = None, str(exc)
         if meas is None:
             return self._hold(t, reading.q, reason)
         try:
-            return self._servo(k, t, reading, kin, kin_image, pix, meas)
+            return self._servo(k, t, reading, kin, kin_image, pix, law_pix, meas)
         except (np.linalg.LinAlgError, FloatingPointError) as exc:
             why = f"numerical failure at t = {t:.3f} s ({type(exc).__name__}: {exc})"
             self.events.append((t, "estimate_diverged", why))
             return Action(self.qd_c, self.est.xi(), True, self.events, ("failed", why))
 
-    def _servo(self, k, t, reading: Reading, kin: Kinematics, kin_image: Kinematics, pix, meas):
-        """A measured tick: (25) → q̇_c, one step of (34), the change detector."""
+    def _law_features(self, pix, kin: Kinematics, kin_image: Kinematics):
+        """(pixels, measurer) the law is given: the measured pixels and the measured reference
+        image, or (controller.feature_filter_s: once the learning window froze, or from the
+        start) the filtered pixels (feature_filter.py) and the reference image predicted
+        through the learnt model from the planned reference pose — the measured one's noise
+        (σ/√n) would bias R̃ and α for the whole run. The residual is filtered from the first
+        measured tick."""
+        f = self.features
+        if pix is None or f is None:
+            return pix, self.measurer
+        D_hat = D_from_theta(self.est.theta_hat, self.est.d34)
+        filtered = f.update(pix, D_hat, kin, kin_image)
+        if self.features_from != "start" and self.est.window.t_frozen is None:
+            return pix, self.measurer
+        lab = self.lab
+        measurer = HomographyMeasurer(lab.K, project(lab.K, D_hat, lab.P_ref_base)[0])
+        measurer.n_r = lab.n_r
+        return filtered, measurer
+
+    def _servo(
+        self, k, t, reading: Reading, kin: Kinematics, kin_image: Kinematics, pix, law_pix, meas
+    ):
+        """A measured tick: (25) → q̇_c, one step of (34) on the measured pixels ``pix``, the
+        change detector; the law on ``law_pix`` (the measured or the filtered features)."""
         est, K, des, q9, arm = self.est, self.lab.K, self.desired[k], reading.q, self.arm
         theta_hat, d34 = est.theta_hat, est.d34  # before this tick's update
         if self.lost.t_lost is not None:
             self.events.append((t, "target_reacquired", f"lost for {t - self.lost.t_lost:.3f} s"))
         self.lost.seen(t, q9[:7])
         psi = arm.centering(q9, self.centering) if self.centering > 0 else None
-        e_v, e_w = extended_errors(pix[0], meas.alpha, meas.vartheta, des.p_ed, des.vartheta_d)
+        e_v, e_w = extended_errors(law_pix[0], meas.alpha, meas.vartheta, des.p_ed, des.vartheta_d)
         law = hbvs_law(
-            K, D_from_theta(theta_hat, d34), self.gains, pix[0], kin.bx, kin.J_v, kin.J_w,
+            K, D_from_theta(theta_hat, d34), self.gains, law_pix[0], kin.bx, kin.J_v, kin.J_w,
             e_v, e_w, meas.vartheta, des.pdot_ed, des.varthetadot_d, psi,
         )  # fmt: skip
         self.qd_c = arm.limit_command(q9, law.qdot_c)

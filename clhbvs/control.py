@@ -7,7 +7,7 @@ D (3, 4), p (2,) pixel of Q_e, e_v, e_w (3,).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, field_validator
@@ -30,6 +30,22 @@ class ControllerConfig(Options):
         description="not in the paper: null-space pull of the joints towards mid-range, this "
         "speed at a limit (rad/s); 0: the paper, whose null space is free and where the "
         'servo\'s joints drift (README, "Joint centering")',
+    )
+
+    feature_filter_s: Annotated[float, Field(ge=0.0, le=60.0, allow_inf_nan=False)] = Field(
+        0.0,
+        description="not in the paper: the law's features are the learnt model's prediction "
+        "from the joint reading plus the measured-minus-predicted residual low-passed with this "
+        "time constant (s), a complementary filter, and its reference image the model's "
+        'prediction at the planned reference pose (README, "Tracking at the noise floor"); 0: '
+        "the measured pixels and reference image, the paper",
+    )
+    feature_filter_from: Literal["frozen", "start"] = Field(
+        "frozen",
+        description="when the law takes the filtered features (feature_filter_s > 0): frozen, "
+        "once the learning window froze (the paper's gradient law learns as without the "
+        "filter); start, from the first tick (for a kind whose model is good within seconds, "
+        "ml: no tracking transient when the window freezes)",
     )
 
     @field_validator("Kp", "Komega")
@@ -199,6 +215,7 @@ class LawOutput:
     pdot_er: np.ndarray  # (24)
     z_hat: float
     cond: float  # condition number of the row-scaled Ĵ_p
+    p: np.ndarray  # (2,) Q_e's pixel the law was given
 
 
 def hbvs_law(
@@ -247,4 +264,4 @@ def hbvs_law(
     eta1 = gains.Kp * e_v
     eta2 = Lw.T @ (gains.Kw * e_w)
     qdot_c = feedforward - J_v.T @ (Qh.T @ eta1) - J_w.T @ (R_hat.T @ eta2)
-    return LawOutput(qdot_c, eta1, eta2, pdot_er, z_hat, float(s[0] / max(s[-1], 1e-300)))
+    return LawOutput(qdot_c, eta1, eta2, pdot_er, z_hat, float(s[0] / max(s[-1], 1e-300)), p)

@@ -128,6 +128,7 @@ class Lab:
     R_cam_tag_ref: np.ndarray  # orientation of ℵ_r in {C}, as seen through D_desired
     z_ref: float  # depth of Q_r1 through D_desired
     p_ref: np.ndarray  # (4, 2) the reference image p_ri as measured, controller's pixels
+    P_ref_base: np.ndarray  # (4, 3) the reference corners in {B}: planned pose, nominal tag
     n_r: np.ndarray  # reference-plane normal inferred from the desired image trajectory
     # idealisations the config asked for, each a piece of the truth handed to the lab
     # (trajectory.desired_through: truth, estimator.d34: truth, …); () in a real lab

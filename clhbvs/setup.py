@@ -225,6 +225,7 @@ def plan_lab(cfg, world: World, intr: Intrinsics, D_ref, P_tag, T_hand_tag) -> L
         R_cam_tag_ref=D_desired[:, :3] @ R_base_tag_ref,
         z_ref=float(z_ref[0]),
         p_ref=p_ref,
+        P_ref_base=P_ref_base,
         n_r=_plane_normal(cfg, K, D_desired, P_tag, traj, p_ref),
         oracles=tuple(oracles),
     )

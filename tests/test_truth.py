@@ -33,6 +33,7 @@ KNOWING = [
     "clhbvs.lab",
     "clhbvs.supervision",
     "clhbvs.change",
+    "clhbvs.feature_filter",
     "clhbvs.trajectory",
     "clhbvs.information",
     "clhbvs.calibration.solve",

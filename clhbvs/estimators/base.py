@@ -165,12 +165,12 @@ class QeRegressor:
 
     @classmethod
     def provide(cls, tick: Tick) -> QeRegressor:
-        """Φ, y pair the pixel with the kinematics at the image; the gradient terms use the
-        tick's kinematics, as the law does."""
+        """Φ, y pair the measured pixel with the kinematics at the image; the gradient terms
+        use the tick's kinematics and the pixel the law was given, as the law does."""
         kin, law, p = tick.kin, tick.law, tick.pixels[0]
         p_h, bx = homogeneous(p), tick.kin_image.bx
         Y1_qd = Y1_times_qdot(
-            tick.K, p, tick.e_v, kin.J_v @ tick.qd, kin.J_w @ tick.qd, law.eta1, law.eta2
+            tick.K, law.p, tick.e_v, kin.J_v @ tick.qd, kin.J_w @ tick.qd, law.eta1, law.eta2
         )
         Y2_Kpe = Y2_times(kin.bx, law.pdot_er, law.eta1)
         return cls(Phi(tick.K, p_h, bx), regressor_y(tick.K, p_h, bx, tick.d34), Y1_qd, Y2_Kpe)
