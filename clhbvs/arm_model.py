@@ -83,10 +83,31 @@ class PandaKinematics:
         T, _ = self._frames(self.q)
         return T[:3, 3], T[:3, :3]
 
+    def batch(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``kinematics`` at n configurations q (n, ≥ 7) at once: Q_e's position (n, 3),
+        R_base_tag (n, 3, 3), J_v (n, 3, 7) and J_w (n, 3, 7)."""
+        q = np.asarray(q, float)[:, :7]
+        T = np.broadcast_to(np.eye(4), (len(q), 4, 4)).copy()
+        origins, axes, i = [], [], 0
+        for T_joint, axis, _, _ in _chain():
+            T = T @ T_joint
+            if axis is not None:
+                origins.append(T[:, :3, 3].copy())
+                axes.append(T[:, :3, :3] @ axis)
+                K = skew(axis)
+                s, c = np.sin(q[:, i])[:, None, None], np.cos(q[:, i])[:, None, None]
+                T[:, :3, :3] = T[:, :3, :3] @ (np.eye(3) + s * K + (1.0 - c) * (K @ K))
+                i += 1
+        T = T @ self.T_hand_tag
+        p, O, Z = T[:, :3, 3], np.stack(origins, axis=1), np.stack(axes, axis=1)
+        J_v = np.cross(Z, p[:, None, :] - O).transpose(0, 2, 1)
+        return p, T[:, :3, :3], J_v, Z.transpose(0, 2, 1)
+
     def kinematics(self, q9: np.ndarray) -> Kinematics:
         T, axes = self._frames(np.asarray(q9, float))
         p = T[:3, 3]
-        J_w = np.array([z for _, z in axes]).T
+        origins, Z = (np.array(a) for a in zip(*axes, strict=True))
+        J_w = Z.T
         J_v = np.zeros((4, 7))
-        J_v[:3] = np.array([np.cross(z, p - o) for o, z in axes]).T
+        J_v[:3] = np.cross(Z, p - origins).T  # one call: per-row identical, 20× faster
         return Kinematics(np.append(p, 1.0), J_v, J_w, T[:3, :3])
