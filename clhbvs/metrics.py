@@ -10,14 +10,17 @@ projection p_true and the true R̃ against the same desired values).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 
 import numpy as np
 
 from clhbvs.camera import D_from_theta
 from clhbvs.estimators import data_model
 from clhbvs.information import PAPER_DATA, DataModel, d34_crlb, theta_crlb_rel
+from clhbvs.nuisance import BLOCKS, frames_of, pose_bound, theta_d34_bound
 from clhbvs.recording import topics
 
+NUISANCES = tuple(BLOCKS)  # K, k1 k2, joints 2–7, the clock offset, the tag's mount and size
 STEADY_FROM_S = 30.0  # start of the steady window when Ψ_e never froze
 TABLE1_TIMES_S = (31.0, 42.0, 53.0, 64.0, 75.0, 86.0, 95.0, 100.0)
 CONVERGED_REL_ERROR = 0.01
@@ -67,11 +70,39 @@ def theta_ref_from_setup(setup: dict[str, str]) -> np.ndarray | None:
     return np.array(json.loads(setup["D_ref"]), float).reshape(-1)[:11]
 
 
-def bound_inputs(setup: dict[str, str], estimator_cfg) -> tuple[np.ndarray, DataModel] | None:
-    """(K̂ from a log's set-up metadata, the data the configured estimator learns from)."""
+@dataclass(frozen=True)
+class BoundInputs:
+    """What the bounds need besides the log: K̂ (the set-up metadata), the data the configured
+    estimator learns from, and for the nuisance bound the lab's nominal tag mount and its
+    stated uncertainties (nuisance.py's prior_std)."""
+
+    K: np.ndarray
+    data: DataModel
+    T_hand_tag: np.ndarray
+    P_tag: np.ndarray
+    prior_std: dict[str, np.ndarray]
+
+
+def bound_inputs(setup: dict[str, str], cfg) -> BoundInputs | None:
+    """The bounds' inputs from a log's set-up metadata and its config (None without K̂)."""
     if "K" not in setup:
         return None
-    return np.array(json.loads(setup["K"]), float), data_model(estimator_cfg)
+    from clhbvs.robot import tag_mount
+
+    K = np.array(json.loads(setup["K"]), float)
+    cal, tag = cfg.calibration, cfg.robot.tag
+    T_hand_tag, P_tag = tag_mount(tag.size_m, tag.center_in_hand_m)
+    f = cal.focal_error_rel * np.array([K[0, 0], K[1, 1]])
+    prior = {
+        "intrinsics": np.r_[f, np.full(2, cal.principal_point_error_px / np.sqrt(2.0))],
+        "distortion": cal.distortion_error_rel * np.abs(np.asarray(cfg.camera.distortion[:2])),
+        "joints": np.full(6, cfg.robot.joint_offset_std_rad),
+        "mount": np.r_[
+            np.full(3, tag.mount_error_std_m), np.full(3, np.deg2rad(tag.mount_error_std_deg))
+        ],
+        "tag_size": np.array([tag.size_error_std_m]),
+    }  # the clock offset: no stated spread, no prior
+    return BoundInputs(K, data_model(cfg.estimator), T_hand_tag, P_tag, prior)
 
 
 def _true_errors(tick: dict, gt: dict, steady_stat) -> dict:
@@ -115,15 +146,16 @@ def information_metrics(
     gt: dict,
     visible,
     t_frozen: float | None,
-    K,
-    data: DataModel,
+    bound: BoundInputs,
     rel_final: float,
     d34_error: float | None,
 ) -> dict:
     """theta_crlb_rel (the estimator's own data), theta_crlb_rel_paper_data (the paper's: Q_e
     inside the learning window, d34 given), theta_error_over_bound = this run's final ‖θ̃‖/‖θ‖
     over the first (one draw of a ratio whose RMS over runs is the efficiency, ≥ 1 for an
-    unbiased estimator), and d34's bound (m) and error over it for a kind that estimates d34."""
+    unbiased estimator), and d34's bound (m) and error over it for a kind that estimates d34;
+    then the nuisance bounds (nuisance_metrics)."""
+    K, data = bound.K, bound.data
     t = tick["t"]
     learning = visible & (t < (np.inf if t_frozen is None else t_frozen - 1e-9))
     own = _bound(tick, gt, learning if data.window == "learning" else visible, K, data)
@@ -138,7 +170,49 @@ def information_metrics(
         "d34_error_over_bound": float(abs(d34_error) / d34_bound)
         if d34_bound and d34_error is not None
         else None,
+        **_over_nuisance_bound(nuisance_metrics(tick, gt, visible, bound), rel_final, d34_error),
     }
+
+
+def _over_nuisance_bound(m: dict, rel_final: float, d34_error: float | None) -> dict:
+    """The nuisance bounds and this run's errors over the Bayesian one (one draw each of the
+    ratios whose RMS over runs is the efficiency against the bound that counts the
+    nuisances)."""
+    th, d34 = m.get("theta_crlb_rel_nuisance_prior"), m.get("d34_crlb_nuisance_prior_m")
+    return {
+        **m,
+        "theta_error_over_nuisance_bound": float(rel_final / th) if th else None,
+        "d34_error_over_nuisance_bound": float(abs(d34_error) / d34)
+        if d34 and d34_error is not None
+        else None,
+    }
+
+
+def nuisance_metrics(tick: dict, gt: dict, visible: np.ndarray, bound: BoundInputs) -> dict:
+    """The bound of θ and d34 from the four corners of every measured tick when K, k1, k2, the
+    offsets of joints 2–7 and the clock offset are unknown too (nuisance.py), at the final true
+    θ and the corners' measured noise: ``theta_crlb_rel_nuisance`` / ``d34_crlb_nuisance_m``
+    without a prior (the Schur complement), ``…_prior`` with the lab's stated uncertainties
+    (calibration.focal_error_rel, principal_point_error_px, distortion_error_rel,
+    robot.joint_offset_std_rad) as priors — the Bayesian bound; a spread of 0 is a known
+    parameter. Beside them ``theta_crlb_rel_corners``: the same data with nothing unknown."""
+    logged = "corners_base" in gt and "p_true" in gt and "q" in tick and "qd" in tick
+    if not logged or not visible.any():
+        return {}
+    sigma = float(np.sqrt(np.mean((tick["p"] - gt["p_true"])[visible] ** 2)))
+    if sigma <= 0.0:
+        return {}
+    frames = frames_of(tick["q"][visible], tick["qd"][visible], bound.T_hand_tag, bound.P_tag)
+    D = D_from_theta(gt["theta"][-1], float(gt["d34"][-1]))
+    out = {}
+    for name, nu, prior in (
+        ("corners", (), None),
+        ("nuisance", NUISANCES, None),
+        ("nuisance_prior", NUISANCES, bound.prior_std),
+    ):
+        th, d34 = theta_d34_bound(pose_bound(bound.K, D, frames, sigma, nu, prior), D)
+        out[f"theta_crlb_rel_{name}"], out[f"d34_crlb_{name}_m"] = th, d34
+    return out
 
 
 def _table1(t, z_hat, z, z_d, rel, rel_ref) -> list[dict]:
@@ -193,10 +267,10 @@ def _d_errors(tick: dict, gt: dict) -> dict:
 def compute_metrics(
     log: dict[str, dict[str, np.ndarray]],
     theta_ref: np.ndarray | None = None,
-    bound: tuple[np.ndarray, DataModel] | None = None,
+    bound: BoundInputs | None = None,
 ) -> dict:
     """Every metric of metrics.json from a decoded log; ``theta_ref`` (θ̂_r of D̂_r) adds the
-    paper's ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (Table I's last row); ``bound`` = (K̂, the estimator's data) adds
+    paper's ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (Table I's last row); ``bound`` (bound_inputs) adds
     the Cramér–Rao bounds of θ and d34 and this run's errors over them. ``theta_rel_error_*``
     leaves d34 out: ``d34_error_final_m`` and ``D_rel_error_final`` (all 12 entries) say it."""
     tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
@@ -253,7 +327,7 @@ def compute_metrics(
                 gt,
                 visible,
                 float(t[frozen[0]]) if len(frozen) else None,
-                *bound,
+                bound,
                 rel[-1],
                 _d_errors(tick, gt).get("d34_error_final_m"),
             )

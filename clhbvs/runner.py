@@ -250,7 +250,7 @@ def _bound(meta: dict, log_path: Path):
         cfg = run_config(yaml.safe_load(meta["config"]["yaml"]), str(log_path))
     except (KeyError, yaml.YAMLError, ConfigError):
         return None
-    return bound_inputs(meta.get("setup", {}), cfg.estimator)
+    return bound_inputs(meta.get("setup", {}), cfg)
 
 
 def metrics_for_run(run_dir: str | Path) -> dict:

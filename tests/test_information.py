@@ -19,7 +19,8 @@ from clhbvs.information import (
     theta_crlb_rel,
     theta_jacobian_rigid,
 )
-from clhbvs.metrics import information_metrics
+from clhbvs.metrics import BoundInputs, information_metrics
+from clhbvs.robot import tag_mount
 
 
 def points(rng, n):
@@ -135,7 +136,13 @@ def test_information_metrics_of_a_log(rng):
     }
     visible = np.ones(n, bool)
     visible[10] = False
-    m = information_metrics(tick, gt, visible, 2.0, K, PAPER_DATA, 0.01, 0.002)
+    T_hand_tag, P_tag = tag_mount(0.1, [0.0, 0.0, 0.05])  # the nuisance bound: no q logged here
+
+    def inputs(data: DataModel) -> BoundInputs:
+        return BoundInputs(K, data, T_hand_tag, P_tag, {})
+
+    m = information_metrics(tick, gt, visible, 2.0, inputs(PAPER_DATA), 0.01, 0.002)
+    assert "theta_crlb_rel_nuisance" not in m
     used = visible & (t < 2.0 - 1e-9)
     assert m["pixel_noise_std_measured"] == pytest.approx(np.sqrt(np.mean(noise[used][:, :2] ** 2)))
     expect = theta_crlb_rel(K, D, corners[used][:, :3], m["pixel_noise_std_measured"], PAPER_DATA)
@@ -144,7 +151,7 @@ def test_information_metrics_of_a_log(rng):
     assert m["theta_error_over_bound"] == pytest.approx(0.01 / expect)
     assert m["d34_crlb_m"] is None and m["d34_error_over_bound"] is None  # d34 given
     tag_all = DataModel("tag", "all", "rigid", False)
-    m2 = information_metrics(tick, gt, visible, 2.0, K, tag_all, 0.01, 0.002)
+    m2 = information_metrics(tick, gt, visible, 2.0, inputs(tag_all), 0.01, 0.002)
     assert m2["theta_crlb_rel_paper_data"] == pytest.approx(expect, rel=1e-12)
     assert m2["theta_crlb_rel"] < expect / 10  # four corners, every tick, six parameters
     # d34's bound, independently: the Fisher information of (w, t) from finite differences of

@@ -229,8 +229,8 @@ def test_summary_joint_cells_and_tracking_medians(tmp_path):
     )
     write_summary(summ, tmp_path / "s.md")
     text = (tmp_path / "s.md").read_text()
-    # no d34 or D error, CRLB, ratio to it, θ_r in these rows
-    cell = '| "fixed" · "reference" | — | — | — | — | — | 0.4 [0.35, 0.45]'
+    # no d34 or D error, CRLB, ratio to it, nuisance CRLB, θ_r in these rows
+    cell = '| "fixed" · "reference" | — | — | — | — | — | — | 0.4 [0.35, 0.45]'
     assert "| estimator.kind × trajectory.desired_through " + cell in text
     assert "| — | 14 [13, 15] |" in text  # |z − z_d| median 14 mm [13, 15] for the reference cells
 

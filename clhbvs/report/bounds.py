@@ -1,6 +1,6 @@
 """The Cramér–Rao bound of a run's data for each data model, over the learning window and the
-whole run, from the run's log (its true θ and the corners it logged):
-``python -m clhbvs.report.bounds RUN_DIR``."""
+whole run, from the run's log (its true θ and the corners it logged), and the bound of θ and d34
+with each set of nuisances unknown: ``python -m clhbvs.report.bounds RUN_DIR [SIGMA_PX]``."""
 
 from __future__ import annotations
 
@@ -43,7 +43,54 @@ def bound_table(run_dir: str, sigma_px: float = 1.0, t_e_s: float = 25.0) -> lis
     return lines
 
 
+LAB_SPREADS = "the lab's spreads"
+NUISANCE_SETS: tuple[tuple[str, ...], ...] = (
+    (),
+    ("joints",),
+    ("intrinsics",),
+    ("intrinsics", "joints"),
+    ("intrinsics", "distortion", "joints"),
+    ("intrinsics", "distortion", "joints", "clock"),
+    ("mount", "tag_size"),
+    ("intrinsics", "distortion", "joints", "clock", "mount", "tag_size"),
+)
+
+
+def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
+    """θ's and d34's bound at ``sigma_px`` from the four corners of every measured tick (the
+    nominal arm at the logged joint readings) with each set of nuisances unknown: without a
+    prior (the Schur complement) and with the lab's stated spreads (metrics.bound_inputs)."""
+    import yaml
+
+    from clhbvs.config_io import run_config
+    from clhbvs.metrics import bound_inputs
+    from clhbvs.nuisance import frames_of, pose_bound, theta_d34_bound
+
+    path = f"{run_dir}/log.mcap"
+    log, meta = read_log(path), read_metadata(path)
+    tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
+    n = min(len(tick["t"]), len(gt["t"]))
+    b = bound_inputs(meta["setup"], run_config(yaml.safe_load(meta["config"]["yaml"]), path))
+    assert b is not None
+    seen = tick["target_visible"][:n] > 0.5
+    frames = frames_of(tick["q"][:n][seen], tick["qd"][:n][seen], b.T_hand_tag, b.P_tag)
+    D = D_from_theta(gt["theta"][n - 1], float(gt["d34"][n - 1]))
+    lines = [
+        f"θ: √tr(CRLB)/‖θ‖, d34: its std; the four corners of {int(seen.sum())} frames at "
+        f"{sigma_px:g} px, {run_dir}",
+        f"  {'unknown besides the pose':56s} {'no prior':>22s}   {LAB_SPREADS:>22s}",
+    ]
+    for nu in NUISANCE_SETS:
+        cells = []
+        for prior in (None, b.prior_std):
+            th, d34 = theta_d34_bound(pose_bound(b.K, D, frames, sigma_px, nu, prior), D)
+            cells.append(f"{100 * th:7.4f} % {1e3 * d34:6.3f} mm")
+        lines.append(f"  {', '.join(nu) or 'nothing':56s} {cells[0]:>22s}   {cells[1]:>22s}")
+    return lines
+
+
 if __name__ == "__main__":
     import sys
 
     print("\n".join(bound_table(sys.argv[1])))
+    print("\n".join(nuisance_table(sys.argv[1], *map(float, sys.argv[2:3]))))

@@ -54,7 +54,7 @@ class RunData:
     def computed_metrics(self) -> dict:
         """metrics.json's content computed afresh from the decoded log (and its set-up)."""
         log = {topics.TICK: self.tick, topics.GROUND_TRUTH: self.truth}
-        bound = bound_inputs(self.setup, self.config.estimator)
+        bound = bound_inputs(self.setup, self.config)
         return compute_metrics(log, theta_ref_from_setup(self.setup), bound)
 
     @property

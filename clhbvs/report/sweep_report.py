@@ -20,6 +20,7 @@ TRACKING = {
     "D_rel_error_final": "final ‖D̂ − D‖/‖D‖, d34 included (%)",
     "theta_crlb_rel": "CRLB √tr/‖θ‖ (%)",
     "theta_error_over_bound": "one run's ‖θ̃‖/‖θ‖ ÷ CRLB",
+    "theta_crlb_rel_nuisance_prior": "CRLB with K, lens, joints, clock unknown (%)",
     "theta_rel_error_vs_reference_final": "final ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (%)",
     "pixel_error_rms_steady": "pixel RMS (px)",
     "pixel_error_true_rms_steady": "true pixel RMS (px)",
@@ -30,11 +31,18 @@ TRACKING = {
     "base_path_error_max_steady_m": "max ‖x − x_d‖ in {B} (mm)",
 }
 MILLI = {k for k in TRACKING if k.endswith("_m")}  # shown in mm
-PERCENT = {"theta_rel_error_vs_reference_final", "theta_crlb_rel", "D_rel_error_final"}  # in %
+PERCENT = {
+    "theta_rel_error_vs_reference_final",
+    "theta_crlb_rel",
+    "theta_crlb_rel_nuisance_prior",
+    "D_rel_error_final",
+}  # in %
 # efficiency over the runs of a group: RMS of the runs' error-over-bound ratios [95 % CI]
 EFFICIENCY = {
     "theta_error_over_bound": "θ efficiency, RMS over runs [95 % CI]",
     "d34_error_over_bound": "d34 efficiency, RMS over runs [95 % CI]",
+    "theta_error_over_nuisance_bound": "θ efficiency against the nuisance bound [95 % CI]",
+    "d34_error_over_nuisance_bound": "d34 efficiency against the nuisance bound [95 % CI]",
 }
 METRIC_COLUMNS = [
     "status",

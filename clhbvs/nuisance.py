@@ -1,0 +1,164 @@
+"""The Cramér–Rao bound of θ and d34 when more than the pose is unknown: the intrinsics, the
+lens's residual distortion, the joint offsets, the camera's clock offset, the tag's mount and
+size.
+
+Joint 1's offset is left out: its axis is {B}'s z through the origin, so an offset δ₁ turns every
+point as D Rz(δ₁) would — the same pixels from another D. No data tell them apart (the joint-1
+column of the Jacobian lies in the pose's columns); the learnt D, like a hand–eye calibration's,
+carries δ₁. The joints block is joints 2–7.
+
+A corner c of the tag at frame k is seen at p = f(x_n (1 + k1 r² + k2 r⁴)) + c_xy, x_n the
+normalised point of X_c = R X + t and X = X_c(q_k + δq, t_k + δt) from the arm's kinematics.
+Around the lab's values (the residual distortion of pixels it already undistorted is 0, the
+offsets 0) the pixel Jacobian over φ = (w, t, ν) has the pose block of information.py and
+
+    ∂p/∂(f_x, f_y, c_x, c_y) = [[x, 0, 1, 0], [0, y, 0, 1]],   ∂p/∂k_i = (f_x x, f_y y) r^(2i),
+    ∂p/∂δq = A R J_c,   ∂p/∂δt = A R J_c q̇,   ∂p/∂(δm, δφ) = A R R_bh [I, −[r_h − c]×],
+    ∂p/∂s = A R R_bh ∂r_h/∂s,
+
+A = ∂p/∂X_c, J_c = J_v − [R_tag P_c]× J_w the corner's Jacobian in {B}, r_h the corner in the
+hand frame, R_bh the hand's orientation (the mount: a shift δm and a turn δφ about the plate's
+centre c, in the hand frame; s its side). With F = Σ JᵀJ/σ² + Λ (Λ: a prior's information
+1/σ_ν² on the nuisances, 0 on the pose: the Bayesian bound), the pose's bound is the inverse
+of the Schur complement S = F_pp − F_pν F_νν⁻¹ F_νp, θ's is G S⁻¹ Gᵀ (G = ∂θ/∂(w, t)) and
+d34's is (S⁻¹)_tz. With no nuisance it is information.py's rigid bound.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from clhbvs.arm_model import PandaKinematics
+from clhbvs.information import _pixel_jacobian, jacobian_rigid, theta_jacobian_rigid
+from clhbvs.kinematics import Kinematics
+
+# the nuisance blocks, in the order of φ after the pose, and their sizes
+BLOCKS: dict[str, int] = {
+    "intrinsics": 4,
+    "distortion": 2,
+    "joints": 6,
+    "clock": 1,
+    "mount": 6,  # the tag's mount on the hand: a shift and a turn about its centre, hand frame
+    "tag_size": 1,
+}
+JOINTS = slice(1, 7)  # the offsets the data can tell from D: joints 2–7
+
+
+def corner_jacobians(kin: Kinematics, P_tag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the corners in {B} (4, 3), their Jacobians ∂X_c/∂q (4, 3, 7)) from the kinematics of
+    Q_e and the tag's points P_tag (4, 3): J_c = J_v − [R_tag P_c]× J_w."""
+    r = P_tag @ kin.R_base_tag.T  # (4, 3) the corners from Q_e in {B}
+    X = kin.bx[:3] + r
+    skew = np.zeros((len(r), 3, 3))  # [r]×: ω × r = −[r]× ω
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    return X, kin.J_v[:3] - skew @ kin.J_w
+
+
+@dataclass(frozen=True)
+class Frames:
+    """The data of the bound: the corners seen (n, 4, 3) in {B}, their Jacobians in q
+    (n, 4, 3, 7), and their velocities (n, 4, 3) (for the clock offset), all from the same
+    kinematics (mixed sources, e.g. logged true corners with a model's Jacobians, are not a
+    consistent model and hide the joint-1 degeneracy)."""
+
+    corners: np.ndarray
+    jacobians: np.ndarray
+    velocities: np.ndarray
+    mount: np.ndarray | None = None  # (n, 4, 3, 6) ∂X_c/∂(shift, turn) of the mount
+    tag_size: np.ndarray | None = None  # (n, 4, 3, 1) ∂X_c/∂s of the plate's side
+
+
+def frames_of(q: np.ndarray, qd: np.ndarray, T_hand_tag: np.ndarray, P_tag: np.ndarray) -> Frames:
+    """Frames from joint readings q, q̇ (n, 7) through the nominal Panda (arm_model.py) with the
+    tag mounted at T_hand_tag (its points P_tag)."""
+    p, R_bt, J_v, J_w = PandaKinematics(T_hand_tag).batch(q)
+    r = np.einsum("nij,cj->nci", R_bt, P_tag)  # (n, 4, 3) the corners from Q_e in {B}
+    X = p[:, None, :] + r
+    J = J_v[:, None] + np.cross(J_w.transpose(0, 2, 1)[:, None], r[:, :, None, :]).transpose(
+        0, 1, 3, 2
+    )  # J_v + ω × r per joint column: = corner_jacobians' J_v − [r]× J_w
+    R_ht = T_hand_tag[:3, :3]
+    r_h = P_tag @ R_ht.T + T_hand_tag[:3, 3]  # the corners in the hand frame
+    side = np.linalg.norm(P_tag[1] - P_tag[0])
+    dr_ds = (P_tag / side - [0.5, 0.5, 0.0]) @ R_ht.T  # tag_mount: the plate grows about its centre
+    R_bh = R_bt @ R_ht.T  # (n, 3, 3)
+    a = r_h - r_h.mean(axis=0)  # from the plate's centre, which the turn keeps (tag_mount)
+    skew = np.zeros((len(a), 3, 3))  # −[a]×: ∂(exp([φ]×) a)/∂φ
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = a[:, 2], -a[:, 1], a[:, 0]
+    skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = -a[:, 2], a[:, 1], -a[:, 0]
+    shift = np.broadcast_to(R_bh[:, None], (len(q), len(r_h), 3, 3))
+    turn = np.einsum("nij,cjk->ncik", R_bh, skew)
+    mount = np.concatenate([shift, turn], axis=3)
+    size = np.einsum("nij,cj->nci", R_bh, dr_ds)[..., None]
+    return Frames(X, J, np.einsum("nckj,nj->nck", J, qd), mount, size)
+
+
+def pixel_jacobian(K: np.ndarray, D: np.ndarray, frames: Frames, nuisances: tuple[str, ...]):
+    """∂p/∂φ (n·4·2, 6 + Σ sizes) over the pose (w, t) and the ``nuisances`` blocks."""
+    P = frames.corners.reshape(-1, 3)
+    R = D[:, :3]
+    Xc = P @ R.T + D[:, 3]
+    x, y = Xc[:, 0] / Xc[:, 2], Xc[:, 1] / Xc[:, 2]
+    A = _pixel_jacobian(K, Xc)  # (N, 2, 3)
+    cols = [jacobian_rigid(K, D, P)]
+    for name in nuisances:
+        if name == "intrinsics":
+            J = np.zeros((len(P), 2, 4))
+            J[:, 0, 0], J[:, 1, 1], J[:, 0, 2], J[:, 1, 3] = x, y, 1.0, 1.0
+        elif name == "distortion":
+            r2 = x**2 + y**2
+            fxy = np.stack([K[0, 0] * x, K[1, 1] * y], axis=1)  # (N, 2)
+            J = np.stack([fxy * r2[:, None], fxy * (r2**2)[:, None]], axis=2)
+        elif name == "joints":
+            J = A @ (R @ frames.jacobians[..., JOINTS].reshape(-1, 3, 6))
+        elif name == "clock":
+            J = A @ (R @ frames.velocities.reshape(-1, 3, 1))
+        elif name in ("mount", "tag_size") and getattr(frames, name) is not None:
+            block = getattr(frames, name)
+            J = A @ (R @ block.reshape(-1, 3, block.shape[-1]))
+        else:
+            known = name in BLOCKS
+            why = "these frames carry no Jacobian for it" if known else "not one of"
+            raise ValueError(f"nuisance {name!r}: {why} {'' if known else ', '.join(BLOCKS)}")
+        cols.append(J)
+    return np.concatenate(cols, axis=2).reshape(-1, 6 + sum(BLOCKS[n] for n in nuisances))
+
+
+def pose_bound(
+    K: np.ndarray,
+    D: np.ndarray,
+    frames: Frames,
+    sigma_px: float,
+    nuisances: tuple[str, ...] = (),
+    prior_std: dict[str, np.ndarray] | None = None,
+) -> np.ndarray:
+    """The bound on Cov(w, t) (6, 6): the inverse of the Schur complement of the nuisances in
+    the full information. ``prior_std`` (per block, its parameters' prior std) adds the
+    prior's information (the Bayesian bound); a std of 0 makes that parameter known, ∞ leaves
+    it without a prior."""
+    J = pixel_jacobian(K, D, frames, nuisances)
+    F = J.T @ J / sigma_px**2
+    std = np.concatenate(
+        [np.full(6, np.inf)]
+        + [
+            np.broadcast_to(np.asarray((prior_std or {}).get(n, np.inf), float), (BLOCKS[n],))
+            for n in nuisances
+        ]
+    )
+    keep = std > 0.0
+    F = F[np.ix_(keep, keep)] + np.diag(1.0 / std[keep] ** 2)
+    S = F[:6, :6]
+    if len(F) > 6:
+        S = S - F[:6, 6:] @ np.linalg.solve(F[6:, 6:], F[6:, :6])
+    return np.linalg.inv(S)
+
+
+def theta_d34_bound(C_pose: np.ndarray, D: np.ndarray) -> tuple[float, float]:
+    """(√tr Cov(θ)/‖θ‖, std of d34 (m)) from the pose's bound (d34 = t_z, estimated)."""
+    G = theta_jacobian_rigid(D)
+    C = G @ C_pose @ G.T
+    theta = np.asarray(D, float).reshape(-1)[:11]
+    return float(np.sqrt(np.trace(C)) / np.linalg.norm(theta)), float(np.sqrt(C_pose[5, 5]))

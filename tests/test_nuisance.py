@@ -1,0 +1,235 @@
+"""The bound with nuisances unknown (clhbvs/nuisance.py): its Jacobian against finite
+differences of independent projections (OpenCV's, the numpy Panda's), the Schur complement
+against the full inverse, the known-nuisance limit against information.py, the prior's
+limits, and joint 1's degeneracy."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from clhbvs.arm_model import PandaKinematics
+from clhbvs.camera import project
+from clhbvs.information import DataModel, d34_crlb, theta_crlb_rel
+from clhbvs.nuisance import (
+    BLOCKS,
+    Frames,
+    corner_jacobians,
+    frames_of,
+    pixel_jacobian,
+    pose_bound,
+    theta_d34_bound,
+)
+from clhbvs.robot import tag_mount
+
+K = np.array([[608.0, 0.0, 327.0], [0.0, 606.0, 232.0], [0.0, 0.0, 1.0]])
+T_HAND_TAG, P_TAG = tag_mount(0.1, [0.0, 0.0, 0.05])
+Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+
+
+def _camera() -> np.ndarray:
+    """D of a camera 1.5 m in front of the arm's workspace, looking back at it."""
+    R = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])  # optical axis −x
+    centre = np.array([1.9, 0.05, 0.45])
+    return np.c_[R, -R @ centre]
+
+
+def _frames(rng, n: int = 40) -> tuple[np.ndarray, Frames]:
+    q = Q0 + rng.normal(0.0, 0.25, (n, 7))
+    qd = rng.normal(0.0, 0.3, (n, 7))
+    return q, frames_of(q, qd, T_HAND_TAG, P_TAG)
+
+
+def test_the_corner_jacobian_is_the_forward_kinematics_derivative():
+    arm = PandaKinematics(T_HAND_TAG)
+    q = np.r_[Q0, 0.0, 0.0]
+    X, J = corner_jacobians(arm.kinematics(q), P_TAG)
+    eps = 1e-6
+    for i in range(7):
+        dq = np.zeros(9)
+        dq[i] = eps
+        Xp = corner_jacobians(arm.kinematics(q + dq), P_TAG)[0]
+        Xm = corner_jacobians(arm.kinematics(q - dq), P_TAG)[0]
+        np.testing.assert_allclose(J[:, :, i], (Xp - Xm) / (2 * eps), atol=1e-9)
+
+
+def test_the_batched_frames_are_the_per_configuration_kinematics(rng):
+    """frames_of (PandaKinematics.batch, vectorised) = corner_jacobians of kinematics(q) one
+    configuration at a time, and its velocities J q̇."""
+    q = _frames(rng, 7)[0]
+    qd = rng.normal(0.0, 0.3, (7, 7))
+    fr = frames_of(q, qd, T_HAND_TAG, P_TAG)
+    arm = PandaKinematics(T_HAND_TAG)
+    for k, qk in enumerate(q):
+        X, J = corner_jacobians(arm.kinematics(np.r_[qk, 0.0, 0.0]), P_TAG)
+        np.testing.assert_allclose(fr.corners[k], X, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(fr.jacobians[k], J, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(fr.velocities[k], J @ qd[k], rtol=0, atol=1e-13)
+
+
+def _cv_pixels(K, D, P, k1=0.0, k2=0.0):
+    rvec = cv2.Rodrigues(D[:, :3])[0]
+    dist = np.array([k1, k2, 0.0, 0.0, 0.0])
+    return cv2.projectPoints(P.reshape(-1, 1, 3), rvec, D[:, 3], K, dist)[0].reshape(-1, 2)
+
+
+def test_the_nuisance_columns_are_the_derivatives_of_an_independent_projection(rng):
+    """Intrinsics and k1, k2 against central differences of cv2.projectPoints; the joints'
+    against the numpy Panda moved by each offset; the clock's against the corners moved along
+    their velocity; the mount's and the size's against robot.tag_mount's plate shifted, turned
+    and grown — each to 1e-5 of the column's size."""
+    D = _camera()
+    q, fr = _frames(rng, 5)
+    J = pixel_jacobian(K, D, fr, tuple(BLOCKS)).reshape(5, 4, 2, -1)
+    P = fr.corners
+    cols = {}
+    for j, (r, c) in enumerate([(0, 0), (1, 1), (0, 2), (1, 2)]):  # f_x, f_y, c_x, c_y
+        h = 1e-4
+        Kp, Km = K.copy(), K.copy()
+        Kp[r, c] += h
+        Km[r, c] -= h
+        cols[6 + j] = (_cv_pixels(Kp, D, P) - _cv_pixels(Km, D, P)) / (2 * h)
+    h = 1e-6
+    cols[10] = (_cv_pixels(K, D, P, k1=h) - _cv_pixels(K, D, P, k1=-h)) / (2 * h)
+    cols[11] = (_cv_pixels(K, D, P, k2=h) - _cv_pixels(K, D, P, k2=-h)) / (2 * h)
+    arm, eps = PandaKinematics(T_HAND_TAG), 1e-6
+    for j in range(6):  # joints 2–7
+        dq = np.zeros(9)
+        dq[j + 1] = eps
+        moved = [
+            [corner_jacobians(arm.kinematics(np.r_[qk, 0, 0] + s * dq), P_TAG)[0] for qk in q]
+            for s in (1.0, -1.0)
+        ]
+        pix = [project(K, D, np.array(m).reshape(-1, 3))[0] for m in moved]
+        cols[12 + j] = (pix[0] - pix[1]) / (2 * eps)
+    h = 1e-6
+    V = fr.velocities.reshape(-1, 3)
+    Pf = P.reshape(-1, 3)
+    cols[18] = (project(K, D, Pf + h * V)[0] - project(K, D, Pf - h * V)[0]) / (2 * h)
+    T0 = T_HAND_TAG
+    for j in range(7):  # the mount's shift (hand frame) and turn (tag frame here), the size
+        moved = []
+        for sgn in (1.0, -1.0):
+            shift, turn, size = np.zeros(3), np.zeros(3), 0.1
+            if j < 3:
+                shift[j] = sgn * eps
+            elif j < 6:
+                turn[j - 3] = sgn * eps
+            else:
+                size += sgn * eps
+            centre = T0[:3, 3] - T0[:3, :3] @ np.array([-0.05, -0.05, 0.0])
+            T, P = tag_mount(size, centre + shift, turn)
+            arm_j = PandaKinematics(T)
+            X = [corner_jacobians(arm_j.kinematics(np.r_[qk, 0, 0]), P)[0] for qk in q]
+            moved.append(project(K, D, np.array(X).reshape(-1, 3))[0])
+        cols[19 + j] = (moved[0] - moved[1]) / (2 * eps)
+    R_ht = T0[:3, :3]  # a turn φ_t in the tag frame is R_ht φ_t in the hand frame
+    turn_cols = J[..., 22:25].reshape(-1, 2, 3) @ R_ht
+    for i in range(3):
+        np.testing.assert_allclose(
+            turn_cols[:, :, i], cols.pop(22 + i), atol=1e-5 * np.abs(turn_cols).max()
+        )
+    assert J.shape[-1] == 26
+    for col, expected in cols.items():
+        got = J[..., col].reshape(-1, 2)
+        scale = np.abs(expected).max()
+        np.testing.assert_allclose(got, expected, atol=1e-5 * scale, err_msg=f"column {col}")
+
+
+def test_without_nuisances_it_is_the_rigid_bound_of_the_four_corners(rng):
+    D = _camera()
+    _, fr = _frames(rng)
+    P = fr.corners.reshape(-1, 3)
+    th, d34 = theta_d34_bound(pose_bound(K, D, fr, 0.3), D)
+    data = DataModel("tag", "all", "rigid", False)
+    assert th == pytest.approx(theta_crlb_rel(K, D, P, 0.3, data), rel=1e-10)
+    assert d34 == pytest.approx(d34_crlb(K, D, P, 0.3, data), rel=1e-10)
+
+
+def test_the_schur_complement_is_the_pose_block_of_the_full_inverse(rng):
+    D = _camera()
+    _, fr = _frames(rng)
+    nu = ("intrinsics", "distortion", "joints", "clock")
+    J = pixel_jacobian(K, D, fr, nu)
+    full = np.linalg.inv(J.T @ J / 0.3**2)[:6, :6]
+    np.testing.assert_allclose(pose_bound(K, D, fr, 0.3, nu), full, rtol=1e-6)
+
+
+def test_a_prior_lies_between_known_and_unknown(rng):
+    """std 0: the nuisances are known (the plain bound); ∞: no prior (the Schur bound); a
+    finite spread in between, and the narrower the spread the nearer the known bound."""
+    D = _camera()
+    _, fr = _frames(rng)
+    nu = ("intrinsics", "distortion", "joints")
+
+    def bound(std):
+        prior = None if std is None else {n: np.full(BLOCKS[n], std) for n in nu}
+        return theta_d34_bound(pose_bound(K, D, fr, 0.3, nu, prior), D)
+
+    known = theta_d34_bound(pose_bound(K, D, fr, 0.3), D)
+    assert bound(0.0) == pytest.approx(known, rel=1e-12)
+    assert bound(np.inf) == pytest.approx(bound(None), rel=1e-12)
+    wide, narrow = bound(1e-2), bound(1e-4)
+    for i in range(2):
+        assert known[i] < narrow[i] < wide[i] < bound(None)[i]
+
+
+def test_joint_one_offset_is_a_turn_of_the_camera_about_the_base_axis(rng):
+    """Why the joints block starts at joint 2: joint 1's pixel column lies in the span of the
+    pose's columns (least-squares residual ~1e-12 of its size), so no data separate it from D;
+    joint 2's does not."""
+    D = _camera()
+    _, fr = _frames(rng)
+    pose = pixel_jacobian(K, D, fr, ())
+    for joint, expect_in_span in ((0, True), (1, False)):
+        one = Frames(fr.corners, fr.jacobians[..., [joint] * 7], fr.velocities)
+        col = pixel_jacobian(K, D, one, ("joints",))[:, 6]
+        coef = np.linalg.lstsq(pose, col, rcond=None)[0]
+        residual = np.linalg.norm(pose @ coef - col) / np.linalg.norm(col)
+        assert (residual < 1e-9) == expect_in_span, (joint, residual)
+
+
+def test_an_unknown_block_is_refused():
+    D = _camera()
+    fr = Frames(np.zeros((1, 4, 3)) + [0.3, 0.0, 0.4], np.zeros((1, 4, 3, 7)), np.zeros((1, 4, 3)))
+    with pytest.raises(ValueError, match="nuisance 'focus': not one of intrinsics"):
+        pixel_jacobian(K, D, fr, ("focus",))
+
+
+@pytest.mark.system
+def test_a_run_reports_the_nuisance_bounds_beside_the_known_one(tmp_path):
+    """A 6-s run of kind ml at 0.5 px: its metrics carry the four-corner bound with nothing
+    unknown (= theta_crlb_rel: the same data, the nominal arm is the true one here), the
+    Schur bound with K, k1 k2, joints 2–7 and the clock unknown, and the Bayesian one with the
+    lab's stated spreads (here K and the joints calibrated: only the clock left unknown)."""
+    from conftest import tiny_dict
+
+    from clhbvs.config_io import build_config
+    from clhbvs.runner import run_to_dir
+    from clhbvs.setup import build_setup
+
+    d = tiny_dict(kind="ml", ml_d34="estimate", d34="reference")
+    d["camera"]["pixel_noise_std_px"] = 0.5
+    cfg = build_config(d, "tiny")
+    run_dir, m = run_to_dir(cfg, build_setup(cfg), tmp_path, rerun=False)
+    assert m["theta_crlb_rel_corners"] == pytest.approx(m["theta_crlb_rel"], rel=1e-9)
+    assert m["d34_crlb_corners_m"] == pytest.approx(m["d34_crlb_m"], rel=1e-9)
+    for name in ("theta_crlb_rel", "d34_crlb"):
+        unit = "_m" if name == "d34_crlb" else ""
+        known, prior, none = (
+            m[f"{name}_{x}{unit}"] for x in ("corners", "nuisance_prior", "nuisance")
+        )
+        assert known < prior < none, (name, known, prior, none)
+    clock_only = m["theta_crlb_rel_nuisance_prior"] / m["theta_crlb_rel_corners"]
+    assert clock_only < 1.05  # the clock alone costs 1 % here; everything unknown 7×
+    assert m["theta_crlb_rel_nuisance"] / m["theta_crlb_rel_corners"] > 5.0
+    # python -m clhbvs.report.bounds: the same bounds, by row, at the run's measured noise
+    from clhbvs.report.bounds import nuisance_table
+
+    rows = nuisance_table(str(run_dir), m["pixel_noise_std_measured"])[2:]
+    assert [r.split("  ")[1].strip() for r in rows][0] == "nothing" and len(rows) == 8
+    first, last = rows[0].split(), rows[-1].split()
+    assert float(first[1]) == pytest.approx(100 * m["theta_crlb_rel_corners"], abs=6e-5)
+    assert float(last[-8]) == pytest.approx(100 * m["theta_crlb_rel_nuisance"], abs=6e-5)
+    assert float(last[-2]) == pytest.approx(1e3 * m["d34_crlb_nuisance_prior_m"], abs=6e-4)
