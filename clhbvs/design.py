@@ -70,16 +70,16 @@ class Limits:
 @dataclass(frozen=True)
 class Design:
     excitation: ExcitationConfig
-    # predicted √tr(CRLB)/‖θ‖ at 1 px in [0, T_e] of each distinct data model of the registered
-    # kinds (label → (the config's own excitation, the designed one))
+    # predicted √tr(CRLB)/‖θ‖ at 1 px over ``span`` of each distinct data model of the
+    # registered kinds (label → (the config's own excitation, the designed one))
     crlb: dict[str, tuple[float, float]]
     shrink: float  # the factor the amplitudes were scaled by to pass the robot check
+    span: str = "data"  # the bound of the kind's data ("data") or of the learning window's
 
 
 def kind_data(cfg: ExperimentConfig, kind: str) -> DataModel:
     """The data model of estimator ``kind``: the configured options' if it is the config's
-    kind, else its defaults' (the design predicts the bound over the learning window's
-    motion, whatever the kind's own window)."""
+    kind, else its defaults'."""
     if cfg.estimator.kind == kind:
         return cfg.estimator.data_model()
     return ESTIMATORS[kind].options.model_construct(kind=kind).data_model()
@@ -108,8 +108,17 @@ def _window_samples(traj: TagTrajectory, t_e: float):
     return [traj.sample(float(t)) for t in np.arange(0.0, t_e, 1.0 / SAMPLE_HZ)]
 
 
+def _data_samples(traj: TagTrajectory, data: DataModel, span: str, t_e: float, duration_s: float):
+    """The desired poses whose pixels the bound counts: the learning window's (``span``
+    "window", or data that stop at the window), or the whole run's for a kind that learns from
+    every measured tick (``span`` "data", data.window "all")."""
+    whole = span == "data" and data.window == "all"
+    return _window_samples(traj, duration_s if whole else t_e)
+
+
 def predicted_crlb(lab: Lab, samples, data: DataModel, fps: float) -> float:
-    """√tr(CRLB)/‖θ‖ at 1 px of the window's desired poses, through D̂_r (what a user knows)."""
+    """√tr(CRLB)/‖θ‖ at 1 px of the desired poses ``samples``, through D̂_r (what a user
+    knows)."""
     n = 1 if data.points == "qe" else 4
     pts = np.concatenate([s.p + lab.P_tag[:n] @ s.R.T for s in samples])
     return theta_crlb_rel(lab.K, lab.D_ref, pts, 1.0, data) / np.sqrt(fps / SAMPLE_HZ)
@@ -213,11 +222,13 @@ def design_excitation(
     iterations: int = 30,
     seed: int = 0,
     progress=None,
+    span: str = "data",
 ) -> Design:
     """The excitation on [0, T_e] that minimises the predicted bound of ``data`` within
-    ``lim``, from the lab's knowledge. ``progress(generation, iterations, best predicted CRLB)``
-    after each generation, and ``progress(-1, iterations, why)`` each time the result is
-    shrunk."""
+    ``lim``, from the lab's knowledge: the bound of the data the kind learns from (``span``
+    "data": the whole run for kind ml), or of the learning window's only ("window").
+    ``progress(generation, iterations, best predicted CRLB)`` after each generation, and
+    ``progress(-1, iterations, why)`` each time the result is shrunk."""
     cfg = believed_config(cfg, lab)  # what the config says of the world: the lab's belief
     t_e, fps = cfg.estimator.t_e_s, cfg.camera.fps
     best = [np.inf]
@@ -226,9 +237,9 @@ def design_excitation(
         """log CRLB; 1e3 where infeasible. The robot is checked (IK over the window at 5 Hz)
         only for a candidate better than every one so far: the minimum is always checked."""
         traj = _trajectory(lab, [_excitation(x, t_e)])
-        samples = _window_samples(traj, t_e)
-        if not feasible(lab, samples, lim):
+        if not feasible(lab, _window_samples(traj, t_e), lim):
             return 1e3
+        samples = _data_samples(traj, data, span, t_e, cfg.duration_s)
         c = float(np.log(predicted_crlb(lab, samples, data, fps)))
         if c < best[0]:
             if robot_feasible(robot, cfg, traj, lim, t_e, 5.0):
@@ -240,7 +251,7 @@ def design_excitation(
     robot = Panda(client, 1.0 / cfg.physics_hz, lab.T_hand_tag)
     try:
         x0 = _search(cost, iterations, seed, progress)
-        return _shrink_until_checked(cfg, lab, data, lim, x0, robot, progress, iterations)
+        return _shrink_until_checked(cfg, lab, data, lim, x0, robot, progress, iterations, span)
     finally:
         pb.disconnect(client)
 
@@ -273,7 +284,9 @@ def _as_config(x: np.ndarray, t_e: float) -> ExcitationConfig:
     )
 
 
-def _shrink_until_checked(cfg, lab: Lab, data, lim, x0, robot, progress, iterations) -> Design:
+def _shrink_until_checked(
+    cfg, lab: Lab, data, lim, x0, robot, progress, iterations, span: str
+) -> Design:
     """The search's result, its amplitudes shrunk by 0.85 until it passes the robot check over
     the whole run and the closed-loop check; refused if that leaves it no better than the
     config's own excitation."""
@@ -296,7 +309,8 @@ def _shrink_until_checked(cfg, lab: Lab, data, lim, x0, robot, progress, iterati
             raise ValueError(f"no excitation the robot follows within its limits (last: {why})")
 
     def bound(excs, d: DataModel) -> float:
-        return float(predicted_crlb(lab, _window_samples(_trajectory(lab, excs), t_e), d, fps))
+        samples = _data_samples(_trajectory(lab, excs), d, span, t_e, cfg.duration_s)
+        return float(predicted_crlb(lab, samples, d, fps))
 
     own, designed = lab.trajectory.excitations, [_excitation(x, t_e)]
     mine = bound(designed, data)
@@ -307,7 +321,7 @@ def _shrink_until_checked(cfg, lab: Lab, data, lim, x0, robot, progress, iterati
             f"(last check that failed: {last})"
         )
     crlb = {label: (bound(own, d), bound(designed, d)) for label, d in kinds_by_data(cfg).items()}
-    return Design(exc, crlb, shrink)
+    return Design(exc, crlb, shrink, span)
 
 
 def _amp(shrink: float) -> np.ndarray:
@@ -325,10 +339,11 @@ def designed_config(
     tr = cfg.trajectory.model_copy(update={"excitation": d.excitation})
     designed = cfg.model_copy(update={"trajectory": tr})
     bounds = "; ".join(f"{k} {100 * a:.3g} % → {100 * b:.3g} %" for k, (a, b) in d.crlb.items())
+    over = "each kind's data (kind ml: the whole run)" if d.span == "data" else "[0, T_e]"
     header = (
         f"# {source} with the learning-window excitation designed by `clhbvs design` "
-        f"(--data {kind}):\n"
-        f"# predicted √tr(CRLB)/‖θ‖ at 1 px through D̂_r, in [0, T_e]: {bounds}\n"
+        f"(--data {kind} --span {d.span}):\n"
+        f"# predicted √tr(CRLB)/‖θ‖ at 1 px through D̂_r, over {over}: {bounds}\n"
         f"# within: {lim.margin_px:g} px of the image border, {lim.max_speed_m_s:g} m/s, "
         f"{lim.max_rate_deg_s:g} °/s, {lim.joint_margin_rad:g} rad inside the joint limits and "
         f"the elbow {lim.elbow_margin_rad:g} rad short of full extension (IK), "

@@ -80,6 +80,36 @@ def test_design_lowers_the_predicted_bound(designed):
     assert after < 0.6 * before
 
 
+def test_kind_mls_reported_bound_is_that_of_the_whole_run(designed):
+    """--span data (the default): kind ml learns from every measured tick, so its reported
+    bound is that of the four corners over the whole run (0–100 s, recomputed at 30 Hz), not
+    of the window's."""
+    from clhbvs.information import DataModel
+
+    cfg, S, d = designed
+    e, lab = d.excitation, S.lab
+    x = np.r_[e.position_amplitude_m, e.rotation_amplitude_deg, e.frequency_hz]
+    data = DataModel("tag", "all", "rigid", False)
+
+    def bound(traj, until_s):
+        samples = [traj.sample(float(t)) for t in np.arange(0.0, until_s, 1 / 30)]
+        P = np.concatenate([s.p + lab.P_tag @ s.R.T for s in samples])
+        return theta_crlb_rel(lab.K, lab.D_ref, P, 1.0, data)
+
+    designed_traj = _trajectory(lab, [_excitation(x, 25.0)])
+    reported = d.crlb["CL-HBVS, ML pose"]
+    assert reported[0] == pytest.approx(bound(lab.trajectory, cfg.duration_s), rel=0.05)
+    assert reported[1] == pytest.approx(bound(designed_traj, cfg.duration_s), rel=0.05)
+    assert reported[1] < 0.9 * bound(designed_traj, 25.0)  # more than the window's data
+
+
+def test_design_refuses_an_unknown_span(tmp_path):
+    out = tmp_path / "d.yaml"
+    res = CliRunner().invoke(app, ["design", str(PAPER), "--out", str(out), "--span", "all"])
+    assert res.exit_code == 2 and "--span 'all': not data or window" in res.output
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("levels", ["a,1", "-1", "1e9"])
 def test_design_refuses_bad_check_levels(tmp_path, levels):
     out = tmp_path / "d.yaml"

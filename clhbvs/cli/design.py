@@ -22,6 +22,13 @@ def design(
             "ml: …); 'paper' is composite."
         ),
     ] = "paper",
+    span: Annotated[
+        str,
+        typer.Option(
+            help="data: the bound of the data the kind learns from (kind ml: the whole run); "
+            "window: of the learning window's [0, T_e] only."
+        ),
+    ] = "data",
     iterations: Annotated[int, typer.Option(min=1, max=500, help="Generations.")] = 30,
     check_noise: Annotated[
         str, typer.Option(help="Pixel noise levels (px) of the closed-loop check, comma-separated.")
@@ -45,6 +52,8 @@ def design(
         fail(f"--check-noise {check_noise!r}: not a comma-separated list of numbers")
     if not all(0.0 <= x <= 100.0 for x in levels):
         fail(f"--check-noise {check_noise!r}: each level must be in [0, 100] px")
+    if span not in ("data", "window"):
+        fail(f"--span {span!r}: not data or window")
     check_out_file(out)
     cfg, setup = load_setup(config, set_)
 
@@ -57,7 +66,7 @@ def design(
     lim = Limits(check_noise_px=levels)
     try:
         d = design_excitation(
-            cfg, setup.lab, kind_data(cfg, kind), lim, iterations, cfg.seed, progress
+            cfg, setup.lab, kind_data(cfg, kind), lim, iterations, cfg.seed, progress, span
         )
     except ValueError as exc:
         fail(str(exc), 1)
