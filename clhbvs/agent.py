@@ -164,7 +164,11 @@ class Agent:
         cond = f"cond(Ĵ_p) = {law.cond:.3g}"
         self.faults.update(t, "ill_conditioned_jacobian", law.cond > COND_WARN, cond)
         qd7 = reading.qd[:7]
-        tick = Tick(t, pix, K, self.lab.P_tag, kin, kin_image, qd7, e_v, law, est.d34)
+        q_image = (q9 if reading.q_image is None else reading.q_image)[:7]
+        tick = Tick(
+            t, pix, K, self.lab.P_tag, kin, kin_image, qd7, e_v, law, est.d34, q_image,
+            self.lab.T_hand_tag,
+        )  # fmt: skip
         xi = est.step(t, Data.provide(est.data, tick))
         if self.diverged(est.theta_hat):
             norm = np.linalg.norm(est.theta_hat)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from clhbvs.arm_model import PandaKinematics
 from clhbvs.camera import D_from_theta
 from clhbvs.estimators import data_model
 from clhbvs.information import PAPER_DATA, DataModel, d34_crlb, theta_crlb_rel
@@ -202,7 +203,8 @@ def nuisance_metrics(tick: dict, gt: dict, visible: np.ndarray, bound: BoundInpu
     sigma = float(np.sqrt(np.mean((tick["p"] - gt["p_true"])[visible] ** 2)))
     if sigma <= 0.0:
         return {}
-    frames = frames_of(tick["q"][visible], tick["qd"][visible], bound.T_hand_tag, bound.P_tag)
+    arm = PandaKinematics(bound.T_hand_tag)
+    frames = frames_of(arm, tick["q"][visible], tick["qd"][visible], bound.P_tag)
     D = D_from_theta(gt["theta"][-1], float(gt["d34"][-1]))
     out = {}
     for name, nu, prior in (

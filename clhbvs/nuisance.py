@@ -30,7 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from clhbvs.arm_model import PandaKinematics
 from clhbvs.information import _pixel_jacobian, jacobian_rigid, theta_jacobian_rigid
 from clhbvs.kinematics import Kinematics
 
@@ -71,10 +70,11 @@ class Frames:
     tag_size: np.ndarray | None = None  # (n, 4, 3, 1) ∂X_c/∂s of the plate's side
 
 
-def frames_of(q: np.ndarray, qd: np.ndarray, T_hand_tag: np.ndarray, P_tag: np.ndarray) -> Frames:
-    """Frames from joint readings q, q̇ (n, 7) through the nominal Panda (arm_model.py) with the
-    tag mounted at T_hand_tag (its points P_tag)."""
-    p, R_bt, J_v, J_w = PandaKinematics(T_hand_tag).batch(q)
+def frames_of(arm, q: np.ndarray, qd: np.ndarray, P_tag: np.ndarray) -> Frames:
+    """Frames from joint readings q, q̇ (n, 7) through ``arm`` (arm_model.PandaKinematics: its
+    ``batch`` kinematics and ``T_hand_tag``) with the tag's points P_tag."""
+    T_hand_tag = arm.T_hand_tag
+    p, R_bt, J_v, J_w = arm.batch(q)
     r = np.einsum("nij,cj->nci", R_bt, P_tag)  # (n, 4, 3) the corners from Q_e in {B}
     X = p[:, None, :] + r
     J = J_v[:, None] + np.cross(J_w.transpose(0, 2, 1)[:, None], r[:, :, None, :]).transpose(

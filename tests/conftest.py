@@ -68,7 +68,11 @@ def learning_data(Phi, y, Y1q=None, Y2e=None, pixels=None, points=None, K=None):
         QeRegressor: QeRegressor(Phi, y, zero if Y1q is None else Y1q, zero if Y2e is None else Y2e)
     }
     if pixels is not None:
+        from clhbvs.estimators.bundle import JointFrame
+
         items[TagCorners] = TagCorners(pixels, points, K)
+        # kind bundle's joint frame (it stores it until bundle_start_s, 5 s, later than these)
+        items[JointFrame] = JointFrame(np.zeros(7), np.zeros(7), np.eye(4), np.zeros((4, 3)))
     return Data(items)
 
 

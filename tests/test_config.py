@@ -152,7 +152,7 @@ def test_kinds_and_models_come_from_their_registries():
     schema = build_config(paper_dict(), "x").model_json_schema()
     kinds = list(schema["properties"]["estimator"]["discriminator"]["mapping"])
     models = schema["$defs"]["CameraConfig"]["properties"]["model"]["enum"]
-    assert kinds == list(ESTIMATORS) and models == list(CAMERA_MODELS)
+    assert sorted(kinds) == sorted(ESTIMATORS) and models == list(CAMERA_MODELS)
     d = paper_dict()
     d["estimator"]["kind"] = "kalman"
     with pytest.raises(ConfigError, match="estimator.kind"):

@@ -31,10 +31,10 @@ def test_every_field_has_a_description_and_its_own_name_as_title():
     assert len(rows) > 90 and all(m.model_fields[f].description for _, m, f, _, _ in rows)
     # every kind's options are listed once, with the kinds that have them
     kinds = {p: k for p, _, _, _, k in rows if p.startswith("estimator.")}
-    assert kinds["estimator.kappa"] == ["composite", "ml"] and kinds["estimator.ml_points"] == [
-        "ml"
-    ]
-    assert sorted(kinds["estimator.kind"]) == ["composite", "fixed", "gradient", "ml"]
+    assert kinds["estimator.kappa"] == ["composite", "ml", "bundle"]
+    assert kinds["estimator.ml_points"] == ["ml", "bundle"]
+    assert kinds["estimator.bundle_start_s"] == ["bundle"]
+    assert sorted(kinds["estimator.kind"]) == ["bundle", "composite", "fixed", "gradient", "ml"]
 
 
 def test_a_config_may_extend_another_in_its_schema():

@@ -38,7 +38,7 @@ def _camera() -> np.ndarray:
 def _frames(rng, n: int = 40) -> tuple[np.ndarray, Frames]:
     q = Q0 + rng.normal(0.0, 0.25, (n, 7))
     qd = rng.normal(0.0, 0.3, (n, 7))
-    return q, frames_of(q, qd, T_HAND_TAG, P_TAG)
+    return q, frames_of(PandaKinematics(T_HAND_TAG), q, qd, P_TAG)
 
 
 def test_the_corner_jacobian_is_the_forward_kinematics_derivative():
@@ -59,7 +59,7 @@ def test_the_batched_frames_are_the_per_configuration_kinematics(rng):
     configuration at a time, and its velocities J q̇."""
     q = _frames(rng, 7)[0]
     qd = rng.normal(0.0, 0.3, (7, 7))
-    fr = frames_of(q, qd, T_HAND_TAG, P_TAG)
+    fr = frames_of(PandaKinematics(T_HAND_TAG), q, qd, P_TAG)
     arm = PandaKinematics(T_HAND_TAG)
     for k, qk in enumerate(q):
         X, J = corner_jacobians(arm.kinematics(np.r_[qk, 0.0, 0.0]), P_TAG)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Union
 import numpy as np
 from pydantic import Field
 
-from clhbvs.estimators import composite, fixed, gradient, ml
+from clhbvs.estimators import bundle, composite, fixed, gradient, ml
 from clhbvs.estimators.base import (
     Data,
     QeRegressor,
@@ -70,6 +70,7 @@ ESTIMATORS: dict[str, EstimatorKind] = {
         {"gamma": 50.0},
     ),
     "ml": EstimatorKind(ml.RigidML, ml.MLOptions, "CL-HBVS, ML pose"),
+    "bundle": EstimatorKind(bundle.Bundle, bundle.BundleOptions, "CL-HBVS, ML pose + nuisances"),
 }
 
 DEFAULT_KIND = "composite"

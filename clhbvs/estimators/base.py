@@ -147,6 +147,8 @@ class Tick:
     e_v: np.ndarray  # (3,) (18)
     law: Any  # control.LawOutput of this tick
     d34: float  # the d34 the estimator holds before this tick's update
+    q_image: np.ndarray | None = None  # (7,) the joint reading at the image's timestamp
+    T_hand_tag: np.ndarray | None = None  # (4, 4) the tag's mount on the hand (nominal)
 
 
 class DataItem(Protocol):

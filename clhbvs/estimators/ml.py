@@ -23,7 +23,7 @@ bounded (Ψ_ϱ⁺Ψ_e ⪯ I).
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -174,7 +174,7 @@ START_FRAMES = 15  # 0.5 s at 30 fps: enough motion to tell the two PnP solution
 class RigidML(CompositeLearning):
     """(34) with ξ_ml = Ψ_e(θ̂ − θ_ml), θ_ml the maximum-likelihood pose (module docstring)."""
 
-    data = (QeRegressor, TagCorners)
+    data: ClassVar[tuple[type, ...]] = (QeRegressor, TagCorners)
 
     def __init__(self, cfg: MLOptions, theta0, d34, dt):
         super().__init__(cfg, theta0, d34, dt)

@@ -55,6 +55,7 @@ EVENT_KINDS: dict[str, str] = {
     "camera_bumped": "the camera's pose changed (detail: rotation, translation)",
     "estimate_diverged": "the divergence guard stopped the run (detail: when, ‖θ̂‖)",
     "ml_started": "estimator.kind ml: the maximum-likelihood pose started from the DLT",
+    "bundle_started": "estimator.kind bundle: the nuisances started being learnt with the pose",
 }
 
 EVENT_FIELDS = {

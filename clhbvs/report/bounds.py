@@ -62,6 +62,7 @@ def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
     prior (the Schur complement) and with the lab's stated spreads (metrics.bound_inputs)."""
     import yaml
 
+    from clhbvs.arm_model import PandaKinematics
     from clhbvs.config_io import run_config
     from clhbvs.metrics import bound_inputs
     from clhbvs.nuisance import frames_of, pose_bound, theta_d34_bound
@@ -73,7 +74,8 @@ def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
     b = bound_inputs(meta["setup"], run_config(yaml.safe_load(meta["config"]["yaml"]), path))
     assert b is not None
     seen = tick["target_visible"][:n] > 0.5
-    frames = frames_of(tick["q"][:n][seen], tick["qd"][:n][seen], b.T_hand_tag, b.P_tag)
+    arm = PandaKinematics(b.T_hand_tag)
+    frames = frames_of(arm, tick["q"][:n][seen], tick["qd"][:n][seen], b.P_tag)
     D = D_from_theta(gt["theta"][n - 1], float(gt["d34"][n - 1]))
     lines = [
         f"θ: √tr(CRLB)/‖θ‖, d34: its std; the four corners of {int(seen.sum())} frames at "

@@ -52,6 +52,9 @@ METRIC_COLUMNS = [
     *TRACKING,
     "d34_crlb_m",
     "d34_error_over_bound",
+    "d34_crlb_nuisance_prior_m",
+    "theta_error_over_nuisance_bound",
+    "d34_error_over_nuisance_bound",
     "psi_min_eig_frozen",
 ]
 

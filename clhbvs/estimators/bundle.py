@@ -1,0 +1,229 @@
+"""Beyond the paper and its peers: kind ml that also learns what the lab calibrated offline —
+the intrinsics (f_x, f_y, c_x, c_y), the lens's residual k1, k2, the offsets of joints 2–7, the
+camera's clock offset, the tag's mount (a shift and a turn) and its size — while servoing.
+
+φ = (w, t, ν): the pose D = [R t] (δR = exp([w]×) R) and the 20 nuisances ν of nuisance.py,
+whose model and Jacobian it uses: a corner seen at p = π_k(K̂ + δK, D, X(q + δq; mount, size)
++ V δt). Gaussian priors on ν (the lab's stated spreads, the ``bundle_prior_*`` options) make
+it a maximum a posteriori estimate, and the nuisance bound's Bayesian form its limit.
+
+Kind ml's ML pose runs first (planar PnP, then Levenberg–Marquardt with the nuisances at their
+nominal values); at ``bundle_start_s`` a Gauss–Newton over the frames stored so far starts φ
+and its information H = Σ JᵀJ/σ̂² + Λ; from then on every measured frame is one recursive
+least-squares step in information form, H += J_kᵀJ_k/σ̂², φ += H⁻¹ J_kᵀ r_k/σ̂², linearised at
+the current estimate: constant cost a tick (one kinematics, an 8 × 26 Jacobian, a 26 × 26
+solve), and the stored frames are dropped. θ_ml of (34) is θ(D̂) of this estimate; the
+stability argument of kind ml's holds unchanged (ξ = Ψ_e(θ̂ − θ_ml), θ_ml bounded and
+converging).
+
+Joint 1's offset is not learnt: no data tell it from a camera yaw (nuisance.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, ClassVar, Literal
+
+import numpy as np
+from pydantic import Field
+
+from clhbvs.arm_model import PandaKinematics
+from clhbvs.estimators.base import QeRegressor, TagCorners, Tick
+from clhbvs.estimators.ml import MLOptions, RigidML
+from clhbvs.frames import rotvec_to_matrix
+from clhbvs.nuisance import BLOCKS, Frames, frames_of, pixel_jacobian
+
+NUISANCES = ("intrinsics", "distortion", "joints", "clock", "mount", "tag_size")
+N_NU = sum(BLOCKS[n] for n in NUISANCES)  # 20
+GN_ITERATIONS = 5  # the start's Gauss–Newton (from kind ml's pose, ν = 0)
+
+
+@dataclass(frozen=True, slots=True)
+class JointFrame:
+    """The joint reading at the image (7,), the measured q̇ (7,), and the nominal tag: its
+    mount on the hand (4, 4) and its points (4, 3)."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    T_hand_tag: np.ndarray
+    P_tag: np.ndarray
+
+    @classmethod
+    def provide(cls, tick: Tick) -> JointFrame:
+        assert tick.q_image is not None and tick.T_hand_tag is not None
+        q, qd = np.asarray(tick.q_image, float), np.asarray(tick.qd, float)
+        return cls(q, qd, tick.T_hand_tag, tick.P_tag)
+
+
+PosFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+
+
+class BundleOptions(MLOptions):
+    """estimator.kind bundle (beyond the paper): kind ml that learns the nuisances too."""
+
+    kind: Literal["bundle"] = Field(  # type: ignore[assignment]
+        "bundle", description="the estimator kind (estimators/: composite, fixed, gradient, ml)"
+    )
+    bundle_start_s: Annotated[float, Field(ge=1.0, le=100.0)] = Field(
+        5.0, description="when the nuisances start being learnt (after kind ml's pose settled)"
+    )
+    bundle_prior_focal_rel: PosFloat = Field(
+        0.003, description="prior spread of f_x, f_y, relative (the lab's K̂: 0.3 %)"
+    )
+    bundle_prior_principal_px: PosFloat = Field(
+        1.5, description="prior spread of c_x, c_y (px; the lab's K̂: 1.5 px)"
+    )
+    bundle_prior_distortion: PosFloat = Field(
+        0.005, description="prior spread of the residual k1, k2 (the lab's: 5 % of 0.1)"
+    )
+    bundle_prior_joint_rad: PosFloat = Field(
+        2e-4, description="prior spread of the joint offsets (rad; encoder zeroing)"
+    )
+    bundle_prior_clock_s: PosFloat = Field(
+        0.01, description="prior spread of the camera's clock offset (s)"
+    )
+    bundle_prior_mount_m: PosFloat = Field(
+        5e-4, description="prior spread of the tag's mount shift per axis (m)"
+    )
+    bundle_prior_mount_deg: PosFloat = Field(
+        0.3, description="prior spread of the tag's mount turn per axis (degrees)"
+    )
+    bundle_prior_size_m: PosFloat = Field(2e-4, description="prior spread of the tag's side (m)")
+
+    def prior_std(self, K: np.ndarray) -> np.ndarray:
+        """(20,) the prior std of ν in nuisance.py's order."""
+        f = self.bundle_prior_focal_rel * np.array([K[0, 0], K[1, 1]])
+        return np.r_[
+            f,
+            np.full(2, self.bundle_prior_principal_px),
+            np.full(2, self.bundle_prior_distortion),
+            np.full(6, self.bundle_prior_joint_rad),
+            self.bundle_prior_clock_s,
+            np.full(3, self.bundle_prior_mount_m),
+            np.full(3, np.deg2rad(self.bundle_prior_mount_deg)),
+            self.bundle_prior_size_m,
+        ]
+
+
+class BundleState:
+    """φ = (R, t, ν) and the model of one or many frames at it (module docstring)."""
+
+    def __init__(self, K: np.ndarray, D: np.ndarray, T_hand_tag: np.ndarray, P_tag: np.ndarray):
+        self.K0, self.R, self.t = np.asarray(K, float), D[:, :3].copy(), D[:, 3].copy()
+        self.nu = np.zeros(N_NU)
+        self.T0, self.side = np.asarray(T_hand_tag, float), float(np.linalg.norm(P_tag[1]))
+        self.unit = np.asarray(P_tag, float) / self.side  # corners of the unit plate
+        r_h = P_tag @ self.T0[:3, :3].T + self.T0[:3, 3]
+        self.centre = r_h.mean(axis=0)  # the plate's centre in the hand frame (the turn's pivot)
+
+    @property
+    def D(self) -> np.ndarray:
+        return np.c_[self.R, self.t]
+
+    @property
+    def K(self) -> np.ndarray:
+        K = self.K0.copy()
+        K[0, 0] += self.nu[0]
+        K[1, 1] += self.nu[1]
+        K[0, 2] += self.nu[2]
+        K[1, 2] += self.nu[3]
+        return K
+
+    def mount(self) -> tuple[np.ndarray, np.ndarray]:
+        """(T_hand_tag, P_tag) as estimated: the plate shifted, turned about its centre, and
+        grown about it."""
+        shift, turn, side = self.nu[13:16], self.nu[16:19], self.side + self.nu[19]
+        R_ht = rotvec_to_matrix(turn) @ self.T0[:3, :3]
+        P = side * self.unit
+        corner0 = self.centre + shift + R_ht @ (P[0] - P.mean(axis=0))
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R_ht, corner0
+        return T, P
+
+    def model(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(pixels (n, 4, 2), ∂p/∂φ (8n, 26)) of frames with joint readings q, q̇ (n, 7)."""
+        q = np.array(q, float)
+        q[:, 1:7] += self.nu[6:12]
+        T, P = self.mount()
+        fr = frames_of(PandaKinematics(T), q, qd, P)
+        X = fr.corners + fr.velocities * self.nu[12]
+        K, k1, k2 = self.K, self.nu[4], self.nu[5]
+        Xc = X @ self.R.T + self.t
+        x, y = Xc[..., 0] / Xc[..., 2], Xc[..., 1] / Xc[..., 2]
+        f = 1.0 + k1 * (x**2 + y**2) + k2 * (x**2 + y**2) ** 2
+        pix = np.stack([K[0, 0] * x * f + K[0, 1] * y * f + K[0, 2], K[1, 1] * y * f + K[1, 2]], -1)
+        frames = Frames(X, fr.jacobians, fr.velocities, fr.mount, fr.tag_size)
+        return pix, pixel_jacobian(K, self.D, frames, NUISANCES)
+
+    def apply(self, delta: np.ndarray) -> None:
+        self.R = rotvec_to_matrix(delta[:3]) @ self.R
+        self.t = self.t + delta[3:6]
+        self.nu = self.nu + delta[6:]
+
+
+class Bundle(RigidML):
+    """Kind ml, then the nuisances learnt with the pose (module docstring)."""
+
+    data: ClassVar[tuple[type, ...]] = (QeRegressor, TagCorners, JointFrame)
+
+    def __init__(self, cfg: BundleOptions, theta0, d34, dt):
+        super().__init__(cfg, theta0, d34, dt)
+        self.start_s, self.prior_cfg = cfg.bundle_start_s, cfg
+        self.state: BundleState | None = None
+        self.H: np.ndarray | None = None
+        self.sigma2 = 1.0
+        self._frames: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # until the start
+
+    @property
+    def theta_ml(self) -> np.ndarray | None:
+        if self.state is None:
+            return super().theta_ml
+        return self.state.D.reshape(-1)[:11].copy()
+
+    def restart_learning(self, t: float, why: str) -> None:
+        super().restart_learning(t, why)
+        self.state, self.H, self._frames = None, None, []
+
+    def step(self, t: float, data) -> np.ndarray:
+        c, j = data[TagCorners], data[JointFrame]
+        if self.state is None:
+            self._frames.append((c.pixels, j.q, j.qd))
+            if t >= self.start_s - 1e-9 and self.fit.D is not None:
+                self._start(t, c.K, j.T_hand_tag, j.P_tag)
+        else:
+            self._update(c.pixels, j.q, j.qd)
+        if self.state is not None:
+            self.d34 = float(self.state.t[2])
+            return super(RigidML, self).step(t, data)
+        return super().step(t, data)
+
+    def _start(self, t: float, K, T_hand_tag, P_tag) -> None:
+        """Gauss–Newton over the stored frames from kind ml's pose, ν = 0; then H."""
+        assert self.fit.D is not None
+        s = BundleState(K, self.fit.D, T_hand_tag, P_tag)
+        pixels = np.array([f[0] for f in self._frames])
+        q, qd = np.array([f[1] for f in self._frames]), np.array([f[2] for f in self._frames])
+        lam = np.r_[np.zeros(6), 1.0 / self.prior_cfg.prior_std(K) ** 2]
+        for k in range(GN_ITERATIONS):
+            pix, J = s.model(q, qd)
+            r = (pixels - pix).reshape(-1)
+            if k == 0:
+                self.sigma2 = max(float(r @ r) / max(len(r) - 6, 1), 1e-12)
+            H = J.T @ J / self.sigma2 + np.diag(lam)
+            g = J.T @ r / self.sigma2 - lam * np.r_[np.zeros(6), s.nu]
+            s.apply(np.linalg.solve(H, g))
+        pix, J = s.model(q, qd)
+        r = (pixels - pix).reshape(-1)
+        self.sigma2 = max(float(r @ r) / max(len(r) - 26, 1), 1e-12)
+        self.H = J.T @ J / self.sigma2 + np.diag(lam)
+        self.state, self._frames = s, []
+        why = f"from {len(q)} frames, σ̂ = {np.sqrt(self.sigma2):.3g} px"
+        self.events.append((t, "bundle_started", why))
+
+    def _update(self, pixels, q, qd) -> None:
+        """One recursive least-squares step of this frame (information form)."""
+        assert self.state is not None and self.H is not None
+        pix, J = self.state.model(q[None], qd[None])
+        r = (pixels - pix[0]).reshape(-1)
+        self.H += J.T @ J / self.sigma2
+        self.state.apply(np.linalg.solve(self.H, J.T @ r / self.sigma2))

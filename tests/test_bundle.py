@@ -1,0 +1,84 @@
+"""Kind bundle (clhbvs/estimators/bundle.py): its forward model agrees with the Jacobian it
+steps by (finite differences in every nuisance), a still model is its own fixed point, and in
+the lab it learns the nuisances the lab planted."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from clhbvs.estimators.bundle import N_NU, BundleState
+from clhbvs.robot import tag_mount
+
+K = np.array([[608.0, 0.0, 327.0], [0.0, 606.0, 232.0], [0.0, 0.0, 1.0]])
+T_HAND_TAG, P_TAG = tag_mount(0.1, [0.0, 0.0, 0.05])
+Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+R_CAM = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
+D = np.c_[R_CAM, -R_CAM @ np.array([1.9, 0.05, 0.45])]
+
+
+def test_the_model_moves_as_its_jacobian_says(rng):
+    """Central differences of BundleState.model in each of the 26 parameters (the pose's
+    increments and the 20 nuisances, at ν = 0 and at a ν off zero) against its Jacobian."""
+    q = Q0 + rng.normal(0.0, 0.2, (4, 7))
+    qd = rng.normal(0.0, 0.3, (4, 7))
+    for nu in (np.zeros(N_NU), rng.normal(0.0, 1e-4, N_NU)):
+        nu[4:6] = 0.0  # the Jacobian's lens columns are at k = 0 (first order)
+        s = BundleState(K, D, T_HAND_TAG, P_TAG)
+        s.nu = nu.copy()
+        pix, J = s.model(q, qd)
+        assert J.shape == (4 * 8, 26)
+        for i in range(26):
+            h = 1e-6
+            plus, minus = BundleState(K, D, T_HAND_TAG, P_TAG), BundleState(K, D, T_HAND_TAG, P_TAG)
+            for st, sign in ((plus, 1.0), (minus, -1.0)):
+                st.nu = nu.copy()
+                delta = np.zeros(26)
+                delta[i] = sign * h
+                st.apply(delta)
+            fd = (plus.model(q, qd)[0] - minus.model(q, qd)[0]).reshape(-1) / (2 * h)
+            scale = max(np.abs(fd).max(), 1e-9)
+            np.testing.assert_allclose(J[:, i], fd, atol=2e-3 * scale, err_msg=f"column {i}")
+
+
+def test_the_nominal_model_is_the_pinhole_of_the_nominal_arm():
+    """ν = 0: the model's pixels are π(K̂, D, the nominal corners), as kind ml's."""
+    from clhbvs.arm_model import PandaKinematics
+    from clhbvs.camera import project
+    from clhbvs.nuisance import frames_of
+
+    q = np.tile(Q0, (3, 1)) + np.linspace(0, 0.2, 3)[:, None]
+    pix, _ = BundleState(K, D, T_HAND_TAG, P_TAG).model(q, np.zeros((3, 7)))
+    X = frames_of(PandaKinematics(T_HAND_TAG), q, np.zeros((3, 7)), P_TAG).corners
+    np.testing.assert_allclose(pix.reshape(-1, 2), project(K, D, X.reshape(-1, 3))[0], atol=1e-9)
+
+
+# the lab's effects the bundle models (link errors, the rolling shutter and the clock's drift
+# are not: README, "Learning the nuisances")
+MODELLED = ["robot.link_error_std_m=0.0", "camera.readout_s=0.0", "camera.clock_drift_ppm=0.0"]
+
+
+@pytest.mark.system
+def test_in_the_lab_it_learns_what_the_lab_calibrated():
+    """30 s of lab.yaml at 0.2 px with the effects the bundle models (K̂'s error, the lens
+    estimate's, joint offsets, the clock's offset, the tag's mount and size): kind bundle's θ
+    and d34 errors are below kind ml's, which trusts K̂ and the nominal arm and tag (seed 0:
+    0.119 % and 2.8 mm against 0.178 % and 4.9 mm)."""
+    from conftest import ROOT, simulate
+
+    from clhbvs.config_io import load_config
+    from clhbvs.metrics import theta_rel_error
+    from clhbvs.recording.records import GroundTruth, TickRecord
+
+    out = {}
+    for kind in ("ml", "bundle"):
+        cfg = load_config(
+            ROOT / "configs/lab.yaml", ["duration_s=30", f"estimator.kind={kind}", *MODELLED]
+        )
+        sink = simulate(cfg)[1]
+        tick, truth = sink.of(TickRecord)[-1], sink.of(GroundTruth)[-1]
+        th = theta_rel_error(np.array([tick.theta_hat]), np.array([truth.theta]))[0]
+        out[kind] = (th, abs(tick.d34_hat - truth.d34))
+        assert any(e.event == "bundle_started" for e in sink.events) == (kind == "bundle")
+    assert out["bundle"][0] < 0.8 * out["ml"][0], out
+    assert out["bundle"][1] < 0.8 * out["ml"][1], out
