@@ -58,6 +58,17 @@ def test_the_nominal_model_is_the_pinhole_of_the_nominal_arm():
 MODELLED = ["robot.link_error_std_m=0.0", "camera.readout_s=0.0", "camera.clock_drift_ppm=0.0"]
 
 
+@pytest.mark.parametrize("option", ["ml_points=qe", "ml_d34=given"])
+def test_a_bundle_without_the_corners_or_d34_is_refused(option, tmp_path):
+    """Kind bundle's model is the four corners with d34 estimated: the config says so."""
+    from conftest import ROOT
+
+    from clhbvs.config_io import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match="kind bundle learns from the four corners"):
+        load_config(ROOT / "configs/lab.yaml", ["estimator.kind=bundle", f"estimator.{option}"])
+
+
 @pytest.mark.system
 def test_in_the_lab_it_learns_what_the_lab_calibrated():
     """30 s of lab.yaml at 0.2 px with the effects the bundle models (K̂'s error, the lens

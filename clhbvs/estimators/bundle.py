@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import Annotated, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from clhbvs.arm_model import PandaKinematics
 from clhbvs.estimators.base import QeRegressor, TagCorners, Tick
@@ -89,6 +89,15 @@ class BundleOptions(MLOptions):
         0.3, description="prior spread of the tag's mount turn per axis (degrees)"
     )
     bundle_prior_size_m: PosFloat = Field(2e-4, description="prior spread of the tag's side (m)")
+
+    @model_validator(mode="after")
+    def _four_corners_and_d34(self) -> BundleOptions:
+        if self.ml_points != "tag" or self.ml_d34 != "estimate":
+            raise ValueError(
+                "kind bundle learns from the four corners and estimates d34 with the pose: "
+                f"ml_points must be tag (got {self.ml_points}), ml_d34 estimate (got {self.ml_d34})"
+            )
+        return self
 
     def prior_std(self, K: np.ndarray) -> np.ndarray:
         """(20,) the prior std of ν in nuisance.py's order."""
