@@ -167,7 +167,7 @@ class Agent:
         q_image = (q9 if reading.q_image is None else reading.q_image)[:7]
         tick = Tick(
             t, pix, K, self.lab.P_tag, kin, kin_image, qd7, e_v, law, est.d34, q_image,
-            self.lab.T_hand_tag,
+            self.lab.T_hand_tag, self.lab.height,
         )  # fmt: skip
         xi = est.step(t, Data.provide(est.data, tick))
         if self.diverged(est.theta_hat):

@@ -18,10 +18,11 @@ from clhbvs.arm_model import PandaKinematics
 from clhbvs.camera import D_from_theta
 from clhbvs.estimators import data_model
 from clhbvs.information import PAPER_DATA, DataModel, d34_crlb, theta_crlb_rel
-from clhbvs.nuisance import BLOCKS, frames_of, pose_bound, theta_d34_bound
+from clhbvs.nuisance import frames_of, pose_bound, theta_d34_bound
 from clhbvs.recording import topics
 
-NUISANCES = tuple(BLOCKS)  # K, k1 k2, joints 2–7, the clock offset, the tag's mount and size
+# the bound's unknowns: K, k1 k2, joints 2–7, the clock offset, the tag's mount and size
+NUISANCES = ("intrinsics", "distortion", "joints", "clock", "mount", "tag_size")
 STEADY_FROM_S = 30.0  # start of the steady window when Ψ_e never froze
 TABLE1_TIMES_S = (31.0, 42.0, 53.0, 64.0, 75.0, 86.0, 95.0, 100.0)
 CONVERGED_REL_ERROR = 0.01

@@ -14,14 +14,16 @@ offsets 0) the pixel Jacobian over φ = (w, t, ν) has the pose block of informa
 
     ∂p/∂(f_x, f_y, c_x, c_y) = [[x, 0, 1, 0], [0, y, 0, 1]],   ∂p/∂k_i = (f_x x, f_y y) r^(2i),
     ∂p/∂δq = A R J_c,   ∂p/∂δt = A R J_c q̇,   ∂p/∂(δm, δφ) = A R R_bh [I, −[r_h − c]×],
-    ∂p/∂s = A R R_bh ∂r_h/∂s,
+    ∂p/∂s = A R R_bh ∂r_h/∂s,   ∂p/∂β = A R J_c q̇ t,   ∂p/∂ρ = A R J_c q̇ r,
 
 A = ∂p/∂X_c, J_c = J_v − [R_tag P_c]× J_w the corner's Jacobian in {B}, r_h the corner in the
 hand frame, R_bh the hand's orientation (the mount: a shift δm and a turn δφ about the plate's
-centre c, in the hand frame; s its side). With F = Σ JᵀJ/σ² + Λ (Λ: a prior's information
-1/σ_ν² on the nuisances, 0 on the pose: the Bayesian bound), the pose's bound is the inverse
-of the Schur complement S = F_pp − F_pν F_νν⁻¹ F_νp, θ's is G S⁻¹ Gᵀ (G = ∂θ/∂(w, t)) and
-d34's is (S⁻¹)_tz. With no nuisance it is information.py's rigid bound.
+centre c, in the hand frame; s its side; β the clock's drift, ρ a rolling shutter's readout
+time, r the corner's row from the middle, as a fraction of the height). With
+F = Σ JᵀJ/σ² + Λ (Λ: a prior's information 1/σ_ν² on the nuisances, 0 on the pose: the
+Bayesian bound), the pose's bound is the inverse of the Schur complement
+S = F_pp − F_pν F_νν⁻¹ F_νp, θ's is G S⁻¹ Gᵀ (G = ∂θ/∂(w, t)) and d34's is (S⁻¹)_tz. With no
+nuisance it is information.py's rigid bound.
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ BLOCKS: dict[str, int] = {
     "clock": 1,
     "mount": 6,  # the tag's mount on the hand: a shift and a turn about its centre, hand frame
     "tag_size": 1,
+    "drift": 1,  # the clock's rate error: the offset grows by β t
+    "readout": 1,  # a rolling shutter: a corner's row r ∈ [−½, ½] is exposed ρ r later
 }
 JOINTS = slice(1, 7)  # the offsets the data can tell from D: joints 2–7
 
@@ -68,6 +72,8 @@ class Frames:
     velocities: np.ndarray
     mount: np.ndarray | None = None  # (n, 4, 3, 6) ∂X_c/∂(shift, turn) of the mount
     tag_size: np.ndarray | None = None  # (n, 4, 3, 1) ∂X_c/∂s of the plate's side
+    times: np.ndarray | None = None  # (n,) the frames' times (s), for the drift
+    rows: np.ndarray | None = None  # (n, 4) each corner's sensor row, −½ (top) … ½ (bottom)
 
 
 def frames_of(arm, q: np.ndarray, qd: np.ndarray, P_tag: np.ndarray) -> Frames:
@@ -116,6 +122,12 @@ def pixel_jacobian(K: np.ndarray, D: np.ndarray, frames: Frames, nuisances: tupl
             J = A @ (R @ frames.jacobians[..., JOINTS].reshape(-1, 3, 6))
         elif name == "clock":
             J = A @ (R @ frames.velocities.reshape(-1, 3, 1))
+        elif name == "drift" and frames.times is not None:
+            V = frames.velocities * frames.times[:, None, None]
+            J = A @ (R @ V.reshape(-1, 3, 1))
+        elif name == "readout" and frames.rows is not None:
+            V = frames.velocities * frames.rows[:, :, None]
+            J = A @ (R @ V.reshape(-1, 3, 1))
         elif name in ("mount", "tag_size") and getattr(frames, name) is not None:
             block = getattr(frames, name)
             J = A @ (R @ block.reshape(-1, 3, block.shape[-1]))

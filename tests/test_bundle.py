@@ -18,25 +18,28 @@ D = np.c_[R_CAM, -R_CAM @ np.array([1.9, 0.05, 0.45])]
 
 
 def test_the_model_moves_as_its_jacobian_says(rng):
-    """Central differences of BundleState.model in each of the 26 parameters (the pose's
-    increments and the 20 nuisances, at ν = 0 and at a ν off zero) against its Jacobian."""
+    """Central differences of BundleState.model in each of the 28 parameters (the pose's
+    increments and the 22 nuisances, at ν = 0 and at a ν off zero) against its Jacobian."""
     q = Q0 + rng.normal(0.0, 0.2, (4, 7))
     qd = rng.normal(0.0, 0.3, (4, 7))
+    t, rows = np.array([3.0, 10.0, 40.0, 90.0]), rng.uniform(-0.5, 0.5, (4, 4))
     for nu in (np.zeros(N_NU), rng.normal(0.0, 1e-4, N_NU)):
         nu[4:6] = 0.0  # the Jacobian's lens columns are at k = 0 (first order)
+        nu[20] = 2e-5 * np.sign(nu[20])  # a drift of 20 ppm (V δt's own change is second order)
         s = BundleState(K, D, T_HAND_TAG, P_TAG)
         s.nu = nu.copy()
-        pix, J = s.model(q, qd)
-        assert J.shape == (4 * 8, 26)
-        for i in range(26):
+        pix, J = s.model(q, qd, t, rows)
+        assert J.shape == (4 * 8, 28)
+        for i in range(28):
             h = 1e-6
             plus, minus = BundleState(K, D, T_HAND_TAG, P_TAG), BundleState(K, D, T_HAND_TAG, P_TAG)
             for st, sign in ((plus, 1.0), (minus, -1.0)):
                 st.nu = nu.copy()
-                delta = np.zeros(26)
+                delta = np.zeros(28)
                 delta[i] = sign * h
                 st.apply(delta)
-            fd = (plus.model(q, qd)[0] - minus.model(q, qd)[0]).reshape(-1) / (2 * h)
+            fd = (plus.model(q, qd, t, rows)[0] - minus.model(q, qd, t, rows)[0]).reshape(-1)
+            fd /= 2 * h
             scale = max(np.abs(fd).max(), 1e-9)
             np.testing.assert_allclose(J[:, i], fd, atol=2e-3 * scale, err_msg=f"column {i}")
 
@@ -48,14 +51,15 @@ def test_the_nominal_model_is_the_pinhole_of_the_nominal_arm():
     from clhbvs.nuisance import frames_of
 
     q = np.tile(Q0, (3, 1)) + np.linspace(0, 0.2, 3)[:, None]
-    pix, _ = BundleState(K, D, T_HAND_TAG, P_TAG).model(q, np.zeros((3, 7)))
+    state = BundleState(K, D, T_HAND_TAG, P_TAG)
+    pix, _ = state.model(q, np.ones((3, 7)), np.full(3, 50.0), np.zeros((3, 4)))
     X = frames_of(PandaKinematics(T_HAND_TAG), q, np.zeros((3, 7)), P_TAG).corners
     np.testing.assert_allclose(pix.reshape(-1, 2), project(K, D, X.reshape(-1, 3))[0], atol=1e-9)
 
 
-# the lab's effects the bundle models (link errors, the rolling shutter and the clock's drift
-# are not: README, "Learning the nuisances")
-MODELLED = ["robot.link_error_std_m=0.0", "camera.readout_s=0.0", "camera.clock_drift_ppm=0.0"]
+# the lab's effects the bundle models (the links' length errors are not: README, "Learning the
+# nuisances")
+MODELLED = ["robot.link_error_std_m=0.0"]
 
 
 @pytest.mark.parametrize("option", ["ml_points=qe", "ml_d34=given"])
@@ -71,10 +75,10 @@ def test_a_bundle_without_the_corners_or_d34_is_refused(option, tmp_path):
 
 @pytest.mark.system
 def test_in_the_lab_it_learns_what_the_lab_calibrated():
-    """30 s of lab.yaml at 0.2 px with the effects the bundle models (K̂'s error, the lens
-    estimate's, joint offsets, the clock's offset, the tag's mount and size): kind bundle's θ
-    and d34 errors are below kind ml's, which trusts K̂ and the nominal arm and tag (seed 0:
-    0.119 % and 2.8 mm against 0.178 % and 4.9 mm)."""
+    """30 s of lab.yaml at 0.2 px with the effects the bundle models (all but the links'
+    length errors): kind bundle's θ and d34 errors are below kind ml's, which trusts K̂, the
+    nominal arm and tag and a global shutter (seed 0: 0.129 % and 3.1 mm against 0.174 % and
+    4.6 mm)."""
     from conftest import ROOT, simulate
 
     from clhbvs.config_io import load_config

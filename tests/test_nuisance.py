@@ -81,7 +81,7 @@ def test_the_nuisance_columns_are_the_derivatives_of_an_independent_projection(r
     and grown — each to 1e-5 of the column's size."""
     D = _camera()
     q, fr = _frames(rng, 5)
-    J = pixel_jacobian(K, D, fr, tuple(BLOCKS)).reshape(5, 4, 2, -1)
+    J = pixel_jacobian(K, D, fr, tuple(BLOCKS)[:6]).reshape(5, 4, 2, -1)  # not drift, readout
     P = fr.corners
     cols = {}
     for j, (r, c) in enumerate([(0, 0), (1, 1), (0, 2), (1, 2)]):  # f_x, f_y, c_x, c_y

@@ -383,8 +383,9 @@ def _rows(rrd: Path, entity: str) -> int:
 
 
 def test_live_streams_ticks_while_the_run_goes_on(tmp_path):
-    """At real time, a run killed (SIGKILL: no end-of-run flush) ≈ 2.5 s into its 6 s has
-    already sent its first ticks to the viewer."""
+    """At real time, a run killed (SIGKILL: no end-of-run flush) 2 s (simulated, so ≥ 2 s of
+    wall time at real time whatever the machine's load) into its 6 s has already sent its first
+    ticks to the viewer."""
     import time
 
     d = tiny_dict()
@@ -393,15 +394,18 @@ def test_live_streams_ticks_while_the_run_goes_on(tmp_path):
     saved = tmp_path / "received.rrd"
     with _saving_server(saved) as url:
         proc = _clhbvs(
-            "run", str(cfg), "--runs-dir", str(tmp_path), "-q", "--live-connect", url, "--realtime"
-        )
-        for _ in range(300):  # the run directory (made after the set-up) …
-            if list(tmp_path.glob("*/log.mcap")):
-                break
-            time.sleep(0.1)
-        time.sleep(2.5)  # … then ≈ 2.5 s of simulation at real time
-        proc.kill()
-        proc.wait()
+            "run", str(cfg), "--runs-dir", str(tmp_path), "-q", "--live-connect", url,
+            "--realtime", "--progress", "plain", stderr=subprocess.PIPE,
+        )  # fmt: skip
+        try:
+            for line in proc.stderr:  # "sim t = 1.000 s" a simulated second
+                if line.startswith("sim t = 2.000"):
+                    break
+            else:
+                raise AssertionError("the run ended before 2 s of simulation")
+        finally:
+            proc.kill()
+            proc.wait()
         time.sleep(0.5)
     n = _rows(saved, "/plots/pixels/u")
     # ticks arrived while the run went on (an end-of-run send would give 0), and it was cut

@@ -149,6 +149,7 @@ class Tick:
     d34: float  # the d34 the estimator holds before this tick's update
     q_image: np.ndarray | None = None  # (7,) the joint reading at the image's timestamp
     T_hand_tag: np.ndarray | None = None  # (4, 4) the tag's mount on the hand (nominal)
+    height: int = 480  # the image's rows
 
 
 class DataItem(Protocol):

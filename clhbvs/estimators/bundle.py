@@ -1,17 +1,19 @@
 """Beyond the paper and its peers: kind ml that also learns what the lab calibrated offline —
 the intrinsics (f_x, f_y, c_x, c_y), the lens's residual k1, k2, the offsets of joints 2–7, the
-camera's clock offset, the tag's mount (a shift and a turn) and its size — while servoing.
+camera's clock offset and drift, a rolling shutter's readout time, the tag's mount (a shift and
+a turn) and its size — while servoing.
 
-φ = (w, t, ν): the pose D = [R t] (δR = exp([w]×) R) and the 20 nuisances ν of nuisance.py,
+φ = (w, t, ν): the pose D = [R t] (δR = exp([w]×) R) and the 22 nuisances ν of nuisance.py,
 whose model and Jacobian it uses: a corner seen at p = π_k(K̂ + δK, D, X(q + δq; mount, size)
-+ V δt). Gaussian priors on ν (the lab's stated spreads, the ``bundle_prior_*`` options) make
-it a maximum a posteriori estimate, and the nuisance bound's Bayesian form its limit.
++ V (δt + β t + ρ r)), r its row from the image's middle. Gaussian priors on ν (the lab's
+stated spreads, the ``bundle_prior_*`` options) make it a maximum a posteriori estimate, and
+the nuisance bound's Bayesian form its limit.
 
 Kind ml's ML pose runs first (planar PnP, then Levenberg–Marquardt with the nuisances at their
 nominal values); at ``bundle_start_s`` a Gauss–Newton over the frames stored so far starts φ
 and its information H = Σ JᵀJ/σ̂² + Λ; from then on every measured frame is one recursive
 least-squares step in information form, H += J_kᵀJ_k/σ̂², φ += H⁻¹ J_kᵀ r_k/σ̂², linearised at
-the current estimate: constant cost a tick (one kinematics, an 8 × 26 Jacobian, a 26 × 26
+the current estimate: constant cost a tick (one kinematics, an 8 × 28 Jacobian, a 28 × 28
 solve), and the stored frames are dropped. θ_ml of (34) is θ(D̂) of this estimate; the
 stability argument of kind ml's holds unchanged (ξ = Ψ_e(θ̂ − θ_ml), θ_ml bounded and
 converging).
@@ -21,7 +23,7 @@ Joint 1's offset is not learnt: no data tell it from a camera yaw (nuisance.py).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Annotated, ClassVar, Literal
 
 import numpy as np
@@ -33,26 +35,33 @@ from clhbvs.estimators.ml import MLOptions, RigidML
 from clhbvs.frames import rotvec_to_matrix
 from clhbvs.nuisance import BLOCKS, Frames, frames_of, pixel_jacobian
 
-NUISANCES = ("intrinsics", "distortion", "joints", "clock", "mount", "tag_size")
+NUISANCES = (
+    *("intrinsics", "distortion", "joints", "clock", "mount", "tag_size"),
+    *("drift", "readout"),
+)
 N_NU = sum(BLOCKS[n] for n in NUISANCES)  # 20
 GN_ITERATIONS = 5  # the start's Gauss–Newton (from kind ml's pose, ν = 0)
 
 
 @dataclass(frozen=True, slots=True)
 class JointFrame:
-    """The joint reading at the image (7,), the measured q̇ (7,), and the nominal tag: its
-    mount on the hand (4, 4) and its points (4, 3)."""
+    """The joint reading at the image (7,), the measured q̇ (7,), the nominal tag (its mount
+    on the hand (4, 4) and its points (4, 3)), the tick's time and the corners' sensor rows
+    (4,) from the middle, −½ … ½ (for the clock's drift and a rolling shutter)."""
 
     q: np.ndarray
     qd: np.ndarray
     T_hand_tag: np.ndarray
     P_tag: np.ndarray
+    t: float = 0.0
+    rows: np.ndarray = field(default_factory=lambda: np.zeros(4))
 
     @classmethod
     def provide(cls, tick: Tick) -> JointFrame:
         assert tick.q_image is not None and tick.T_hand_tag is not None
         q, qd = np.asarray(tick.q_image, float), np.asarray(tick.qd, float)
-        return cls(q, qd, tick.T_hand_tag, tick.P_tag)
+        rows = tick.pixels[:, 1] / tick.height - 0.5
+        return cls(q, qd, tick.T_hand_tag, tick.P_tag, tick.t, rows)
 
 
 PosFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -89,6 +98,12 @@ class BundleOptions(MLOptions):
         0.3, description="prior spread of the tag's mount turn per axis (degrees)"
     )
     bundle_prior_size_m: PosFloat = Field(2e-4, description="prior spread of the tag's side (m)")
+    bundle_prior_drift_ppm: PosFloat = Field(
+        50.0, description="prior spread of the camera clock's rate error (ppm)"
+    )
+    bundle_prior_readout_s: PosFloat = Field(
+        0.03, description="prior spread of a rolling shutter's readout time (s; 0 = global)"
+    )
 
     @model_validator(mode="after")
     def _four_corners_and_d34(self) -> BundleOptions:
@@ -100,7 +115,7 @@ class BundleOptions(MLOptions):
         return self
 
     def prior_std(self, K: np.ndarray) -> np.ndarray:
-        """(20,) the prior std of ν in nuisance.py's order."""
+        """(22,) the prior std of ν in nuisance.py's order."""
         f = self.bundle_prior_focal_rel * np.array([K[0, 0], K[1, 1]])
         return np.r_[
             f,
@@ -111,6 +126,8 @@ class BundleOptions(MLOptions):
             np.full(3, self.bundle_prior_mount_m),
             np.full(3, np.deg2rad(self.bundle_prior_mount_deg)),
             self.bundle_prior_size_m,
+            1e-6 * self.bundle_prior_drift_ppm,
+            self.bundle_prior_readout_s,
         ]
 
 
@@ -149,19 +166,23 @@ class BundleState:
         T[:3, :3], T[:3, 3] = R_ht, corner0
         return T, P
 
-    def model(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(pixels (n, 4, 2), ∂p/∂φ (8n, 26)) of frames with joint readings q, q̇ (n, 7)."""
+    def model(
+        self, q: np.ndarray, qd: np.ndarray, t: np.ndarray, rows: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(pixels (n, 4, 2), ∂p/∂φ (8n, 28)) of frames with joint readings q, q̇ (n, 7) at
+        times t (n,), their corners on the sensor rows ``rows`` (n, 4)."""
         q = np.array(q, float)
         q[:, 1:7] += self.nu[6:12]
         T, P = self.mount()
         fr = frames_of(PandaKinematics(T), q, qd, P)
-        X = fr.corners + fr.velocities * self.nu[12]
+        dt = self.nu[12] + self.nu[20] * t[:, None] + self.nu[21] * rows  # (n, 4) time offsets
+        X = fr.corners + fr.velocities * dt[..., None]
         K, k1, k2 = self.K, self.nu[4], self.nu[5]
         Xc = X @ self.R.T + self.t
         x, y = Xc[..., 0] / Xc[..., 2], Xc[..., 1] / Xc[..., 2]
         f = 1.0 + k1 * (x**2 + y**2) + k2 * (x**2 + y**2) ** 2
         pix = np.stack([K[0, 0] * x * f + K[0, 1] * y * f + K[0, 2], K[1, 1] * y * f + K[1, 2]], -1)
-        frames = Frames(X, fr.jacobians, fr.velocities, fr.mount, fr.tag_size)
+        frames = Frames(X, fr.jacobians, fr.velocities, fr.mount, fr.tag_size, t, rows)
         return pix, pixel_jacobian(K, self.D, frames, NUISANCES)
 
     def apply(self, delta: np.ndarray) -> None:
@@ -181,7 +202,8 @@ class Bundle(RigidML):
         self.state: BundleState | None = None
         self.H: np.ndarray | None = None
         self.sigma2 = 1.0
-        self._frames: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # until the start
+        self._frames: list[JointFrame] = []  # and their pixels, until the start
+        self._pixels: list[np.ndarray] = []
 
     @property
     def theta_ml(self) -> np.ndarray | None:
@@ -191,16 +213,17 @@ class Bundle(RigidML):
 
     def restart_learning(self, t: float, why: str) -> None:
         super().restart_learning(t, why)
-        self.state, self.H, self._frames = None, None, []
+        self.state, self.H, self._frames, self._pixels = None, None, [], []
 
     def step(self, t: float, data) -> np.ndarray:
         c, j = data[TagCorners], data[JointFrame]
         if self.state is None:
-            self._frames.append((c.pixels, j.q, j.qd))
+            self._frames.append(j)
+            self._pixels.append(c.pixels)
             if t >= self.start_s - 1e-9 and self.fit.D is not None:
                 self._start(t, c.K, j.T_hand_tag, j.P_tag)
         else:
-            self._update(c.pixels, j.q, j.qd)
+            self._update(c.pixels, j)
         if self.state is not None:
             self.d34 = float(self.state.t[2])
             return super(RigidML, self).step(t, data)
@@ -210,29 +233,33 @@ class Bundle(RigidML):
         """Gauss–Newton over the stored frames from kind ml's pose, ν = 0; then H."""
         assert self.fit.D is not None
         s = BundleState(K, self.fit.D, T_hand_tag, P_tag)
-        pixels = np.array([f[0] for f in self._frames])
-        q, qd = np.array([f[1] for f in self._frames]), np.array([f[2] for f in self._frames])
+        pixels = np.array(self._pixels)
+        q, qd = np.array([f.q for f in self._frames]), np.array([f.qd for f in self._frames])
+        times, rows = (
+            np.array([f.t for f in self._frames]),
+            np.array([f.rows for f in self._frames]),
+        )
         lam = np.r_[np.zeros(6), 1.0 / self.prior_cfg.prior_std(K) ** 2]
         for k in range(GN_ITERATIONS):
-            pix, J = s.model(q, qd)
+            pix, J = s.model(q, qd, times, rows)
             r = (pixels - pix).reshape(-1)
             if k == 0:
                 self.sigma2 = max(float(r @ r) / max(len(r) - 6, 1), 1e-12)
             H = J.T @ J / self.sigma2 + np.diag(lam)
             g = J.T @ r / self.sigma2 - lam * np.r_[np.zeros(6), s.nu]
             s.apply(np.linalg.solve(H, g))
-        pix, J = s.model(q, qd)
+        pix, J = s.model(q, qd, times, rows)
         r = (pixels - pix).reshape(-1)
-        self.sigma2 = max(float(r @ r) / max(len(r) - 26, 1), 1e-12)
+        self.sigma2 = max(float(r @ r) / max(len(r) - 6 - N_NU, 1), 1e-12)
         self.H = J.T @ J / self.sigma2 + np.diag(lam)
-        self.state, self._frames = s, []
+        self.state, self._frames, self._pixels = s, [], []
         why = f"from {len(q)} frames, σ̂ = {np.sqrt(self.sigma2):.3g} px"
         self.events.append((t, "bundle_started", why))
 
-    def _update(self, pixels, q, qd) -> None:
+    def _update(self, pixels, j: JointFrame) -> None:
         """One recursive least-squares step of this frame (information form)."""
         assert self.state is not None and self.H is not None
-        pix, J = self.state.model(q[None], qd[None])
+        pix, J = self.state.model(j.q[None], j.qd[None], np.array([j.t]), j.rows[None])
         r = (pixels - pix[0]).reshape(-1)
         self.H += J.T @ J / self.sigma2
         self.state.apply(np.linalg.solve(self.H, J.T @ r / self.sigma2))
