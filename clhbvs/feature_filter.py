@@ -27,13 +27,6 @@ import numpy as np
 from clhbvs.camera import project
 from clhbvs.kinematics import Kinematics
 
-
-def corners(kin: Kinematics, P_tag: np.ndarray) -> np.ndarray:
-    """The tag's corners (4, 3) in {B} from the kinematics of Q_e (P_tag's origin) and the
-    nominal tag, as estimators.base.TagCorners has them."""
-    return kin.bx[:3] + P_tag @ kin.R_base_tag.T
-
-
 WINDOW_TIME_CONSTANTS = 4.0  # the residual's mean reaches back 4 τ (the older weights < 2 %)
 MAX_WINDOW_TICKS = 2400  # … and at most this many ticks (80 s at 30 Hz): a bounded cost a tick
 
@@ -63,7 +56,7 @@ class FeatureFilter:
         and at the image."""
         n = len(self.weights)
         self.pixels[self.head] = pixels
-        self.points[self.head] = corners(kin_image, self.P_tag)
+        self.points[self.head] = kin_image.corners(self.P_tag)
         self.head = (self.head + 1) % n
         self.count = min(self.count + 1, n)
         order = (np.arange(self.head - self.count, self.head)) % n  # oldest first
@@ -71,4 +64,4 @@ class FeatureFilter:
         r = self.pixels[order] - project(self.K, D_hat, X)[0].reshape(-1, 4, 2)
         w = self.weights[n - self.count :]
         residual = np.tensordot(w, r, axes=1) / w.sum()
-        return project(self.K, D_hat, corners(kin, self.P_tag))[0] + residual
+        return project(self.K, D_hat, kin.corners(self.P_tag))[0] + residual

@@ -19,6 +19,10 @@ class Kinematics:
     J_w: np.ndarray  # (3, 7) rotational Jacobian
     R_base_tag: np.ndarray  # (3, 3)
 
+    def corners(self, P_tag: np.ndarray) -> np.ndarray:
+        """The tag's points P_tag (N, 3, in the tag frame, Q_e at 0) in {B}: (N, 3)."""
+        return self.bx[:3] + P_tag @ self.R_base_tag.T
+
 
 class KinematicModel(Protocol):
     """A model of the arm: kinematics at a configuration, and its joint limits."""

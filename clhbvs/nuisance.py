@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from clhbvs.frames import skew
 from clhbvs.information import _pixel_jacobian, jacobian_rigid, theta_jacobian_rigid
 from clhbvs.kinematics import Kinematics
 
@@ -52,12 +53,9 @@ JOINTS = slice(1, 7)  # the offsets the data can tell from D: joints 2–7
 def corner_jacobians(kin: Kinematics, P_tag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(the corners in {B} (4, 3), their Jacobians ∂X_c/∂q (4, 3, 7)) from the kinematics of
     Q_e and the tag's points P_tag (4, 3): J_c = J_v − [R_tag P_c]× J_w."""
-    r = P_tag @ kin.R_base_tag.T  # (4, 3) the corners from Q_e in {B}
-    X = kin.bx[:3] + r
-    skew = np.zeros((len(r), 3, 3))  # [r]×: ω × r = −[r]× ω
-    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
-    skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
-    return X, kin.J_v[:3] - skew @ kin.J_w
+    X = kin.corners(P_tag)
+    r = X - kin.bx[:3]  # the corners from Q_e in {B}: ω × r = −[r]× ω
+    return X, kin.J_v[:3] - np.array([skew(v) for v in r]) @ kin.J_w
 
 
 @dataclass(frozen=True)
@@ -92,11 +90,9 @@ def frames_of(arm, q: np.ndarray, qd: np.ndarray, P_tag: np.ndarray) -> Frames:
     dr_ds = (P_tag / side - [0.5, 0.5, 0.0]) @ R_ht.T  # tag_mount: the plate grows about its centre
     R_bh = R_bt @ R_ht.T  # (n, 3, 3)
     a = r_h - r_h.mean(axis=0)  # from the plate's centre, which the turn keeps (tag_mount)
-    skew = np.zeros((len(a), 3, 3))  # −[a]×: ∂(exp([φ]×) a)/∂φ
-    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = a[:, 2], -a[:, 1], a[:, 0]
-    skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = -a[:, 2], a[:, 1], -a[:, 0]
+    minus_skew = -np.array([skew(v) for v in a])  # −[a]×: ∂(exp([φ]×) a)/∂φ
     shift = np.broadcast_to(R_bh[:, None], (len(q), len(r_h), 3, 3))
-    turn = np.einsum("nij,cjk->ncik", R_bh, skew)
+    turn = np.einsum("nij,cjk->ncik", R_bh, minus_skew)
     mount = np.concatenate([shift, turn], axis=3)
     size = np.einsum("nij,cj->nci", R_bh, dr_ds)[..., None]
     return Frames(X, J, np.einsum("nckj,nj->nck", J, qd), mount, size)

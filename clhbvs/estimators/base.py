@@ -190,8 +190,7 @@ class TagCorners:
 
     @classmethod
     def provide(cls, tick: Tick) -> TagCorners:
-        ki = tick.kin_image
-        return cls(tick.pixels, ki.bx[:3] + tick.P_tag @ ki.R_base_tag.T, tick.K)
+        return cls(tick.pixels, tick.kin_image.corners(tick.P_tag), tick.K)
 
 
 T = TypeVar("T")
