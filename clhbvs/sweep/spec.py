@@ -142,6 +142,15 @@ def _overrides(v: Any, where: str) -> list[str]:
     return v
 
 
+def _named_overrides(v: Any, name: str, what: str) -> dict[str, list[str]] | None:
+    """``cases`` / ``effects``: None, or a non-empty mapping of names to override lists."""
+    if v is None:
+        return None
+    if not isinstance(v, dict) or not v:
+        raise ValueError(f"{name}: {what}")
+    return {str(k): _overrides(x, f"{name}.{k}") for k, x in v.items()}
+
+
 class SweepSpec(BaseModel):
     """The sweep file (module docstring). ``base`` is relative to the file."""
 
@@ -180,21 +189,13 @@ class SweepSpec(BaseModel):
     @field_validator("cases")
     @classmethod
     def _cases(cls, cases: Any) -> dict[str, list[str]] | None:
-        if cases is None:
-            return None
-        if not isinstance(cases, dict) or not cases:
-            raise ValueError("cases: a mapping of names to lists of dotted.path=value")
-        return {str(k): _overrides(v, f"cases.{k}") for k, v in cases.items()}
+        return _named_overrides(cases, "cases", "a mapping of names to lists of dotted.path=value")
 
     @field_validator("effects")
     @classmethod
     def _effects(cls, effects: Any) -> dict[str, list[str]] | None:
-        if effects is None:
-            return None
-        if not isinstance(effects, dict) or not effects:
-            raise ValueError("effects: a mapping of effect names to the overrides that switch "
-                             "each off")  # fmt: skip
-        return {str(k): _overrides(v, f"effects.{k}") for k, v in effects.items()}
+        what = "a mapping of effect names to the overrides that switch each off"
+        return _named_overrides(effects, "effects", what)
 
     @model_validator(mode="after")
     def _detours(self) -> SweepSpec:
