@@ -46,14 +46,18 @@ def worker_init(parent: int) -> None:
 
 
 class ForwardTermination:
-    """Within the block (main thread only): SIGTERM is sent on to ``pids()`` and remembered in
-    ``signal``; ``as_completed`` (below) turns it into KeyboardInterrupt at a safe point, so no
-    exception is raised inside the pool's own locking. The previous handler is restored."""
+    """Within the block (main thread only): SIGTERM (and any other of ``signals``) is sent on
+    to ``pids()`` and remembered in ``signal``; ``check`` — called by ``as_completed`` (below)
+    — turns it into KeyboardInterrupt at a safe point, so no exception is raised inside the
+    pool's own locking. The previous handlers are restored."""
 
-    def __init__(self, pids: Callable[[], Iterable[int]]):
+    def __init__(
+        self, pids: Callable[[], Iterable[int]], signals: tuple[int, ...] = (signal.SIGTERM,)
+    ):
         self.pids = pids
+        self.signals = signals
         self.signal: int | None = None
-        self._old: Any = None
+        self._old: dict[int, Any] = {}
 
     def _handler(self, signum, frame) -> None:
         self.signal = signum
@@ -62,16 +66,25 @@ class ForwardTermination:
 
     def __enter__(self) -> ForwardTermination:
         if threading.current_thread() is threading.main_thread():
-            self._old = signal.signal(signal.SIGTERM, self._handler)
+            self._old = {sig: signal.signal(sig, self._handler) for sig in self.signals}
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._old is not None:
-            signal.signal(signal.SIGTERM, self._old)
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
 
     def check(self) -> None:
         if self.signal is not None:
             raise KeyboardInterrupt(f"signal {signal.Signals(self.signal).name}")
+
+
+def hold_signals() -> ForwardTermination:
+    """A block that no SIGINT or SIGTERM interrupts: they are remembered, and ``check()`` after
+    the block raises KeyboardInterrupt. For spawning workers: an exception raised while the
+    parent writes a spawned child's start-up data leaves the child to fail reading it
+    ("EOFError: Ran out of input", a traceback on the shared stderr)."""
+    return ForwardTermination(lambda: [], (signal.SIGINT, signal.SIGTERM))
 
 
 def as_completed(futures, stop: ForwardTermination, poll_s: float = 0.1):

@@ -40,3 +40,48 @@ def test_an_interrupted_pool_is_resolved_by_its_own_thread_and_leaves_nothing_ru
     finally:
         threading.excepthook = old_hook
     assert raised == []
+
+
+SPAWN_UNDER_SIGTERM = """
+import os, signal, sys
+from multiprocessing import util
+from clhbvs.sweep import run as sweep_run
+
+def _exit_130(signum, frame):
+    raise SystemExit(130)  # the CLI's handler outside a command's own
+
+signal.signal(signal.SIGTERM, _exit_130)
+spawn = util.spawnv_passfds
+
+def spawn_then_signal(path, args, fds):
+    pid = spawn(path, args, fds)
+    if any("spawn_main" in str(a) for a in args):  # a worker (not the resource tracker)
+        os.kill(os.getpid(), signal.SIGTERM)  # lands before its start-up data is written
+    return pid
+
+util.spawnv_passfds = spawn_then_signal
+try:
+    sweep_run._start_pool(2)
+except KeyboardInterrupt as exc:
+    print("interrupted:", exc, flush=True)
+    sys.exit(3)
+"""
+
+
+def test_a_signal_while_a_worker_is_spawned_waits_until_it_has_its_start_up_data():
+    """A SIGTERM between spawning a sweep worker and writing its start-up data used to leave the
+    child "EOFError: Ran out of input" (a traceback on the sweep's stderr). Now the signal is
+    held: the pool starts, then stops (KeyboardInterrupt), and no child prints anything."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-c", SPAWN_UNDER_SIGTERM],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        start_new_session=True,
+    )
+    assert proc.returncode == 3, (proc.returncode, proc.stderr)
+    assert proc.stdout.strip() == "interrupted: signal SIGTERM"
+    assert proc.stderr == ""

@@ -12,7 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from clhbvs.children import ForwardTermination, as_completed, pool_pids, stop_workers, worker_init
+from clhbvs.children import (
+    ForwardTermination,
+    as_completed,
+    hold_signals,
+    pool_pids,
+    stop_workers,
+    worker_init,
+)
 from clhbvs.config_io import build_config
 from clhbvs.options import ConfigError
 from clhbvs.rundir import atomic_write_json
@@ -164,16 +171,27 @@ def _noop() -> None:
 
 
 def _start_pool(workers: int):
-    """A spawn-context process pool whose workers all start (and warm up) right away."""
+    """A spawn-context process pool whose workers all start (and warm up) right away. A
+    signal during the spawning is held until every worker has its start-up data, then ends
+    the pool (KeyboardInterrupt)."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     ctx = mp.get_context("spawn")
-    pool = ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_warm_up, initargs=(os.getpid(),)
-    )
-    for _ in range(workers):  # the pool spawns a worker per pending task, up to ``workers``
-        pool.submit(_noop)
+    pool = None
+    held = hold_signals()
+    try:
+        with held:
+            pool = ProcessPoolExecutor(
+                workers, mp_context=ctx, initializer=_warm_up, initargs=(os.getpid(),)
+            )
+            for _ in range(workers):  # the pool spawns a worker per pending task, up to ``workers``
+                pool.submit(_noop)
+        held.check()
+    except BaseException:
+        if pool is not None:
+            stop_workers(pool)
+        raise
     return pool
 
 
