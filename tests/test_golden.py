@@ -11,6 +11,13 @@ from clhbvs.recording.records import GroundTruth, TickRecord
 from clhbvs.recording.sink import MemorySink
 
 GOLDEN = ROOT / "tests" / "data" / "paper-5s-ae52dcc.npz"
+# Bit-identical on the machine that recorded it; on another CPU, OpenBLAS picks other kernels
+# (another order of summation) and the closed loop carries that round-off along: measured on a
+# second machine ≤ 2e-10 of each signal's largest magnitude over the 5 s. The bound admits 5×
+# that. Ψ's smallest eigenvalue is known only to ε‖Ψ‖ (Weyl): with cond(Ψ) ≈ 1e10 early on its
+# relative round-off reaches 3e-5 (measured), so it is compared to 3e-4 of its largest value.
+REL_TO_SCALE = 1e-9
+REL_TO_SCALE_OF = {"tick.psi_min_eig": 3e-4}
 
 
 def test_paper_signals_match_the_recording_of_ae52dcc():
@@ -27,7 +34,8 @@ def test_paper_signals_match_the_recording_of_ae52dcc():
         kind, name = key.split(".")
         recs = sink.of(TickRecord if kind == "tick" else GroundTruth)
         got = np.array([getattr(r, name) for r in recs], float)
-        # bit-identical on the development machine; the bound only admits another BLAS
-        np.testing.assert_allclose(got, golden[key], rtol=1e-10, atol=1e-12, err_msg=key)
+        scale = float(np.max(np.abs(golden[key]), initial=0.0))
+        atol = REL_TO_SCALE_OF.get(key, REL_TO_SCALE) * scale
+        np.testing.assert_allclose(got, golden[key], rtol=0.0, atol=atol, err_msg=key)
     assert len(golden.files) == 31  # every field of both records was recorded
     assert not sink.events  # none in the first 5 s
