@@ -10,7 +10,7 @@ projection p_true and the true R̃ against the same desired values).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -21,7 +21,8 @@ from clhbvs.information import PAPER_DATA, DataModel, d34_crlb, theta_crlb_rel
 from clhbvs.nuisance import frames_of, pose_bound, theta_d34_bound
 from clhbvs.recording import topics
 
-# the bound's unknowns: K, k1 k2, joints 2–7, the clock offset, the tag's mount and size
+# the bound's unknowns: K, k1 k2, joints 2–7, the clock offset, the tag's mount and size; and
+# where the camera has them, its clock's drift and a rolling shutter's readout time
 NUISANCES = ("intrinsics", "distortion", "joints", "clock", "mount", "tag_size")
 STEADY_FROM_S = 30.0  # start of the steady window when Ψ_e never froze
 TABLE1_TIMES_S = (31.0, 42.0, 53.0, 64.0, 75.0, 86.0, 95.0, 100.0)
@@ -76,13 +77,17 @@ def theta_ref_from_setup(setup: dict[str, str]) -> np.ndarray | None:
 class BoundInputs:
     """What the bounds need besides the log: K̂ (the set-up metadata), the data the configured
     estimator learns from, and for the nuisance bound the lab's nominal tag mount and its
-    stated uncertainties (nuisance.py's prior_std)."""
+    stated uncertainties (nuisance.py's prior_std), the nuisance blocks the lab has (its
+    camera's drift and readout where camera.clock_drift_ppm, camera.readout_s are not 0) and
+    the image height (a corner's row)."""
 
     K: np.ndarray
     data: DataModel
     T_hand_tag: np.ndarray
     P_tag: np.ndarray
     prior_std: dict[str, np.ndarray]
+    nuisances: tuple[str, ...] = NUISANCES
+    height_px: int = 480
 
 
 def bound_inputs(setup: dict[str, str], cfg) -> BoundInputs | None:
@@ -103,16 +108,31 @@ def bound_inputs(setup: dict[str, str], cfg) -> BoundInputs | None:
             np.full(3, tag.mount_error_std_m), np.full(3, np.deg2rad(tag.mount_error_std_deg))
         ],
         "tag_size": np.array([tag.size_error_std_m]),
-    }  # the clock offset: no stated spread, no prior
-    return BoundInputs(K, data_model(cfg.estimator), T_hand_tag, P_tag, prior)
+    }  # the clock offset, its drift and the readout time: no stated spread, no prior
+    cam = cfg.camera
+    nuisances = NUISANCES + ("drift",) * (cam.clock_drift_ppm != 0.0)
+    nuisances += ("readout",) * (cam.readout_s > 0.0)
+    return BoundInputs(
+        K, data_model(cfg.estimator), T_hand_tag, P_tag, prior, nuisances, cam.height_px
+    )
 
 
 def _true_errors(tick: dict, gt: dict, steady_stat) -> dict:
+    """Q_e's noise-free pixel (at the image's exposure) against the desired pixel of the tick
+    (what the law compares), and against the desired pixel of the exposure's instant (p_d
+    interpolated at t_exposure: where the tag was against where it should have been then,
+    without the latency's lead); the true R̃ against R̃_d."""
     out = {}
+    rms = lambda x: np.sqrt(np.mean(x**2))  # noqa: E731
     if "p_true" in gt:
         err = np.linalg.norm(gt["p_true"][:, :2] - tick["p_d"][:, :2], axis=1)
-        out["pixel_error_true_rms_steady"] = steady_stat(err, lambda x: np.sqrt(np.mean(x**2)))
+        out["pixel_error_true_rms_steady"] = steady_stat(err, rms)
         out["pixel_error_true_max_steady"] = steady_stat(err, np.max)
+        if "t_exposure" in tick:
+            t, te = tick["t"], tick["t_exposure"]
+            p_d = np.stack([np.interp(te, t, tick["p_d"][:, i]) for i in range(2)], axis=1)
+            err = np.linalg.norm(gt["p_true"][:, :2] - p_d, axis=1)
+            out["pixel_error_true_same_instant_rms_steady"] = steady_stat(err, rms)
     if "vartheta_true" in gt:
         err = np.linalg.norm(gt["vartheta_true"] - tick["vartheta_d"], axis=1)
         out["rotation_error_true_mean_steady"] = steady_stat(err, np.mean)
@@ -192,7 +212,8 @@ def _over_nuisance_bound(m: dict, rel_final: float, d34_error: float | None) -> 
 
 def nuisance_metrics(tick: dict, gt: dict, visible: np.ndarray, bound: BoundInputs) -> dict:
     """The bound of θ and d34 from the four corners of every measured tick when K, k1, k2, the
-    offsets of joints 2–7 and the clock offset are unknown too (nuisance.py), at the final true
+    offsets of joints 2–7, the clock offset, the tag's mount and size — and where the camera
+    has them its clock's drift and readout time — are unknown too (nuisance.py), at the final true
     θ and the corners' measured noise: ``theta_crlb_rel_nuisance`` / ``d34_crlb_nuisance_m``
     without a prior (the Schur complement), ``…_prior`` with the lab's stated uncertainties
     (calibration.focal_error_rel, principal_point_error_px, distortion_error_rel,
@@ -206,12 +227,14 @@ def nuisance_metrics(tick: dict, gt: dict, visible: np.ndarray, bound: BoundInpu
         return {}
     arm = PandaKinematics(bound.T_hand_tag)
     frames = frames_of(arm, tick["q"][visible], tick["qd"][visible], bound.P_tag)
+    rows = gt["p_true"][visible][:, 1::2] / bound.height_px - 0.5  # the corners' sensor rows
+    frames = replace(frames, times=tick["t"][visible], rows=rows)
     D = D_from_theta(gt["theta"][-1], float(gt["d34"][-1]))
     out = {}
     for name, nu, prior in (
         ("corners", (), None),
-        ("nuisance", NUISANCES, None),
-        ("nuisance_prior", NUISANCES, bound.prior_std),
+        ("nuisance", bound.nuisances, None),
+        ("nuisance_prior", bound.nuisances, bound.prior_std),
     ):
         th, d34 = theta_d34_bound(pose_bound(bound.K, D, frames, sigma, nu, prior), D)
         out[f"theta_crlb_rel_{name}"], out[f"d34_crlb_{name}_m"] = th, d34

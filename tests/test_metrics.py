@@ -94,6 +94,25 @@ def test_metrics_of_a_hand_built_log():
     assert compute_metrics(hand_log())["theta_rel_error_vs_reference_final"] is None
 
 
+def test_the_same_instant_pixel_error_takes_the_latency_out():
+    """Q_e moving at 30 px/s (3-4-5) seen 0.05 s late: a tag that was where it should have been
+    at each exposure is 1.5 px off the tick's desired pixel and 0 px off the desired pixel of
+    its instant; a tag on the tick's desired pixel is the reverse."""
+    log = hand_log()
+    tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
+    t, latency = tick["t"], 0.05
+    p_of = lambda s: np.c_[300.0 + 18.0 * s, 200.0 + 24.0 * s, np.zeros((len(s), 6))]  # noqa: E731
+    tick.update(p_d=p_of(t), t_exposure=t - latency)
+    gt["p_true"] = p_of(t - latency)
+    m = compute_metrics(log)
+    assert m["pixel_error_true_rms_steady"] == pytest.approx(30.0 * latency)
+    assert m["pixel_error_true_same_instant_rms_steady"] == pytest.approx(0.0, abs=1e-9)
+    gt["p_true"] = p_of(t)
+    m = compute_metrics(log)
+    assert m["pixel_error_true_rms_steady"] == pytest.approx(0.0, abs=1e-9)
+    assert m["pixel_error_true_same_instant_rms_steady"] == pytest.approx(30.0 * latency)
+
+
 def test_theta_ref_comes_from_the_setup_metadata():
     import json
 

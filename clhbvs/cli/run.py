@@ -25,6 +25,7 @@ SUMMARY_KEYS = (
     "steady_from_s",
     "pixel_error_rms_steady",
     "pixel_error_true_rms_steady",
+    "pixel_error_true_same_instant_rms_steady",
     "rotation_error_mean_steady",
     "rotation_error_true_mean_steady",
     "depth_tracking_error_max_steady_m",

@@ -22,6 +22,7 @@ TABLE_COLUMNS = [
     ("method", "method"),
     ("pixel_error_rms_steady", "pixel RMS, steady (px)"),
     ("pixel_error_true_rms_steady", "true pixel RMS, steady (px)"),
+    ("pixel_error_true_same_instant_rms_steady", "true pixel RMS at the image's instant (px)"),
     ("pixel_error_max_steady", "pixel max, steady (px)"),
     ("rotation_error_mean_steady", "mean ‖e_ω‖ (rad)"),
     ("depth_tracking_error_max_steady_m", "max |z − z_d| (m)"),

@@ -24,6 +24,7 @@ TRACKING = {
     "theta_rel_error_vs_reference_final": "final ‖θ̂ − θ̂_r‖/‖θ̂_r‖ (%)",
     "pixel_error_rms_steady": "pixel RMS (px)",
     "pixel_error_true_rms_steady": "true pixel RMS (px)",
+    "pixel_error_true_same_instant_rms_steady": "true pixel RMS, same instant (px)",
     "rotation_error_mean_steady": "mean ‖e_ω‖ (rad)",
     "rotation_error_true_mean_steady": "true mean ‖e_ω‖ (rad)",
     "depth_tracking_error_max_steady_m": "max |z − z_d| (mm)",
