@@ -76,7 +76,7 @@ class Agent:
         ]
         self.arm = arm  # the nominal arm (lab.T_hand_tag), in a client of its own
         tau = controller.feature_filter_s
-        self.features = FeatureFilter(tau, dt, lab.K, lab.P_tag) if tau > 0 else None
+        self.features = FeatureFilter(tau, dt) if tau > 0 else None
         self.features_from = controller.feature_filter_from
 
     def reset(self) -> None:
@@ -109,7 +109,7 @@ class Agent:
         obs = reading.observation
         pix = None if obs.pixels is None else self.lab.intrinsics.to_controller(obs.pixels)
         meas, reason = None, obs.reason
-        law_pix, measurer = self._law_features(pix, kin, kin_image)
+        law_pix, measurer = self._law_features(pix, reading, kin, kin_image)
         if law_pix is not None:
             try:
                 meas = measurer.measure(law_pix)
@@ -124,22 +124,36 @@ class Agent:
             self.events.append((t, "estimate_diverged", why))
             return Action(self.qd_c, self.est.xi(), True, self.events, ("failed", why))
 
-    def _law_features(self, pix, kin: Kinematics, kin_image: Kinematics):
+    def _law_features(self, pix, reading: Reading, kin: Kinematics, kin_image: Kinematics):
         """(pixels, measurer) the law is given: the measured pixels and the measured reference
         image, or (controller.feature_filter_s: once the learning window froze, or from the
         start) the filtered pixels (feature_filter.py) and the reference image predicted
         through the learnt model from the planned reference pose — the measured one's noise
         (σ/√n) would bias R̃ and α for the whole run. The residual is filtered from the first
-        measured tick."""
+        measured tick. The learnt model: K̂, D̂ and the nominal arm and tag, or what the
+        estimator learnt beyond D (``learnt_camera``)."""
         f = self.features
         if pix is None or f is None:
             return pix, self.measurer
-        D_hat = D_from_theta(self.est.theta_hat, self.est.d34)
-        filtered = f.update(pix, D_hat, kin, kin_image)
+        lab, model = self.lab, self.est.learnt_camera()
+        if model is None:
+            D_hat = D_from_theta(self.est.theta_hat, self.est.d34)
+            K = lab.K
+
+            def predict(X):
+                return project(K, D_hat, X)[0]
+
+            X_image, X_now = kin_image.corners(lab.P_tag), kin.corners(lab.P_tag)
+        else:
+            predict = model.project
+            q_image = reading.q if reading.q_image is None else reading.q_image
+            rows = pix[:, 1] / lab.height - 0.5
+            X_image = model.corners_seen(q_image[:7], reading.qd[:7], reading.t, rows)
+            X_now = model.corners_now(reading.q[:7])
+        filtered = f.update(pix, predict, X_image, X_now)
         if self.features_from != "start" and self.est.window.t_frozen is None:
             return pix, self.measurer
-        lab = self.lab
-        measurer = HomographyMeasurer(lab.K, project(lab.K, D_hat, lab.P_ref_base)[0])
+        measurer = HomographyMeasurer(lab.K, predict(lab.P_ref_base))
         measurer.n_r = lab.n_r
         return filtered, measurer
 

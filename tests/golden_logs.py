@@ -39,6 +39,16 @@ CASES: dict[str, tuple[str, list[str]]] = {
             "trajectory.desired_through=truth",
         ],
     ),
+    "lab-filtered": (
+        "lab.yaml",
+        [
+            "duration_s=20.0",
+            "estimator.kind=ml",
+            "controller.feature_filter_s=3.0",
+            "controller.feature_filter_from=start",
+        ],
+    ),
+    "lab-bundle": ("lab.yaml", ["duration_s=20.0", "estimator.kind=bundle"]),
     "lab-rendered": (
         "lab.yaml",
         [

@@ -57,6 +57,31 @@ def test_the_nominal_model_is_the_pinhole_of_the_nominal_arm():
     np.testing.assert_allclose(pix.reshape(-1, 2), project(K, D, X.reshape(-1, 3))[0], atol=1e-9)
 
 
+def test_the_filters_prediction_is_the_bundles_model(rng):
+    """What the feature filter predicts through a learnt bundle (agent.py): the corners where an
+    image saw them, projected, are the model's pixels of that frame; the corners now are the
+    model's at q̇ = 0 (no clock shift). At a ν off zero (lens included), per frame."""
+    from clhbvs.arm_model import PandaKinematics
+    from clhbvs.camera import project
+
+    s = BundleState(K, D, T_HAND_TAG, P_TAG)
+    s.nu = rng.normal(0.0, 1e-3, N_NU)
+    s.nu[12], s.nu[21] = 0.004, 0.02  # a 4-ms clock offset, a 20-ms readout
+    for _ in range(3):
+        q, qd = Q0 + rng.normal(0.0, 0.2, 7), rng.normal(0.0, 0.3, 7)
+        t, rows = 12.0, rng.uniform(-0.5, 0.5, 4)
+        pix = s.model(q[None], qd[None], np.array([t]), rows[None])[0][0]
+        np.testing.assert_allclose(s.project(s.corners_seen(q, qd, t, rows)), pix, atol=1e-9)
+        still = s.model(q[None], np.zeros((1, 7)), np.array([t]), rows[None])[0][0]
+        np.testing.assert_allclose(s.project(s.corners_now(q)), still, atol=1e-9)
+        assert np.abs(still - pix).max() > 0.05  # the clock shift moved the seen corners
+    s.nu[:] = 0.0  # ν = 0: the pinhole of K̂ through the nominal arm and tag
+    q = Q0 + rng.normal(0.0, 0.2, 7)
+    X = PandaKinematics(T_HAND_TAG).batch(q[None])
+    X = X[0][0] + P_TAG @ X[1][0].T
+    np.testing.assert_allclose(s.project(s.corners_now(q)), project(K, D, X)[0], atol=1e-9)
+
+
 # the lab's effects the bundle models (the links' length errors are not: README, "Learning the
 # nuisances")
 MODELLED = ["robot.link_error_std_m=0.0"]

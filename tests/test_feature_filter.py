@@ -28,12 +28,19 @@ def _points(kin: Kinematics) -> np.ndarray:
     return np.array([kin.bx[:3] + kin.R_base_tag @ P for P in P_TAG])
 
 
+def _update(f: FeatureFilter, pixels, D_hat, now: Kinematics, at_image: Kinematics):
+    """The filter through K and D̂ with the corners of the nominal tag (the agent's default)."""
+    return f.update(
+        pixels, lambda X: project(K, D_hat, X)[0], at_image.corners(P_TAG), now.corners(P_TAG)
+    )
+
+
 def test_the_filtered_features_are_the_prediction_plus_the_weighted_mean_residual(rng):
     """p_f = π(D̂_now, X(q_now)) + Σ w_a (p_a − π(D̂_now, X(q_image,a))) / Σ w_a over the last n
     ticks, w = (1 − g)^age, recomputed with each tick's D̂ — computed here tick by tick with a
     plain loop, past the ring buffer's wrap (n = 24 ticks for τ = 0.2 s)."""
     tau = 0.2
-    f = FeatureFilter(tau, DT, K, P_TAG)
+    f = FeatureFilter(tau, DT)
     n, g = len(f.weights), DT / (tau + DT)
     assert n == 24
     theta = theta_from_D(D_TRUE)
@@ -43,7 +50,7 @@ def test_the_filtered_features_are_the_prediction_plus_the_weighted_mean_residua
         at_image = _kin(now.bx[:3] + rng.normal(0.0, 0.002, 3), rng.normal(0.0, 0.1, 3))
         D_hat = D_from_theta(theta * (1 + rng.normal(0.0, 0.01, 11)), D_TRUE[2, 3])
         pixels = rng.normal(320.0, 50.0, (4, 2))
-        out = f.update(pixels, D_hat, now, at_image)
+        out = _update(f, pixels, D_hat, now, at_image)
         seen.append((pixels, _points(at_image)))
         num, den = np.zeros((4, 2)), 0.0
         for age, (p_a, X_a) in enumerate(reversed(seen[-n:])):
@@ -62,9 +69,9 @@ def test_a_still_tag_through_a_wrong_model_is_seen_exactly():
     signs = (-1.0) ** np.arange(11)
     D_hat = D_from_theta(theta_from_D(D_TRUE) * (1 + 0.05 * signs), D_TRUE[2, 3] + 0.03)
     assert np.abs(project(K, D_hat, _points(kin))[0] - p_true).max() > 3.0  # pixels off
-    f = FeatureFilter(2.0, DT, K, P_TAG)
+    f = FeatureFilter(2.0, DT)
     for _ in range(5):
-        np.testing.assert_allclose(f.update(p_true, D_hat, kin, kin), p_true, atol=1e-9)
+        np.testing.assert_allclose(_update(f, p_true, D_hat, kin, kin), p_true, atol=1e-9)
 
 
 def test_white_pixel_noise_falls_to_the_filters_gain(rng):
@@ -76,9 +83,9 @@ def test_white_pixel_noise_falls_to_the_filters_gain(rng):
     p_true = project(K, D_TRUE, _points(kin))[0]
     errors = []
     for _ in range(300):
-        f = FeatureFilter(tau, DT, K, P_TAG)
+        f = FeatureFilter(tau, DT)
         for _ in range(len(f.weights)):
-            out = f.update(p_true + rng.normal(0.0, sigma, (4, 2)), D_TRUE, kin, kin)
+            out = _update(f, p_true + rng.normal(0.0, sigma, (4, 2)), D_TRUE, kin, kin)
         errors.append(out - p_true)
     w, g = f.weights, DT / (tau + DT)
     gain = np.sqrt(np.sum(w**2)) / np.sum(w)

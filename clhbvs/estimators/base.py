@@ -243,6 +243,12 @@ class WindowedEstimator:
         """θ̂̇ at this tick (None: θ̂ does not move). The one method a kind must supply."""
         raise NotImplementedError
 
+    def learnt_camera(self):
+        """The camera and arm model this kind has learnt beyond D (``project``, ``corners_seen``
+        and ``corners_now``, as kind bundle's state), or None: K̂, its lens model and the
+        nominal arm and tag."""
+        return None
+
     def restart_learning(self, t: float, why: str) -> None:
         """Forget Ψ_e and learn again from t (e.g. after the camera moved)."""
         t_freeze = t + self.t_e if self.window_mode == "at_t_e" else np.inf
