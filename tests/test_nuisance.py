@@ -233,3 +233,22 @@ def test_a_run_reports_the_nuisance_bounds_beside_the_known_one(tmp_path):
     assert float(first[1]) == pytest.approx(100 * m["theta_crlb_rel_corners"], abs=6e-5)
     assert float(last[-8]) == pytest.approx(100 * m["theta_crlb_rel_nuisance"], abs=6e-5)
     assert float(last[-2]) == pytest.approx(1e3 * m["d34_crlb_nuisance_prior_m"], abs=6e-4)
+
+
+def test_the_bound_counts_the_drift_and_the_readout_where_the_camera_has_them():
+    """bound_inputs: lab.yaml's camera drifts (20 ppm) and has a rolling shutter (20 ms), so
+    both are unknowns of its nuisance bound; paper.yaml's camera has neither."""
+    import json
+
+    from conftest import ROOT
+
+    from clhbvs.config_io import load_config
+    from clhbvs.metrics import NUISANCES, bound_inputs
+
+    for name, extra in (("lab", ("drift", "readout")), ("paper", ())):
+        cfg = load_config(ROOT / "configs" / f"{name}.yaml", [])
+        b = bound_inputs({"K": json.dumps(cfg.camera.K)}, cfg)
+        assert b is not None and b.nuisances == NUISANCES + extra, name
+        assert b.height_px == cfg.camera.height_px
+    cfg = load_config(ROOT / "configs/lab.yaml", ["camera.readout_s=0.0"])
+    assert bound_inputs({"K": json.dumps(cfg.camera.K)}, cfg).nuisances == NUISANCES + ("drift",)
