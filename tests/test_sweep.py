@@ -74,6 +74,66 @@ def test_bad_sweep_files(tmp_path):
         load_sweep(p)
 
 
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (  # a case's field swept by the grid too: both cases would run at the grid's 0.5 px
+            {
+                "cases": {
+                    "low": ["camera.pixel_noise_std_px=0.0"],
+                    "high": ["camera.pixel_noise_std_px=2.0"],
+                },
+                "grid": {"camera.pixel_noise_std_px": [0.5]},
+            },
+            r"cases\.(low|high): camera.pixel_noise_std_px is swept by the grid or the draws too",
+        ),
+        (
+            {"cases": {1: ["seed=1"], "1": ["seed=2"]}},
+            "cases: '1' named twice",
+        ),
+        (
+            {"random": {"n": 2, "draws": {"duration_s": {"kind": "uniform", "low": 2, "high": 1}}}},
+            r"random.draws.duration_s: low \(2\) above high \(1\)",
+        ),
+        (
+            {"random": {"n": 2, "draws": {"seed": {"kind": "integer", "low": 3, "high": 3}}}},
+            "random.draws.seed: integer draws need whole low < high",
+        ),
+        (
+            {
+                "random": {
+                    "n": 2,
+                    "draws": {"duration_s": {"kind": "normal", "mean": float("nan"), "std": 1}},
+                }
+            },
+            "random.draws.duration_s.mean: a finite number, got nan",
+        ),
+        (
+            {"random": {"n": 2, "draws": {"duration_s": {"kind": "normal", "mean": 5, "std": -1}}}},
+            "random.draws.duration_s.std: ≥ 0, got -1",
+        ),
+        (
+            {
+                "random": {
+                    "n": 1,
+                    "draws": {
+                        "estimator.theta0": {"kind": "normal", "mean": 0, "std": 1, "size": 10**8}
+                    },
+                }
+            },
+            r"random.draws.estimator.theta0.size: a whole number in \[1, 1000\]",
+        ),
+    ],
+)
+def test_a_sweep_that_would_mislabel_or_crash_is_refused(tmp_path, extra, message):
+    """Issue 25, items 19 and 21: refused before any job runs, naming the field (ConfigError:
+    exit 2 at the command line)."""
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump({"base": str(PAPER), "name": "s", **extra}))
+    with pytest.raises(ConfigError, match=message):
+        load_sweep(p)
+
+
 def test_resume_after_kill_runs_only_unfinished_jobs(tmp_path):
     p = sweep_file(tmp_path, n=3)
     out = tmp_path / "out"

@@ -57,6 +57,7 @@ from clhbvs.options import ConfigError
 from clhbvs.streams import stream
 
 MAX_JOBS = 100_000  # refused above (the job list is built in memory)
+MAX_DRAW_SIZE = 1_000  # a drawn vector's length (θ̂(0) is 11; a config has no longer list)
 CONFIRM_JOBS = 2_000  # above this, `clhbvs sweep` asks for --yes
 DRAW_KEYS = {  # the keys each draw kind takes (besides kind): (required, optional)
     "uniform": ({"low", "high"}, {"size"}),
@@ -93,10 +94,21 @@ class Draw(BaseModel):
             )
         for k in need | (keys & may):
             v = spec[k]
-            ok = isinstance(v, list) if k == "values" else _is_number(v)
+            ok = isinstance(v, list) if k == "values" else _is_number(v) and np.isfinite(v)
             if not ok or (k == "values" and not v):
-                what = "a non-empty list" if k == "values" else "a number"
+                what = "a non-empty list" if k == "values" else "a finite number"
                 raise ValueError(f"{where}.{k}: {what}, got {v!r}")
+        if "low" in need and not spec["low"] <= spec["high"]:
+            raise ValueError(f"{where}: low ({spec['low']!r}) above high ({spec['high']!r})")
+        if kind == "integer" and (
+            spec["low"] == spec["high"] or not all(float(spec[k]).is_integer() for k in need)
+        ):
+            raise ValueError(f"{where}: integer draws need whole low < high, got {spec!r}")
+        if kind == "normal" and spec["std"] < 0:
+            raise ValueError(f"{where}.std: ≥ 0, got {spec['std']!r}")
+        size = spec.get("size")
+        if size is not None and not (float(size).is_integer() and 1 <= size <= MAX_DRAW_SIZE):
+            raise ValueError(f"{where}.size: a whole number in [1, {MAX_DRAW_SIZE}], got {size!r}")
         return cls(**spec)
 
     def draw(self, rng: np.random.Generator, theta_true: np.ndarray) -> Any:
@@ -148,6 +160,10 @@ def _named_overrides(v: Any, name: str, what: str) -> dict[str, list[str]] | Non
         return None
     if not isinstance(v, dict) or not v:
         raise ValueError(f"{name}: {what}")
+    names = [str(k) for k in v]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"{name}: {', '.join(map(repr, twice))} named twice (as text and number)")
     return {str(k): _overrides(x, f"{name}.{k}") for k, x in v.items()}
 
 
@@ -212,6 +228,26 @@ class SweepSpec(BaseModel):
                     f"({', '.join(self.effects)})"
                 )
             _overrides(d["set"], f"detours.{name}.set")
+        return self
+
+    @model_validator(mode="after")
+    def _one_owner_per_field(self) -> SweepSpec:
+        """A field set by the cases (or effects, detours) and also swept by the grid or the
+        draws: the axis would overwrite the cases' value and the cases be mislabelled."""
+        swept = {*(self.grid or {}), *((self.random.draws or {}) if self.random else {})}
+        named = {
+            **{f"cases.{k}": v for k, v in (self.cases or {}).items()},
+            **{f"effects.{k}": v for k, v in (self.effects or {}).items()},
+            **{f"detours.{k}.set": d["set"] for k, d in (self.detours or {}).items()},
+        }
+        for where, overrides in named.items():
+            for ov in overrides:
+                field = ov.split("=", 1)[0].strip()
+                if field in swept:
+                    raise ValueError(
+                        f"{where}: {field} is swept by the grid or the draws too; set it in "
+                        "one place (the axis would overwrite the case's value)"
+                    )
         return self
 
     def case_sets(self) -> dict[str, list[str]] | None:
