@@ -179,7 +179,7 @@ def sweep_bench(jobs: int = 8, duration_s: float = 100.0, repeats: int = 3) -> d
             "grid": {"seed": list(range(jobs))},
         }
         p = Path(tmp) / "s.yaml"
-        p.write_text(json.dumps(spec))
+        p.write_text(json.dumps(spec), encoding="utf-8")
         for i in range(repeats):
             print(f"sweep repeat {i + 1}/{repeats} …", file=sys.stderr, flush=True)
             for w in (1, 2):
@@ -372,7 +372,7 @@ def print_report(result: dict) -> None:
 def main(repeats: int = 3) -> dict:
     result = measure(repeats)
     print_report(result)
-    (ROOT / "bench.json").write_text(json.dumps(result, indent=2) + "\n")
+    (ROOT / "bench.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     print(f"wrote {ROOT / 'bench.json'}")
     return result
 

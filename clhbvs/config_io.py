@@ -90,15 +90,27 @@ def _no_base_60(node: yaml.ScalarNode, value) -> None:
         )
 
 
+def _no_yaml11_only(node: yaml.ScalarNode) -> None:
+    """YAML 1.1 alone reads 1_000 as 1000 and 0b101 as 5 (YAML 1.2 and JSON: strings)."""
+    text = str(node.value)
+    if "_" in text or text.lstrip("+-").lower().startswith("0b"):
+        raise ConfigError(
+            f"line {node.start_mark.line + 1}: {text!r} is a number only in YAML 1.1 (digit "
+            "separators, binary); write the plain decimal number, or quote it"
+        )
+
+
 def _construct_float(loader: _Loader, node: yaml.ScalarNode) -> float:
     value = yaml.SafeLoader.construct_yaml_float(loader, node)
     _no_base_60(node, value)
+    _no_yaml11_only(node)
     return value
 
 
 def _construct_int(loader: _Loader, node: yaml.ScalarNode) -> int:
     if ":" in str(node.value):
         _no_base_60(node, yaml.SafeLoader.construct_yaml_int(loader, node))
+    _no_yaml11_only(node)
     text = str(node.value).replace("_", "")
     digits = text.lstrip("+-")
     if len(digits) > 1 and digits.startswith("0") and digits[1:2].isdigit():

@@ -110,7 +110,10 @@ def theta_crlb_rel(
     F = fisher_information(K, D, P_base, sigma_px, data.model)
     C = theta_covariance_bound(F, D, data)
     theta = np.asarray(D, float).reshape(-1)[:11]
-    return float(np.sqrt(np.trace(C)) / np.linalg.norm(theta))
+    tr = float(np.trace(C))
+    if not tr > 0.0:  # too few frames to fix the pose: F singular, no finite bound
+        return float("inf")
+    return float(np.sqrt(tr) / np.linalg.norm(theta))
 
 
 def d34_crlb(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import platform
 import secrets
@@ -71,8 +72,22 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         raise
 
 
+def finite_json(obj):
+    """``obj`` with every NaN or infinite float replaced by None (JSON has no such numbers:
+    an undefined metric, e.g. a bound from a single tick, is null)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite_json(v) for v in obj]
+    return obj
+
+
 def atomic_write_json(path: str | Path, obj) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+    """Valid JSON (non-finite floats as null), written atomically."""
+    text = json.dumps(finite_json(obj), indent=2, sort_keys=False, allow_nan=False)
+    atomic_write_text(path, text + "\n")
 
 
 def _git_info() -> dict:

@@ -47,9 +47,11 @@ def test_an_exponent_without_a_dot_is_a_number():
     string; integers stay integers."""
     from clhbvs.config_io import parse_yaml
 
-    data = parse_yaml("a: 1e-4\nb: -2E+3\nc: 12\nd: '1e-4'\ne: 1.0e-4\nf: 1_0e1", "x")
-    assert data == {"a": 1e-4, "b": -2000.0, "c": 12, "d": "1e-4", "e": 1e-4, "f": 100.0}
+    data = parse_yaml("a: 1e-4\nb: -2E+3\nc: 12\nd: '1e-4'\ne: 1.0e-4\nf: '1_0e1'", "x")
+    assert data == {"a": 1e-4, "b": -2000.0, "c": 12, "d": "1e-4", "e": 1e-4, "f": "1_0e1"}
     assert type(data["c"]) is int
+    with pytest.raises(ConfigError, match="only in YAML 1.1"):  # YAML 1.2 and JSON: a string
+        parse_yaml("f: 1_0e1", "x")
     cfg = load_config(PAPER, ["robot.joint_noise_std_rad=1e-4"])
     assert cfg.robot.joint_noise_std_rad == 1e-4
 

@@ -150,3 +150,28 @@ def test_commands_that_do_not_simulate_load_no_simulator(args):
     )
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip().splitlines()[-1] == "LOADED []", res.stdout[-500:]
+
+
+def test_metrics_json_is_valid_json_even_when_a_metric_is_undefined(tmp_path):
+    """A run of one tick has no bound (NaN inside numpy): metrics.json says null, never NaN,
+    which JSON does not have (a strict reader refuses it)."""
+    import json
+
+    from conftest import paper_dict
+
+    from clhbvs.config_io import build_config
+    from clhbvs.rundir import atomic_write_json
+    from clhbvs.runner import run_to_dir
+    from clhbvs.setup import build_setup
+
+    def strict(text: str):
+        return json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in the JSON"))
+
+    atomic_write_json(tmp_path / "x.json", {"a": float("nan"), "b": [float("inf"), 1.5]})
+    assert strict((tmp_path / "x.json").read_text()) == {"a": None, "b": [None, 1.5]}
+    d = paper_dict()
+    d["duration_s"] = 1.0 / 30.0
+    cfg = build_config(d, "one-tick")
+    run_dir, m = run_to_dir(cfg, build_setup(cfg), tmp_path, rerun=False)
+    got = strict((run_dir / "metrics.json").read_text(encoding="utf-8"))
+    assert got["n_ticks"] <= 2 and got["theta_crlb_rel"] is None

@@ -42,6 +42,9 @@ def write_cfg(tmp_path, d, name="c.yaml") -> Path:
     [
         ("seed: 0", "seed: 0755", "octal"),
         ("duration_s: 100.0", "duration_s: 1:40", "base-60"),  # YAML 1.1: 100 in base 60
+        ("duration_s: 100.0", "duration_s: 1_00.0", "only in YAML 1.1"),  # digit separators
+        ("seed: 0", "seed: 0b101", "only in YAML 1.1"),  # YAML 1.1: 5
+        ("seed: 0", "seed: 1_000", "only in YAML 1.1"),
         ("  fps: 30.0", "  fps: 0", "camera.fps"),
         ("physics_hz: 990.0", "physics_hz: -990", "physics_hz"),
         ("name: paper", "name: on", "name"),  # YAML 1.1: a boolean

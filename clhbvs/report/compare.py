@@ -106,13 +106,13 @@ def write_table(rows: list[dict], out: Path) -> list[Path]:
     for r in rows:
         md.append("| " + " | ".join(_fmt(r.get(k)) for k, _ in TABLE_COLUMNS) + " |")
     md += _efficiency_table(rows)
-    (out / "compare.md").write_text("\n".join(md) + "\n")
+    (out / "compare.md").write_text("\n".join(md) + "\n", encoding="utf-8")
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow([k for k, _ in TABLE_COLUMNS])
     for r in rows:
         w.writerow(["" if r.get(k) is None else r.get(k) for k, _ in TABLE_COLUMNS])
-    (out / "compare.csv").write_text(buf.getvalue())
+    (out / "compare.csv").write_text(buf.getvalue(), encoding="utf-8")
     return [out / "compare.md", out / "compare.csv"]
 
 

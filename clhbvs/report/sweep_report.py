@@ -12,6 +12,7 @@ import numpy as np
 from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import read_log
 from clhbvs.report.efficiency import format_rms, rms_over_runs
+from clhbvs.rundir import atomic_write_json
 
 SUCCESS_REL_ERROR = 0.01  # a job succeeds when ‖θ̃‖/‖θ‖ < 1 % at the end
 # tracking metrics summarised per group as median [IQR] (name in metrics.json → column title)
@@ -101,7 +102,7 @@ def write_csv(rows: list[dict], axes: list[str], path: Path) -> None:
     w.writerow(cols)
     for r in sorted(rows, key=lambda r: r["job_id"]):
         w.writerow([_cell(r.get(c)) for c in cols])
-    path.write_text(buf.getvalue())
+    path.write_text(buf.getvalue(), encoding="utf-8")
 
 
 def _q(x: list[float | None]) -> tuple[float, float, float]:
@@ -196,7 +197,7 @@ def write_summary(summ: list[dict], path: Path) -> None:
         eff = s.get("efficiency") or {}
         cells = [format_rms(eff.get(k)) for k in EFFICIENCY]
         lines.append(f"| {s['axis']} | {s['value']} | " + " | ".join(cells) + " |")
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 def error_curves(out: Path, rows: list[dict], every: int = 15):
@@ -327,7 +328,7 @@ def aggregate(out: Path, plots: bool = True) -> tuple[list[dict], list[dict]]:
     write_csv(rows, axes, out / "sweep.csv")
     summ = summary(rows, axes)
     write_summary(summ, out / "summary.md")
-    (out / "summary.json").write_text(json.dumps(summ, indent=2) + "\n")
+    atomic_write_json(out / "summary.json", summ)
     if plots:
         write_plots(out, rows, axes)
     return rows, summ

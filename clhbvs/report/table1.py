@@ -56,13 +56,14 @@ def write_table1(metrics: dict, out: Path) -> list[Path]:
         )
     (out / "table1.md").write_text(
         "Table I: estimated, current and desired depths of Q_e and the relative parameter error "
-        "(this run, and the paper's values)\n\n" + "\n".join(md) + "\n"
+        "(this run, and the paper's values)\n\n" + "\n".join(md) + "\n",
+        encoding="utf-8",
     )
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
     w.writeheader()
     w.writerows({k: r[k] for k in COLUMNS} for r in rows)
-    (out / "table1.csv").write_text(buf.getvalue())
+    (out / "table1.csv").write_text(buf.getvalue(), encoding="utf-8")
     tex_names = {
         "z_hat_m": r"$\hat z$ (m)",
         "z_m": r"$z$ (m)",
@@ -85,5 +86,5 @@ def write_table1(metrics: dict, out: Path) -> list[Path]:
             + r" \\"
         )
     tex += [r"\hline", r"\end{tabular}"]
-    (out / "table1.tex").write_text("\n".join(tex).replace("—", "--") + "\n")
+    (out / "table1.tex").write_text("\n".join(tex).replace("—", "--") + "\n", encoding="utf-8")
     return [out / "table1.md", out / "table1.csv", out / "table1.tex"]
