@@ -47,6 +47,12 @@ def _chain() -> tuple[tuple[np.ndarray, np.ndarray | None, float, float], ...]:
     return tuple(reversed(out))
 
 
+def _moved(T: np.ndarray, d: np.ndarray) -> np.ndarray:
+    T = T.copy()
+    T[:3, 3] = T[:3, 3] + d
+    return T
+
+
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     K = skew(axis)
     return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
@@ -55,9 +61,17 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
 class PandaKinematics:
     """The arm's kinematic model (what solve_ik and the set-up checks need of a robot)."""
 
-    def __init__(self, T_hand_tag: np.ndarray):
+    def __init__(self, T_hand_tag: np.ndarray, link_errors: np.ndarray | None = None):
+        """``link_errors`` (9, 3): the arm as built, each joint origin from the base to the hand
+        moved in its parent link's frame (urdf.panda_urdf's); None: the nominal arm."""
         self.T_hand_tag = np.asarray(T_hand_tag, float)
-        joints = [j for j in _chain() if j[1] is not None]
+        self.chain = _chain()
+        if link_errors is not None:
+            d = np.asarray(link_errors, float).reshape(len(self.chain), 3)
+            self.chain = tuple(
+                (_moved(T, e), axis, lo, hi) for (T, axis, lo, hi), e in zip(self.chain, d)
+            )
+        joints = [j for j in self.chain if j[1] is not None]
         self.q_lower = np.array([j[2] for j in joints])
         self.q_upper = np.array([j[3] for j in joints])
         self.q = np.zeros(7)
@@ -68,7 +82,7 @@ class PandaKinematics:
     def _frames(self, q: np.ndarray) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
         """T_base_tag and (origin, axis in {B}) of each revolute joint at q."""
         T, axes, i = np.eye(4), [], 0
-        for T_joint, axis, _, _ in _chain():
+        for T_joint, axis, _, _ in self.chain:
             T = T @ T_joint
             if axis is not None:
                 axes.append((T[:3, 3].copy(), T[:3, :3] @ axis))
@@ -86,10 +100,20 @@ class PandaKinematics:
     def batch(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``kinematics`` at n configurations q (n, ≥ 7) at once: Q_e's position (n, 3),
         R_base_tag (n, 3, 3), J_v (n, 3, 7) and J_w (n, 3, 7)."""
+        return self.batch_all(q)[:4]
+
+    def parent_rotations(self, q: np.ndarray) -> np.ndarray:
+        """(n, 9, 3, 3) each joint origin's parent link orientation in {B} at q (n, ≥ 7): a
+        link error d_i moves every point after it by R_i d_i."""
+        return self.batch_all(q)[4]
+
+    def batch_all(self, q: np.ndarray):
+        """``batch``'s four and ``parent_rotations``, from one pass down the chain."""
         q = np.asarray(q, float)[:, :7]
         T = np.broadcast_to(np.eye(4), (len(q), 4, 4)).copy()
-        origins, axes, i = [], [], 0
-        for T_joint, axis, _, _ in _chain():
+        origins, axes, parents, i = [], [], [], 0
+        for T_joint, axis, _, _ in self.chain:
+            parents.append(T[:, :3, :3].copy())
             T = T @ T_joint
             if axis is not None:
                 origins.append(T[:, :3, 3].copy())
@@ -101,7 +125,7 @@ class PandaKinematics:
         T = T @ self.T_hand_tag
         p, O, Z = T[:, :3, 3], np.stack(origins, axis=1), np.stack(axes, axis=1)
         J_v = np.cross(Z, p[:, None, :] - O).transpose(0, 2, 1)
-        return p, T[:, :3, :3], J_v, Z.transpose(0, 2, 1)
+        return p, T[:, :3, :3], J_v, Z.transpose(0, 2, 1), np.stack(parents, axis=1)
 
     def kinematics(self, q9: np.ndarray) -> Kinematics:
         T, axes = self._frames(np.asarray(q9, float))

@@ -18,11 +18,13 @@ from clhbvs.arm_model import PandaKinematics
 from clhbvs.camera import D_from_theta
 from clhbvs.estimators import data_model
 from clhbvs.information import PAPER_DATA, DataModel, d34_crlb, theta_crlb_rel
-from clhbvs.nuisance import frames_of, pose_bound, theta_d34_bound
+from clhbvs.nuisance import BLOCKS, frames_of, pose_bound, theta_d34_bound
 from clhbvs.recording import topics
 
 # the bound's unknowns: K, k1 k2, joints 2–7, the clock offset, the tag's mount and size; and
-# where the camera has them, its clock's drift and a rolling shutter's readout time
+# where the lab has them, its camera clock's drift, a rolling shutter's readout time and the
+# arm's link errors (these with their prior only: without, 7 of their 18 directions are a
+# camera translation, the mount's shift or a neighbouring joint's)
 NUISANCES = ("intrinsics", "distortion", "joints", "clock", "mount", "tag_size")
 STEADY_FROM_S = 30.0  # start of the steady window when Ψ_e never froze
 TABLE1_TIMES_S = (31.0, 42.0, 53.0, 64.0, 75.0, 86.0, 95.0, 100.0)
@@ -78,8 +80,8 @@ class BoundInputs:
     """What the bounds need besides the log: K̂ (the set-up metadata), the data the configured
     estimator learns from, and for the nuisance bound the lab's nominal tag mount and its
     stated uncertainties (nuisance.py's prior_std), the nuisance blocks the lab has (its
-    camera's drift and readout where camera.clock_drift_ppm, camera.readout_s are not 0) and
-    the image height (a corner's row)."""
+    camera's drift and readout where camera.clock_drift_ppm, camera.readout_s are not 0, the
+    link errors where robot.link_error_std_m is not) and the image height (a corner's row)."""
 
     K: np.ndarray
     data: DataModel
@@ -108,10 +110,12 @@ def bound_inputs(setup: dict[str, str], cfg) -> BoundInputs | None:
             np.full(3, tag.mount_error_std_m), np.full(3, np.deg2rad(tag.mount_error_std_deg))
         ],
         "tag_size": np.array([tag.size_error_std_m]),
+        "links": np.full(BLOCKS["links"], cfg.robot.link_error_std_m),
     }  # the clock offset, its drift and the readout time: no stated spread, no prior
     cam = cfg.camera
     nuisances = NUISANCES + ("drift",) * (cam.clock_drift_ppm != 0.0)
     nuisances += ("readout",) * (cam.readout_s > 0.0)
+    nuisances += ("links",) * (cfg.robot.link_error_std_m > 0.0)
     return BoundInputs(
         K, data_model(cfg.estimator), T_hand_tag, P_tag, prior, nuisances, cam.height_px
     )
@@ -231,9 +235,10 @@ def nuisance_metrics(tick: dict, gt: dict, visible: np.ndarray, bound: BoundInpu
     frames = replace(frames, times=tick["t"][visible], rows=rows)
     D = D_from_theta(gt["theta"][-1], float(gt["d34"][-1]))
     out = {}
+    identifiable = tuple(n for n in bound.nuisances if n != "links")  # links: with a prior
     for name, nu, prior in (
         ("corners", (), None),
-        ("nuisance", bound.nuisances, None),
+        ("nuisance", identifiable, None),
         ("nuisance_prior", bound.nuisances, bound.prior_std),
     ):
         th, d34 = theta_d34_bound(pose_bound(bound.K, D, frames, sigma, nu, prior), D)

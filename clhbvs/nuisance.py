@@ -46,8 +46,12 @@ BLOCKS: dict[str, int] = {
     "tag_size": 1,
     "drift": 1,  # the clock's rate error: the offset grows by β t
     "readout": 1,  # a rolling shutter: a corner's row r ∈ [−½, ½] is exposed ρ r later
+    "links": 18,  # the arm as built: the origins of joints 2–7 moved, in their parents' frames
 }
 JOINTS = slice(1, 7)  # the offsets the data can tell from D: joints 2–7
+# the link errors the data can tell from D and the mount: joint 1's origin moves the whole arm
+# (a camera translation), the flange's and the hand's move the hand (the tag's mount shift)
+LINKS = slice(1, 7)
 
 
 def corner_jacobians(kin: Kinematics, P_tag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -72,13 +76,14 @@ class Frames:
     tag_size: np.ndarray | None = None  # (n, 4, 3, 1) ∂X_c/∂s of the plate's side
     times: np.ndarray | None = None  # (n,) the frames' times (s), for the drift
     rows: np.ndarray | None = None  # (n, 4) each corner's sensor row, −½ (top) … ½ (bottom)
+    links: np.ndarray | None = None  # (n, 4, 3, 18) ∂X_c/∂ the origins of joints 2–7
 
 
 def frames_of(arm, q: np.ndarray, qd: np.ndarray, P_tag: np.ndarray) -> Frames:
     """Frames from joint readings q, q̇ (n, 7) through ``arm`` (arm_model.PandaKinematics: its
     ``batch`` kinematics and ``T_hand_tag``) with the tag's points P_tag."""
     T_hand_tag = arm.T_hand_tag
-    p, R_bt, J_v, J_w = arm.batch(q)
+    p, R_bt, J_v, J_w, parents = arm.batch_all(q)
     r = np.einsum("nij,cj->nci", R_bt, P_tag)  # (n, 4, 3) the corners from Q_e in {B}
     X = p[:, None, :] + r
     J = J_v[:, None] + np.cross(J_w.transpose(0, 2, 1)[:, None], r[:, :, None, :]).transpose(
@@ -95,7 +100,9 @@ def frames_of(arm, q: np.ndarray, qd: np.ndarray, P_tag: np.ndarray) -> Frames:
     turn = np.einsum("nij,cjk->ncik", R_bh, minus_skew)
     mount = np.concatenate([shift, turn], axis=3)
     size = np.einsum("nij,cj->nci", R_bh, dr_ds)[..., None]
-    return Frames(X, J, np.einsum("nckj,nj->nck", J, qd), mount, size)
+    R_links = parents[:, LINKS].transpose(0, 2, 1, 3).reshape(len(q), 3, -1)  # (n, 3, 18)
+    links = np.broadcast_to(R_links[:, None], (len(q), len(r_h), 3, R_links.shape[-1]))
+    return Frames(X, J, np.einsum("nckj,nj->nck", J, qd), mount, size, links=links)
 
 
 def pixel_jacobian(K: np.ndarray, D: np.ndarray, frames: Frames, nuisances: tuple[str, ...]):
@@ -124,7 +131,7 @@ def pixel_jacobian(K: np.ndarray, D: np.ndarray, frames: Frames, nuisances: tupl
         elif name == "readout" and frames.rows is not None:
             V = frames.velocities * frames.rows[:, :, None]
             J = A @ (R @ V.reshape(-1, 3, 1))
-        elif name in ("mount", "tag_size") and getattr(frames, name) is not None:
+        elif name in ("mount", "tag_size", "links") and getattr(frames, name) is not None:
             block = getattr(frames, name)
             J = A @ (R @ block.reshape(-1, 3, block.shape[-1]))
         else:

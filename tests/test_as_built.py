@@ -62,6 +62,39 @@ def test_an_arm_as_built_is_the_nominal_chain_with_moved_joint_origins(rng):
         pb.disconnect(c)
 
 
+def test_the_numpy_model_of_an_arm_as_built_is_pybullets_and_moves_as_its_parents_say(rng):
+    """PandaKinematics(…, link_errors) = pybullet's forward kinematics of the as-built file (to
+    1e-12 m); a point after joint origin i moves by R_i d for a link error d there, R_i the
+    parent link's orientation (parent_rotations: central differences, to 1e-9 m)."""
+    from clhbvs.arm_model import PandaKinematics
+
+    T_hand_tag, _ = tag_mount(0.2, [0.07, 0.0, 0.06])
+    errors = rng.normal(0.0, 3e-4, (N_LINKS, 3))
+    qs = np.array([Q, Q + rng.normal(0.0, 0.3, 7)])
+    model = PandaKinematics(T_hand_tag, errors)
+    p, R = model.batch(qs)[:2]
+    c = pb.connect(pb.DIRECT)
+    try:
+        built = Panda(c, 1 / 990, T_hand_tag, urdf=panda_urdf(errors))
+        for k, q in enumerate(qs):
+            built.reset(q)
+            p_pb, R_pb = built.tag_pose()
+            np.testing.assert_allclose(p[k], p_pb, atol=1e-12)
+            np.testing.assert_allclose(R[k], R_pb, atol=1e-12)
+    finally:
+        pb.disconnect(c)
+    parents = model.parent_rotations(qs)
+    assert parents.shape == (2, N_LINKS, 3, 3)
+    h = 1e-6
+    for i in range(N_LINKS):
+        for a in range(3):
+            e = np.zeros((N_LINKS, 3))
+            e[i, a] = h
+            plus = PandaKinematics(T_hand_tag, errors + e).batch(qs)[0]
+            minus = PandaKinematics(T_hand_tag, errors - e).batch(qs)[0]
+            np.testing.assert_allclose((plus - minus) / (2 * h), parents[:, i, :, a], atol=1e-9)
+
+
 def test_the_nominal_arm_is_one_file():
     assert panda_urdf() == panda_urdf(np.zeros((N_LINKS, 3))) != panda_urdf(np.full((9, 3), 1e-4))
 

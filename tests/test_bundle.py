@@ -18,8 +18,8 @@ D = np.c_[R_CAM, -R_CAM @ np.array([1.9, 0.05, 0.45])]
 
 
 def test_the_model_moves_as_its_jacobian_says(rng):
-    """Central differences of BundleState.model in each of the 28 parameters (the pose's
-    increments and the 22 nuisances, at ν = 0 and at a ν off zero) against its Jacobian."""
+    """Central differences of BundleState.model in each of the 46 parameters (the pose's
+    increments and the 40 nuisances, at ν = 0 and at a ν off zero) against its Jacobian."""
     q = Q0 + rng.normal(0.0, 0.2, (4, 7))
     qd = rng.normal(0.0, 0.3, (4, 7))
     t, rows = np.array([3.0, 10.0, 40.0, 90.0]), rng.uniform(-0.5, 0.5, (4, 4))
@@ -29,13 +29,13 @@ def test_the_model_moves_as_its_jacobian_says(rng):
         s = BundleState(K, D, T_HAND_TAG, P_TAG)
         s.nu = nu.copy()
         pix, J = s.model(q, qd, t, rows)
-        assert J.shape == (4 * 8, 28)
-        for i in range(28):
+        assert J.shape == (4 * 8, 6 + N_NU)
+        for i in range(6 + N_NU):
             h = 1e-6
             plus, minus = BundleState(K, D, T_HAND_TAG, P_TAG), BundleState(K, D, T_HAND_TAG, P_TAG)
             for st, sign in ((plus, 1.0), (minus, -1.0)):
                 st.nu = nu.copy()
-                delta = np.zeros(28)
+                delta = np.zeros(6 + N_NU)
                 delta[i] = sign * h
                 st.apply(delta)
             fd = (plus.model(q, qd, t, rows)[0] - minus.model(q, qd, t, rows)[0]).reshape(-1)

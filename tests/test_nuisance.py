@@ -137,6 +137,32 @@ def test_the_nuisance_columns_are_the_derivatives_of_an_independent_projection(r
         np.testing.assert_allclose(got, expected, atol=1e-5 * scale, err_msg=f"column {col}")
 
 
+def test_the_link_columns_are_the_derivatives_of_the_arm_as_built(rng):
+    """The 18 link columns (the origins of joints 2–7 moved in their parents' frames) against
+    central differences of the projected corners of the numpy Panda built with each error."""
+    from clhbvs.urdf import N_LINKS
+
+    D = _camera()
+    q, fr = _frames(rng, 4)
+    J = pixel_jacobian(K, D, fr, ("links",)).reshape(4, 4, 2, -1)
+    assert J.shape[-1] == 6 + 18
+    h = 1e-6
+    for col in range(18):
+        i, a = 1 + col // 3, col % 3  # joint origins 2–7 (index 1–6), axis a
+        pix = []
+        for sgn in (1.0, -1.0):
+            e = np.zeros((N_LINKS, 3))
+            e[i, a] = sgn * h
+            arm = PandaKinematics(T_HAND_TAG, e)
+            X = np.array([corner_jacobians(arm.kinematics(np.r_[qk, 0, 0]), P_TAG)[0] for qk in q])
+            pix.append(project(K, D, X.reshape(-1, 3))[0])
+        expected = (pix[0] - pix[1]) / (2 * h)
+        got = J[..., 6 + col].reshape(-1, 2)
+        np.testing.assert_allclose(
+            got, expected, atol=1e-5 * np.abs(expected).max(), err_msg=str(col)
+        )
+
+
 def test_without_nuisances_it_is_the_rigid_bound_of_the_four_corners(rng):
     D = _camera()
     _, fr = _frames(rng)
@@ -235,9 +261,10 @@ def test_a_run_reports_the_nuisance_bounds_beside_the_known_one(tmp_path):
     assert float(last[-2]) == pytest.approx(1e3 * m["d34_crlb_nuisance_prior_m"], abs=6e-4)
 
 
-def test_the_bound_counts_the_drift_and_the_readout_where_the_camera_has_them():
-    """bound_inputs: lab.yaml's camera drifts (20 ppm) and has a rolling shutter (20 ms), so
-    both are unknowns of its nuisance bound; paper.yaml's camera has neither."""
+def test_the_bound_counts_the_drift_readout_and_links_where_the_lab_has_them():
+    """bound_inputs: lab.yaml's camera drifts (20 ppm) and has a rolling shutter (20 ms), its
+    arm has link errors (0.2 mm), so all are unknowns of its nuisance bound (the links with
+    their spread as prior); paper.yaml has none of them."""
     import json
 
     from conftest import ROOT
@@ -245,10 +272,11 @@ def test_the_bound_counts_the_drift_and_the_readout_where_the_camera_has_them():
     from clhbvs.config_io import load_config
     from clhbvs.metrics import NUISANCES, bound_inputs
 
-    for name, extra in (("lab", ("drift", "readout")), ("paper", ())):
+    for name, extra in (("lab", ("drift", "readout", "links")), ("paper", ())):
         cfg = load_config(ROOT / "configs" / f"{name}.yaml", [])
         b = bound_inputs({"K": json.dumps(cfg.camera.K)}, cfg)
         assert b is not None and b.nuisances == NUISANCES + extra, name
         assert b.height_px == cfg.camera.height_px
+        assert np.all(b.prior_std["links"] == cfg.robot.link_error_std_m)
     cfg = load_config(ROOT / "configs/lab.yaml", ["camera.readout_s=0.0"])
-    assert bound_inputs({"K": json.dumps(cfg.camera.K)}, cfg).nuisances == NUISANCES + ("drift",)
+    assert bound_inputs({"K": json.dumps(cfg.camera.K)}, cfg).nuisances[-2:] == ("drift", "links")

@@ -1,29 +1,33 @@
 """Beyond the paper and its peers: kind ml that also learns what the lab calibrated offline —
 the intrinsics (f_x, f_y, c_x, c_y), the lens's residual k1, k2, the offsets of joints 2–7, the
 camera's clock offset and drift, a rolling shutter's readout time, the tag's mount (a shift and
-a turn) and its size — while servoing.
+a turn) and its size, the positions of the origins of joints 2–7 (the arm as built) — while
+servoing.
 
-φ = (w, t, ν): the pose D = [R t] (δR = exp([w]×) R) and the 22 nuisances ν of nuisance.py,
-whose model and Jacobian it uses: a corner seen at p = π_k(K̂ + δK, D, X(q + δq; mount, size)
-+ V (δt + β t + ρ r)), r its row from the image's middle. Gaussian priors on ν (the lab's
-stated spreads, the ``bundle_prior_*`` options) make it a maximum a posteriori estimate, and
-the nuisance bound's Bayesian form its limit.
+φ = (w, t, ν): the pose D = [R t] (δR = exp([w]×) R) and the 40 nuisances ν of nuisance.py,
+whose model and Jacobian it uses: a corner seen at p = π_k(K̂ + δK, D, X(q + δq; links,
+mount, size) + V (δt + β t + ρ r)), r its row from the image's middle. Gaussian priors on ν
+(the lab's stated spreads, the ``bundle_prior_*`` options) make it a maximum a posteriori
+estimate, and the nuisance bound's Bayesian form its limit.
 
 Kind ml's ML pose runs first (planar PnP, then Levenberg–Marquardt with the nuisances at their
 nominal values); at ``bundle_start_s`` a Gauss–Newton over the frames stored so far starts φ
 and its information H = Σ JᵀJ/σ̂² + Λ; from then on every measured frame is one recursive
 least-squares step in information form, H += J_kᵀJ_k/σ̂², φ += H⁻¹ J_kᵀ r_k/σ̂², linearised at
-the current estimate: constant cost a tick (one kinematics, an 8 × 28 Jacobian, a 28 × 28
+the current estimate: constant cost a tick (one kinematics, an 8 × 46 Jacobian, a 46 × 46
 solve), and the stored frames are dropped. θ_ml of (34) is θ(D̂) of this estimate; the
 stability argument of kind ml's holds unchanged (ξ = Ψ_e(θ̂ − θ_ml), θ_ml bounded and
 converging).
 
-Joint 1's offset is not learnt: no data tell it from a camera yaw (nuisance.py).
+Joint 1's offset is not learnt: no data tell it from a camera yaw (nuisance.py); nor are the
+origins of joint 1 (a camera translation), the flange and the hand (the tag's mount shift).
+The other link errors' unobservable directions (a shift along a joint's axis before or after
+it) are held by their prior.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Annotated, ClassVar, Literal
 
 import numpy as np
@@ -33,13 +37,15 @@ from clhbvs.arm_model import PandaKinematics
 from clhbvs.estimators.base import QeRegressor, TagCorners, Tick
 from clhbvs.estimators.ml import MLOptions, RigidML
 from clhbvs.frames import rotvec_to_matrix
-from clhbvs.nuisance import BLOCKS, Frames, frames_of, pixel_jacobian
+from clhbvs.nuisance import BLOCKS, LINKS, Frames, frames_of, pixel_jacobian
+from clhbvs.urdf import N_LINKS
 
 NUISANCES = (
     *("intrinsics", "distortion", "joints", "clock", "mount", "tag_size"),
-    *("drift", "readout"),
+    *("drift", "readout", "links"),
 )
-N_NU = sum(BLOCKS[n] for n in NUISANCES)  # 20
+N_NU = sum(BLOCKS[n] for n in NUISANCES)  # 40
+LINKS_AT = sum(BLOCKS[n] for n in NUISANCES[:-1])  # ν's link errors: ν[22:40]
 GN_ITERATIONS = 5  # the start's Gauss–Newton (from kind ml's pose, ν = 0)
 
 
@@ -80,7 +86,9 @@ class BundleOptions(MLOptions):
         0.003, description="prior spread of f_x, f_y, relative (the lab's K̂: 0.3 %)"
     )
     bundle_prior_principal_px: PosFloat = Field(
-        1.5, description="prior spread of c_x, c_y (px; the lab's K̂: 1.5 px)"
+        1.06,
+        description="prior spread of c_x and of c_y (px; the lab's K̂: 1.5 px in a random "
+        "direction, 1.5/√2 per axis)",
     )
     bundle_prior_distortion: PosFloat = Field(
         0.005, description="prior spread of the residual k1, k2 (the lab's: 5 % of 0.1)"
@@ -104,6 +112,11 @@ class BundleOptions(MLOptions):
     bundle_prior_readout_s: PosFloat = Field(
         0.03, description="prior spread of a rolling shutter's readout time (s; 0 = global)"
     )
+    bundle_prior_link_m: PosFloat = Field(
+        2e-4,
+        description="prior spread of each joint origin's position (m per axis, joints 2–7: the "
+        "arm as built)",
+    )
 
     @model_validator(mode="after")
     def _four_corners_and_d34(self) -> BundleOptions:
@@ -115,7 +128,7 @@ class BundleOptions(MLOptions):
         return self
 
     def prior_std(self, K: np.ndarray) -> np.ndarray:
-        """(22,) the prior std of ν in nuisance.py's order."""
+        """(40,) the prior std of ν in nuisance.py's order."""
         f = self.bundle_prior_focal_rel * np.array([K[0, 0], K[1, 1]])
         return np.r_[
             f,
@@ -128,6 +141,7 @@ class BundleOptions(MLOptions):
             self.bundle_prior_size_m,
             1e-6 * self.bundle_prior_drift_ppm,
             self.bundle_prior_readout_s,
+            np.full(BLOCKS["links"], self.bundle_prior_link_m),
         ]
 
 
@@ -166,24 +180,48 @@ class BundleState:
         T[:3, :3], T[:3, 3] = R_ht, corner0
         return T, P
 
-    def model(
-        self, q: np.ndarray, qd: np.ndarray, t: np.ndarray, rows: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(pixels (n, 4, 2), ∂p/∂φ (8n, 28)) of frames with joint readings q, q̇ (n, 7) at
-        times t (n,), their corners on the sensor rows ``rows`` (n, 4)."""
+    def _frames(self, q: np.ndarray, qd: np.ndarray) -> Frames:
         q = np.array(q, float)
         q[:, 1:7] += self.nu[6:12]
         T, P = self.mount()
-        fr = frames_of(PandaKinematics(T), q, qd, P)
+        links = np.zeros((N_LINKS, 3))
+        links[LINKS] = self.nu[LINKS_AT:].reshape(-1, 3)
+        return frames_of(PandaKinematics(T, links), q, qd, P)
+
+    def _seen(self, fr: Frames, t: np.ndarray, rows: np.ndarray) -> np.ndarray:
         dt = self.nu[12] + self.nu[20] * t[:, None] + self.nu[21] * rows  # (n, 4) time offsets
-        X = fr.corners + fr.velocities * dt[..., None]
+        return fr.corners + fr.velocities * dt[..., None]
+
+    def project(self, X: np.ndarray) -> np.ndarray:
+        """Pixels (..., 2) of points X (..., 3) in {B} through K̂ + δK, k1, k2 and D."""
         K, k1, k2 = self.K, self.nu[4], self.nu[5]
         Xc = X @ self.R.T + self.t
         x, y = Xc[..., 0] / Xc[..., 2], Xc[..., 1] / Xc[..., 2]
         f = 1.0 + k1 * (x**2 + y**2) + k2 * (x**2 + y**2) ** 2
-        pix = np.stack([K[0, 0] * x * f + K[0, 1] * y * f + K[0, 2], K[1, 1] * y * f + K[1, 2]], -1)
-        frames = Frames(X, fr.jacobians, fr.velocities, fr.mount, fr.tag_size, t, rows)
-        return pix, pixel_jacobian(K, self.D, frames, NUISANCES)
+        return np.stack(
+            [K[0, 0] * x * f + K[0, 1] * y * f + K[0, 2], K[1, 1] * y * f + K[1, 2]], -1
+        )
+
+    def corners_seen(self, q, qd, t: float, rows) -> np.ndarray:
+        """(4, 3) the corners in {B} where an image saw them: the joint reading q and q̇ (7,)
+        paired with it at time t, the corners' sensor rows (4,) (joints, mount, size and the
+        clock as learnt)."""
+        fr = self._frames(np.asarray(q, float)[None], np.asarray(qd, float)[None])
+        return self._seen(fr, np.array([t]), np.asarray(rows, float)[None])[0]
+
+    def corners_now(self, q: np.ndarray) -> np.ndarray:
+        """(4, 3) the corners in {B} at the joint reading q (7,) (joints, mount, size)."""
+        return self._frames(np.asarray(q, float)[None], np.zeros((1, 7))).corners[0]
+
+    def model(
+        self, q: np.ndarray, qd: np.ndarray, t: np.ndarray, rows: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(pixels (n, 4, 2), ∂p/∂φ (8n, 46)) of frames with joint readings q, q̇ (n, 7) at
+        times t (n,), their corners on the sensor rows ``rows`` (n, 4)."""
+        fr = self._frames(q, qd)
+        X = self._seen(fr, t, rows)
+        frames = replace(fr, corners=X, times=t, rows=rows)
+        return self.project(X), pixel_jacobian(self.K, self.D, frames, NUISANCES)
 
     def apply(self, delta: np.ndarray) -> None:
         self.R = rotvec_to_matrix(delta[:3]) @ self.R
@@ -210,6 +248,9 @@ class Bundle(RigidML):
         if self.state is None:
             return super().theta_ml
         return self.state.D.reshape(-1)[:11].copy()
+
+    def learnt_camera(self) -> BundleState | None:
+        return self.state
 
     def restart_learning(self, t: float, why: str) -> None:
         super().restart_learning(t, why)

@@ -5,6 +5,7 @@ with each set of nuisances unknown: ``python -m clhbvs.report.bounds RUN_DIR [SI
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from typing import Literal
 
 import numpy as np
@@ -59,7 +60,9 @@ NUISANCE_SETS: tuple[tuple[str, ...], ...] = (
 def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
     """θ's and d34's bound at ``sigma_px`` from the four corners of every measured tick (the
     nominal arm at the logged joint readings) with each set of nuisances unknown: without a
-    prior (the Schur complement) and with the lab's stated spreads (metrics.bound_inputs)."""
+    prior (the Schur complement) and with the lab's stated spreads (metrics.bound_inputs); the
+    last row every nuisance the lab has (metrics.json's), the link errors with their prior
+    only."""
     import yaml
 
     from clhbvs.arm_model import PandaKinematics
@@ -76,15 +79,23 @@ def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
     seen = tick["target_visible"][:n] > 0.5
     arm = PandaKinematics(b.T_hand_tag)
     frames = frames_of(arm, tick["q"][:n][seen], tick["qd"][:n][seen], b.P_tag)
+    rows = gt["p_true"][:n][seen][:, 1::2] / b.height_px - 0.5
+    frames = replace(frames, times=tick["t"][:n][seen], rows=rows)
     D = D_from_theta(gt["theta"][n - 1], float(gt["d34"][n - 1]))
+    sets = list(NUISANCE_SETS)
+    if b.nuisances != sets[-1]:  # and the clock's drift, the readout, the links it has
+        sets.append(b.nuisances)
     lines = [
         f"θ: √tr(CRLB)/‖θ‖, d34: its std; the four corners of {int(seen.sum())} frames at "
         f"{sigma_px:g} px, {run_dir}",
         f"  {'unknown besides the pose':56s} {'no prior':>22s}   {LAB_SPREADS:>22s}",
     ]
-    for nu in NUISANCE_SETS:
+    for nu in sets:
         cells = []
         for prior in (None, b.prior_std):
+            if prior is None and "links" in nu:  # not all identifiable without their prior
+                cells.append("—")
+                continue
             th, d34 = theta_d34_bound(pose_bound(b.K, D, frames, sigma_px, nu, prior), D)
             cells.append(f"{100 * th:7.4f} % {1e3 * d34:6.3f} mm")
         lines.append(f"  {', '.join(nu) or 'nothing':56s} {cells[0]:>22s}   {cells[1]:>22s}")
