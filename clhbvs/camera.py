@@ -116,29 +116,36 @@ def distort(K: np.ndarray, dist, pix: np.ndarray) -> np.ndarray:
     """Pixels (N, 2) of the pinhole K as a lens with Brown–Conrady distortion ``dist`` = (k1,
     k2, p1, p2, k3) (OpenCV's order and model) forms them."""
     k1, k2, p1, p2, k3 = (float(v) for v in dist)
-    xn = (np.c_[pix, np.ones(len(pix))] @ np.linalg.inv(K).T)[:, :2]
+    xn = (_homogeneous_rows(pix) @ np.linalg.inv(K).T)[:, :2]
     x, y = xn[:, 0], xn[:, 1]
     r2 = x * x + y * y
     radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
     xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    return (np.c_[xd, yd, np.ones(len(pix))] @ K.T)[:, :2]
+    return (np.stack([xd, yd, np.ones(len(pix))], axis=1) @ K.T)[:, :2]
 
 
 def undistort(K: np.ndarray, dist, pix: np.ndarray, iterations: int = 20) -> np.ndarray:
     """The inverse of ``distort`` by fixed-point iteration (as OpenCV's undistortPoints, run
     to convergence: |error| < 1e-9 px for the mild lenses of the configs, tested)."""
     k1, k2, p1, p2, k3 = (float(v) for v in dist)
-    xd = (np.c_[pix, np.ones(len(pix))] @ np.linalg.inv(K).T)[:, :2]
-    x = xd.copy()
+    xd = (_homogeneous_rows(pix) @ np.linalg.inv(K).T)[:, :2]
+    ud, vd = xd[:, 0], xd[:, 1]
+    u, v = ud, vd
     for _ in range(iterations):
-        u, v = x[:, 0], x[:, 1]
         r2 = u * u + v * v
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
         du = 2.0 * p1 * u * v + p2 * (r2 + 2.0 * u * u)
         dv = p1 * (r2 + 2.0 * v * v) + 2.0 * p2 * u * v
-        x = np.c_[(xd[:, 0] - du) / radial, (xd[:, 1] - dv) / radial]
-    return (np.c_[x, np.ones(len(pix))] @ K.T)[:, :2]
+        u, v = (ud - du) / radial, (vd - dv) / radial
+    return (np.stack([u, v, np.ones(len(pix))], axis=1) @ K.T)[:, :2]
+
+
+def _homogeneous_rows(x: np.ndarray) -> np.ndarray:
+    """(N, 2) → (N, 3) with a column of ones (np.c_'s result, without its indexing cost)."""
+    out = np.ones((len(x), 3))
+    out[:, :2] = x
+    return out
 
 
 class Lens:
