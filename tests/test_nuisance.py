@@ -254,7 +254,7 @@ def test_a_run_reports_the_nuisance_bounds_beside_the_known_one(tmp_path):
     from clhbvs.report.bounds import nuisance_table
 
     rows = nuisance_table(str(run_dir), m["pixel_noise_std_measured"])[2:]
-    assert [r.split("  ")[1].strip() for r in rows][0] == "nothing" and len(rows) == 8
+    assert [r.split("  ")[1].strip() for r in rows][0] == "nothing" and len(rows) == 9
     first, last = rows[0].split(), rows[-1].split()
     assert float(first[1]) == pytest.approx(100 * m["theta_crlb_rel_corners"], abs=6e-5)
     assert float(last[-8]) == pytest.approx(100 * m["theta_crlb_rel_nuisance"], abs=6e-5)

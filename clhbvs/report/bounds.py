@@ -53,6 +53,7 @@ NUISANCE_SETS: tuple[tuple[str, ...], ...] = (
     ("intrinsics", "distortion", "joints"),
     ("intrinsics", "distortion", "joints", "clock"),
     ("mount", "tag_size"),
+    ("links",),  # with their prior only
     ("intrinsics", "distortion", "joints", "clock", "mount", "tag_size"),
 )
 
