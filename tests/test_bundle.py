@@ -82,11 +82,6 @@ def test_the_filters_prediction_is_the_bundles_model(rng):
     np.testing.assert_allclose(s.project(s.corners_now(q)), project(K, D, X)[0], atol=1e-9)
 
 
-# the lab's effects the bundle models (the links' length errors are not: README, "Learning the
-# nuisances")
-MODELLED = ["robot.link_error_std_m=0.0"]
-
-
 @pytest.mark.parametrize("option", ["ml_points=qe", "ml_d34=given"])
 def test_a_bundle_without_the_corners_or_d34_is_refused(option, tmp_path):
     """Kind bundle's model is the four corners with d34 estimated: the config says so."""
@@ -100,10 +95,9 @@ def test_a_bundle_without_the_corners_or_d34_is_refused(option, tmp_path):
 
 @pytest.mark.system
 def test_in_the_lab_it_learns_what_the_lab_calibrated():
-    """30 s of lab.yaml at 0.2 px with the effects the bundle models (all but the links'
-    length errors): kind bundle's θ and d34 errors are below kind ml's, which trusts K̂, the
-    nominal arm and tag and a global shutter (seed 0: 0.129 % and 3.1 mm against 0.174 % and
-    4.6 mm)."""
+    """60 s of lab.yaml at 0.2 px with every lab effect: kind bundle's θ and d34 errors are
+    below kind ml's, which trusts K̂, the nominal arm and tag and a global shutter (seed 0:
+    0.148 % and 3.4 mm against 0.235 % and 4.6 mm)."""
     from conftest import ROOT, simulate
 
     from clhbvs.config_io import load_config
@@ -112,9 +106,7 @@ def test_in_the_lab_it_learns_what_the_lab_calibrated():
 
     out = {}
     for kind in ("ml", "bundle"):
-        cfg = load_config(
-            ROOT / "configs/lab.yaml", ["duration_s=30", f"estimator.kind={kind}", *MODELLED]
-        )
+        cfg = load_config(ROOT / "configs/lab.yaml", ["duration_s=60", f"estimator.kind={kind}"])
         sink = simulate(cfg)[1]
         tick, truth = sink.of(TickRecord)[-1], sink.of(GroundTruth)[-1]
         th = theta_rel_error(np.array([tick.theta_hat]), np.array([truth.theta]))[0]
