@@ -205,6 +205,15 @@ def _reject_nonfinite(obj: Any, path: str, source: str) -> None:
             _reject_nonfinite(v, f"{path}.{i}", source)
 
 
+def _list_index(node: list, k: str, path: str, parent: list[str]) -> None:
+    """``k`` must index the list ``node`` (at ``parent``): a clear error otherwise."""
+    if not (k.isdigit() and int(k) < len(node)):
+        where, n = ".".join(parent), len(node)
+        raise ConfigError(
+            f"--set {path}: {where} is a list of {n}; {k!r} is not an index 0–{n - 1}"
+        )
+
+
 def apply_override(data: dict, assignment: str) -> dict:
     """Apply one ``dotted.path=value`` (value parsed as YAML) to a nested dict (copy)."""
     if "=" not in assignment:
@@ -217,7 +226,8 @@ def apply_override(data: dict, assignment: str) -> dict:
     out = _deep_copy(data)
     node: Any = out
     for i, k in enumerate(keys[:-1]):
-        if isinstance(node, list) and k.isdigit() and int(k) < len(node):
+        if isinstance(node, list):
+            _list_index(node, k, path, keys[:i])
             node = node[int(k)]
             continue
         if not isinstance(node, dict):
@@ -225,7 +235,8 @@ def apply_override(data: dict, assignment: str) -> dict:
         node = node.setdefault(k, {})
     last = keys[-1]
     switch = keys == ["estimator", "kind"] and isinstance(node, dict) and node.get(last) != value
-    if isinstance(node, list) and last.isdigit() and int(last) < len(node):
+    if isinstance(node, list):
+        _list_index(node, last, path, keys[:-1])
         node[int(last)] = value
     elif isinstance(node, dict):
         node[last] = value

@@ -100,6 +100,13 @@ def test_bad_override_syntax():
         apply_override({}, "estimator.kappa")
     with pytest.raises(ConfigError, match="not a section"):
         apply_override({"seed": 1}, "seed.x=2")
+    q0 = {"robot": {"q0": [0.0] * 7}}
+    for bad in ("robot.q0.9=1", "robot.q0.x=1", "robot.q0.9.a=1"):  # not "is not a section"
+        with pytest.raises(
+            ConfigError, match=r"robot.q0 is a list of 7; '(9|x)' is not an index 0–6"
+        ):
+            apply_override(q0, bad)
+    assert apply_override(q0, "robot.q0.6=0.5")["robot"]["q0"][6] == 0.5
 
 
 def test_setup_rejects_tag_out_of_view_and_bad_q0():

@@ -198,3 +198,29 @@ def test_compare_refuses_missing_and_mismatched(run_dir, tmp_path):
     )
     res = runner.invoke(app, ["plot", str(tmp_path / "nope")])
     assert res.exit_code == 2 and "no such run directory" in res.output
+
+
+def test_plot_starts_no_more_workers_than_figures_or_cores(monkeypatch, tmp_path):
+    """`plot --workers 40`: the pool is sized min(40, figures, cores), not 40 processes."""
+    import concurrent.futures
+    import os
+
+    from clhbvs.report.figures import TASKS, write_figures
+
+    sizes = []
+
+    class Refused(Exception):
+        pass
+
+    def pool(workers, *args, **kwargs):
+        sizes.append(workers)
+        raise Refused
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", pool)
+    monkeypatch.setattr(os, "cpu_count", lambda: 64)
+    with pytest.raises(Refused):
+        write_figures(None, tmp_path, workers=40)  # type: ignore[arg-type]
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    with pytest.raises(Refused):
+        write_figures(None, tmp_path, workers=40)  # type: ignore[arg-type]
+    assert sizes == [min(40, len(TASKS)), 2]

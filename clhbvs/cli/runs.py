@@ -64,7 +64,10 @@ def salvage(run_dir: RunDirArg) -> None:
 
 def plot(
     run_dir: RunDirArg,
-    workers: Annotated[int, typer.Option(help="Processes drawing figures.")] = 2,
+    workers: Annotated[
+        int,
+        typer.Option(min=1, help="Processes drawing figures (at most one a figure and a core)."),
+    ] = 2,
     size: Annotated[
         FigureSize,
         typer.Option(help="Print width: an IEEE column (3.5 in) or the page (7.16 in)."),

@@ -321,11 +321,13 @@ def write_figures(run: RunData, out: Path, workers: int = 2, size: str = "page")
     Figures are independent, so they are drawn in ``workers`` processes (matplotlib is
     single-threaded); ``workers=1`` draws them here.
     """
+    import os
+
     out.mkdir(parents=True, exist_ok=True)
+    workers = min(workers, len(TASKS), os.cpu_count() or 1)  # no idle or oversubscribed ones
     if workers <= 1:
         return [p for task in TASKS for p in _render(task, run, out, size)]
     import multiprocessing as mp
-    import os
     from concurrent.futures import ProcessPoolExecutor
 
     from clhbvs.children import (
