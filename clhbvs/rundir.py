@@ -84,6 +84,24 @@ def finite_json(obj):
     return obj
 
 
+class RunDirError(ValueError):
+    """A run directory that is missing, incomplete or unreadable; the message names the file."""
+
+
+def read_manifest(run_dir: str | Path) -> dict:
+    """A run's manifest.json, which must be a JSON object (RunDirError naming it otherwise)."""
+    path = Path(run_dir) / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RunDirError(f"{path}: cannot be read ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise RunDirError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise RunDirError(f"{path}: a JSON object expected, got a {type(manifest).__name__}")
+    return manifest
+
+
 def atomic_write_json(path: str | Path, obj) -> None:
     """Valid JSON (non-finite floats as null), written atomically."""
     text = json.dumps(finite_json(obj), indent=2, sort_keys=False, allow_nan=False)

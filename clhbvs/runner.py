@@ -25,7 +25,13 @@ from clhbvs.options import ConfigError
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
 from clhbvs.recording.records import TickRecord
 from clhbvs.recording.sink import FanOut, Sink
-from clhbvs.rundir import atomic_write_json, atomic_write_text, create_run_dir, new_manifest
+from clhbvs.rundir import (
+    atomic_write_json,
+    atomic_write_text,
+    create_run_dir,
+    new_manifest,
+    read_manifest,
+)
 
 LOG_NAME = "log.mcap"
 RRD_NAME = "recording.rrd"
@@ -256,7 +262,7 @@ def _bound(meta: dict, log_path: Path):
 def metrics_for_run(run_dir: str | Path) -> dict:
     """(Re)compute metrics.json from the run's log and manifest alone."""
     run_dir = Path(run_dir)
-    manifest = json.loads((run_dir / "manifest.json").read_text(encoding="utf-8"))
+    manifest = read_manifest(run_dir)
     log_path = run_dir / LOG_NAME
     meta = read_metadata(log_path)
     setup = meta.get("setup", {})

@@ -882,6 +882,20 @@ def test_metrics_names_a_bad_manifest_and_reads_a_half_log_like_plot(tmp_path, t
     (bad / "manifest.json").write_text("{oops")
     r = runner.invoke(app, ["metrics", str(bad)])
     assert r.exit_code == 2 and "manifest.json: not valid JSON" in r.output
+    for text, kind in (("[1, 2]", "list"), ('"x"', "str")):  # issue 25: tracebacks
+        (bad / "manifest.json").write_text(text)
+        for command in ("metrics", "plot"):
+            r = runner.invoke(app, [command, str(bad)])
+            assert r.exit_code == 2, (command, r.output)
+            assert f"manifest.json: a JSON object expected, got a {kind}" in r.output
+    cut = tmp_path / "bad-manifest-cut-log"  # salvage refuses before it touches the log
+    shutil.copytree(bad, cut)
+    log = (run_dir / "log.mcap").read_bytes()
+    (cut / "log.mcap").write_bytes(log[: len(log) // 2])
+    r = runner.invoke(app, ["salvage", str(cut)])
+    assert r.exit_code == 2 and "a JSON object expected" in r.output
+    assert (cut / "log.mcap").read_bytes() == log[: len(log) // 2]
+    assert not (cut / "log.damaged.mcap").exists()
     half = tmp_path / "half-log"
     shutil.copytree(run_dir, half)
     data = (run_dir / "log.mcap").read_bytes()

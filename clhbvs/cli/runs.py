@@ -50,8 +50,13 @@ def salvage(run_dir: RunDirArg) -> None:
     from clhbvs.recording.salvage import DAMAGED_NAME
     from clhbvs.runner import LOG_NAME, salvage_run
 
+    from clhbvs.rundir import RunDirError
+
     _need_run_dir(run_dir)
-    report, outcome = salvage_run(run_dir)
+    try:
+        report, outcome = salvage_run(run_dir)
+    except RunDirError as exc:
+        fail(str(exc))
     if outcome == "intact":
         typer.echo(report.summary() + ": nothing to do")
         return

@@ -8,7 +8,6 @@ located). Schemas, channels, metadata and every message of the intact chunks are
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,7 +16,7 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from clhbvs.rundir import atomic_write_json
+from clhbvs.rundir import atomic_write_json, read_manifest
 
 
 @dataclass
@@ -139,6 +138,7 @@ def salvage_run_dir(run_dir: str | Path, log_name: str = "log.mcap") -> tuple[Sa
     be recovered; nothing changed) or ``salvaged``."""
     run_dir = Path(run_dir)
     log, damaged = run_dir / log_name, run_dir / DAMAGED_NAME
+    manifest = read_manifest(run_dir)  # unreadable: refused before anything is touched
     tmp = run_dir / ".log.salvage.tmp"
     try:
         report = salvage(log, tmp)
@@ -154,7 +154,6 @@ def salvage_run_dir(run_dir: str | Path, log_name: str = "log.mcap") -> tuple[Sa
     log.replace(damaged)
     tmp.replace(log)
     manifest_file = run_dir / "manifest.json"
-    manifest = json.loads(manifest_file.read_text(encoding="utf-8"))
     if manifest.get("status") == "running":
         manifest["status"], manifest["reason"] = "killed", "the process ended without finishing"
     manifest["salvage"] = {

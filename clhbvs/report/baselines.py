@@ -11,6 +11,7 @@ import yaml
 from clhbvs.config_io import apply_override, run_config
 from clhbvs.estimators import ESTIMATORS
 from clhbvs.options import ConfigError
+from clhbvs.rundir import read_manifest
 from clhbvs.runner import run_to_dir
 from clhbvs.setup import build_setup
 
@@ -33,7 +34,7 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
     and package versions) exists beside it, else run now.  Returns (directory, reused)."""
     run_dir = Path(run_dir)
     base = run_config(yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")), "")
-    code = _code_version(json.loads((run_dir / "manifest.json").read_text(encoding="utf-8")))
+    code = _code_version(read_manifest(run_dir))
     data = base.model_dump(mode="json")
     sets = variant_sets(kind)
     for s in sets:

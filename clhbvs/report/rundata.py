@@ -16,13 +16,10 @@ from clhbvs.metrics import bound_inputs, compute_metrics, theta_ref_from_setup
 from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import read_log, read_metadata
 from clhbvs.recording.salvage import salvage
+from clhbvs.rundir import RunDirError, read_manifest
 
 LOG_NAME = "log.mcap"
 SALVAGED_NAME = "log.salvaged.mcap"
-
-
-class RunDirError(ValueError):
-    """A run directory that is missing, incomplete or unreadable; the message names the file."""
 
 
 @dataclass(frozen=True)
@@ -79,10 +76,7 @@ def load_run(path: str | Path) -> RunData:
         cfg = run_config(yaml.safe_load(read_text(files["config.yaml"])), str(files["config.yaml"]))
     except (ConfigError, yaml.YAMLError) as exc:
         raise RunDirError(f"{files['config.yaml']}: {exc}") from None
-    try:
-        manifest = json.loads(files["manifest.json"].read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise RunDirError(f"{files['manifest.json']}: not valid JSON ({exc})") from None
+    manifest = read_manifest(path)
     notes: list[str] = []
     log_path = files[LOG_NAME]
     try:
