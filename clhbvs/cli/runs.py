@@ -48,9 +48,8 @@ def salvage(run_dir: RunDirArg) -> None:
     """Recover a killed or damaged run: keep log.mcap as log.damaged.mcap, write every intact
     chunk into a new, indexed log.mcap, mark the manifest and recompute metrics.json."""
     from clhbvs.recording.salvage import DAMAGED_NAME
-    from clhbvs.runner import LOG_NAME, salvage_run
-
     from clhbvs.rundir import RunDirError
+    from clhbvs.runner import LOG_NAME, salvage_run
 
     _need_run_dir(run_dir)
     try:
