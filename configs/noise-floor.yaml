@@ -11,7 +11,7 @@ camera:
   pixel_noise_std_px: 1.0    # five times the lab's: where raw-pixel tracking is worst
 
 controller:
-  feature_filter_s: 30.0     # the residual's time constant: its noise √(g/(2−g)) ≈ 2.4 % of 1 px
+  feature_filter_s: 60.0     # the residual's time constant: its noise √(g/(2−g)) ≈ 1.7 % of 1 px
   feature_filter_from: start
 
 trajectory:
