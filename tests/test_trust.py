@@ -1117,3 +1117,13 @@ def test_a_read_only_runs_directory_exits_2(tmp_path, monkeypatch, tiny_config_f
         res = runner.invoke(app, ["run", str(tiny_config_file), "--runs-dir", str(runs), "-q"])
         assert res.exit_code == 2 and f"--runs-dir {runs}" in res.output, res.output
         assert "Read-only file system" in res.output and "Traceback" not in res.output
+
+
+@pytest.mark.parametrize("command", ["design", "calibrate"])
+def test_an_out_where_nothing_can_be_written_is_refused_before_the_work(command, tmp_path):
+    """Issue 25: `design`/`calibrate --out` on an unwritable place failed only after minutes of
+    work. /proc takes no new files (even for root): exit 2 at once, naming the place."""
+    r = runner.invoke(app, [command, str(PAPER), "--out", "/proc/clhbvs-out.yaml"])
+    assert r.exit_code == 2, r.output
+    assert "--out /proc/clhbvs-out.yaml: cannot write in /proc" in r.output
+    assert "Traceback" not in r.output

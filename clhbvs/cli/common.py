@@ -65,8 +65,19 @@ def load_setup(config: Path, overrides: list[str] | None):
 
 
 def check_out_file(out: Path) -> None:
+    """Before any work: --out is a file in an existing folder this process can write in (a
+    probe file made and removed), so minutes of work are not lost to a place it cannot write."""
+    import os
+    import tempfile
+
     if out.is_dir() or not out.parent.is_dir():
         fail(f"--out {out}: {'is a directory' if out.is_dir() else 'its folder does not exist'}")
+    try:
+        fd, probe = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.probe")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        fail(f"--out {out}: cannot write in {out.parent} ({exc.strerror})")
 
 
 def load_run_or_exit(path: Path) -> RunData:
