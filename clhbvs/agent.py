@@ -21,6 +21,7 @@ from clhbvs.feature_filter import FeatureFilter
 from clhbvs.kinematics import KinematicModel, Kinematics
 from clhbvs.lab import Lab
 from clhbvs.measurement import DegenerateMeasurement, HomographyMeasurer, extended_errors
+from clhbvs.nuisance import sensor_rows
 from clhbvs.observation import Reading
 from clhbvs.supervision import (
     COND_WARN,
@@ -147,7 +148,7 @@ class Agent:
         else:
             predict = model.project
             q_image = reading.q if reading.q_image is None else reading.q_image
-            rows = pix[:, 1] / lab.height - 0.5
+            rows = sensor_rows(pix[:, 1], lab.height)
             X_image = model.corners_seen(q_image[:7], reading.qd[:7], reading.t, rows)
             X_now = model.corners_now(reading.q[:7])
         filtered = f.update(pix, predict, X_image, X_now)

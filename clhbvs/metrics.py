@@ -18,7 +18,7 @@ from clhbvs.arm_model import PandaKinematics
 from clhbvs.camera import D_from_theta
 from clhbvs.estimators import data_model
 from clhbvs.information import PAPER_DATA, DataModel, d34_crlb, theta_crlb_rel
-from clhbvs.nuisance import BLOCKS, frames_of, pose_bound, theta_d34_bound
+from clhbvs.nuisance import BLOCKS, Frames, frames_of, pose_bound, sensor_rows, theta_d34_bound
 from clhbvs.recording import topics
 
 # the bound's unknowns: K, k1 k2, joints 2–7, the clock offset, the tag's mount and size; and
@@ -214,6 +214,16 @@ def _over_nuisance_bound(m: dict, rel_final: float, d34_error: float | None) -> 
     }
 
 
+def logged_frames(tick: dict, gt: dict, used: np.ndarray, bound: BoundInputs) -> Frames:
+    """The nuisance bound's frames of the ticks ``used`` (a mask over the first len(used)):
+    the nominal arm at the logged joint readings, the ticks' times, the corners' sensor rows."""
+    n = len(used)
+    arm = PandaKinematics(bound.T_hand_tag)
+    frames = frames_of(arm, tick["q"][:n][used], tick["qd"][:n][used], bound.P_tag)
+    rows = sensor_rows(gt["p_true"][:n][used][:, 1::2], bound.height_px)
+    return replace(frames, times=tick["t"][:n][used], rows=rows)
+
+
 def nuisance_metrics(tick: dict, gt: dict, visible: np.ndarray, bound: BoundInputs) -> dict:
     """The bound of θ and d34 from the four corners of every measured tick when K, k1, k2, the
     offsets of joints 2–7, the clock offset, the tag's mount and size — and where the camera
@@ -229,10 +239,7 @@ def nuisance_metrics(tick: dict, gt: dict, visible: np.ndarray, bound: BoundInpu
     sigma = float(np.sqrt(np.mean((tick["p"] - gt["p_true"])[visible] ** 2)))
     if sigma <= 0.0:
         return {}
-    arm = PandaKinematics(bound.T_hand_tag)
-    frames = frames_of(arm, tick["q"][visible], tick["qd"][visible], bound.P_tag)
-    rows = gt["p_true"][visible][:, 1::2] / bound.height_px - 0.5  # the corners' sensor rows
-    frames = replace(frames, times=tick["t"][visible], rows=rows)
+    frames = logged_frames(tick, gt, visible, bound)
     D = D_from_theta(gt["theta"][-1], float(gt["d34"][-1]))
     out = {}
     identifiable = tuple(n for n in bound.nuisances if n != "links")  # links: with a prior

@@ -79,6 +79,11 @@ class Frames:
     links: np.ndarray | None = None  # (n, 4, 3, 18) ∂X_c/∂ the origins of joints 2–7
 
 
+def sensor_rows(v: np.ndarray, height: int) -> np.ndarray:
+    """Frames.rows of pixels' image rows v (px): from the image's middle, −½ (top) … ½."""
+    return np.asarray(v, float) / height - 0.5
+
+
 def frames_of(arm, q: np.ndarray, qd: np.ndarray, P_tag: np.ndarray) -> Frames:
     """Frames from joint readings q, q̇ (n, 7) through ``arm`` (arm_model.PandaKinematics: its
     ``batch`` kinematics and ``T_hand_tag``) with the tag's points P_tag."""

@@ -37,7 +37,7 @@ from clhbvs.arm_model import PandaKinematics
 from clhbvs.estimators.base import QeRegressor, TagCorners, Tick
 from clhbvs.estimators.ml import MLOptions, RigidML
 from clhbvs.frames import rotvec_to_matrix
-from clhbvs.nuisance import BLOCKS, LINKS, Frames, frames_of, pixel_jacobian
+from clhbvs.nuisance import BLOCKS, LINKS, Frames, frames_of, pixel_jacobian, sensor_rows
 from clhbvs.urdf import N_LINKS
 
 NUISANCES = (
@@ -66,7 +66,7 @@ class JointFrame:
     def provide(cls, tick: Tick) -> JointFrame:
         assert tick.q_image is not None and tick.T_hand_tag is not None
         q, qd = np.asarray(tick.q_image, float), np.asarray(tick.qd, float)
-        rows = tick.pixels[:, 1] / tick.height - 0.5
+        rows = sensor_rows(tick.pixels[:, 1], tick.height)
         return cls(q, qd, tick.T_hand_tag, tick.P_tag, tick.t, rows)
 
 

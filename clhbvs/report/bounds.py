@@ -5,7 +5,6 @@ with each set of nuisances unknown: ``python -m clhbvs.report.bounds RUN_DIR [SI
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from typing import Literal
 
 import numpy as np
@@ -66,10 +65,9 @@ def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
     only."""
     import yaml
 
-    from clhbvs.arm_model import PandaKinematics
     from clhbvs.config_io import run_config
-    from clhbvs.metrics import bound_inputs
-    from clhbvs.nuisance import frames_of, pose_bound, theta_d34_bound
+    from clhbvs.metrics import bound_inputs, logged_frames
+    from clhbvs.nuisance import pose_bound, theta_d34_bound
 
     path = f"{run_dir}/log.mcap"
     log, meta = read_log(path), read_metadata(path)
@@ -78,10 +76,7 @@ def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
     b = bound_inputs(meta["setup"], run_config(yaml.safe_load(meta["config"]["yaml"]), path))
     assert b is not None
     seen = tick["target_visible"][:n] > 0.5
-    arm = PandaKinematics(b.T_hand_tag)
-    frames = frames_of(arm, tick["q"][:n][seen], tick["qd"][:n][seen], b.P_tag)
-    rows = gt["p_true"][:n][seen][:, 1::2] / b.height_px - 0.5
-    frames = replace(frames, times=tick["t"][:n][seen], rows=rows)
+    frames = logged_frames(tick, gt, seen, b)
     D = D_from_theta(gt["theta"][n - 1], float(gt["d34"][n - 1]))
     sets = list(NUISANCE_SETS)
     if b.nuisances != sets[-1]:  # and the clock's drift, the readout, the links it has
