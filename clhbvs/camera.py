@@ -112,11 +112,12 @@ def prediction_error(
     return regressor_y(K, p, bx, d34) - Phi(K, p, bx).T @ theta_hat
 
 
-def distort(K: np.ndarray, dist, pix: np.ndarray) -> np.ndarray:
+def distort(K: np.ndarray, dist, pix: np.ndarray, K_inv: np.ndarray | None = None) -> np.ndarray:
     """Pixels (N, 2) of the pinhole K as a lens with Brown–Conrady distortion ``dist`` = (k1,
-    k2, p1, p2, k3) (OpenCV's order and model) forms them."""
+    k2, p1, p2, k3) (OpenCV's order and model) forms them. ``K_inv``: np.linalg.inv(K), for a
+    caller that distorts often with one K."""
     k1, k2, p1, p2, k3 = (float(v) for v in dist)
-    xn = (_homogeneous_rows(pix) @ np.linalg.inv(K).T)[:, :2]
+    xn = (_homogeneous_rows(pix) @ (np.linalg.inv(K) if K_inv is None else K_inv).T)[:, :2]
     x, y = xn[:, 0], xn[:, 1]
     r2 = x * x + y * y
     radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -127,18 +128,40 @@ def distort(K: np.ndarray, dist, pix: np.ndarray) -> np.ndarray:
 
 def undistort(K: np.ndarray, dist, pix: np.ndarray, iterations: int = 20) -> np.ndarray:
     """The inverse of ``distort`` by fixed-point iteration (as OpenCV's undistortPoints, run
-    to convergence: |error| < 1e-9 px for the mild lenses of the configs, tested)."""
-    k1, k2, p1, p2, k3 = (float(v) for v in dist)
+    to convergence: |error| < 1e-9 px for the mild lenses of the configs, tested). It stops
+    early where an iteration changes nothing: every later one would return the same."""
+    coeffs = tuple(float(v) for v in dist)
     xd = (_homogeneous_rows(pix) @ np.linalg.inv(K).T)[:, :2]
-    ud, vd = xd[:, 0], xd[:, 1]
-    u, v = ud, vd
-    for _ in range(iterations):
-        r2 = u * u + v * v
-        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        du = 2.0 * p1 * u * v + p2 * (r2 + 2.0 * u * u)
-        dv = p1 * (r2 + 2.0 * v * v) + 2.0 * p2 * u * v
-        u, v = (ud - du) / radial, (vd - dv) / radial
-    return (np.stack([u, v, np.ones(len(pix))], axis=1) @ K.T)[:, :2]
+    und = np.ones((len(pix), 3))
+    if len(pix) <= 16:  # a few points (the features): Python floats beat numpy calls
+        for n, (ud, vd) in enumerate(xd.tolist()):
+            u, v = ud, vd
+            for _ in range(iterations):
+                u_next, v_next = _undistort_step(u, v, ud, vd, coeffs)
+                if u_next == u and v_next == v:
+                    break
+                u, v = u_next, v_next
+            und[n, 0], und[n, 1] = u, v
+    else:  # the same iteration on arrays (each point's doubles as above)
+        ud, vd = xd[:, 0], xd[:, 1]
+        u, v = ud, vd
+        for _ in range(iterations):
+            u_next, v_next = _undistort_step(u, v, ud, vd, coeffs)
+            if np.array_equal(u_next, u) and np.array_equal(v_next, v):
+                break
+            u, v = u_next, v_next
+        und[:, 0], und[:, 1] = u, v
+    return (und @ K.T)[:, :2]
+
+
+def _undistort_step(u, v, ud, vd, coeffs):
+    """One fixed-point step of ``undistort`` (floats or arrays alike)."""
+    k1, k2, p1, p2, k3 = coeffs
+    r2 = u * u + v * v
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    du = 2.0 * p1 * u * v + p2 * (r2 + 2.0 * u * u)
+    dv = p1 * (r2 + 2.0 * v * v) + 2.0 * p2 * u * v
+    return (ud - du) / radial, (vd - dv) / radial
 
 
 def _homogeneous_rows(x: np.ndarray) -> np.ndarray:

@@ -67,18 +67,32 @@ class VelocityStream:
         self.dt, self.cutoff, self.rate_limit = dt, cutoff_hz, rate_limit
         self.v = [0.0] * 7  # last command sent (robot_state.dq_c)
         self.a = [0.0] * 7  # its derivative (robot_state.ddq_c)
+        self._gain = dt / (dt + 1.0 / (2.0 * math.pi * cutoff_hz))  # lowpass's
+        self._limits = [(MAX_VEL[i], MAX_ACC[i], MAX_JERK[i]) for i in range(7)]
 
     def next(self, target: list[float]) -> list[float]:
-        """The command of the next cycle for the held controller output ``target`` (7,)."""
+        """The command of the next cycle for the held controller output ``target`` (7,):
+        ``lowpass`` then ``limit_rate`` per joint, written out in one loop (it runs at 990 Hz;
+        the same operations in the same order, so the same doubles)."""
         dt, v, a = self.dt, self.v, self.a
-        out = list(target)
-        if self.cutoff < MAX_CUTOFF_HZ:
-            out = [lowpass(dt, out[i], v[i], self.cutoff) for i in range(7)]
-        if self.rate_limit:
-            out = [
-                limit_rate(dt, MAX_VEL[i], MAX_ACC[i], MAX_JERK[i], out[i], v[i], a[i])
-                for i in range(7)
-            ]
-        self.a = [(out[i] - v[i]) / dt for i in range(7)]
-        self.v = out
+        filtered, limited = self.cutoff < MAX_CUTOFF_HZ, self.rate_limit
+        gain = self._gain
+        out, acc_out = [0.0] * 7, [0.0] * 7
+        for i, (v_max, a_max, j_max) in enumerate(self._limits):
+            vl = v[i]
+            y = gain * target[i] + (1.0 - gain) * vl if filtered else target[i]
+            if limited:
+                al = a[i]
+                jerk = ((y - vl) / dt - al) / dt
+                jerk = j_max if jerk > j_max else (-j_max if jerk < -j_max else jerk)
+                acc = al + jerk * dt
+                hi = (j_max / a_max) * (v_max - vl)
+                hi = a_max if a_max < hi else hi
+                lo = (j_max / a_max) * (-v_max - vl)
+                lo = -a_max if -a_max > lo else lo
+                acc = hi if hi < acc else acc
+                y = vl + (lo if lo > acc else acc) * dt
+            out[i] = y
+            acc_out[i] = (y - vl) / dt
+        self.a, self.v = acc_out, out
         return out

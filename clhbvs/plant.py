@@ -119,8 +119,7 @@ class Plant:
         assert twin is not None
 
         def pose_at(dt: float) -> tuple[np.ndarray, np.ndarray]:
-            k = twin.kinematics(ex.state_at(q9, ex.latency - dt * self.physics_hz))
-            return k.bx[:3], k.R_base_tag
+            return twin.tag_pose(ex.state_at(q9, ex.latency - dt * self.physics_hz))
 
         return pose_at
 

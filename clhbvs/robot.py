@@ -117,11 +117,19 @@ class Panda:
     def kinematics_at(self, q9: np.ndarray) -> Kinematics:
         """``kinematics`` at configuration q9, for a kinematic model: it moves this body there
         (use a twin in its own client, never the simulated robot)."""
+        self._move_to(q9)
+        return self.kinematics(q9)
+
+    def tag_pose_at(self, q9: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``tag_pose`` at configuration q9 (as ``kinematics_at``, without the Jacobians)."""
+        self._move_to(q9)
+        return self.tag_pose()
+
+    def _move_to(self, q9: np.ndarray) -> None:
         values = [[v] for v in q9.tolist()]
         pb.resetJointStatesMultiDof(
             self.body, MOVABLE, values, [[0.0]] * len(values), physicsClientId=self.client
         )
-        return self.kinematics(q9)
 
     def hand_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(position, R_base_hand) of the hand link's inertial frame: a hand-fixed frame."""
@@ -235,6 +243,10 @@ class ArmModel:
 
     def kinematics(self, q9: np.ndarray) -> Kinematics:
         return self.panda.kinematics_at(q9)
+
+    def tag_pose(self, q9: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(position of Q_e, R_base_tag) at q9."""
+        return self.panda.tag_pose_at(q9)
 
     def limit_command(self, q: np.ndarray, qdot_c: np.ndarray) -> np.ndarray:
         return self.panda.limit_command(q, qdot_c)

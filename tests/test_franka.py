@@ -8,7 +8,7 @@ from conftest import simulate, tiny_dict
 
 from clhbvs._pybullet import pb
 from clhbvs.config_io import build_config
-from clhbvs.franka import MAX_ACC, MAX_JERK, MAX_VEL, VelocityStream, lowpass
+from clhbvs.franka import MAX_ACC, MAX_JERK, MAX_VEL, VelocityStream, limit_rate, lowpass
 from clhbvs.metrics import theta_rel_error
 from clhbvs.recording.records import GroundTruth, TickRecord
 from clhbvs.recording.sink import MemorySink
@@ -49,6 +49,28 @@ def test_stream_never_exceeds_the_limits(rng, cutoff):
                 assert abs(a[i]) <= MAX_ACC[i] + 1e-6
                 assert abs((a[i] - a_prev[i]) / DT) <= MAX_JERK[i] * (1 + 1e-9)
             v_prev, a_prev = v, a
+
+
+@pytest.mark.parametrize("cutoff, rate_limit", [(100.0, True), (1000.0, True), (30.0, False)])
+def test_stream_is_lowpass_then_limit_rate_per_joint(cutoff, rate_limit):
+    """The stream's fused loop returns exactly (==) the scalar reference functions' doubles,
+    through saturated and unsaturated stretches."""
+    rng = np.random.default_rng(5)
+    s = VelocityStream(DT, cutoff_hz=cutoff, rate_limit=rate_limit)
+    v, a = [0.0] * 7, [0.0] * 7
+    for k in range(3000):
+        target = rng.normal(0, 4.0 if k % 500 < 250 else 0.05, 7).tolist()
+        out = list(target)
+        if cutoff < 1000.0:
+            out = [lowpass(DT, out[i], v[i], cutoff) for i in range(7)]
+        if rate_limit:
+            out = [
+                limit_rate(DT, MAX_VEL[i], MAX_ACC[i], MAX_JERK[i], out[i], v[i], a[i])
+                for i in range(7)
+            ]
+        a = [(out[i] - v[i]) / DT for i in range(7)]
+        v = out
+        assert s.next(target) == out
 
 
 def test_stream_passes_a_feasible_command_unchanged():

@@ -92,11 +92,16 @@ class PinholeView:
         self.K, self.D, self.P_tag, self.w, self.h = K, D, P_tag, width, height
         self.dist = tuple(float(d) for d in dist)
         self.lens = any(self.dist)
+        self.K_inv = np.linalg.inv(K)
 
     def truth(self, p_base: np.ndarray, R_base_tag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free raw-image pixels (4, 2) and depths (4,) of the tag's points."""
-        pix, z = project(self.K, self.D, p_base + self.P_tag @ R_base_tag.T)
-        return (distort(self.K, self.dist, pix) if self.lens else pix), z
+        return self.image_of(p_base + self.P_tag @ R_base_tag.T)
+
+    def image_of(self, P_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Raw-image pixels (N, 2) and depths (N,) of base-frame points P_base (N, 3)."""
+        pix, z = project(self.K, self.D, P_base)
+        return (distort(self.K, self.dist, pix, self.K_inv) if self.lens else pix), z
 
 
 def row_time(v: np.ndarray, height: int, readout_s: float) -> np.ndarray:
@@ -111,13 +116,12 @@ def rolling_truth(
     v ↦ the point's row at the time of row v, from the stamp's pose (each pass shrinks the
     error by (row speed × readout / height), ≲ 1e-2 here: three passes leave < 1e-6 px)."""
     pix, z = view.truth(p_base, R_base_tag)
+    P = np.empty((len(view.P_tag), 3))
     for _ in range(3):
-        out_pix, out_z = np.empty_like(pix), np.empty_like(z)
         for i, dt in enumerate(row_time(pix[:, 1], view.h, readout_s)):
             p, R = pose_at(float(dt))
-            pi, zi = view.truth(p, R)
-            out_pix[i], out_z[i] = pi[i], zi[i]
-        pix, z = out_pix, out_z
+            P[i] = (p + view.P_tag @ R.T)[i]  # point i where it was at its row's time
+        pix, z = view.image_of(P)
     return pix, z
 
 
