@@ -20,6 +20,7 @@ from clhbvs.config import ExperimentConfig
 from clhbvs.estimators import make_estimator
 from clhbvs.frames import matrix_to_quat_xyzw, matrix_to_rotvec, project_to_so3
 from clhbvs.lab import Lab
+from clhbvs.learnt import learnt_record
 from clhbvs.plant import Plant, Reading, Truth
 from clhbvs.recording.records import (
     CameraInfo,
@@ -53,6 +54,7 @@ class RunResult:
     sim_duration_s: float
     n_ticks: int
     setup: Setup
+    learnt: dict[str, str] | None = None  # learnt.learnt_record: what the kind learnt beyond D
 
 
 def camera_frame(name: str, D: np.ndarray) -> FrameTransform:
@@ -243,4 +245,5 @@ def run_experiment(
                 break
             if k < loop.n_ticks - 1:
                 loop.advance()
-    return RunResult(loop.status, loop.reason, t, k + 1, loop.S)
+    learnt = learnt_record(loop.agent.est, setup.world, setup.lab)
+    return RunResult(loop.status, loop.reason, t, k + 1, loop.S, learnt)

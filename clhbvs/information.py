@@ -96,11 +96,19 @@ def fisher_information(
 def theta_covariance_bound(F: np.ndarray, D: np.ndarray, data: DataModel) -> np.ndarray:
     """The Cramér–Rao bound on Cov(θ̂) (11, 11) from the information F of ``data.model``."""
     if data.model == "dlt":
-        return np.linalg.inv(F)
+        return inverse_or_inf(F)
     G = theta_jacobian_rigid(D)
     if data.d34_given:  # t_z is known: drop it
         F, G = F[:5, :5], G[:, :5]
-    return G @ np.linalg.inv(F) @ G.T
+    return G @ inverse_or_inf(F) @ G.T
+
+
+def inverse_or_inf(F: np.ndarray) -> np.ndarray:
+    """F⁻¹, or every entry ∞ where F is singular (too few frames: no finite bound)."""
+    try:
+        return np.linalg.inv(F)
+    except np.linalg.LinAlgError:
+        return np.full(F.shape, np.inf)
 
 
 def theta_crlb_rel(
@@ -124,4 +132,4 @@ def d34_crlb(
     if data.model != "rigid" or data.d34_given:
         return None
     F = fisher_information(K, D, P_base, sigma_px, "rigid")
-    return float(np.sqrt(np.linalg.inv(F)[5, 5]))
+    return float(np.sqrt(inverse_or_inf(F)[5, 5]))

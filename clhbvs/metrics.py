@@ -18,7 +18,16 @@ from clhbvs.arm_model import PandaKinematics
 from clhbvs.camera import D_from_theta
 from clhbvs.estimators import data_model
 from clhbvs.information import PAPER_DATA, DataModel, d34_crlb, theta_crlb_rel
-from clhbvs.nuisance import BLOCKS, Frames, frames_of, pose_bound, sensor_rows, theta_d34_bound
+from clhbvs.learnt import LABELS, block_slices, true_nuisances
+from clhbvs.nuisance import (
+    BLOCKS,
+    Frames,
+    frames_of,
+    nuisance_std,
+    pose_bound,
+    sensor_rows,
+    theta_d34_bound,
+)
 from clhbvs.recording import topics
 
 # the bound's unknowns: K, k1 k2, joints 2–7, the clock offset, the tag's mount and size; and
@@ -90,10 +99,14 @@ class BoundInputs:
     prior_std: dict[str, np.ndarray]
     nuisances: tuple[str, ...] = NUISANCES
     height_px: int = 480
+    learnt: dict[str, str] | None = None  # the log's ``learnt`` record (learnt.py), if any
 
 
-def bound_inputs(setup: dict[str, str], cfg) -> BoundInputs | None:
-    """The bounds' inputs from a log's set-up metadata and its config (None without K̂)."""
+def bound_inputs(
+    setup: dict[str, str], cfg, learnt: dict[str, str] | None = None
+) -> BoundInputs | None:
+    """The bounds' inputs from a log's set-up metadata and its config (None without K̂), and
+    its ``learnt`` record where it has one."""
     if "K" not in setup:
         return None
     from clhbvs.robot import tag_mount
@@ -117,7 +130,7 @@ def bound_inputs(setup: dict[str, str], cfg) -> BoundInputs | None:
     nuisances += ("readout",) * (cam.readout_s > 0.0)
     nuisances += ("links",) * (cfg.robot.link_error_std_m > 0.0)
     return BoundInputs(
-        K, data_model(cfg.estimator), T_hand_tag, P_tag, prior, nuisances, cam.height_px
+        K, data_model(cfg.estimator), T_hand_tag, P_tag, prior, nuisances, cam.height_px, learnt
     )
 
 
@@ -191,13 +204,18 @@ def information_metrics(
         "pixel_noise_std_measured": own.get("pixel_noise_std_measured"),
         "theta_crlb_rel": crlb,
         "theta_crlb_rel_paper_data": paper.get("crlb"),
-        "theta_error_over_bound": float(rel_final / crlb) if crlb else None,
+        "theta_error_over_bound": _over(rel_final, crlb),
         "d34_crlb_m": d34_bound,
-        "d34_error_over_bound": float(abs(d34_error) / d34_bound)
-        if d34_bound and d34_error is not None
-        else None,
+        "d34_error_over_bound": _over(d34_error, d34_bound),
         **_over_nuisance_bound(nuisance_metrics(tick, gt, visible, bound), rel_final, d34_error),
     }
+
+
+def _over(error: float | None, bound: float | None) -> float | None:
+    """|error| / bound, None without an error or a finite positive bound (too few frames)."""
+    if error is None or not bound or not np.isfinite(bound):
+        return None
+    return float(abs(error) / bound)
 
 
 def _over_nuisance_bound(m: dict, rel_final: float, d34_error: float | None) -> dict:
@@ -207,10 +225,8 @@ def _over_nuisance_bound(m: dict, rel_final: float, d34_error: float | None) -> 
     th, d34 = m.get("theta_crlb_rel_nuisance_prior"), m.get("d34_crlb_nuisance_prior_m")
     return {
         **m,
-        "theta_error_over_nuisance_bound": float(rel_final / th) if th else None,
-        "d34_error_over_nuisance_bound": float(abs(d34_error) / d34)
-        if d34 and d34_error is not None
-        else None,
+        "theta_error_over_nuisance_bound": _over(rel_final, th),
+        "d34_error_over_nuisance_bound": _over(d34_error, d34),
     }
 
 
@@ -250,7 +266,32 @@ def nuisance_metrics(tick: dict, gt: dict, visible: np.ndarray, bound: BoundInpu
     ):
         th, d34 = theta_d34_bound(pose_bound(bound.K, D, frames, sigma, nu, prior), D)
         out[f"theta_crlb_rel_{name}"], out[f"d34_crlb_{name}_m"] = th, d34
+    if bound.learnt is not None:
+        std = nuisance_std(bound.K, D, frames, sigma, bound.nuisances, bound.prior_std)
+        out |= learnt_metrics(bound, std)
     return out
+
+
+def learnt_metrics(bound: BoundInputs, std: np.ndarray) -> dict:
+    """The learnt nuisances of learnt.LABELS against their truth (learnt.true_nuisances) and
+    the Bayesian nuisance bound's marginal std ``std``
+    (in bound.nuisances' order): ``nuisance_error`` ν̂ − ν, ``nuisance_bound_std`` and
+    ``nuisance_error_over_bound`` (one draw each of ratios whose RMS over runs is ≥ 1 for an
+    unbiased estimator), per parameter name."""
+    assert bound.learnt is not None
+    record = bound.learnt
+    est_at, std_at = block_slices(json.loads(record["blocks"])), block_slices(bound.nuisances)
+    nu_hat = np.array(json.loads(record["estimate"]), float)
+    nu = true_nuisances(record, bound.K)
+    err, sd, ratio = {}, {}, {}
+    for block, labels in LABELS.items():
+        if block not in est_at or block not in std_at:
+            continue
+        e = nu_hat[est_at[block]] - nu[est_at[block]]
+        for name, ei, si in zip(labels, e, std[std_at[block]]):
+            err[name], sd[name] = float(ei), float(si)
+            ratio[name] = float(ei / si) if 0 < si < np.inf else None
+    return {"nuisance_error": err, "nuisance_bound_std": sd, "nuisance_error_over_bound": ratio}
 
 
 def _table1(t, z_hat, z, z_d, rel, rel_ref) -> list[dict]:

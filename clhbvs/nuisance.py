@@ -33,7 +33,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from clhbvs.frames import skew
-from clhbvs.information import _pixel_jacobian, jacobian_rigid, theta_jacobian_rigid
+from clhbvs.information import (
+    _pixel_jacobian,
+    inverse_or_inf,
+    jacobian_rigid,
+    theta_jacobian_rigid,
+)
 from clhbvs.kinematics import Kinematics
 
 # the nuisance blocks, in the order of φ after the pose, and their sizes
@@ -159,6 +164,26 @@ def pose_bound(
     the full information. ``prior_std`` (per block, its parameters' prior std) adds the
     prior's information (the Bayesian bound); a std of 0 makes that parameter known, ∞ leaves
     it without a prior."""
+    F, _ = information(K, D, frames, sigma_px, nuisances, prior_std)
+    S = F[:6, :6]
+    if len(F) > 6:
+        try:
+            S = S - F[:6, 6:] @ np.linalg.solve(F[6:, 6:], F[6:, :6])
+        except np.linalg.LinAlgError:  # a nuisance without data or prior: no finite bound
+            return np.full((6, 6), np.inf)
+    return inverse_or_inf(S)
+
+
+def information(
+    K: np.ndarray,
+    D: np.ndarray,
+    frames: Frames,
+    sigma_px: float,
+    nuisances: tuple[str, ...] = (),
+    prior_std: dict[str, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(the information of φ = (w, t, ν) with the prior's, over the parameters kept; the mask
+    of those over φ: a prior std of 0 makes a parameter known, and it is left out)."""
     J = pixel_jacobian(K, D, frames, nuisances)
     F = J.T @ J / sigma_px**2
     std = np.concatenate(
@@ -169,11 +194,23 @@ def pose_bound(
         ]
     )
     keep = std > 0.0
-    F = F[np.ix_(keep, keep)] + np.diag(1.0 / std[keep] ** 2)
-    S = F[:6, :6]
-    if len(F) > 6:
-        S = S - F[:6, 6:] @ np.linalg.solve(F[6:, 6:], F[6:, :6])
-    return np.linalg.inv(S)
+    return F[np.ix_(keep, keep)] + np.diag(1.0 / std[keep] ** 2), keep
+
+
+def nuisance_std(
+    K: np.ndarray,
+    D: np.ndarray,
+    frames: Frames,
+    sigma_px: float,
+    nuisances: tuple[str, ...],
+    prior_std: dict[str, np.ndarray] | None = None,
+) -> np.ndarray:
+    """The bound on each nuisance's std (its marginal: √ of the diagonal of F⁻¹), in the order
+    of ``nuisances``' blocks; 0 where a prior std of 0 makes it known."""
+    F, keep = information(K, D, frames, sigma_px, nuisances, prior_std)
+    out = np.zeros(len(keep))
+    out[keep] = np.sqrt(np.diag(inverse_or_inf(F)))
+    return out[6:]
 
 
 def theta_d34_bound(C_pose: np.ndarray, D: np.ndarray) -> tuple[float, float]:

@@ -159,7 +159,7 @@ def _simulate_into(
         },
     )
     wall0 = time.perf_counter()
-    status, reason, full = "failed", "the run did not start", None
+    status, reason, full, result = "failed", "the run did not start", None, None
     try:
         with stop or StopOnSignals() as own:
             result = run_experiment(cfg, FanOut(sinks), setup, progress, own.requested)
@@ -179,6 +179,8 @@ def _simulate_into(
         )
         try:
             # wall-clock and host fields stay out of the log so that it is byte-reproducible
+            if result is not None and result.learnt is not None:
+                log.add_metadata("learnt", result.learnt)
             log.add_metadata("manifest", {"json": json.dumps(log_manifest(manifest))})
             FanOut(sinks).close()
         except OSError as exc:  # a full disk: the log is left unfinished, for salvage
@@ -256,7 +258,7 @@ def _bound(meta: dict, log_path: Path):
         cfg = run_config(yaml.safe_load(meta["config"]["yaml"]), str(log_path))
     except (KeyError, yaml.YAMLError, ConfigError):
         return None
-    return bound_inputs(meta.get("setup", {}), cfg)
+    return bound_inputs(meta.get("setup", {}), cfg, meta.get("learnt"))
 
 
 def metrics_for_run(run_dir: str | Path) -> dict:

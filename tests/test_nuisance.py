@@ -17,6 +17,7 @@ from clhbvs.nuisance import (
     Frames,
     corner_jacobians,
     frames_of,
+    nuisance_std,
     pixel_jacobian,
     pose_bound,
     theta_d34_bound,
@@ -180,6 +181,25 @@ def test_the_schur_complement_is_the_pose_block_of_the_full_inverse(rng):
     J = pixel_jacobian(K, D, fr, nu)
     full = np.linalg.inv(J.T @ J / 0.3**2)[:6, :6]
     np.testing.assert_allclose(pose_bound(K, D, fr, 0.3, nu), full, rtol=1e-6)
+
+
+def test_a_nuisances_marginal_is_the_inverse_of_the_pose_eliminated_information(rng):
+    """nuisance_std against the other Schur complement (the pose eliminated), with a prior on
+    some blocks and one parameter known (std 0: its bound is 0, the others as without it)."""
+    D = _camera()
+    _, fr = _frames(rng)
+    nu = ("intrinsics", "distortion", "joints", "clock")
+    prior = {"intrinsics": np.array([2.0, 2.0, 1.0, 0.0]), "joints": np.full(6, 2e-4)}
+    J = pixel_jacobian(K, D, fr, nu)
+    std = np.r_[np.full(6, np.inf), 2.0, 2.0, 1.0, 0.0, np.inf, np.inf, np.full(6, 2e-4), np.inf]
+    keep = std > 0
+    F = (J.T @ J / 0.3**2)[np.ix_(keep, keep)] + np.diag(1.0 / std[keep] ** 2)
+    S = F[6:, 6:] - F[6:, :6] @ np.linalg.inv(F[:6, :6]) @ F[:6, 6:]
+    expect = np.sqrt(np.diag(np.linalg.inv(S)))
+    got = nuisance_std(K, D, fr, 0.3, nu, prior)
+    assert got[3] == 0.0 and len(got) == 13
+    np.testing.assert_allclose(np.delete(got, 3), expect, rtol=1e-7)
+    assert got[0] < 2.0 and got[7] < 2e-4  # the data add to the prior
 
 
 def test_a_prior_lies_between_known_and_unknown(rng):

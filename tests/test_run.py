@@ -175,3 +175,25 @@ def test_metrics_json_is_valid_json_even_when_a_metric_is_undefined(tmp_path):
     run_dir, m = run_to_dir(cfg, build_setup(cfg), tmp_path, rerun=False)
     got = strict((run_dir / "metrics.json").read_text(encoding="utf-8"))
     assert got["n_ticks"] <= 2 and got["theta_crlb_rel"] is None
+
+
+@pytest.mark.parametrize("ticks", [2, 3, 4])
+def test_a_run_too_short_for_a_bound_has_metrics_without_one(tmp_path, ticks):
+    """A run stopped in its first ticks (Ctrl-C at start-up) has a singular information: no
+    LinAlgError, metrics.json with every bound and every error over a bound null (an error
+    over an infinite bound is not an efficiency of 0)."""
+    import json
+
+    from conftest import paper_dict
+
+    from clhbvs.config_io import build_config
+    from clhbvs.runner import run_to_dir
+    from clhbvs.setup import build_setup
+
+    d = paper_dict()
+    d["duration_s"] = (ticks - 1) / 30.0
+    cfg = build_config(d, "short")
+    run_dir, m = run_to_dir(cfg, build_setup(cfg), tmp_path, rerun=False)
+    got = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
+    assert got["n_ticks"] == ticks and got["status"] == "completed"
+    assert got["theta_crlb_rel"] is None and got["theta_error_over_bound"] is None

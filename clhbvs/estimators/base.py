@@ -249,6 +249,11 @@ class WindowedEstimator:
         nominal arm and tag."""
         return None
 
+    def learnt_nuisances(self) -> tuple[tuple[str, ...], np.ndarray] | None:
+        """(the nuisance blocks of nuisance.py, in order; their values ν̂) this kind has
+        learnt, or None."""
+        return None
+
     def restart_learning(self, t: float, why: str) -> None:
         """Forget Ψ_e and learn again from t (e.g. after the camera moved)."""
         t_freeze = t + self.t_e if self.window_mode == "at_t_e" else np.inf

@@ -252,6 +252,9 @@ class Bundle(RigidML):
     def learnt_camera(self) -> BundleState | None:
         return self.state
 
+    def learnt_nuisances(self) -> tuple[tuple[str, ...], np.ndarray] | None:
+        return None if self.state is None else (NUISANCES, self.state.nu.copy())
+
     def restart_learning(self, t: float, why: str) -> None:
         super().restart_learning(t, why)
         self.state, self.H, self._frames, self._pixels = None, None, [], []

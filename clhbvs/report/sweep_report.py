@@ -89,6 +89,7 @@ def collect(out: Path) -> tuple[list[dict], list[str]]:
                 "job_id": job["id"],
                 **{a: job["overrides"].get(a) for a in axes},
                 **{k: metrics.get(k) for k in METRIC_COLUMNS},
+                "nuisance_error_over_bound": metrics.get("nuisance_error_over_bound") or {},
                 "success": ok,
             }
         )
@@ -145,6 +146,17 @@ def _group(axis: str, value: str, sel: list[dict]) -> dict:
         "converged": sum(r["theta_convergence_time_s"] is not None for r in done),
         "tracking": {k: _q([r.get(k) for r in done]) for k in TRACKING},  # (q25, q50, q75)
         "efficiency": {k: rms_over_runs([r.get(k) for r in done]) for k in EFFICIENCY},
+        "nuisances": _nuisance_efficiency(done),
+    }
+
+
+def _nuisance_efficiency(done: list[dict]) -> dict:
+    """Per learnt nuisance (metrics' nuisance_error_over_bound): the RMS over runs of its error
+    over the Bayesian bound's marginal [95 % CI]."""
+    names = list(dict.fromkeys(n for r in done for n in r.get("nuisance_error_over_bound") or {}))
+    return {
+        n: rms_over_runs([(r.get("nuisance_error_over_bound") or {}).get(n) for r in done])
+        for n in names
     }
 
 
@@ -197,6 +209,20 @@ def write_summary(summ: list[dict], path: Path) -> None:
         eff = s.get("efficiency") or {}
         cells = [format_rms(eff.get(k)) for k in EFFICIENCY]
         lines.append(f"| {s['axis']} | {s['value']} | " + " | ".join(cells) + " |")
+    names = list(dict.fromkeys(n for s in summ for n in s.get("nuisances") or {}))
+    if names:
+        lines += [
+            "",
+            "Learnt nuisances: RMS over runs of (ν̂ − ν) / the Bayesian nuisance bound's "
+            "marginal [95 % CI]",
+            "",
+            "| axis | value | " + " | ".join(names) + " |",
+            "|---|---|" + "---|" * len(names),
+        ]
+        for s in summ:
+            nu = s.get("nuisances") or {}
+            cells = [format_rms(nu.get(n)) for n in names]
+            lines.append(f"| {s['axis']} | {s['value']} | " + " | ".join(cells) + " |")
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
