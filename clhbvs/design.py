@@ -20,7 +20,7 @@ the result at 10 Hz over the whole run; were it to fail, the amplitudes shrink u
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -34,14 +34,17 @@ from clhbvs.experiment import RunResult, run_experiment
 from clhbvs.franka import MAX_ACC, MAX_VEL
 from clhbvs.information import PAPER_DATA, DataModel, theta_crlb_rel
 from clhbvs.lab import Lab
+from clhbvs.metrics import BoundInputs
+from clhbvs.nuisance import pose_bound, pose_frames, sensor_rows, theta_d34_bound
 from clhbvs.options import ConfigError
 from clhbvs.recording.records import Event
 from clhbvs.recording.sink import MemorySink
 from clhbvs.robot import REACH_TOL, Panda, solve_ik
 from clhbvs.setup import believed_config, believed_setup
-from clhbvs.trajectory import Excitation, ExcitationConfig, TagTrajectory
+from clhbvs.trajectory import Excitation, ExcitationConfig, TagTrajectory, excitation_of
 
 SAMPLE_HZ = 10.0  # the design's sampling of the window (the camera's 30 Hz: F × 3)
+DESIGN_LEAVES_OUT = ("joints", "links")  # of the nuisance bound: they need the arm's path
 # bounds of the search: amplitudes (m, m, m, deg, deg, deg) and frequencies (Hz)
 BOUNDS = [(0.0, 0.25)] * 3 + [(0.0, 30.0)] * 3 + [(0.05, 0.35)] * 3
 
@@ -75,6 +78,9 @@ class Design:
     crlb: dict[str, tuple[float, float]]
     shrink: float  # the factor the amplitudes were scaled by to pass the robot check
     span: str = "data"  # the bound of the kind's data ("data") or of the learning window's
+    # with a design for the nuisance bound: its (θ rel, d34 std m), (own, designed), at the
+    # config's pixel noise
+    nuisance: tuple[tuple[float, float], tuple[float, float]] | None = None
 
 
 def kind_data(cfg: ExperimentConfig, kind: str) -> DataModel:
@@ -122,6 +128,25 @@ def predicted_crlb(lab: Lab, samples, data: DataModel, fps: float) -> float:
     n = 1 if data.points == "qe" else 4
     pts = np.concatenate([s.p + lab.P_tag[:n] @ s.R.T for s in samples])
     return theta_crlb_rel(lab.K, lab.D_ref, pts, 1.0, data) / np.sqrt(fps / SAMPLE_HZ)
+
+
+def predicted_nuisance_bound(
+    lab: Lab, samples, fps: float, bound: BoundInputs, sigma_px: float
+) -> tuple[float, float]:
+    """(√tr C_θ/‖θ‖, std of d34 (m)) of the Bayesian nuisance bound (nuisance.py) of the four
+    corners at the desired poses ``samples`` (SAMPLE_HZ apart) at ``sigma_px``, through D̂_r and
+    K̂, with the unknowns and priors of ``bound`` but the joints and links (they need the arm's
+    path, i.e. IK, per candidate)."""
+    p, R = np.array([s.p for s in samples]), np.array([s.R for s in samples])
+    v, w = np.array([s.v for s in samples]), np.array([s.w for s in samples])
+    times = np.arange(len(samples)) / SAMPLE_HZ
+    fr = pose_frames(p, R, v, w, lab.P_tag, lab.T_hand_tag, times)
+    pix = project(lab.K, lab.D_ref, fr.corners.reshape(-1, 3))[0].reshape(len(p), -1, 2)
+    fr = replace(fr, rows=sensor_rows(pix[..., 1], bound.height_px))
+    unknown = tuple(n for n in bound.nuisances if n not in DESIGN_LEAVES_OUT)
+    sigma = sigma_px / np.sqrt(fps / SAMPLE_HZ)  # the camera's frames, not the design's samples
+    C = pose_bound(lab.K, lab.D_ref, fr, sigma, unknown, bound.prior_std)
+    return theta_d34_bound(C, lab.D_ref)
 
 
 def feasible(lab: Lab, samples, lim: Limits) -> bool:
@@ -223,15 +248,25 @@ def design_excitation(
     seed: int = 0,
     progress=None,
     span: str = "data",
+    nuisance: BoundInputs | None = None,
 ) -> Design:
     """The excitation on [0, T_e] that minimises the predicted bound of ``data`` within
     ``lim``, from the lab's knowledge: the bound of the data the kind learns from (``span``
-    "data": the whole run for kind ml), or of the learning window's only ("window").
-    ``progress(generation, iterations, best predicted CRLB)`` after each generation, and
-    ``progress(-1, iterations, why)`` each time the result is shrunk."""
+    "data": the whole run for kind ml), or of the learning window's only ("window"); with
+    ``nuisance`` (metrics.bound_inputs of the lab) the Bayesian nuisance bound's θ × d34
+    (predicted_nuisance_bound, at the config's pixel noise) instead of the known-nuisance
+    bound of θ. ``progress(generation, iterations, best)`` after each generation (best: the
+    predicted CRLB at 1 px, or θ's × d34's nuisance bound), and ``progress(-1, iterations,
+    why)`` each time the result is shrunk."""
     cfg = believed_config(cfg, lab)  # what the config says of the world: the lab's belief
     t_e, fps = cfg.estimator.t_e_s, cfg.camera.fps
     best = [np.inf]
+    sigma = cfg.camera.pixel_noise_std_px or 1.0
+
+    def objective(samples) -> float:
+        if nuisance is None:
+            return float(np.log(predicted_crlb(lab, samples, data, fps)))
+        return float(np.log(np.prod(predicted_nuisance_bound(lab, samples, fps, nuisance, sigma))))
 
     def cost(x: np.ndarray) -> float:
         """log CRLB; 1e3 where infeasible. The robot is checked (IK over the window at 5 Hz)
@@ -239,8 +274,7 @@ def design_excitation(
         traj = _trajectory(lab, [_excitation(x, t_e)])
         if not feasible(lab, _window_samples(traj, t_e), lim):
             return 1e3
-        samples = _data_samples(traj, data, span, t_e, cfg.duration_s)
-        c = float(np.log(predicted_crlb(lab, samples, data, fps)))
+        c = objective(_data_samples(traj, data, span, t_e, cfg.duration_s))
         if c < best[0]:
             if robot_feasible(robot, cfg, traj, lim, t_e, 5.0):
                 return 1e3
@@ -251,9 +285,21 @@ def design_excitation(
     robot = Panda(client, 1.0 / cfg.physics_hz, lab.T_hand_tag)
     try:
         x0 = _search(cost, iterations, seed, progress)
-        return _shrink_until_checked(cfg, lab, data, lim, x0, robot, progress, iterations, span)
+        design = _shrink_until_checked(
+            cfg, lab, data, lim, x0, robot, progress, iterations, span, objective
+        )
     finally:
         pb.disconnect(client)
+    if nuisance is None:
+        return design
+
+    def nuisance_bound(excs) -> tuple[float, float]:
+        samples = _data_samples(_trajectory(lab, excs), data, span, t_e, cfg.duration_s)
+        return predicted_nuisance_bound(lab, samples, fps, nuisance, sigma)
+
+    designed = [excitation_of(design.excitation)]
+    pair = (nuisance_bound(lab.trajectory.excitations), nuisance_bound(designed))
+    return replace(design, nuisance=pair)
 
 
 def _search(cost, iterations: int, seed: int, progress) -> np.ndarray:
@@ -285,11 +331,11 @@ def _as_config(x: np.ndarray, t_e: float) -> ExcitationConfig:
 
 
 def _shrink_until_checked(
-    cfg, lab: Lab, data, lim, x0, robot, progress, iterations, span: str
+    cfg, lab: Lab, data, lim, x0, robot, progress, iterations, span: str, objective
 ) -> Design:
     """The search's result, its amplitudes shrunk by 0.85 until it passes the robot check over
     the whole run and the closed-loop check; refused if that leaves it no better than the
-    config's own excitation."""
+    config's own excitation by ``objective`` (the search's, of the data's samples)."""
     t_e, fps = cfg.estimator.t_e_s, cfg.camera.fps
     shrink, last = 1.0, "none"
     while True:
@@ -313,12 +359,15 @@ def _shrink_until_checked(
         return float(predicted_crlb(lab, samples, d, fps))
 
     own, designed = lab.trajectory.excitations, [_excitation(x, t_e)]
-    mine = bound(designed, data)
-    if mine >= bound(own, data):
+
+    def score(excs) -> float:
+        return objective(_data_samples(_trajectory(lab, excs), data, span, t_e, cfg.duration_s))
+
+    if score(designed) >= score(own):
         raise ValueError(
             f"the design passes its checks only shrunk × {shrink:.3g}, where its bound "
-            f"({100 * mine:.3g} % at 1 px) is no better than the config's own excitation's "
-            f"(last check that failed: {last})"
+            f"({100 * bound(designed, data):.3g} % at 1 px) is no better than the config's "
+            f"own excitation's (last check that failed: {last})"
         )
     crlb = {label: (bound(own, d), bound(designed, d)) for label, d in kinds_by_data(cfg).items()}
     return Design(exc, crlb, shrink, span)
@@ -339,10 +388,18 @@ def designed_config(
     tr = cfg.trajectory.model_copy(update={"excitation": d.excitation})
     designed = cfg.model_copy(update={"trajectory": tr})
     bounds = "; ".join(f"{k} {100 * a:.3g} % → {100 * b:.3g} %" for k, (a, b) in d.crlb.items())
+    if d.nuisance is not None:
+        (t0, z0), (t1, z1) = d.nuisance
+        noise = cfg.camera.pixel_noise_std_px or 1.0
+        bounds += (
+            f"\n# minimised: the Bayesian nuisance bound (K, lens, clock, readout, the tag's "
+            f"mount and size unknown; the joints and links left out) at {noise:g} px: "
+            f"θ {100 * t0:.3g} % → {100 * t1:.3g} %, d34 {1e3 * z0:.3g} → {1e3 * z1:.3g} mm"
+        )
     over = "each kind's data (kind ml: the whole run)" if d.span == "data" else "[0, T_e]"
     header = (
         f"# {source} with the learning-window excitation designed by `clhbvs design` "
-        f"(--data {kind} --span {d.span}):\n"
+        f"(--data {kind} --span {d.span}{' --bound nuisance' if d.nuisance else ''}):\n"
         f"# predicted √tr(CRLB)/‖θ‖ at 1 px through D̂_r, over {over}: {bounds}\n"
         f"# within: {lim.margin_px:g} px of the image border, {lim.max_speed_m_s:g} m/s, "
         f"{lim.max_rate_deg_s:g} °/s, {lim.joint_margin_rad:g} rad inside the joint limits and "

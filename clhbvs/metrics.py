@@ -88,9 +88,11 @@ def theta_ref_from_setup(setup: dict[str, str]) -> np.ndarray | None:
 class BoundInputs:
     """What the bounds need besides the log: K̂ (the set-up metadata), the data the configured
     estimator learns from, and for the nuisance bound the lab's nominal tag mount and its
-    stated uncertainties (nuisance.py's prior_std), the nuisance blocks the lab has (its
-    camera's drift and readout where camera.clock_drift_ppm, camera.readout_s are not 0, the
-    link errors where robot.link_error_std_m is not) and the image height (a corner's row)."""
+    stated uncertainties (nuisance.py's prior_std) — or, for a kind with priors of its own
+    (kind bundle: the clock's, drift's and readout's too), those —, the nuisance blocks the lab
+    has (its camera's drift and readout where camera.clock_drift_ppm, camera.readout_s are not
+    0, the link errors where robot.link_error_std_m is not) and the image height (a corner's
+    row)."""
 
     K: np.ndarray
     data: DataModel
@@ -125,6 +127,9 @@ def bound_inputs(
         "tag_size": np.array([tag.size_error_std_m]),
         "links": np.full(BLOCKS["links"], cfg.robot.link_error_std_m),
     }  # the clock offset, its drift and the readout time: no stated spread, no prior
+    own = getattr(cfg.estimator, "nuisance_prior", None)
+    if own is not None:  # a kind with priors of its own (kind bundle): its bound counts them
+        prior = own(K)
     cam = cfg.camera
     nuisances = NUISANCES + ("drift",) * (cam.clock_drift_ppm != 0.0)
     nuisances += ("readout",) * (cam.readout_s > 0.0)
@@ -247,7 +252,8 @@ def nuisance_metrics(tick: dict, gt: dict, visible: np.ndarray, bound: BoundInpu
     θ and the corners' measured noise: ``theta_crlb_rel_nuisance`` / ``d34_crlb_nuisance_m``
     without a prior (the Schur complement), ``…_prior`` with the lab's stated uncertainties
     (calibration.focal_error_rel, principal_point_error_px, distortion_error_rel,
-    robot.joint_offset_std_rad) as priors — the Bayesian bound; a spread of 0 is a known
+    robot.joint_offset_std_rad; or the kind's own priors, bound_inputs) as priors — the Bayesian
+    bound; a spread of 0 is a known
     parameter. Beside them ``theta_crlb_rel_corners``: the same data with nothing unknown."""
     logged = "corners_base" in gt and "p_true" in gt and "q" in tick and "qd" in tick
     if not logged or not visible.any():

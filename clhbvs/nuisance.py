@@ -99,6 +99,17 @@ def frames_of(arm, q: np.ndarray, qd: np.ndarray, P_tag: np.ndarray) -> Frames:
     J = J_v[:, None] + np.cross(J_w.transpose(0, 2, 1)[:, None], r[:, :, None, :]).transpose(
         0, 1, 3, 2
     )  # J_v + ω × r per joint column: = corner_jacobians' J_v − [r]× J_w
+    mount, size = tag_blocks(R_bt, P_tag, T_hand_tag)
+    R_links = parents[:, LINKS].transpose(0, 2, 1, 3).reshape(len(q), 3, -1)  # (n, 3, 18)
+    links = np.broadcast_to(R_links[:, None], (len(q), len(P_tag), 3, R_links.shape[-1]))
+    return Frames(X, J, np.einsum("nckj,nj->nck", J, qd), mount, size, links=links)
+
+
+def tag_blocks(
+    R_bt: np.ndarray, P_tag: np.ndarray, T_hand_tag: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(Frames.mount (n, 4, 3, 6), Frames.tag_size (n, 4, 3, 1)) at the tag orientations R_bt
+    (n, 3, 3) of a tag P_tag mounted as T_hand_tag."""
     R_ht = T_hand_tag[:3, :3]
     r_h = P_tag @ R_ht.T + T_hand_tag[:3, 3]  # the corners in the hand frame
     side = np.linalg.norm(P_tag[1] - P_tag[0])
@@ -106,13 +117,31 @@ def frames_of(arm, q: np.ndarray, qd: np.ndarray, P_tag: np.ndarray) -> Frames:
     R_bh = R_bt @ R_ht.T  # (n, 3, 3)
     a = r_h - r_h.mean(axis=0)  # from the plate's centre, which the turn keeps (tag_mount)
     minus_skew = -np.array([skew(v) for v in a])  # −[a]×: ∂(exp([φ]×) a)/∂φ
-    shift = np.broadcast_to(R_bh[:, None], (len(q), len(r_h), 3, 3))
+    shift = np.broadcast_to(R_bh[:, None], (len(R_bt), len(r_h), 3, 3))
     turn = np.einsum("nij,cjk->ncik", R_bh, minus_skew)
     mount = np.concatenate([shift, turn], axis=3)
     size = np.einsum("nij,cj->nci", R_bh, dr_ds)[..., None]
-    R_links = parents[:, LINKS].transpose(0, 2, 1, 3).reshape(len(q), 3, -1)  # (n, 3, 18)
-    links = np.broadcast_to(R_links[:, None], (len(q), len(r_h), 3, R_links.shape[-1]))
-    return Frames(X, J, np.einsum("nckj,nj->nck", J, qd), mount, size, links=links)
+    return mount, size
+
+
+def pose_frames(
+    p: np.ndarray,
+    R_bt: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    P_tag: np.ndarray,
+    T_hand_tag: np.ndarray,
+    times: np.ndarray,
+) -> Frames:
+    """Frames of tag poses without an arm (a planned path: Q_e at p (n, 3), oriented R_bt
+    (n, 3, 3), moving at v, w (n, 3)): the corners, their velocities v + ω × r, the mount's
+    and size's blocks and the times. No joint Jacobians (NaN): the joints' and links' blocks
+    are not for these frames."""
+    r = np.einsum("nij,cj->nci", R_bt, P_tag)
+    velocities = v[:, None, :] + np.cross(w[:, None, :], r)
+    mount, size = tag_blocks(R_bt, P_tag, T_hand_tag)
+    jac = np.full((len(p), len(P_tag), 3, 7), np.nan)
+    return Frames(p[:, None, :] + r, jac, velocities, mount, size, times=times)
 
 
 def pixel_jacobian(K: np.ndarray, D: np.ndarray, frames: Frames, nuisances: tuple[str, ...]):

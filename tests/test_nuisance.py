@@ -300,3 +300,29 @@ def test_the_bound_counts_the_drift_readout_and_links_where_the_lab_has_them():
         assert np.all(b.prior_std["links"] == cfg.robot.link_error_std_m)
     cfg = load_config(ROOT / "configs/lab.yaml", ["camera.readout_s=0.0"])
     assert bound_inputs({"K": json.dumps(cfg.camera.K)}, cfg).nuisances[-2:] == ("drift", "links")
+
+
+def test_kind_bundles_bound_counts_the_priors_it_uses():
+    """bound_inputs of a kind-bundle config: the priors are the kind's own (bundle_prior_*,
+    the clock's, drift's and readout's too, which the lab states none of), each block the
+    size nuisance.py gives it; kind ml's are the lab's stated spreads, none on the clock."""
+    import json
+
+    from conftest import ROOT
+
+    from clhbvs.config_io import load_config
+    from clhbvs.metrics import bound_inputs
+
+    sets = ["estimator.kind=bundle", "estimator.bundle_prior_drift_ppm=7.0"]
+    cfg = load_config(ROOT / "configs/lab.yaml", sets)
+    b = bound_inputs({"K": json.dumps(cfg.camera.K)}, cfg)
+    e = cfg.estimator
+    assert {k: len(v) for k, v in b.prior_std.items()} == {n: BLOCKS[n] for n in b.prior_std}
+    assert b.prior_std["drift"][0] == pytest.approx(7e-6, rel=1e-12)
+    assert b.prior_std["clock"][0] == e.bundle_prior_clock_s
+    assert b.prior_std["readout"][0] == e.bundle_prior_readout_s
+    assert np.all(b.prior_std["links"] == e.bundle_prior_link_m)
+    ml = load_config(ROOT / "configs/lab.yaml", ["estimator.kind=ml"])
+    b = bound_inputs({"K": json.dumps(ml.camera.K)}, ml)
+    assert "clock" not in b.prior_std and "drift" not in b.prior_std
+    assert np.all(b.prior_std["joints"] == ml.robot.joint_offset_std_rad)

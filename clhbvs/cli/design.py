@@ -29,6 +29,14 @@ def design(
             "window: of the learning window's [0, T_e] only."
         ),
     ] = "data",
+    bound: Annotated[
+        str,
+        typer.Option(
+            help="known: the bound of θ with K, the lens and the arm known; nuisance: θ's × "
+            "d34's Bayesian bound with K, the lens, the clock, the readout and the tag's mount "
+            "and size unknown (the lab's stated spreads as priors), at the config's pixel noise."
+        ),
+    ] = "known",
     iterations: Annotated[int, typer.Option(min=1, max=500, help="Generations.")] = 30,
     check_noise: Annotated[
         str, typer.Option(help="Pixel noise levels (px) of the closed-loop check, comma-separated.")
@@ -41,6 +49,34 @@ def design(
 
     from clhbvs.config_io import build_config
     from clhbvs.design import Limits, design_excitation, designed_config, kind_data
+
+    kind, levels = _checked_options(data, check_noise, span, bound)
+    check_out_file(out)
+    cfg, setup = load_setup(config, set_)
+    lab_bound = None
+    if bound == "nuisance":
+        import json
+
+        from clhbvs.metrics import bound_inputs
+
+        lab_bound = bound_inputs({"K": json.dumps(setup.lab.K.tolist())}, cfg)
+    progress = _progress(lab_bound is not None)
+    lim = Limits(check_noise_px=levels)
+    try:
+        args = (kind_data(cfg, kind), lim, iterations, cfg.seed, progress, span, lab_bound)
+        d = design_excitation(cfg, setup.lab, *args)
+    except ValueError as exc:
+        fail(str(exc), 1)
+    _, text = designed_config(cfg, str(config), kind, d, lim)
+    build_config(yaml.safe_load(text), str(out))  # what is written must load
+    out.write_text(text, encoding="utf-8")
+    header = "".join(line[2:] + "\n" for line in text.splitlines() if line.startswith("# "))
+    typer.echo(header.rstrip(), err=True)
+    typer.echo(str(out))
+
+
+def _checked_options(data: str, check_noise: str, span: str, bound: str):
+    """(the estimator kind, the check's noise levels), or exit 2 naming the bad option."""
     from clhbvs.estimators import ESTIMATORS
 
     kind = "composite" if data == "paper" else data
@@ -54,25 +90,18 @@ def design(
         fail(f"--check-noise {check_noise!r}: each level must be in [0, 100] px")
     if span not in ("data", "window"):
         fail(f"--span {span!r}: not data or window")
-    check_out_file(out)
-    cfg, setup = load_setup(config, set_)
+    if bound not in ("known", "nuisance"):
+        fail(f"--bound {bound!r}: not known or nuisance")
+    return kind, levels
 
+
+def _progress(nuisance: bool):
     def progress(k: int, n: int, best) -> None:
         if k < 0:  # the result failed a check: its amplitudes shrink
             typer.echo(f"  shrinking the amplitudes by 0.85: {best}", err=True)
+        elif nuisance:
+            typer.echo(f"  generation {k}/{n}: θ bound × d34 bound {1e5 * best:.4g} % mm", err=True)
         else:
             typer.echo(f"  generation {k}/{n}: predicted CRLB at 1 px {100 * best:.3g} %", err=True)
 
-    lim = Limits(check_noise_px=levels)
-    try:
-        d = design_excitation(
-            cfg, setup.lab, kind_data(cfg, kind), lim, iterations, cfg.seed, progress, span
-        )
-    except ValueError as exc:
-        fail(str(exc), 1)
-    _, text = designed_config(cfg, str(config), kind, d, lim)
-    build_config(yaml.safe_load(text), str(out))  # what is written must load
-    out.write_text(text, encoding="utf-8")
-    header = "".join(line[2:] + "\n" for line in text.splitlines() if line.startswith("# "))
-    typer.echo(header.rstrip(), err=True)
-    typer.echo(str(out))
+    return progress

@@ -144,6 +144,14 @@ class BundleOptions(MLOptions):
             np.full(BLOCKS["links"], self.bundle_prior_link_m),
         ]
 
+    def nuisance_prior(self, K: np.ndarray) -> dict[str, np.ndarray]:
+        """prior_std per block (nuisance.py's names): the priors the bound of this kind's
+        estimates counts (metrics.bound_inputs)."""
+        std, out, at = self.prior_std(K), {}, 0
+        for name in NUISANCES:
+            out[name], at = std[at : at + BLOCKS[name]], at + BLOCKS[name]
+        return out
+
 
 class BundleState:
     """φ = (R, t, ν) and the model of one or many frames at it (module docstring)."""

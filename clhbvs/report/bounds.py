@@ -44,6 +44,7 @@ def bound_table(run_dir: str, sigma_px: float = 1.0, t_e_s: float = 25.0) -> lis
 
 
 LAB_SPREADS = "the lab's spreads"
+KIND_PRIORS = "the kind's priors"  # a kind with priors of its own (kind bundle's bundle_prior_*)
 NUISANCE_SETS: tuple[tuple[str, ...], ...] = (
     (),
     ("joints",),
@@ -60,7 +61,8 @@ NUISANCE_SETS: tuple[tuple[str, ...], ...] = (
 def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
     """θ's and d34's bound at ``sigma_px`` from the four corners of every measured tick (the
     nominal arm at the logged joint readings) with each set of nuisances unknown: without a
-    prior (the Schur complement) and with the lab's stated spreads (metrics.bound_inputs); the
+    prior (the Schur complement) and with the lab's stated spreads, or a kind's own priors
+    (kind bundle's; metrics.bound_inputs); the
     last row every nuisance the lab has (metrics.json's), the link errors with their prior
     only."""
     import yaml
@@ -73,8 +75,10 @@ def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
     log, meta = read_log(path), read_metadata(path)
     tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
     n = min(len(tick["t"]), len(gt["t"]))
-    b = bound_inputs(meta["setup"], run_config(yaml.safe_load(meta["config"]["yaml"]), path))
+    cfg = run_config(yaml.safe_load(meta["config"]["yaml"]), path)
+    b = bound_inputs(meta["setup"], cfg)
     assert b is not None
+    priors = KIND_PRIORS if hasattr(cfg.estimator, "nuisance_prior") else LAB_SPREADS
     seen = tick["target_visible"][:n] > 0.5
     frames = logged_frames(tick, gt, seen, b)
     D = D_from_theta(gt["theta"][n - 1], float(gt["d34"][n - 1]))
@@ -84,7 +88,7 @@ def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
     lines = [
         f"θ: √tr(CRLB)/‖θ‖, d34: its std; the four corners of {int(seen.sum())} frames at "
         f"{sigma_px:g} px, {run_dir}",
-        f"  {'unknown besides the pose':56s} {'no prior':>22s}   {LAB_SPREADS:>22s}",
+        f"  {'unknown besides the pose':56s} {'no prior':>22s}   {priors:>22s}",
     ]
     for nu in sets:
         cells = []
