@@ -186,6 +186,39 @@ def test_a_failed_job_is_recorded_and_does_not_stop_the_others(tmp_path):
     assert status == ["completed", "failed"]
 
 
+def test_a_job_refused_at_set_up_is_recorded_once_with_its_reason(tmp_path):
+    """A case whose camera does not see the tag at the start fails at set-up: its job
+    directory says failed with the refusal (sweep.csv too), and a resume does not run it
+    again."""
+    spec = {
+        "base": str(PAPER),
+        "name": "t",
+        "seed": 0,
+        "cases": {
+            "behind": ["camera.position_m=[-1.5, 0.0, 0.5]", "duration_s=1.0"],
+            "fine": ["duration_s=1.0"],
+        },
+    }
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump(spec))
+    out = tmp_path / "out"
+    _, ran = run_sweep(p, out, workers=1)
+    assert len(ran) == 2
+    rows, _ = aggregate(out, plots=False)
+    behind = next(r for r in rows if r["case"] == "behind")
+    assert behind["status"] == "failed"
+    assert behind["reason"].startswith("set-up: robot.q0: the tag is not in view"), behind
+    m = json.loads((out / "jobs" / behind["job_id"] / "metrics.json").read_text())
+    assert m["status"] == "failed" and m["reason"] == behind["reason"]
+    with open(out / "sweep.csv", encoding="utf-8") as f:
+        assert (
+            "set-up: robot.q0"
+            in next(r for r in csv.DictReader(f) if r["case"] == "behind")["reason"]
+        )
+    _, ran = run_sweep(p, out, workers=1)
+    assert ran == []
+
+
 def test_ray_backend_matches_processes(tmp_path):
     pytest.importorskip("ray")
     p = sweep_file(tmp_path, n=2, duration=1.0)

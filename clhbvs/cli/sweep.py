@@ -86,8 +86,9 @@ def _reporter(n_todo: int):
         err = metrics.get("theta_rel_error_final")
         err = f"{100 * err:.3g} %" if isinstance(err, float) else "—"
         left = f", ≈ {hms(dt / n * (n_todo - n))} left" if n < n_todo else ""
+        why = f" ({metrics.get('reason')})" if metrics.get("status") == "failed" else ""
         typer.echo(
-            f"[{n}/{n_todo}] job {job.id} {metrics.get('status')}: final ‖θ̃‖/‖θ‖ {err} "
+            f"[{n}/{n_todo}] job {job.id} {metrics.get('status')}{why}: final ‖θ̃‖/‖θ‖ {err} "
             f"({hms(dt)} elapsed{left})",
             err=True,
         )

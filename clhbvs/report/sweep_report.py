@@ -48,6 +48,7 @@ EFFICIENCY = {
 }
 METRIC_COLUMNS = [
     "status",
+    "reason",
     "theta_rel_error_initial",
     "theta_rel_error_final",
     "theta_convergence_time_s",

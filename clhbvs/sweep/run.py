@@ -20,9 +20,10 @@ from clhbvs.children import (
     stop_workers,
     worker_init,
 )
+from clhbvs.config import config_to_yaml
 from clhbvs.config_io import build_config
 from clhbvs.options import ConfigError
-from clhbvs.rundir import atomic_write_json
+from clhbvs.rundir import atomic_write_json, atomic_write_text
 from clhbvs.runner import run_into_dir
 from clhbvs.setup import build_setup
 from clhbvs.sweep.spec import Job, SweepSpec, load_sweep
@@ -66,8 +67,16 @@ def run_job(config: dict, job_dir: str) -> dict:
 
     cfg = build_config(config, job_dir)
     try:
-        metrics = run_into_dir(cfg, build_setup(cfg), Path(job_dir))
-    except Exception as exc:  # recorded, the sweep goes on
+        setup = build_setup(cfg)
+    except ConfigError as exc:  # refused at set-up (e.g. the tag out of view): the job's end
+        metrics = {"status": "failed", "reason": f"set-up: {exc}"}
+        Path(job_dir).mkdir(parents=True, exist_ok=True)
+        atomic_write_text(Path(job_dir) / "config.yaml", config_to_yaml(cfg))
+        atomic_write_json(Path(job_dir) / "metrics.json", metrics)
+        return metrics
+    try:
+        metrics = run_into_dir(cfg, setup, Path(job_dir))
+    except Exception as exc:  # recorded, the sweep goes on (and a resume runs it again)
         metrics = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}"}
     return metrics
 
