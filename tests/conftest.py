@@ -98,3 +98,16 @@ def _calibration_cache(tmp_path_factory):
     import os
 
     os.environ["CLHBVS_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _sigint_not_ignored():
+    """A suite started as a background job of a non-interactive shell (`make test &`, nohup)
+    inherits SIGINT ignored, and so would every process a test starts: the tests that stop a
+    viewer or a run with SIGINT (as Ctrl-C does) would wait for it forever. Give the suite
+    Python's own handler, so that its children start with the default."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
