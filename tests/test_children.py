@@ -85,3 +85,45 @@ def test_a_signal_while_a_worker_is_spawned_waits_until_it_has_its_start_up_data
     assert proc.returncode == 3, (proc.returncode, proc.stderr)
     assert proc.stdout.strip() == "interrupted: signal SIGTERM"
     assert proc.stderr == ""
+
+
+WORKER_SCRIPT = """
+import os, signal, sys, time
+import clhbvs.cli  # what the console script's module imports (a spawned worker re-imports it)
+import multiprocessing as mp
+
+
+class Hook:
+    def __set_name__(self, owner, name):  # where numpy's import met the SIGTERM
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(2)
+
+
+def child():
+    class C:
+        x = Hook()
+    print("survived", flush=True)
+
+
+if __name__ == "__main__":
+    assert signal.getsignal(signal.SIGTERM).__name__ == "_exit_130"  # the command's own
+    p = mp.get_context("spawn").Process(target=child)
+    p.start()
+    p.join()
+    print("exitcode", p.exitcode, flush=True)
+"""
+
+
+def test_a_worker_stopped_while_it_starts_ends_without_a_traceback(tmp_path):
+    """A SIGTERM landing inside an import of a spawned worker (inside a class body's
+    __set_name__, as numpy's import met it under load): the worker exits 130 at once, and the
+    shared stderr gets no traceback (a raised SystemExit there became a RuntimeError's)."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "main.py"
+    script.write_text(WORKER_SCRIPT)
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["exitcode", "130"], res.stdout
+    assert "Traceback" not in res.stderr, res.stderr

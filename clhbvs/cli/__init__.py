@@ -5,6 +5,7 @@ pybullet nor OpenCV, SciPy or matplotlib)."""
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
@@ -32,9 +33,22 @@ def _unraisable(hook):
     return handle
 
 
+def _exit_now(signum, frame) -> None:
+    os._exit(130)
+
+
+def _in_a_worker() -> bool:
+    """Imported by a multiprocessing child (a sweep's or plot's worker) as its copy of the main
+    module: it has multiprocessing loaded already, under a name of its own."""
+    mp = sys.modules.get("multiprocessing")
+    return mp is not None and mp.current_process().name != "MainProcess"
+
+
 # until a command installs its own handling (a run finishes its directory, a sweep stops its
-# workers), SIGTERM exits 130 like an interrupt: nothing has been written yet
-signal.signal(signal.SIGTERM, _exit_130)
+# workers), SIGTERM exits 130 like an interrupt: nothing has been written yet. A worker ends at
+# once: stopped while it starts (inside an import, where an exception becomes a RuntimeError
+# and a traceback on the shared stderr) there is nothing of its own to finish
+signal.signal(signal.SIGTERM, _exit_now if _in_a_worker() else _exit_130)
 sys.unraisablehook = _unraisable(sys.unraisablehook)
 
 
