@@ -1127,3 +1127,39 @@ def test_an_out_where_nothing_can_be_written_is_refused_before_the_work(command,
     assert r.exit_code == 2, r.output
     assert "--out /proc/clhbvs-out.yaml: cannot write in /proc" in r.output
     assert "Traceback" not in r.output
+
+
+def test_sigterm_stops_compare_and_its_baselines(tmp_path):
+    """Issue 25 item 16: SIGTERM while compare runs its first baseline ended that baseline and
+    then ran the next to its end, exit 0. Now: the baseline ends interrupted (its directory
+    complete), compare exits 130 without starting another, and the same command resumes."""
+    import time
+
+    d = tiny_dict()
+    d["duration_s"] = 20.0
+    runs = tmp_path / "runs"
+    run_dir = _cli_run(write_cfg(tmp_path, d, "t.yaml"), runs)
+    before = set(runs.iterdir())
+    proc = subprocess.Popen(
+        [CLHBVS, "compare", str(run_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, start_new_session=True,
+    )  # fmt: skip
+    try:
+        for _ in range(6000):  # the first baseline's directory, with its manifest
+            new = [p for p in runs.iterdir() if p not in before and (p / "manifest.json").exists()]
+            if new or proc.poll() is not None:
+                break
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, (proc.returncode, err)
+    assert "Traceback" not in err and "interrupted" in err, err
+    new = [p for p in runs.iterdir() if p not in before]
+    assert len(new) == 1, new  # the second baseline never started
+    assert json.loads((new[0] / "manifest.json").read_text())["status"] == "interrupted"
+    again = subprocess.run([CLHBVS, "compare", str(run_dir)], capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout.count("ran ") == 2, again.stdout  # the interrupted one is not reused

@@ -96,30 +96,52 @@ def plot(
     typer.echo(f"{len(files)} files in {out} ({time.perf_counter() - t0:.1f} s)")
 
 
+def _baselines(run, run_dir: Path) -> list:
+    """The baselines' runs of ``run`` (made or reused); a SIGINT/SIGTERM ends the baseline that
+    runs (its directory complete, status interrupted) and then compare, exit 130: the same
+    command resumes, reusing the baselines already completed."""
+    from clhbvs.estimators import baseline_kinds
+    from clhbvs.options import ConfigError
+    from clhbvs.report.baselines import find_or_run_variant
+    from clhbvs.runner import RunNotStarted, StopOnSignals
+
+    out = []
+    with StopOnSignals() as stop:
+        for kind in baseline_kinds():
+            if run.config.estimator.kind == kind:
+                continue
+            try:
+                path, reused = find_or_run_variant(run_dir, kind, stop=stop)
+            except ConfigError as exc:
+                fail(f"{kind} baseline of {run_dir}: {exc}")
+            except RunNotStarted as exc:
+                typer.echo(f"interrupted: {exc} (the {kind} baseline)", err=True)
+                raise typer.Exit(130) from None
+            if stop.requested():
+                typer.echo(
+                    f"interrupted ({stop.requested()}): the {kind} baseline {path} ended there; "
+                    "the same command resumes",
+                    err=True,
+                )
+                raise typer.Exit(130)
+            typer.echo(f"{'reusing' if reused else 'ran'} {kind} baseline: {path}")
+            out.append(load_run_or_exit(path))
+    return out
+
+
 def compare(
     run_dirs: Annotated[list[Path], typer.Argument(help="Run directories of one experiment.")],
     out: Annotated[Path | None, typer.Option("--out", help="Output directory.")] = None,
 ) -> None:
     """Compare runs; with one run, also run (or reuse) its baselines (the estimator kinds
     registered as baselines: the calibrated and the gradient law)."""
-    from clhbvs.estimators import baseline_kinds
-    from clhbvs.options import ConfigError
-    from clhbvs.report.baselines import find_or_run_variant
     from clhbvs.report.compare import compare as do_compare
     from clhbvs.report.compare import incomplete
     from clhbvs.report.rundata import RunDirError
 
     runs = [load_run_or_exit(d) for d in run_dirs]
     if len(runs) == 1:
-        for kind in baseline_kinds():
-            if runs[0].config.estimator.kind == kind:
-                continue
-            try:
-                path, reused = find_or_run_variant(run_dirs[0], kind)
-            except ConfigError as exc:
-                fail(f"{kind} baseline of {run_dirs[0]}: {exc}")
-            typer.echo(f"{'reusing' if reused else 'ran'} {kind} baseline: {path}")
-            runs.append(load_run_or_exit(path))
+        runs += _baselines(runs[0], run_dirs[0])
     out = out or (run_dirs[0] / "compare")
     for run in runs:
         if why := incomplete(run):

@@ -28,10 +28,13 @@ def variant_sets(kind: str) -> list[str]:
     return sets + [f"estimator.{k}={v}" for k, v in ESTIMATORS[kind].baseline_set.items()]
 
 
-def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[Path, bool]:
+def find_or_run_variant(
+    run_dir: str | Path, kind: str, progress=None, stop=None
+) -> tuple[Path, bool]:
     """A completed run of ``run_dir``'s experiment with ``estimator.kind = kind``: reused if an
     identical one (same resolved config but the name, made by the same code: git commit, diff
-    and package versions) exists beside it, else run now.  Returns (directory, reused)."""
+    and package versions) exists beside it, else run now (``stop``: the caller's
+    runner.StopOnSignals, as for run_to_dir).  Returns (directory, reused)."""
     run_dir = Path(run_dir)
     base = run_config(yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")), "")
     code = _code_version(read_manifest(run_dir))
@@ -60,6 +63,6 @@ def find_or_run_variant(run_dir: str | Path, kind: str, progress=None) -> tuple[
             return other, True
     setup = build_setup(cfg)
     new_dir, _ = run_to_dir(
-        cfg, setup, run_dir.parent, str(run_dir / "config.yaml"), sets, progress
+        cfg, setup, run_dir.parent, str(run_dir / "config.yaml"), sets, progress, stop=stop
     )
     return new_dir, False
