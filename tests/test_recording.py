@@ -449,6 +449,8 @@ def test_live_serves_a_web_viewer_and_refuses_bad_options(tmp_path, rendered_run
     assert res.exit_code == 2 and "one of them" in res.output
     res = runner.invoke(app, ["run", str(cfg), "--live-connect", "http://127.0.0.1:1"])
     assert res.exit_code == 2 and "rerun+http://" in res.output
+    res = runner.invoke(app, ["run", str(cfg), "--live-port", "9999"])  # was ignored silently
+    assert res.exit_code == 2 and "--live-port 9999" in res.output and "--live too" in res.output
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         s.listen()

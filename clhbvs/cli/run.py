@@ -84,6 +84,8 @@ def run(
     """Simulate CONFIG and write a run directory; its path is the last line printed."""
     if live and live_connect:
         fail("--live serves a viewer, --live-connect streams to one: give one of them")
+    if live_port is not None and not live:
+        fail(f"--live-port {live_port}: the port of the viewer --live serves; give --live too")
     if live_connect and not live_connect.startswith(
         ("rerun://", "rerun+http://", "rerun+https://")
     ):
