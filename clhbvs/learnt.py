@@ -63,12 +63,3 @@ def true_nuisances(record: dict[str, str], K_hat: np.ndarray) -> np.ndarray:
         "joints": -np.array(json.loads(record["joint_offsets_true"]), float)[1:7],
     }
     return np.concatenate([known.get(b, np.full(BLOCKS[b], np.nan)) for b in blocks])
-
-
-def block_slices(blocks) -> dict[str, slice]:
-    """Where each block lies in a ν of these blocks (in this order)."""
-    out, at = {}, 0
-    for b in blocks:
-        out[b] = slice(at, at + BLOCKS[b])
-        at += BLOCKS[b]
-    return out

@@ -18,10 +18,11 @@ from clhbvs.arm_model import PandaKinematics
 from clhbvs.camera import D_from_theta
 from clhbvs.estimators import data_model
 from clhbvs.information import PAPER_DATA, DataModel, d34_crlb, theta_crlb_rel
-from clhbvs.learnt import LABELS, block_slices, true_nuisances
+from clhbvs.learnt import LABELS, true_nuisances
 from clhbvs.nuisance import (
     BLOCKS,
     Frames,
+    block_slices,
     frames_of,
     nuisance_std,
     pose_bound,

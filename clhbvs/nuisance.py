@@ -59,6 +59,15 @@ JOINTS = slice(1, 7)  # the offsets the data can tell from D: joints 2–7
 LINKS = slice(1, 7)
 
 
+def block_slices(blocks) -> dict[str, slice]:
+    """Where each block lies in a ν of these blocks (in this order)."""
+    out, at = {}, 0
+    for b in blocks:
+        out[b] = slice(at, at + BLOCKS[b])
+        at += BLOCKS[b]
+    return out
+
+
 def corner_jacobians(kin: Kinematics, P_tag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(the corners in {B} (4, 3), their Jacobians ∂X_c/∂q (4, 3, 7)) from the kinematics of
     Q_e and the tag's points P_tag (4, 3): J_c = J_v − [R_tag P_c]× J_w."""

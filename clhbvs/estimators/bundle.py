@@ -37,7 +37,15 @@ from clhbvs.arm_model import PandaKinematics
 from clhbvs.estimators.base import QeRegressor, TagCorners, Tick
 from clhbvs.estimators.ml import MLOptions, RigidML
 from clhbvs.frames import rotvec_to_matrix
-from clhbvs.nuisance import BLOCKS, LINKS, Frames, frames_of, pixel_jacobian, sensor_rows
+from clhbvs.nuisance import (
+    BLOCKS,
+    LINKS,
+    Frames,
+    block_slices,
+    frames_of,
+    pixel_jacobian,
+    sensor_rows,
+)
 from clhbvs.urdf import N_LINKS
 
 NUISANCES = (
@@ -147,10 +155,8 @@ class BundleOptions(MLOptions):
     def nuisance_prior(self, K: np.ndarray) -> dict[str, np.ndarray]:
         """prior_std per block (nuisance.py's names): the priors the bound of this kind's
         estimates counts (metrics.bound_inputs)."""
-        std, out, at = self.prior_std(K), {}, 0
-        for name in NUISANCES:
-            out[name], at = std[at : at + BLOCKS[name]], at + BLOCKS[name]
-        return out
+        std = self.prior_std(K)
+        return {name: std[at] for name, at in block_slices(NUISANCES).items()}
 
 
 class BundleState:
