@@ -144,7 +144,9 @@ def _true_errors(tick: dict, gt: dict, steady_stat) -> dict:
     """Q_e's noise-free pixel (at the image's exposure) against the desired pixel of the tick
     (what the law compares), and against the desired pixel of the exposure's instant (p_d
     interpolated at t_exposure: where the tag was against where it should have been then,
-    without the latency's lead); the true R̃ against R̃_d."""
+    without the latency's lead) and the two desired pixels against each other (the latency's
+    lead: the first one's value for a tag on its desired pixel at every instant); the true R̃
+    against R̃_d."""
     out = {}
     rms = lambda x: np.sqrt(np.mean(x**2))  # noqa: E731
     if "p_true" in gt:
@@ -156,6 +158,9 @@ def _true_errors(tick: dict, gt: dict, steady_stat) -> dict:
             p_d = np.stack([np.interp(te, t, tick["p_d"][:, i]) for i in range(2)], axis=1)
             err = np.linalg.norm(gt["p_true"][:, :2] - p_d, axis=1)
             out["pixel_error_true_same_instant_rms_steady"] = steady_stat(err, rms)
+            # the tick's error of a tag on its desired pixel at every instant: that one's floor
+            lead = np.linalg.norm(p_d - tick["p_d"][:, :2], axis=1)
+            out["pixel_latency_lead_rms_steady"] = steady_stat(lead, rms)
     if "vartheta_true" in gt:
         err = np.linalg.norm(gt["vartheta_true"] - tick["vartheta_d"], axis=1)
         out["rotation_error_true_mean_steady"] = steady_stat(err, np.mean)

@@ -97,7 +97,8 @@ def test_metrics_of_a_hand_built_log():
 def test_the_same_instant_pixel_error_takes_the_latency_out():
     """Q_e moving at 30 px/s (3-4-5) seen 0.05 s late: a tag that was where it should have been
     at each exposure is 1.5 px off the tick's desired pixel and 0 px off the desired pixel of
-    its instant; a tag on the tick's desired pixel is the reverse."""
+    its instant (the latency's lead, 1.5 px, is the first one's floor); a tag on the tick's
+    desired pixel is the reverse."""
     log = hand_log()
     tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
     t, latency = tick["t"], 0.05
@@ -107,6 +108,7 @@ def test_the_same_instant_pixel_error_takes_the_latency_out():
     m = compute_metrics(log)
     assert m["pixel_error_true_rms_steady"] == pytest.approx(30.0 * latency)
     assert m["pixel_error_true_same_instant_rms_steady"] == pytest.approx(0.0, abs=1e-9)
+    assert m["pixel_latency_lead_rms_steady"] == pytest.approx(30.0 * latency)  # its floor
     gt["p_true"] = p_of(t)
     m = compute_metrics(log)
     assert m["pixel_error_true_rms_steady"] == pytest.approx(0.0, abs=1e-9)
