@@ -146,9 +146,10 @@ class Agent:
 
             X_image, X_now = kin_image.corners(lab.P_tag), kin.corners(lab.P_tag)
         else:
-            predict = model.project
+            predict = model.controller_pixels
             q_image = reading.q if reading.q_image is None else reading.q_image
-            rows = sensor_rows(pix[:, 1], lab.height)
+            raw = reading.observation.pixels
+            rows = sensor_rows((pix if raw is None else raw)[:, 1], lab.height)  # the raw rows
             X_image = model.corners_seen(q_image[:7], reading.qd[:7], reading.t, rows)
             X_now = model.corners_now(reading.q[:7])
         filtered = f.update(pix, predict, X_image, X_now)
@@ -182,7 +183,8 @@ class Agent:
         q_image = (q9 if reading.q_image is None else reading.q_image)[:7]
         tick = Tick(
             t, pix, K, self.lab.P_tag, kin, kin_image, qd7, e_v, law, est.d34, q_image,
-            self.lab.T_hand_tag, self.lab.height,
+            self.lab.T_hand_tag, self.lab.height, reading.observation.pixels,
+            self.lab.intrinsics.dist,
         )  # fmt: skip
         xi = est.step(t, Data.provide(est.data, tick))
         if self.diverged(est.theta_hat):

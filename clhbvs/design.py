@@ -145,7 +145,7 @@ def predicted_nuisance_bound(
     fr = replace(fr, rows=sensor_rows(pix[..., 1], bound.height_px))
     unknown = tuple(n for n in bound.nuisances if n not in DESIGN_LEAVES_OUT)
     sigma = sigma_px / np.sqrt(fps / SAMPLE_HZ)  # the camera's frames, not the design's samples
-    C = pose_bound(lab.K, lab.D_ref, fr, sigma, unknown, bound.prior_std)
+    C = pose_bound(lab.K, lab.D_ref, fr, sigma, unknown, bound.prior_std, lab.intrinsics.dist)
     return theta_d34_bound(C, lab.D_ref)
 
 

@@ -5,16 +5,12 @@ record, beside the world's values the true ν is derived from (the true K and le
 estimate, the joints' zero offsets); metrics.json sets ν̂ − ν against the nuisance bound's
 marginal. The record exists only for such a kind, so other logs do not change.
 
-The true ν, as the estimator's model states it (nuisance.py: p = K'(x_n (1 + k1 r² + k2 r⁴)),
-K' = K̂ + δK, on pixels the lab undistorted with its lens estimate, and q_true = q_read + δq):
+The true ν, as the estimator's model states it (nuisance.py: the raw pixel p = K' d(x_n),
+K' = K̂ + δK, d the lab's lens estimate with k1, k2 moved by ν's, and q_true = q_read + δq):
 
 * intrinsics: δK = K − K̂ (f_x, f_y, c_x, c_y);
-* distortion: the lab's error in k1, k2 (k − k̂). To first order this is what the model's
-  residual distortion is; the rest (the lab's lens error applied in K̂'s frame, of the order of
-  the focal error times k; its tangential terms) the model cannot state. A least-squares fit of
-  (δK, k1, k2) to the true pixel map at a run's corners is not a better truth: over the region
-  they cover k2 is ill-conditioned, and such a fit swings it by ±0.03 (lab.yaml) to absorb
-  that rest;
+* distortion: the lab's error in k1, k2 (k − k̂); with these the model's raw pixels are the
+  lens's exactly, but for the lab's errors in p1, p2 and k3, which the model does not learn;
 * joints 2–7: minus the encoders' zero offsets.
 """
 

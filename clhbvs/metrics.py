@@ -103,6 +103,7 @@ class BoundInputs:
     nuisances: tuple[str, ...] = NUISANCES
     height_px: int = 480
     learnt: dict[str, str] | None = None  # the log's ``learnt`` record (learnt.py), if any
+    dist: tuple[float, ...] = (0.0,) * 5  # the lab's lens estimate: the bound is of raw pixels
 
 
 def bound_inputs(
@@ -113,6 +114,7 @@ def bound_inputs(
     if "K" not in setup:
         return None
     from clhbvs.robot import tag_mount
+    from clhbvs.setup import lab_intrinsics
 
     K = np.array(json.loads(setup["K"]), float)
     cal, tag = cfg.calibration, cfg.robot.tag
@@ -135,9 +137,11 @@ def bound_inputs(
     nuisances = NUISANCES + ("drift",) * (cam.clock_drift_ppm != 0.0)
     nuisances += ("readout",) * (cam.readout_s > 0.0)
     nuisances += ("links",) * (cfg.robot.link_error_std_m > 0.0)
+    dist = lab_intrinsics(cfg).dist
     return BoundInputs(
-        K, data_model(cfg.estimator), T_hand_tag, P_tag, prior, nuisances, cam.height_px, learnt
-    )
+        K, data_model(cfg.estimator), T_hand_tag, P_tag, prior, nuisances, cam.height_px,
+        learnt, dist,
+    )  # fmt: skip
 
 
 def _true_errors(tick: dict, gt: dict, steady_stat) -> dict:
@@ -276,10 +280,10 @@ def nuisance_metrics(tick: dict, gt: dict, visible: np.ndarray, bound: BoundInpu
         ("nuisance", identifiable, None),
         ("nuisance_prior", bound.nuisances, bound.prior_std),
     ):
-        th, d34 = theta_d34_bound(pose_bound(bound.K, D, frames, sigma, nu, prior), D)
-        out[f"theta_crlb_rel_{name}"], out[f"d34_crlb_{name}_m"] = th, d34
+        C = pose_bound(bound.K, D, frames, sigma, nu, prior, bound.dist)
+        out[f"theta_crlb_rel_{name}"], out[f"d34_crlb_{name}_m"] = theta_d34_bound(C, D)
     if bound.learnt is not None:
-        std = nuisance_std(bound.K, D, frames, sigma, bound.nuisances, bound.prior_std)
+        std = nuisance_std(bound.K, D, frames, sigma, bound.nuisances, bound.prior_std, bound.dist)
         out |= learnt_metrics(bound, std)
     return out
 

@@ -7,23 +7,30 @@ point as D Rz(δ₁) would — the same pixels from another D. No data tell them
 column of the Jacobian lies in the pose's columns); the learnt D, like a hand–eye calibration's,
 carries δ₁. The joints block is joints 2–7.
 
-A corner c of the tag at frame k is seen at p = f(x_n (1 + k1 r² + k2 r⁴)) + c_xy, x_n the
-normalised point of X_c = R X + t and X = X_c(q_k + δq, t_k + δt) from the arm's kinematics.
-Around the lab's values (the residual distortion of pixels it already undistorted is 0, the
-offsets 0) the pixel Jacobian over φ = (w, t, ν) has the pose block of information.py and
+A corner c of the tag at frame k is seen at the raw pixel p = f x_d + c_xy, x_d = d(x_n) the
+lens's Brown–Conrady map (the lab's estimate, its k1 and k2 moved by the distortion block) of
+the normalised point x_n of X_c = R X + t, X = X_c(q_k + δq, t_k + δt) from the arm's
+kinematics; without a lens, x_d = x_n. Around the lab's values (the offsets 0) the pixel
+Jacobian over φ = (w, t, ν) is, with A = ∂p/∂X_c = K₂ (∂x_d/∂x_n) ∂x_n/∂X_c,
 
-    ∂p/∂(f_x, f_y, c_x, c_y) = [[x, 0, 1, 0], [0, y, 0, 1]],   ∂p/∂k_i = (f_x x, f_y y) r^(2i),
-    ∂p/∂δq = A R J_c,   ∂p/∂δt = A R J_c q̇,   ∂p/∂(δm, δφ) = A R R_bh [I, −[r_h − c]×],
-    ∂p/∂s = A R R_bh ∂r_h/∂s,   ∂p/∂β = A R J_c q̇ t,   ∂p/∂ρ = A R J_c q̇ r,
+    ∂p/∂(w, t) = A [−[R X]×, I],   ∂p/∂(f_x, f_y, c_x, c_y) = [[x_d, 0, 1, 0], [0, y_d, 0, 1]],
+    ∂p/∂k_i = K₂ x_n r^(2i),   ∂p/∂δq = A R J_c,   ∂p/∂δt = A R J_c q̇,
+    ∂p/∂(δm, δφ) = A R R_bh [I, −[r_h − c]×],   ∂p/∂s = A R R_bh ∂r_h/∂s,
+    ∂p/∂β = A R J_c q̇ t,   ∂p/∂ρ = A R J_c q̇ r,
 
-A = ∂p/∂X_c, J_c = J_v − [R_tag P_c]× J_w the corner's Jacobian in {B}, r_h the corner in the
-hand frame, R_bh the hand's orientation (the mount: a shift δm and a turn δφ about the plate's
+K₂ the intrinsics' 2 × 2 part, J_c = J_v − [R_tag P_c]× J_w the corner's Jacobian in {B}, r_h
+the corner in the hand frame, R_bh the hand's orientation (the mount: a shift δm and a turn δφ
+about the plate's
 centre c, in the hand frame; s its side; β the clock's drift, ρ a rolling shutter's readout
 time, r the corner's row from the middle, as a fraction of the height). With
 F = Σ JᵀJ/σ² + Λ (Λ: a prior's information 1/σ_ν² on the nuisances, 0 on the pose: the
 Bayesian bound), the pose's bound is the inverse of the Schur complement
 S = F_pp − F_pν F_νν⁻¹ F_νp, θ's is G S⁻¹ Gᵀ (G = ∂θ/∂(w, t)) and d34's is (S⁻¹)_tz. With no
 nuisance it is information.py's rigid bound.
+
+Raw pixels, because a lens is centred at the true c: pixels undistorted about the lab's ĉ keep
+a decentring (of ∂d/∂x_n (c − ĉ)/f) that no pinhole with a radial residual states, so such a
+model's bound is not the data's and its estimate of D is biased.
 """
 
 from __future__ import annotations
@@ -153,22 +160,51 @@ def pose_frames(
     return Frames(p[:, None, :] + r, jac, velocities, mount, size, times=times)
 
 
-def pixel_jacobian(K: np.ndarray, D: np.ndarray, frames: Frames, nuisances: tuple[str, ...]):
-    """∂p/∂φ (n·4·2, 6 + Σ sizes) over the pose (w, t) and the ``nuisances`` blocks."""
+def lens(x: np.ndarray, y: np.ndarray, dist) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x_d, y_d, ∂(x_d, y_d)/∂(x, y) (N, 2, 2)) of Brown–Conrady ``dist`` = (k1, k2, p1, p2,
+    k3) (camera.distort's model) at normalised points (x, y)."""
+    k1, k2, p1, p2, k3 = (float(v) for v in dist)
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    s2 = 2.0 * (k1 + r2 * (2.0 * k2 + 3.0 * r2 * k3))  # ∂radial/∂x = s2 x, ∂/∂y = s2 y
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    cross = s2 * x * y + 2.0 * p1 * x + 2.0 * p2 * y
+    J = np.empty((len(x), 2, 2))
+    J[:, 0, 0] = radial + s2 * x * x + 2.0 * p1 * y + 6.0 * p2 * x
+    J[:, 0, 1] = J[:, 1, 0] = cross
+    J[:, 1, 1] = radial + s2 * y * y + 6.0 * p1 * y + 2.0 * p2 * x
+    return xd, yd, J
+
+
+def pixel_jacobian(
+    K: np.ndarray, D: np.ndarray, frames: Frames, nuisances: tuple[str, ...], dist=None
+):
+    """∂p/∂φ (n·4·2, 6 + Σ sizes) over the pose (w, t) and the ``nuisances`` blocks: of the
+    pinhole's pixels, or with ``dist`` (Brown–Conrady, 5) of the raw pixels the lens forms at
+    K (camera.distort; k1, k2 the distortion block's)."""
     P = frames.corners.reshape(-1, 3)
     R = D[:, :3]
     Xc = P @ R.T + D[:, 3]
     x, y = Xc[:, 0] / Xc[:, 2], Xc[:, 1] / Xc[:, 2]
-    A = _pixel_jacobian(K, Xc)  # (N, 2, 3)
-    cols = [jacobian_rigid(K, D, P)]
+    if dist is None or not any(dist):
+        A = _pixel_jacobian(K, Xc)  # (N, 2, 3)
+        cols, xd, yd = [jacobian_rigid(K, D, P)], x, y
+    else:  # ∂p/∂X_c = K₂ ∂x_d/∂x_n ∂x_n/∂X_c
+        xd, yd, L = lens(x, y, dist)
+        N = np.zeros((len(P), 2, 3))
+        N[:, 0, 0] = N[:, 1, 1] = 1.0 / Xc[:, 2]
+        N[:, 0, 2], N[:, 1, 2] = -x / Xc[:, 2], -y / Xc[:, 2]
+        A = K[:2, :2] @ L @ N
+        cols = [A @ _turn_and_shift(P @ R.T)]
     for name in nuisances:
         if name == "intrinsics":
             J = np.zeros((len(P), 2, 4))
-            J[:, 0, 0], J[:, 1, 1], J[:, 0, 2], J[:, 1, 3] = x, y, 1.0, 1.0
+            J[:, 0, 0], J[:, 1, 1], J[:, 0, 2], J[:, 1, 3] = xd, yd, 1.0, 1.0
         elif name == "distortion":
             r2 = x**2 + y**2
-            fxy = np.stack([K[0, 0] * x, K[1, 1] * y], axis=1)  # (N, 2)
-            J = np.stack([fxy * r2[:, None], fxy * (r2**2)[:, None]], axis=2)
+            xy = np.stack([x, y], axis=1) @ K[:2, :2].T  # (N, 2)
+            J = np.stack([xy * r2[:, None], xy * (r2**2)[:, None]], axis=2)
         elif name == "joints":
             J = A @ (R @ frames.jacobians[..., JOINTS].reshape(-1, 3, 6))
         elif name == "clock":
@@ -190,6 +226,15 @@ def pixel_jacobian(K: np.ndarray, D: np.ndarray, frames: Frames, nuisances: tupl
     return np.concatenate(cols, axis=2).reshape(-1, 6 + sum(BLOCKS[n] for n in nuisances))
 
 
+def _turn_and_shift(r: np.ndarray) -> np.ndarray:
+    """∂X_c/∂(w, t) (N, 3, 6) of X_c = exp([w]×) r + t + δt at r = R X (N, 3): [−[r]×, I]."""
+    out = np.zeros((len(r), 3, 6))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = r[:, 2], -r[:, 1], r[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = -r[:, 2], r[:, 1], -r[:, 0]
+    out[:, 0, 3] = out[:, 1, 4] = out[:, 2, 5] = 1.0
+    return out
+
+
 def pose_bound(
     K: np.ndarray,
     D: np.ndarray,
@@ -197,12 +242,13 @@ def pose_bound(
     sigma_px: float,
     nuisances: tuple[str, ...] = (),
     prior_std: dict[str, np.ndarray] | None = None,
+    dist=None,
 ) -> np.ndarray:
     """The bound on Cov(w, t) (6, 6): the inverse of the Schur complement of the nuisances in
     the full information. ``prior_std`` (per block, its parameters' prior std) adds the
     prior's information (the Bayesian bound); a std of 0 makes that parameter known, ∞ leaves
-    it without a prior."""
-    F, _ = information(K, D, frames, sigma_px, nuisances, prior_std)
+    it without a prior. ``dist``: of the raw pixels of this lens (pixel_jacobian)."""
+    F, _ = information(K, D, frames, sigma_px, nuisances, prior_std, dist)
     S = F[:6, :6]
     if len(F) > 6:
         try:
@@ -219,10 +265,11 @@ def information(
     sigma_px: float,
     nuisances: tuple[str, ...] = (),
     prior_std: dict[str, np.ndarray] | None = None,
+    dist=None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(the information of φ = (w, t, ν) with the prior's, over the parameters kept; the mask
     of those over φ: a prior std of 0 makes a parameter known, and it is left out)."""
-    J = pixel_jacobian(K, D, frames, nuisances)
+    J = pixel_jacobian(K, D, frames, nuisances, dist)
     F = J.T @ J / sigma_px**2
     std = np.concatenate(
         [np.full(6, np.inf)]
@@ -242,10 +289,11 @@ def nuisance_std(
     sigma_px: float,
     nuisances: tuple[str, ...],
     prior_std: dict[str, np.ndarray] | None = None,
+    dist=None,
 ) -> np.ndarray:
     """The bound on each nuisance's std (its marginal: √ of the diagonal of F⁻¹), in the order
     of ``nuisances``' blocks; 0 where a prior std of 0 makes it known."""
-    F, keep = information(K, D, frames, sigma_px, nuisances, prior_std)
+    F, keep = information(K, D, frames, sigma_px, nuisances, prior_std, dist)
     out = np.zeros(len(keep))
     out[keep] = np.sqrt(np.diag(inverse_or_inf(F)))
     return out[6:]

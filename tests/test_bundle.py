@@ -17,22 +17,26 @@ R_CAM = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 D = np.c_[R_CAM, -R_CAM @ np.array([1.9, 0.05, 0.45])]
 
 
-def test_the_model_moves_as_its_jacobian_says(rng):
+LENS = (-0.10, 0.08, 0.0005, -0.0005, 0.0)  # lab.yaml's lens
+
+
+@pytest.mark.parametrize("lens", [None, LENS])
+def test_the_model_moves_as_its_jacobian_says(rng, lens):
     """Central differences of BundleState.model in each of the 46 parameters (the pose's
-    increments and the 40 nuisances, at ν = 0 and at a ν off zero) against its Jacobian."""
+    increments and the 40 nuisances, at ν = 0 and at a ν off zero) against its Jacobian, of
+    the pinhole and of the raw pixels of a lens (k1, k2 moved by ν's)."""
     q = Q0 + rng.normal(0.0, 0.2, (4, 7))
     qd = rng.normal(0.0, 0.3, (4, 7))
     t, rows = np.array([3.0, 10.0, 40.0, 90.0]), rng.uniform(-0.5, 0.5, (4, 4))
     for nu in (np.zeros(N_NU), rng.normal(0.0, 1e-4, N_NU)):
-        nu[4:6] = 0.0  # the Jacobian's lens columns are at k = 0 (first order)
         nu[20] = 2e-5 * np.sign(nu[20])  # a drift of 20 ppm (V δt's own change is second order)
-        s = BundleState(K, D, T_HAND_TAG, P_TAG)
+        s = BundleState(K, D, T_HAND_TAG, P_TAG, lens)
         s.nu = nu.copy()
         pix, J = s.model(q, qd, t, rows)
         assert J.shape == (4 * 8, 6 + N_NU)
         for i in range(6 + N_NU):
             h = 1e-6
-            plus, minus = BundleState(K, D, T_HAND_TAG, P_TAG), BundleState(K, D, T_HAND_TAG, P_TAG)
+            plus, minus = (BundleState(K, D, T_HAND_TAG, P_TAG, lens) for _ in range(2))
             for st, sign in ((plus, 1.0), (minus, -1.0)):
                 st.nu = nu.copy()
                 delta = np.zeros(6 + N_NU)
@@ -80,6 +84,12 @@ def test_the_filters_prediction_is_the_bundles_model(rng):
     X = PandaKinematics(T_HAND_TAG).batch(q[None])
     X = X[0][0] + P_TAG @ X[1][0].T
     np.testing.assert_allclose(s.project(s.corners_now(q)), project(K, D, X)[0], atol=1e-9)
+    lensed = BundleState(K, D, T_HAND_TAG, P_TAG, LENS)  # the controller's pixels of a lens
+    raw = lensed.project(lensed.corners_now(q))  # ν = 0: the lab's lens estimate, undistorted
+    assert np.abs(raw - project(K, D, X)[0]).max() > 0.03  # near the middle: a small bend
+    np.testing.assert_allclose(
+        lensed.controller_pixels(lensed.corners_now(q)), project(K, D, X)[0], atol=1e-8
+    )
 
 
 @pytest.mark.parametrize("option", ["ml_points=qe", "ml_d34=given"])

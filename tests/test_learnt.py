@@ -16,9 +16,9 @@ K_TRUE = np.array([[612.1, 0.0, 321.3], [0.0, 607.4, 238.9], [0.0, 0.0, 1.0]])
 
 def test_the_true_nu_put_in_the_bundles_model_is_the_world():
     """ν = true_nuisances: kind bundle's model (its K, its corners at the encoders' reading)
-    is the true camera and the true arm — the signs of δK and δq are the model's. With a lab
-    that does not undistort, the controller's pixels are the true lens's, which the model's
-    k1, k2 then state exactly."""
+    is the true camera and the true arm — the signs of δK and δq are the model's — and its raw
+    pixels are the true lens's exactly: for a lab that does not undistort (lens estimate 0) and
+    for one whose lens estimate is off in k1 and k2 (the model is of raw pixels)."""
     from clhbvs.arm_model import PandaKinematics
     from clhbvs.camera import distort, project
     from clhbvs.estimators.bundle import NUISANCES, BundleState
@@ -29,27 +29,28 @@ def test_the_true_nu_put_in_the_bundles_model_is_the_world():
     D = np.c_[R, -R @ np.array([1.9, 0.05, 0.45])]
     # joint 1's offset is no nuisance (a turn of D about {B}'s z: nuisance.py), so 0 here
     offsets = np.array([0.0, -2e-4, 1e-4, 2.5e-4, -1e-4, 3e-4, -2e-4])
-    lens = [-0.1, 0.08, 0.0, 0.0, 0.0]
-    record = {
-        "blocks": json.dumps(list(NUISANCES)),
-        "K_true": json.dumps(K_TRUE.tolist()),
-        "dist_true": json.dumps(lens),
-        "dist_hat": json.dumps([0.0] * 5),
-        "joint_offsets_true": json.dumps(offsets.tolist()),
-    }
-    nu = true_nuisances(record, K_HAT)
-    assert np.isnan(nu[12:]).all() and not np.isnan(nu[:12]).any()
-    state = BundleState(K_HAT, D, T, P)
-    state.nu = np.nan_to_num(nu)
-    np.testing.assert_allclose(state.K, K_TRUE, atol=1e-12)
-    q_true = np.array([0.1, -0.3, 0.05, -2.2, 0.1, 2.0, 0.8])
-    q_read = q_true + offsets  # the encoders' reading (robot.JointReading)
-    p_e, R_tag = PandaKinematics(T).batch(q_true[None])[:2]
-    X = state.corners_now(q_read)
-    np.testing.assert_allclose(X, p_e[0] + P @ R_tag[0].T, atol=1e-12)
-    assert np.abs(state.corners_now(q_true) - X).max() > 1e-5  # the offsets matter
-    raw = distort(K_TRUE, lens, project(K_TRUE, D, X)[0])
-    np.testing.assert_allclose(state.project(X), raw, atol=1e-9)
+    lens = [-0.1, 0.08, 0.0005, -0.0005, 0.0]
+    for lens_hat in ([0.0] * 5, [-0.105, 0.076, 0.0005, -0.0005, 0.0]):
+        record = {
+            "blocks": json.dumps(list(NUISANCES)),
+            "K_true": json.dumps(K_TRUE.tolist()),
+            "dist_true": json.dumps(lens if any(lens_hat) else lens[:2] + [0.0] * 3),
+            "dist_hat": json.dumps(lens_hat),
+            "joint_offsets_true": json.dumps(offsets.tolist()),
+        }
+        nu = true_nuisances(record, K_HAT)
+        assert np.isnan(nu[12:]).all() and not np.isnan(nu[:12]).any()
+        state = BundleState(K_HAT, D, T, P, lens_hat)
+        state.nu = np.nan_to_num(nu)
+        np.testing.assert_allclose(state.K, K_TRUE, atol=1e-12)
+        q_true = np.array([0.1, -0.3, 0.05, -2.2, 0.1, 2.0, 0.8])
+        q_read = q_true + offsets  # the encoders' reading (robot.JointReading)
+        p_e, R_tag = PandaKinematics(T).batch(q_true[None])[:2]
+        X = state.corners_now(q_read)
+        np.testing.assert_allclose(X, p_e[0] + P @ R_tag[0].T, atol=1e-12)
+        assert np.abs(state.corners_now(q_true) - X).max() > 1e-5  # the offsets matter
+        raw = distort(K_TRUE, json.loads(record["dist_true"]), project(K_TRUE, D, X)[0])
+        np.testing.assert_allclose(state.project(X), raw, atol=1e-9)
     assert sum(len(v) for v in LABELS.values()) == 12
 
 

@@ -69,10 +69,53 @@ def test_the_batched_frames_are_the_per_configuration_kinematics(rng):
         np.testing.assert_allclose(fr.velocities[k], J @ qd[k], rtol=0, atol=1e-13)
 
 
-def _cv_pixels(K, D, P, k1=0.0, k2=0.0):
+def _cv_pixels(K, D, P, k1=0.0, k2=0.0, lens=(0.0,) * 5):
     rvec = cv2.Rodrigues(D[:, :3])[0]
-    dist = np.array([k1, k2, 0.0, 0.0, 0.0])
+    dist = np.array(lens, float) + [k1, k2, 0.0, 0.0, 0.0]
     return cv2.projectPoints(P.reshape(-1, 1, 3), rvec, D[:, 3], K, dist)[0].reshape(-1, 2)
+
+
+LENS = (-0.10, 0.08, 0.0005, -0.0005, 0.02)  # lab.yaml's lens, with a k3
+
+
+def test_with_a_lens_the_columns_are_the_derivatives_of_opencvs_raw_pixels(rng):
+    """The raw-pixel Jacobian (pixel_jacobian with a lens) against central differences of
+    cv2.projectPoints with that lens: the pose (a turn exp([w]×) R and a shift), f_x, f_y, c_x,
+    c_y, k1, k2, and the clock (the corners moved along their velocity: the columns that go
+    through ∂p/∂X_c) — each to 1e-7 of the column's size; without a lens it is the pinhole's."""
+    from clhbvs.frames import rotvec_to_matrix
+
+    D = _camera()
+    fr = _frames(rng, 5)[1]
+    P = fr.corners.reshape(-1, 3)
+    J = pixel_jacobian(K, D, fr, ("intrinsics", "distortion", "clock"), LENS).reshape(-1, 2, 13)
+    cv = lambda K_, D_, P_=P, **k: _cv_pixels(K_, D_, P_, lens=LENS, **k)  # noqa: E731
+    expected, h = {}, 1e-7
+    for i in range(6):
+        step = np.zeros(6)
+        step[i] = h
+        moved = []
+        for sgn in (1.0, -1.0):
+            R = rotvec_to_matrix(sgn * step[:3]) @ D[:, :3]
+            moved.append(cv(K, np.c_[R, D[:, 3] + sgn * step[3:]]))
+        expected[i] = (moved[0] - moved[1]) / (2 * h)
+    for j, (r, c) in enumerate([(0, 0), (1, 1), (0, 2), (1, 2)]):
+        Kp, Km = K.copy(), K.copy()
+        Kp[r, c] += 1e-4
+        Km[r, c] -= 1e-4
+        expected[6 + j] = (cv(Kp, D) - cv(Km, D)) / 2e-4
+    expected[10] = (cv(K, D, k1=1e-4) - cv(K, D, k1=-1e-4)) / 2e-4  # p is linear in k1, k2
+    expected[11] = (cv(K, D, k2=1e-4) - cv(K, D, k2=-1e-4)) / 2e-4
+    V = fr.velocities.reshape(-1, 3)
+    expected[12] = (cv(K, D, P + 1e-6 * V) - cv(K, D, P - 1e-6 * V)) / 2e-6
+    for col, want in expected.items():
+        scale = np.abs(want).max()
+        np.testing.assert_allclose(J[..., col], want, atol=1e-7 * scale, err_msg=f"column {col}")
+    pinhole = pixel_jacobian(K, D, fr, ("intrinsics",))[:, 6].reshape(-1, 2)
+    assert np.abs(J[..., 6] - pinhole).max() > 1e-3  # ∂p/∂f_x = x_d, not x_n
+    np.testing.assert_array_equal(
+        pixel_jacobian(K, D, fr, ("clock",), (0.0,) * 5), pixel_jacobian(K, D, fr, ("clock",))
+    )
 
 
 def test_the_nuisance_columns_are_the_derivatives_of_an_independent_projection(rng):

@@ -150,6 +150,8 @@ class Tick:
     q_image: np.ndarray | None = None  # (7,) the joint reading at the image's timestamp
     T_hand_tag: np.ndarray | None = None  # (4, 4) the tag's mount on the hand (nominal)
     height: int = 480  # the image's rows
+    pixels_raw: np.ndarray | None = None  # (4, 2) as the camera gave them (None: ``pixels``)
+    dist: tuple[float, ...] = (0.0,) * 5  # the lens estimate ``pixels`` were undistorted with
 
 
 class DataItem(Protocol):

@@ -5,8 +5,10 @@ a turn) and its size, the positions of the origins of joints 2–7 (the arm as b
 servoing.
 
 φ = (w, t, ν): the pose D = [R t] (δR = exp([w]×) R) and the 40 nuisances ν of nuisance.py,
-whose model and Jacobian it uses: a corner seen at p = π_k(K̂ + δK, D, X(q + δq; links,
-mount, size) + V (δt + β t + ρ r)), r its row from the image's middle. Gaussian priors on ν
+whose model and Jacobian it uses: a corner's raw pixel p = π_d(K̂ + δK, D, X(q + δq; links,
+mount, size) + V (δt + β t + ρ r)), r its row from the image's middle, π_d the pinhole with the
+lab's lens estimate, k1 and k2 moved by ν's (the lens is centred at the true c, which pixels
+undistorted about ĉ do not show: nuisance.py). Gaussian priors on ν
 (the lab's stated spreads, the ``bundle_prior_*`` options) make it a maximum a posteriori
 estimate, and the nuisance bound's Bayesian form its limit.
 
@@ -34,6 +36,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from clhbvs.arm_model import PandaKinematics
+from clhbvs.camera import undistort
 from clhbvs.estimators.base import QeRegressor, TagCorners, Tick
 from clhbvs.estimators.ml import MLOptions, RigidML
 from clhbvs.frames import rotvec_to_matrix
@@ -43,6 +46,7 @@ from clhbvs.nuisance import (
     Frames,
     block_slices,
     frames_of,
+    lens,
     pixel_jacobian,
     sensor_rows,
 )
@@ -60,8 +64,9 @@ GN_ITERATIONS = 5  # the start's Gauss–Newton (from kind ml's pose, ν = 0)
 @dataclass(frozen=True, slots=True)
 class JointFrame:
     """The joint reading at the image (7,), the measured q̇ (7,), the nominal tag (its mount
-    on the hand (4, 4) and its points (4, 3)), the tick's time and the corners' sensor rows
-    (4,) from the middle, −½ … ½ (for the clock's drift and a rolling shutter)."""
+    on the hand (4, 4) and its points (4, 3)), the tick's time, the corners' sensor rows (4,)
+    from the middle, −½ … ½ (for the clock's drift and a rolling shutter), their raw pixels
+    (4, 2) and the lab's lens estimate they are modelled with (Brown–Conrady, 5)."""
 
     q: np.ndarray
     qd: np.ndarray
@@ -69,13 +74,16 @@ class JointFrame:
     P_tag: np.ndarray
     t: float = 0.0
     rows: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    raw: np.ndarray = field(default_factory=lambda: np.zeros((4, 2)))
+    dist: tuple[float, ...] = (0.0,) * 5
 
     @classmethod
     def provide(cls, tick: Tick) -> JointFrame:
         assert tick.q_image is not None and tick.T_hand_tag is not None
         q, qd = np.asarray(tick.q_image, float), np.asarray(tick.qd, float)
-        rows = sensor_rows(tick.pixels[:, 1], tick.height)
-        return cls(q, qd, tick.T_hand_tag, tick.P_tag, tick.t, rows)
+        raw = tick.pixels if tick.pixels_raw is None else np.asarray(tick.pixels_raw, float)
+        rows = sensor_rows(raw[:, 1], tick.height)
+        return cls(q, qd, tick.T_hand_tag, tick.P_tag, tick.t, rows, raw, tick.dist)
 
 
 PosFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -162,8 +170,11 @@ class BundleOptions(MLOptions):
 class BundleState:
     """φ = (R, t, ν) and the model of one or many frames at it (module docstring)."""
 
-    def __init__(self, K: np.ndarray, D: np.ndarray, T_hand_tag: np.ndarray, P_tag: np.ndarray):
+    def __init__(
+        self, K: np.ndarray, D: np.ndarray, T_hand_tag: np.ndarray, P_tag: np.ndarray, dist=None
+    ):
         self.K0, self.R, self.t = np.asarray(K, float), D[:, :3].copy(), D[:, 3].copy()
+        self.dist0 = tuple(float(v) for v in (dist or (0.0,) * 5))  # the lab's lens estimate
         self.nu = np.zeros(N_NU)
         self.T0, self.side = np.asarray(T_hand_tag, float), float(np.linalg.norm(P_tag[1]))
         self.unit = np.asarray(P_tag, float) / self.side  # corners of the unit plate
@@ -206,15 +217,27 @@ class BundleState:
         dt = self.nu[12] + self.nu[20] * t[:, None] + self.nu[21] * rows  # (n, 4) time offsets
         return fr.corners + fr.velocities * dt[..., None]
 
+    @property
+    def dist(self) -> tuple[float, ...]:
+        """The lens as learnt: the lab's estimate with k1, k2 moved by ν's."""
+        k1, k2, p1, p2, k3 = self.dist0
+        return (k1 + float(self.nu[4]), k2 + float(self.nu[5]), p1, p2, k3)
+
     def project(self, X: np.ndarray) -> np.ndarray:
-        """Pixels (..., 2) of points X (..., 3) in {B} through K̂ + δK, k1, k2 and D."""
-        K, k1, k2 = self.K, self.nu[4], self.nu[5]
+        """Raw pixels (..., 2) of points X (..., 3) in {B} through D, K̂ + δK and the lens."""
         Xc = X @ self.R.T + self.t
         x, y = Xc[..., 0] / Xc[..., 2], Xc[..., 1] / Xc[..., 2]
-        f = 1.0 + k1 * (x**2 + y**2) + k2 * (x**2 + y**2) ** 2
-        return np.stack(
-            [K[0, 0] * x * f + K[0, 1] * y * f + K[0, 2], K[1, 1] * y * f + K[1, 2]], -1
-        )
+        shape = x.shape
+        xd, yd, _ = lens(x.reshape(-1), y.reshape(-1), self.dist)
+        K = self.K
+        u = K[0, 0] * xd + K[0, 1] * yd + K[0, 2]
+        return np.stack([u, K[1, 1] * yd + K[1, 2]], -1).reshape(*shape, 2)
+
+    def controller_pixels(self, X: np.ndarray) -> np.ndarray:
+        """The pixels (N, 2) the controller would measure of points X (N, 3): the raw ones
+        undistorted with the lab's K̂ and lens estimate, as the lab does."""
+        raw = self.project(X)
+        return undistort(self.K0, self.dist0, raw) if any(self.dist0) else raw
 
     def corners_seen(self, q, qd, t: float, rows) -> np.ndarray:
         """(4, 3) the corners in {B} where an image saw them: the joint reading q and q̇ (7,)
@@ -235,7 +258,7 @@ class BundleState:
         fr = self._frames(q, qd)
         X = self._seen(fr, t, rows)
         frames = replace(fr, corners=X, times=t, rows=rows)
-        return self.project(X), pixel_jacobian(self.K, self.D, frames, NUISANCES)
+        return self.project(X), pixel_jacobian(self.K, self.D, frames, NUISANCES, self.dist)
 
     def apply(self, delta: np.ndarray) -> None:
         self.R = rotvec_to_matrix(delta[:3]) @ self.R
@@ -277,20 +300,20 @@ class Bundle(RigidML):
         c, j = data[TagCorners], data[JointFrame]
         if self.state is None:
             self._frames.append(j)
-            self._pixels.append(c.pixels)
+            self._pixels.append(j.raw)
             if t >= self.start_s - 1e-9 and self.fit.D is not None:
-                self._start(t, c.K, j.T_hand_tag, j.P_tag)
+                self._start(t, c.K, j.T_hand_tag, j.P_tag, j.dist)
         else:
-            self._update(c.pixels, j)
+            self._update(j.raw, j)
         if self.state is not None:
             self.d34 = float(self.state.t[2])
             return super(RigidML, self).step(t, data)
         return super().step(t, data)
 
-    def _start(self, t: float, K, T_hand_tag, P_tag) -> None:
-        """Gauss–Newton over the stored frames from kind ml's pose, ν = 0; then H."""
+    def _start(self, t: float, K, T_hand_tag, P_tag, dist) -> None:
+        """Gauss–Newton over the stored frames' raw pixels from kind ml's pose, ν = 0; then H."""
         assert self.fit.D is not None
-        s = BundleState(K, self.fit.D, T_hand_tag, P_tag)
+        s = BundleState(K, self.fit.D, T_hand_tag, P_tag, dist)
         pixels = np.array(self._pixels)
         q, qd = np.array([f.q for f in self._frames]), np.array([f.qd for f in self._frames])
         times, rows = (
@@ -315,7 +338,7 @@ class Bundle(RigidML):
         self.events.append((t, "bundle_started", why))
 
     def _update(self, pixels, j: JointFrame) -> None:
-        """One recursive least-squares step of this frame (information form)."""
+        """One recursive least-squares step of this frame's raw pixels (information form)."""
         assert self.state is not None and self.H is not None
         pix, J = self.state.model(j.q[None], j.qd[None], np.array([j.t]), j.rows[None])
         r = (pixels - pix[0]).reshape(-1)

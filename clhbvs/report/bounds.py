@@ -96,7 +96,7 @@ def nuisance_table(run_dir: str, sigma_px: float = 0.2) -> list[str]:
             if prior is None and "links" in nu:  # not all identifiable without their prior
                 cells.append("—")
                 continue
-            th, d34 = theta_d34_bound(pose_bound(b.K, D, frames, sigma_px, nu, prior), D)
+            th, d34 = theta_d34_bound(pose_bound(b.K, D, frames, sigma_px, nu, prior, b.dist), D)
             cells.append(f"{100 * th:7.4f} % {1e3 * d34:6.3f} mm")
         lines.append(f"  {', '.join(nu) or 'nothing':56s} {cells[0]:>22s}   {cells[1]:>22s}")
     return lines
