@@ -19,6 +19,7 @@ from pydantic import Field, model_validator
 from clhbvs.camera import undistort
 from clhbvs.options import NonNegFloat, Options, StrictBool
 from clhbvs.rundir import file_digest
+from clhbvs.streams import stream
 from clhbvs.trajectory import TagTrajectory
 
 
@@ -100,6 +101,23 @@ class Intrinsics:
 
     K: np.ndarray  # (3, 3)
     dist: tuple[float, ...]
+
+    @classmethod
+    def drawn(cls, cal: CalibrationConfig, K, dist) -> Intrinsics:
+        """The lab's intrinsic calibration, simulated as the camera's K and lens ``dist`` off
+        by ``cal``'s errors, with seeded signs and direction."""
+        K = np.array(K, float)
+        rng = stream("intrinsics_error", cal.seed)
+        s_fx, s_fy = rng.choice([-1.0, 1.0], 2)
+        phi = rng.uniform(0.0, 2.0 * np.pi)
+        K_hat = K.copy()
+        K_hat[0, 0] *= 1.0 + s_fx * cal.focal_error_rel
+        K_hat[1, 1] *= 1.0 + s_fy * cal.focal_error_rel
+        K_hat[0, 2] += cal.principal_point_error_px * np.cos(phi)
+        K_hat[1, 2] += cal.principal_point_error_px * np.sin(phi)
+        signs = rng.choice([-1.0, 1.0], 5)
+        est = [d * (1.0 + s * cal.distortion_error_rel) for d, s in zip(dist, signs)]
+        return cls(K_hat, tuple(est))
 
     @property
     def undistorts(self) -> bool:

@@ -113,8 +113,8 @@ def bound_inputs(
     its ``learnt`` record where it has one."""
     if "K" not in setup:
         return None
+    from clhbvs.lab import Intrinsics
     from clhbvs.robot import tag_mount
-    from clhbvs.setup import lab_intrinsics
 
     K = np.array(json.loads(setup["K"]), float)
     cal, tag = cfg.calibration, cfg.robot.tag
@@ -137,7 +137,7 @@ def bound_inputs(
     nuisances = NUISANCES + ("drift",) * (cam.clock_drift_ppm != 0.0)
     nuisances += ("readout",) * (cam.readout_s > 0.0)
     nuisances += ("links",) * (cfg.robot.link_error_std_m > 0.0)
-    dist = lab_intrinsics(cfg).dist
+    dist = Intrinsics.drawn(cal, cfg.camera.K, cfg.camera.distortion).dist
     return BoundInputs(
         K, data_model(cfg.estimator), T_hand_tag, P_tag, prior, nuisances, cam.height_px,
         learnt, dist,

@@ -70,20 +70,8 @@ def _tag_as_mounted(cfg: ExperimentConfig) -> tuple[float, np.ndarray, np.ndarra
 
 
 def lab_intrinsics(cfg: ExperimentConfig) -> Intrinsics:
-    """(K̂, distortion estimate): the lab's intrinsic calibration, simulated as camera.K and
-    camera.distortion off by the configured errors, with seeded signs and direction."""
-    cal, K = cfg.calibration, np.array(cfg.camera.K, float)
-    rng = stream("intrinsics_error", cal.seed)
-    s_fx, s_fy = rng.choice([-1.0, 1.0], 2)
-    phi = rng.uniform(0.0, 2.0 * np.pi)
-    K_hat = K.copy()
-    K_hat[0, 0] *= 1.0 + s_fx * cal.focal_error_rel
-    K_hat[1, 1] *= 1.0 + s_fy * cal.focal_error_rel
-    K_hat[0, 2] += cal.principal_point_error_px * np.cos(phi)
-    K_hat[1, 2] += cal.principal_point_error_px * np.sin(phi)
-    signs = rng.choice([-1.0, 1.0], 5)
-    dist = [d * (1.0 + s * cal.distortion_error_rel) for d, s in zip(cfg.camera.distortion, signs)]
-    return Intrinsics(K_hat, tuple(dist))
+    """(K̂, distortion estimate): the lab's intrinsic calibration (lab.Intrinsics.drawn)."""
+    return Intrinsics.drawn(cfg.calibration, cfg.camera.K, cfg.camera.distortion)
 
 
 def perturbed_extrinsics(D_true: np.ndarray, rot_deg: float, trans_m: float, seed: int):
