@@ -437,3 +437,32 @@ def test_the_summary_reports_the_efficiency_over_runs(tmp_path):
     assert (
         f"| (all) | all | {rms:.3g} [{lo:.3g}, {hi:.3g}] | — |" in (tmp_path / "s.md").read_text()
     )
+
+
+def test_a_damaged_job_log_leaves_its_curve_out_not_the_sweep(tmp_path, capsys):
+    """25.21: one completed job's log damaged (cut short: RecordLengthLimitExceeded; or a byte
+    flipped inside a chunk) crashed the aggregate. Its curve is now left out with a warning
+    naming the log; the intact job's curve is its log's."""
+    from conftest import ROOT
+
+    from clhbvs.report.sweep_report import error_curves
+
+    good = (ROOT / "tests/data/run-ae52dcc/log.mcap").read_bytes()
+    flipped = bytearray(good)
+    at = 8  # after the magic, records: opcode (1 byte), length (u64), content
+    while good[at] != 0x06:  # to the first chunk
+        at += 9 + int.from_bytes(good[at + 1 : at + 9], "little")
+    flipped[at + 1000] ^= 0xFF  # inside the chunk's compressed records
+    for name, data in (
+        ("good", good),
+        ("flipped", bytes(flipped)),
+        ("cut", good[: len(good) // 2]),
+    ):
+        (tmp_path / "jobs" / name).mkdir(parents=True)
+        (tmp_path / "jobs" / name / "log.mcap").write_bytes(data)
+    rows = [{"job_id": n, "status": "completed"} for n in ("good", "flipped", "cut")]
+    t, curves = error_curves(tmp_path, rows)
+    assert curves[0] is not None and len(curves[0]) == len(t) > 0
+    assert curves[1] is None and curves[2] is None
+    err = capsys.readouterr().err
+    assert "jobs/flipped/log.mcap is damaged" in err and "jobs/cut/log.mcap is damaged" in err

@@ -451,6 +451,29 @@ def test_bad_sweep_files_are_refused(tmp_path, change, message):
         load_sweep(p)
 
 
+def test_a_sweep_without_a_name_or_in_another_sweeps_directory_is_refused(tmp_path, monkeypatch):
+    """25.21: a sweep file named `...yaml` without `name:` wrote into runs/ itself (its stem,
+    `..`, under runs/sweeps/); `--out` an existing sweep's directory overwrote its sweep.json.
+    Both exit 2 naming the problem, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    spec = {"base": str(PAPER), "set": ["duration_s=0.5"], "grid": {"seed": [0]}}
+    p = tmp_path / "...yaml"
+    p.write_text(yaml.safe_dump(spec))
+    res = runner.invoke(app, ["sweep", str(p), "--no-plots"])
+    assert res.exit_code == 2 and "give the sweep a name:" in res.output, res.output
+    assert "'..'" in res.output and not (tmp_path / "runs").exists()
+    other = tmp_path / "o"
+    other.mkdir()
+    held = {"sweep_file": "a.yaml", "spec": {"name": "a"}, "jobs": []}
+    (other / "sweep.json").write_text(json.dumps(held))
+    b = tmp_path / "b.yaml"
+    b.write_text(yaml.safe_dump({**spec, "name": "b"}))
+    res = runner.invoke(app, ["sweep", str(b), "--out", str(other), "--no-plots"])
+    assert res.exit_code == 2 and "holds the sweep 'a'" in res.output, res.output
+    assert json.loads((other / "sweep.json").read_text()) == held
+    assert sorted(x.name for x in other.iterdir()) == ["sweep.json"]
+
+
 def test_sweep_prints_its_job_count_and_caps_workers(tmp_path):
     """16.6: the job count comes first; more workers than jobs start no idle processes."""
     spec = {

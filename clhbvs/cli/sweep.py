@@ -42,7 +42,7 @@ def sweep(
         spec, jobs = load_sweep(sweep_file, None if yes else CONFIRM_JOBS)
     except ConfigError as exc:
         fail(str(exc))
-    out = out or Path("runs") / "sweeps" / (spec.name or sweep_file.stem)
+    out = _sweep_dir(spec.name or sweep_file.stem, sweep_file, out)
     n_todo = sum(not job_done(out / JOBS_DIR / j.id) for j in jobs)
     stale = stale_job_dirs(out, jobs)
     if stale:
@@ -74,6 +74,33 @@ def sweep(
     aggregate(out, plots=not no_plots)
     typer.echo((out / "summary.md").read_text(encoding="utf-8"))
     typer.echo(str(out))
+
+
+def _sweep_dir(name: str, sweep_file: Path, out: Path | None) -> Path:
+    """The sweep's directory: ``out``, or runs/sweeps/<name> (exit 2 when the file has no
+    ``name:`` and its file name is none); one that holds another sweep is refused (exit 2)."""
+    import json
+
+    from clhbvs.sweep.spec import is_sweep_name
+
+    if out is None:
+        if not is_sweep_name(name):
+            fail(
+                f"{sweep_file}: no name: and its file name {name!r} is not one (letters, digits, "
+                "_ . -): give the sweep a name:"
+            )
+        out = Path("runs") / "sweeps" / name
+    try:
+        held = json.loads((out / "sweep.json").read_text(encoding="utf-8"))
+        other = held["spec"].get("name") or Path(held["sweep_file"]).stem
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return out  # no sweep there yet (or a damaged record: the run rewrites it)
+    if other != name:
+        fail(
+            f"--out {out} holds the sweep {other!r} (its sweep.json, from {held['sweep_file']}); "
+            f"a sweep directory is one sweep's: give {name!r} another --out"
+        )
+    return out
 
 
 def _reporter(n_todo: int):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -238,7 +239,18 @@ def error_curves(out: Path, rows: list[dict], every: int = 15):
         if r["status"] != "completed" or not log_path.is_file():
             curves.append(None)
             continue
-        log = read_log(log_path, {topics.TICK: ["t", "theta_hat"], topics.GROUND_TRUTH: ["theta"]})
+        try:
+            log = read_log(
+                log_path, {topics.TICK: ["t", "theta_hat"], topics.GROUND_TRUTH: ["theta"]}
+            )
+        except Exception as exc:  # a damaged log (any decoding error): that job's curve only
+            print(
+                f"warning: {log_path} is damaged ({type(exc).__name__}: {exc}); its curve is "
+                f"left out of the figures (clhbvs salvage {log_path.parent} repairs it)",
+                file=sys.stderr,
+            )
+            curves.append(None)
+            continue
         th_hat, th = log[topics.TICK]["theta_hat"], log[topics.GROUND_TRUTH]["theta"]
         rel = np.linalg.norm(th_hat - th, axis=1) / np.linalg.norm(th, axis=1)
         t = log[topics.TICK]["t"][::every]

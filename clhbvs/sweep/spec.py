@@ -154,6 +154,12 @@ def _overrides(v: Any, where: str) -> list[str]:
     return v
 
 
+def is_sweep_name(name: str) -> bool:
+    """A name a sweep directory can take under runs/sweeps/: letters, digits, _ . - (not . or
+    ..)."""
+    return bool(re.fullmatch(r"[A-Za-z0-9_.-]+", name)) and name not in (".", "..")
+
+
 def _named_overrides(v: Any, name: str, what: str) -> dict[str, list[str]] | None:
     """``cases`` / ``effects``: None, or a non-empty mapping of names to override lists."""
     if v is None:
@@ -186,7 +192,7 @@ class SweepSpec(BaseModel):
     @classmethod
     def _name(cls, name: Any) -> str:
         name = "" if name is None else str(name)
-        if (name and not re.fullmatch(r"[A-Za-z0-9_.-]+", name)) or name in (".", ".."):
+        if name and not is_sweep_name(name):
             raise ValueError(f"name: {name!r} must be letters, digits, _ . - (not . or ..)")
         return name
 
