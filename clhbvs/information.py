@@ -103,8 +103,22 @@ def theta_covariance_bound(F: np.ndarray, D: np.ndarray, data: DataModel) -> np.
     return G @ inverse_or_inf(F) @ G.T
 
 
+def singular(F: np.ndarray) -> bool:
+    """Whether the information F (symmetric) is rank-deficient: too few frames. Scaled to unit
+    diagonal first (its parameters' units differ by orders: pixels, radians, ppm), then numpy's
+    rank tolerance (the largest eigenvalue × size × ε). Not inv's LinAlgError, which sees only an
+    exact zero pivot and so depends on the CPU's rounding."""
+    diag = np.diag(F)
+    if not (diag > 0.0).all() or not np.isfinite(diag).all():  # (a Schur complement's: ≤ 0)
+        return True
+    d = np.sqrt(diag)
+    return bool(np.linalg.matrix_rank(F / np.outer(d, d), hermitian=True) < len(F))
+
+
 def inverse_or_inf(F: np.ndarray) -> np.ndarray:
     """F⁻¹, or every entry ∞ where F is singular (too few frames: no finite bound)."""
+    if singular(F):
+        return np.full(F.shape, np.inf)
     try:
         return np.linalg.inv(F)
     except np.linalg.LinAlgError:

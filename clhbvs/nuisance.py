@@ -250,11 +250,11 @@ def pose_bound(
     it without a prior. ``dist``: of the raw pixels of this lens (pixel_jacobian)."""
     F, _ = information(K, D, frames, sigma_px, nuisances, prior_std, dist)
     S = F[:6, :6]
-    if len(F) > 6:
-        try:
-            S = S - F[:6, 6:] @ np.linalg.solve(F[6:, 6:], F[6:, :6])
-        except np.linalg.LinAlgError:  # a nuisance without data or prior: no finite bound
-            return np.full((6, 6), np.inf)
+    if len(F) > 6:  # F_νν's null directions (no data, no prior) move no pixel, so no pose: pinv
+        d = np.sqrt(np.diag(F[6:, 6:]))
+        d[d == 0.0] = 1.0
+        scale = np.outer(d, d)  # to unit diagonal: the nuisances' units differ by orders
+        S = S - F[:6, 6:] @ (np.linalg.pinv(F[6:, 6:] / scale, hermitian=True) / scale) @ F[6:, :6]
     return inverse_or_inf(S)
 
 
@@ -300,7 +300,10 @@ def nuisance_std(
 
 
 def theta_d34_bound(C_pose: np.ndarray, D: np.ndarray) -> tuple[float, float]:
-    """(√tr Cov(θ)/‖θ‖, std of d34 (m)) from the pose's bound (d34 = t_z, estimated)."""
+    """(√tr Cov(θ)/‖θ‖, std of d34 (m)) from the pose's bound (d34 = t_z, estimated); ∞ for
+    an infinite bound."""
+    if not np.isfinite(C_pose).all():
+        return np.inf, np.inf
     G = theta_jacobian_rigid(D)
     C = G @ C_pose @ G.T
     theta = np.asarray(D, float).reshape(-1)[:11]

@@ -194,3 +194,23 @@ def test_efficiency_is_the_rms_over_runs(rng):
     assert rms_over_runs(list(biased))[1] > 1.5
     assert rms_over_runs([1.0]) is None and rms_over_runs([None, 2.0]) is None
     assert rms_over_runs(list(ratios)) == (rms, lo, hi)  # seeded: the same report each time
+
+
+def test_singular_information_is_told_by_rank_not_by_a_zero_pivot(rng):
+    """A bound of too few frames is ∞ on every CPU: inv raises LinAlgError only for an exact
+    zero pivot, which rounding rarely leaves (a 2-tick run gave a bound of 4e5 on one machine
+    and ∞ on another). Rank-deficient informations whose parameters differ in units by 1e6 are
+    singular; an ill-conditioned full-rank one (cond 1e11 by its units alone) is not."""
+    from clhbvs.information import inverse_or_inf, singular
+
+    J = rng.normal(size=(40, 5)) * [1.0, 1e3, 1e-3, 1.0, 1.0]
+    J[:, 4] = J[:, 0] + 1e-3 * J[:, 1]  # a combination no data tell apart
+    F = J.T @ J
+    assert singular(F) and np.isinf(inverse_or_inf(F)).all()
+    scale = np.array([1.0, 1e3, 1e-3, 1.0, 1.0])
+    full = rng.normal(size=(40, 5)) * scale
+    F = full.T @ full
+    assert np.linalg.cond(F) > 1e11 and not singular(F)
+    C = inverse_or_inf(F) * np.outer(scale, scale)  # in unit-free coordinates
+    np.testing.assert_allclose(C, np.linalg.inv(F / np.outer(scale, scale)), rtol=1e-9)
+    assert singular(np.diag([1.0, 0.0, 2.0])) and singular(np.diag([1.0, -1e-20, 2.0]))
