@@ -17,5 +17,5 @@ estimator:
   kind: ml                 # (34) with ξ = Ψ_e(θ̂ − θ_ml): the ML pose from every corner so far
   ml_points: tag           # the four corners' pixels (qe: Q_e's only, as (9))
   ml_d34: estimate         # the rigid model fixes the scale: d34 need not be known
-  ml_every_ticks: 3        # one Levenberg–Marquardt step on all data every 3 ticks (10 Hz)
+  ml_every_ticks: 3        # a step on all data every 3 ticks (10 Hz; estimators/ml.py)
   d34: reference           # the prior, until the ML pose replaces it (at 0.5 s)

@@ -214,3 +214,51 @@ def test_singular_information_is_told_by_rank_not_by_a_zero_pivot(rng):
     C = inverse_or_inf(F) * np.outer(scale, scale)  # in unit-free coordinates
     np.testing.assert_allclose(C, np.linalg.inv(F / np.outer(scale, scale)), rtol=1e-9)
     assert singular(np.diag([1.0, 0.0, 2.0])) and singular(np.diag([1.0, -1e-20, 2.0]))
+
+
+@pytest.mark.parametrize("d34", [None, D34])
+def test_the_pose_fit_keeps_the_batch_optimum_in_few_passes(rng, d34):
+    """Kind ml's fit, fed a frame at a time as in a run (a step every 3 frames, 6 000 frames of
+    the four corners at 1 px, started from a pose 2 % off): its estimate is the batch optimum
+    (Levenberg–Marquardt to convergence on the same points) to within 0.003 of the Cramér–Rao
+    bound, every 300 frames; and it read all points again only as often as the estimate moved
+    its std: passes whose count grows with the log of the data (the last doubling adds a few),
+    not one a step (2 000)."""
+    fit = PoseFit(K, d34)
+    frames = [(pix + rng.normal(0, 1.0, pix.shape), P) for pix, P in _tag_frames(rng, 6000)]
+    m = 5 if d34 is not None else 6
+    worst, half = 0.0, 0
+    for k, (pix, P) in enumerate(frames, 1):
+        fit.add(pix, P)
+        if k == 15:
+            fit.start(rigid_D(np.array([0.02, -0.01, 0.01, 0.03, -0.02, 0.01])))
+            fit.iterate(10)
+        elif k > 15 and k % 3 == 0:
+            fit.iterate(1)
+        if k > 15 and k % 300 == 0:
+            batch = PoseFit(K, d34)
+            for f in frames[:k]:
+                batch.add(*f)
+            batch.start(fit.D)
+            batch.iterate(20)
+            allP = np.concatenate([f[1] for f in frames[:k]])
+            bound = theta_crlb_rel(K, D, allP, 1.0, DataModel("qe", "all", "rigid", m == 5))
+            gap = np.linalg.norm((fit.D - batch.D).reshape(-1)[:11]) / np.linalg.norm(THETA)
+            worst = max(worst, gap / bound)
+        if k == 3000:
+            half = fit.passes
+    assert worst < 0.003, worst
+    # a pass each time the data grow by ≈ 1 + 1/m (its move of 1 std): ≈ m ln(N/15) in all,
+    # ≈ m ln 2 for the last doubling
+    assert fit.passes <= 1.5 * m * np.log(6000 / 15), fit.passes
+    assert fit.passes - half <= 1.5 * m * np.log(2) + 1, (half, fit.passes)
+
+
+def _tag_frames(rng, n):
+    from clhbvs.camera import tag_facing_camera
+
+    R0 = tag_facing_camera(D)
+    for _ in range(n):
+        X = rng.uniform([0.2, -0.3, 0.35], [0.5, 0.1, 0.65])
+        corners = X + P_TAG @ (rotvec_to_matrix(rng.normal(0, 0.15, 3)) @ R0).T
+        yield project(K, D, corners)[0], corners

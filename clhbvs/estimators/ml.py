@@ -8,10 +8,10 @@ calibrated and D = [R t] has 6. ``RigidML`` keeps (34) and Ψ_e, and replaces th
 
 with (R̂_ml, t̂_ml) the maximum-likelihood pose under white pixel noise — Levenberg–Marquardt on
 the reprojection error of every measured corner so far (a growing window: consistent, its
-error → 0 as information grows), started from the DLT solution Ψ_e⁻¹∫Φy projected onto
-SE(3) once λ_min(Ψ_e) ≥ σ (Q_e alone), or — with the four corners — from the tag's pose in the
-first half second (planar PnP: the information of the homography that (9) leaves unused). Until
-then ξ is the paper's. d34 is estimated (t̂_z) unless
+error → 0 as information grows; PoseFit keeps its cost a tick flat), started from the DLT
+solution Ψ_e⁻¹∫Φy projected onto SE(3) once λ_min(Ψ_e) ≥ σ (Q_e alone), or — with the four
+corners — from the tag's pose in the first half second (planar PnP: the information of the
+homography that (9) leaves unused). Until then ξ is the paper's. d34 is estimated (t̂_z) unless
 ``ml_d34: given``.
 
 Stability: with θ̃ = θ̂ − θ, ξ_ml = Ψ_e θ̃ − Ψ_e (θ_ml − θ), so V̇ of the paper's proof gains the
@@ -48,7 +48,9 @@ class MLOptions(CompositeOptions):
         description="d34 estimated with the pose, or given (the configured d34)",
     )
     ml_every_ticks: Annotated[int, Field(strict=True, ge=1, le=1000)] = Field(
-        3, description="one Levenberg–Marquardt step on all data every n ticks"
+        3,
+        description="a step on all data every n ticks (Gauss–Newton from the kept normal "
+        "equations; all points read again when the estimate moved its std)",
     )
 
     def data_model(self) -> DataModel:
@@ -91,7 +93,17 @@ def camera_from_tag(K: np.ndarray, pixels: np.ndarray, corners_base: np.ndarray)
 
 class PoseFit:
     """Maximum-likelihood D = [R t] from pixels p_i of known base points P_i: Levenberg–
-    Marquardt on Σ‖p_i − π(K D x̄_i)‖² (the log-likelihood under white Gaussian noise)."""
+    Marquardt on Σ‖p_i − π(K D x̄_i)‖² (the log-likelihood under white Gaussian noise), in a
+    cost that does not grow with the data: the normal equations (JᵀJ, Jᵀr, rᵀr) are kept at a
+    linearisation point D_lin, each new point adds its own, and a step is the Gauss–Newton step
+    of all data from D_lin. Only when that step moves the estimate more than ``RELINEARISE``
+    of its std from D_lin are all points read again (Levenberg–Marquardt from the estimate, then
+    a new D_lin): as the data grow the estimate moves less, so these passes thin out — a number
+    that grows as the log of the data, not a pass a step. The step differs from the batch
+    optimum by the model's curvature times the squared distance to D_lin (≤ its std): far
+    inside its bound."""
+
+    RELINEARISE = 1.0  # in the estimate's std (its move from D_lin, δᵀHδ/σ̂²)
 
     def __init__(self, K: np.ndarray, d34: float | None = None):
         self.K = np.asarray(K, float)
@@ -101,13 +113,24 @@ class PoseFit:
         self.D: np.ndarray | None = None
         self.mu = 1e-3
         self.cost = np.inf
+        self._lin: tuple | None = None  # (D_lin, K, H, g, rᵀr): the normal equations there
+        self.passes = 0  # reads of all points (Levenberg–Marquardt and relinearisation)
+
+    @property
+    def _m(self) -> int:
+        return 5 if self.d34 is not None else 6
 
     def add(self, pixels: np.ndarray, points_base: np.ndarray) -> None:
-        self._P.append(np.asarray(points_base, float))
-        self._p.append(np.asarray(pixels, float))
+        P, p = np.asarray(points_base, float), np.asarray(pixels, float)
+        self._P.append(P)
+        self._p.append(p)
+        if self._lin is not None:
+            D_lin, K, H, g, rr = self._lin
+            J, r = self._normal_terms(D_lin, P, p)
+            self._lin = (D_lin, K, H + J.T @ J, g + J.T @ r, rr + float(r @ r))
 
     def clear(self) -> None:
-        self._P, self._p, self.D, self.cost = [], [], None, np.inf
+        self._P, self._p, self.D, self.cost, self._lin = [], [], None, np.inf, None
 
     @property
     def n_points(self) -> int:
@@ -122,7 +145,7 @@ class PoseFit:
         self.D = np.array(D0, float)
         if self.d34 is not None:
             self.D[2, 3] = self.d34
-        self.cost = np.inf
+        self.cost, self._lin = np.inf, None
 
     def _residual(self, D: np.ndarray, P: np.ndarray, p: np.ndarray) -> np.ndarray:
         Xc = P @ D[:, :3].T + D[:, 3]
@@ -130,21 +153,40 @@ class PoseFit:
             return np.full(p.size, np.inf)
         return (p - (Xc @ self.K.T)[:, :2] / Xc[:, 2:3]).reshape(-1)
 
+    def _normal_terms(self, D: np.ndarray, P: np.ndarray, p: np.ndarray):
+        return jacobian_rigid(self.K, D, P).reshape(-1, 6)[:, : self._m], self._residual(D, P, p)
+
     def iterate(self, n: int = 1) -> None:
-        """n Levenberg–Marquardt steps on all data so far (no-op before ``start``)."""
+        """A step on all data so far (no-op before ``start``): the Gauss–Newton step from D_lin,
+        or — the first time, after the K changed, or when that step moved the estimate more
+        than RELINEARISE of its std — n Levenberg–Marquardt steps on every point, and D_lin
+        there."""
         if self.D is None or not self._P:
             return
+        lin = self._lin
+        if lin is not None and np.array_equal(lin[1], self.K):
+            D_lin, _, H, g, rr = lin
+            delta = np.linalg.solve(H + 1e-12 * np.diag(np.diag(H) + 1e-12), g)
+            self.D = self._step(delta, D_lin)
+            self.cost = rr - float(g @ delta)  # the linearised cost at the new D
+            if float(delta @ H @ delta) <= self.RELINEARISE**2 * self.sigma_hat**2:
+                return
+        self._levenberg_marquardt(n)
+
+    def _levenberg_marquardt(self, n: int) -> None:
+        """n Levenberg–Marquardt steps on every point, then the normal equations there."""
+        assert self.D is not None
         P, p = np.concatenate(self._P), np.concatenate(self._p)
         self._P, self._p = [P], [p]  # keep one block
+        self.passes += 1
         r = self._residual(self.D, P, p)
         cost = float(r @ r)
-        m = 5 if self.d34 is not None else 6
         for _ in range(n):
-            J = jacobian_rigid(self.K, self.D, P).reshape(-1, 6)[:, :m]
+            J = self._normal_terms(self.D, P, p)[0]
             H, g = J.T @ J, J.T @ r
             for _ in range(8):  # raise the damping until the step lowers the cost
                 delta = np.linalg.solve(H + self.mu * np.diag(np.diag(H) + 1e-12), g)
-                D = self._step(delta)
+                D = self._step(delta, self.D)
                 r_new = self._residual(D, P, p)
                 cost_new = float(r_new @ r_new)
                 if cost_new <= cost:
@@ -153,10 +195,13 @@ class PoseFit:
                     break
                 self.mu *= 10.0
         self.cost = cost
+        J = self._normal_terms(self.D, P, p)[0]
+        self._lin = (
+            (self.D.copy(), self.K.copy(), J.T @ J, J.T @ r, cost) if np.isfinite(cost) else None
+        )
 
-    def _step(self, delta: np.ndarray) -> np.ndarray:
-        assert self.D is not None
-        D = self.D.copy()
+    def _step(self, delta: np.ndarray, D0: np.ndarray) -> np.ndarray:
+        D = D0.copy()
         D[:, :3] = rotvec_to_matrix(delta[:3]) @ D[:, :3]
         D[: len(delta) - 3, 3] += delta[3:]
         return D
@@ -164,7 +209,7 @@ class PoseFit:
     @property
     def sigma_hat(self) -> float:
         """Pixel noise std per coordinate from the residuals (cost / (2N − dof))."""
-        dof = 2 * self.n_points - (5 if self.d34 is not None else 6)
+        dof = 2 * self.n_points - self._m
         return float(np.sqrt(self.cost / dof)) if dof > 0 and np.isfinite(self.cost) else np.nan
 
 
