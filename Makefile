@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: help install lock test test-fast paper beyond sweep bench screenshots lint docs clean
+.PHONY: help install lock test test-fast paper beyond sweep bench bench-growth screenshots lint docs clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -52,6 +52,9 @@ sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s, ≈ 6 min) on 2 wo
 
 bench: $(STAMP)  ## benchmarks (≈ 5 min): real-time factors, tick µs, plot time, sweep speed-up → bench.json
 	$(BIN)/python -m clhbvs.bench
+
+bench-growth: $(STAMP)  ## wall per simulated second at 100/400/800 s: kind ml, kind bundle, the paper's law (≈ 15 min) → bench-growth.json
+	$(BIN)/python -m clhbvs.bench_growth
 
 screenshots: $(STAMP)  ## the README's Rerun web-viewer screenshot (needs chromium: apt-get install chromium)
 	$(BIN)/clhbvs run configs/paper.yaml --runs-dir runs/screenshots -q | tee runs/.screenshot-last.txt
