@@ -268,6 +268,15 @@ def design_excitation(
             return float(np.log(predicted_crlb(lab, samples, data, fps)))
         return float(np.log(np.prod(predicted_nuisance_bound(lab, samples, fps, nuisance, sigma))))
 
+    own = _data_samples(
+        _trajectory(lab, lab.trajectory.excitations), data, span, t_e, cfg.duration_s
+    )
+    if not np.isfinite(objective(own)):  # a window too short for any bound: nothing to design
+        raise ConfigError(
+            f"estimator.t_e_s: {t_e:g} s leaves the design {len(own)} pose(s) at {SAMPLE_HZ:g} "
+            "Hz, too few for a finite bound of any excitation; make the learning window longer"
+        )
+
     def cost(x: np.ndarray) -> float:
         """log CRLB; 1e3 where infeasible. The robot is checked (IK over the window at 5 Hz)
         only for a candidate better than every one so far: the minimum is always checked."""

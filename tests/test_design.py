@@ -117,3 +117,15 @@ def test_design_refuses_bad_check_levels(tmp_path, levels):
         app, ["design", str(PAPER), "--out", str(out), "--check-noise", levels]
     )
     assert res.exit_code == 2 and "--check-noise" in res.output and not out.exists()
+
+
+def test_design_refuses_a_window_too_short_for_any_bound(tmp_path):
+    """25 (smaller): `design` with a tiny T_e raised "Singular matrix" (later: searched, then
+    exit 1). The config's own excitation has no finite bound there: exit 2 at once, the field
+    named, nothing written."""
+    out = tmp_path / "d.yaml"
+    args = ["design", str(PAPER), "--out", str(out), "--set", "estimator.t_e_s=0.05"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 2, res.output
+    assert "estimator.t_e_s: 0.05 s leaves the design 1 pose(s)" in res.output
+    assert "generation" not in res.output and not out.exists()

@@ -49,6 +49,7 @@ def design(
 
     from clhbvs.config_io import build_config
     from clhbvs.design import Limits, design_excitation, designed_config, kind_data
+    from clhbvs.options import ConfigError
 
     kind, levels = _checked_options(data, check_noise, span, bound)
     check_out_file(out)
@@ -65,6 +66,8 @@ def design(
     try:
         args = (kind_data(cfg, kind), lim, iterations, cfg.seed, progress, span, lab_bound)
         d = design_excitation(cfg, setup.lab, *args)
+    except ConfigError as exc:  # the config leaves nothing to design
+        fail(str(exc))
     except ValueError as exc:
         fail(str(exc), 1)
     _, text = designed_config(cfg, str(config), kind, d, lim)
