@@ -40,10 +40,13 @@ def jacobian_dlt(K: np.ndarray, D: np.ndarray, P_base: np.ndarray) -> np.ndarray
     return out
 
 
-def jacobian_rigid(K: np.ndarray, D: np.ndarray, P_base: np.ndarray) -> np.ndarray:
-    """∂p/∂(w, t) (N, 2, 6) for δR = exp([w]×) R, t + δt."""
+def jacobian_rigid(
+    K: np.ndarray, D: np.ndarray, P_base: np.ndarray, A: np.ndarray | None = None
+) -> np.ndarray:
+    """∂p/∂(w, t) (N, 2, 6) for δR = exp([w]×) R, t + δt; ``A`` = ∂p/∂X_c (N, 2, 3) of
+    another projection (a lens's), else the pinhole's."""
     r = P_base @ D[:, :3].T  # R x
-    A = _pixel_jacobian(K, r + D[:, 3])
+    A = _pixel_jacobian(K, r + D[:, 3]) if A is None else A
     skew = np.zeros((len(r), 3, 3))  # ∂(exp([w]×) R x)/∂w = −[R x]×
     skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = r[:, 2], -r[:, 1], r[:, 0]
     skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = -r[:, 2], r[:, 1], -r[:, 0]

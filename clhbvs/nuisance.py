@@ -196,7 +196,7 @@ def pixel_jacobian(
         N[:, 0, 0] = N[:, 1, 1] = 1.0 / Xc[:, 2]
         N[:, 0, 2], N[:, 1, 2] = -x / Xc[:, 2], -y / Xc[:, 2]
         A = K[:2, :2] @ L @ N
-        cols = [A @ _turn_and_shift(P @ R.T)]
+        cols = [jacobian_rigid(K, D, P, A)]
     for name in nuisances:
         if name == "intrinsics":
             J = np.zeros((len(P), 2, 4))
@@ -224,15 +224,6 @@ def pixel_jacobian(
             raise ValueError(f"nuisance {name!r}: {why} {'' if known else ', '.join(BLOCKS)}")
         cols.append(J)
     return np.concatenate(cols, axis=2).reshape(-1, 6 + sum(BLOCKS[n] for n in nuisances))
-
-
-def _turn_and_shift(r: np.ndarray) -> np.ndarray:
-    """∂X_c/∂(w, t) (N, 3, 6) of X_c = exp([w]×) r + t + δt at r = R X (N, 3): [−[r]×, I]."""
-    out = np.zeros((len(r), 3, 6))
-    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = r[:, 2], -r[:, 1], r[:, 0]
-    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = -r[:, 2], r[:, 1], -r[:, 0]
-    out[:, 0, 3] = out[:, 1, 4] = out[:, 2, 5] = 1.0
-    return out
 
 
 def pose_bound(
