@@ -32,11 +32,12 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from mcap.reader import make_reader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 from mcap_protobuf.decoder import DecoderFactory
 from mcap_protobuf.schema import register_schema
 
 from clhbvs.recording import ros2, topics
+from clhbvs.recording.mcap_writer import FastWriter
 from clhbvs.recording.panels import PANELS, plot_values
 from clhbvs.recording.protobuf_schema import PACKAGE, descriptor_set_bytes, message_classes
 from clhbvs.recording.records import (
@@ -82,7 +83,7 @@ class McapLog(Sink):
         """``images``: a /camera/image channel (the rendered camera); ``plots``: the /plots/*
         channels, written at close from the ticks kept until then."""
         self._file = self._open(path)
-        self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._w = FastWriter(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._w.start(profile="", library=library)
         self._classes = message_classes()
         self._flush_every = flush_every_s
@@ -99,6 +100,7 @@ class McapLog(Sink):
             if topic != topics.CAMERA_IMAGE or images:
                 self._add_channel(topic, register_schema(self._w, cls))
         self._plots: list[tuple[TickRecord, GroundTruth]] | None = [] if plots else None
+        self._pending: list[Record] = []
         self._last_tick: TickRecord | None = None
         if plots:
             sid = self._w.register_schema(ros2.NAME, "ros2msg", ros2.DEFINITION.encode())
@@ -135,24 +137,33 @@ class McapLog(Sink):
         self._seq[topic] += 1
 
     def write(self, record: Record) -> None:
-        own = self._own.get(type(record))
-        if own is not None:
-            topic, cls = own
-            self._add(topic, record.t, cls(**vars(record)).SerializeToString())
-            if self._plots is not None:  # a tick's truth follows its TickRecord
-                if type(record) is TickRecord:
-                    self._last_tick = record
-                elif type(record) is GroundTruth and self._last_tick is not None:
-                    self._plots.append((self._last_tick, record))
-        else:
-            self._others[type(record)](record)
+        self._pending.append(record)
 
     def end_tick(self, t: float) -> None:
-        # flush between ticks, so chunks hold whole ticks and a killed run loses at most about
-        # flush_every_s of sim time
+        # records wait for the next flush and are then encoded in one pass (half the cost of
+        # encoding each as it comes, in between physics steps); flushed between ticks, so
+        # chunks hold whole ticks and a killed run loses at most about flush_every_s of sim time
         if t >= self._next_flush:
+            self._drain()
             self._w.flush()
             self._next_flush = t + self._flush_every
+
+    def _drain(self) -> None:
+        """Encode and add the records written since the last drain, in their order."""
+        own, others, plots = self._own, self._others, self._plots
+        for record in self._pending:
+            kind = type(record)
+            if kind in own:
+                topic, cls = own[kind]
+                self._add(topic, record.t, cls(**vars(record)).SerializeToString())
+                if plots is not None:  # a tick's truth follows its TickRecord
+                    if isinstance(record, TickRecord):
+                        self._last_tick = record
+                    elif isinstance(record, GroundTruth) and self._last_tick is not None:
+                        plots.append((self._last_tick, record))
+            else:
+                others[kind](record)
+        self._pending.clear()
 
     def _image(self, rec: Image) -> None:
         msg = CompressedImage(frame_id="camera", data=rec.data, format=rec.fmt)
@@ -166,8 +177,8 @@ class McapLog(Sink):
         msg = FrameTransforms()
         add = msg.transforms.add
         for parent, child, p, q in rec.frames:
-            x, y, z = (float(v) for v in p)
-            qx, qy, qz, qw = (float(v) for v in q)
+            x, y, z = p.tolist() if type(p) is np.ndarray else p  # Python floats: cheaper
+            qx, qy, qz, qw = q.tolist() if type(q) is np.ndarray else q
             translation, rotation = {"x": x, "y": y, "z": z}, {"x": qx, "y": qy, "z": qz, "w": qw}
             add(  # nested fields as dicts: one call, ≈ 30 % cheaper than setting them one by one
                 timestamp=stamp,
@@ -201,6 +212,7 @@ class McapLog(Sink):
         self._add(topics.CAMERA_CALIBRATION, t, msg.SerializeToString())
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._drain()  # the records before it stay before it in the file
         self._w.add_metadata(name, data)
 
     def _write_plots(self) -> None:
@@ -238,6 +250,7 @@ class McapLog(Sink):
             self._seq[topic] = len(ns)
 
     def close(self) -> None:
+        self._drain()
         self._write_plots()
         self._w.finish()
         self._file.close()
