@@ -71,6 +71,12 @@ TABS: dict[str, list[Panel]] = {
 PANELS: dict[str, Panel] = {p.key: p for panels in TABS.values() for p in panels}
 
 
+# the tick and truth fields plot_values reads
+PLOT_TICK_FIELDS: tuple[str, ...] = ("theta_hat", "p", "p_d", "e_v", "e_w", "z_hat", "z_d")
+PLOT_TICK_FIELDS += ("psi_min_eig", "eps_p", "eps_p_ref", "tau")
+PLOT_TRUTH_FIELDS = ("theta", "z")
+
+
 def plot_values(tk: dict[str, np.ndarray], gt: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """entity → values of every series of rerun_view.PANELS, from the tick and truth columns."""
     err = tk["theta_hat"] - gt["theta"]

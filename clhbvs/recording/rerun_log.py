@@ -32,12 +32,16 @@ from scipy.spatial.transform import Rotation
 
 from clhbvs.camera import camera_centre
 from clhbvs.frames import rpy_to_matrix
-from clhbvs.recording.panels import PANELS, plot_values
+from clhbvs.recording.panels import PANELS, PLOT_TICK_FIELDS, PLOT_TRUTH_FIELDS, plot_values
 from clhbvs.recording.records import Event, GroundTruth, Image, Record, TickRecord, Transforms
 from clhbvs.recording.rerun_view import MARKS, TIMELINE, make_blueprint, series_style
 from clhbvs.recording.sink import Sink
 
 MEASURED, DESIRED, REFERENCE = [230, 30, 30], [30, 200, 30], [90, 110, 255]
+# the fields the recording shows (the others are in the MCAP log only)
+_SIGNALS = ("q", "qd", "qd_c", "xi")  # signals/<name>/<i>
+TICK_KEPT = ("t", *PLOT_TICK_FIELDS, "target_visible", "jp_cond", *_SIGNALS)
+TRUTH_KEPT = ("t", *PLOT_TRUTH_FIELDS, "x_base", "x_d_base")
 
 
 def robot_visuals(urdf: str = "franka_panda/panda.urdf") -> list[tuple[str, str, np.ndarray]]:
@@ -85,8 +89,10 @@ class RerunRecorder(Sink):
         self.flush_every_s = flush_every_s
         self.last_flush = time.perf_counter()
         self.t: list[float] = []
-        self.tick: dict[str, list] = defaultdict(list)
-        self.truth: dict[str, list] = defaultdict(list)
+        self.tick: dict[str, list] = {k: [] for k in TICK_KEPT}
+        self.truth: dict[str, list] = {k: [] for k in TRUTH_KEPT}
+        self.sent_tick: dict[str, list[np.ndarray]] = {k: [] for k in TICK_KEPT}  # as arrays
+        self.sent_truth: dict[str, list[np.ndarray]] = {k: [] for k in TRUTH_KEPT}
         self.tf: dict[str, list] = defaultdict(list)
         self.sent = 0  # ticks already sent
         self.tf_sent: dict[str, int] = defaultdict(int)
@@ -179,11 +185,13 @@ class RerunRecorder(Sink):
     def write(self, record: Record) -> None:
         if isinstance(record, TickRecord):
             self.t.append(record.t)
-            for k, v in vars(record).items():
-                self.tick[k].append(v)
+            values = vars(record)
+            for k, column in self.tick.items():
+                column.append(values[k])
         elif isinstance(record, GroundTruth):  # written after its tick's TickRecord
-            for k, v in vars(record).items():
-                self.truth[k].append(v)
+            values = vars(record)
+            for k, column in self.truth.items():
+                column.append(values[k])
             if self.flush_every_s and time.perf_counter() - self.last_flush >= self.flush_every_s:
                 self._flush()
                 self.last_flush = time.perf_counter()
@@ -213,9 +221,9 @@ class RerunRecorder(Sink):
 
     def close(self) -> None:
         self._flush()
-        if self.t:
-            tk = {k: np.asarray(v, float) for k, v in self.tick.items()}
-            gt = {k: np.asarray(v, float) for k, v in self.truth.items()}
+        if self.sent:
+            tk = {k: np.concatenate(v) for k, v in self.sent_tick.items()}
+            gt = {k: np.concatenate(v) for k, v in self.sent_truth.items()}
             self._marks(plot_values(tk, gt))
             for entity, key, color in (
                 ("actual", "x_base", MEASURED),
@@ -229,17 +237,23 @@ class RerunRecorder(Sink):
     def _flush(self) -> None:
         """Send the ticks and transforms buffered since the last flush, as columns."""
         a, b = self.sent, len(self.t)
-        n_truth = len(self.truth["t"]) if self.truth else 0
-        if b > a and n_truth >= b:
-            tk = {k: np.asarray(v[a:b], float) for k, v in self.tick.items()}
-            gt = {k: np.asarray(v[a:b], float) for k, v in self.truth.items()}
+        if b > a and len(self.truth["t"]) >= b:
+            tk: dict[str, np.ndarray] = {}  # each value converted once, kept for close()
+            gt: dict[str, np.ndarray] = {}
+            for kept, sent, out in (
+                (self.tick, self.sent_tick, tk),
+                (self.truth, self.sent_truth, gt),
+            ):
+                for k, v in kept.items():
+                    out[k] = np.asarray(v[a:b], float)
+                    sent[k].append(out[k])
             self._time = rr.TimeColumn(TIMELINE, duration=np.asarray(self.t[a:b]))
-            for entity, v in plot_values(tk, gt).items():
-                self._scalars(entity, v)
+            for entity, values in plot_values(tk, gt).items():
+                self._scalars(entity, values)
             sc = self._scalars
             sc("signals/target_visible", tk["target_visible"])
             sc("signals/jp_cond", tk["jp_cond"])
-            for name in ("q", "qd", "qd_c", "xi"):
+            for name in _SIGNALS:
                 for i in range(tk[name].shape[1]):
                     sc(f"signals/{name}/{i + 1}", tk[name][:, i])
             self._image_points(tk)
