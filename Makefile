@@ -50,10 +50,10 @@ beyond: $(STAMP)  ## beyond the paper: excitation window, scale recovery, bumped
 sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s, ≈ 6 min) on 2 workers
 	$(BIN)/clhbvs sweep configs/sweeps/monte-carlo.yaml --workers 2
 
-bench: $(STAMP)  ## benchmarks (≈ 5 min): real-time factors, tick µs, plot time, sweep speed-up → bench.json
+bench: $(STAMP)  ## benchmarks (≈ 25 min): real-time factors, logging, tick µs, sweep, whole processes, peak memory, growth → bench.json
 	$(BIN)/python -m clhbvs.bench
 
-bench-growth: $(STAMP)  ## wall per simulated second at 100/400/800 s: kind ml, kind bundle, the paper's law (≈ 15 min) → bench-growth.json
+bench-growth: $(STAMP)  ## make bench's growth rows alone: wall per simulated second at 100/400/800 s (≈ 15 min) → bench-growth.json
 	$(BIN)/python -m clhbvs.bench_growth
 
 screenshots: $(STAMP)  ## the README's Rerun web-viewer screenshot (needs chromium: apt-get install chromium)

@@ -1,5 +1,7 @@
 """``make bench``: the paper run's real-time factor, with and without logging, and the physics
-ceiling (pybullet stepping the torque-controlled Panda alone). Medians of repeated runs."""
+ceiling (pybullet stepping the torque-controlled Panda alone); whole processes against the
+physics floor, peak memory (bench_process.py); the growth with the run's length
+(bench_growth.py). Medians of repeated runs."""
 
 from __future__ import annotations
 
@@ -15,6 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from clhbvs._pybullet import pb
+from clhbvs.bench_growth import growth_bench, print_growth
+from clhbvs.bench_process import peak_memory, print_process, whole_process
 from clhbvs.camera import project, tag_facing_camera
 from clhbvs.config_io import load_config
 from clhbvs.control import Gains, hbvs_law
@@ -371,7 +375,12 @@ def print_report(result: dict) -> None:
 
 def main(repeats: int = 3) -> dict:
     result = measure(repeats)
+    result["whole_process"] = whole_process(repeats)
+    result["peak_memory"] = peak_memory()
+    result["growth"] = growth_bench(repeats)
     print_report(result)
+    print_process(result["whole_process"], result["peak_memory"])
+    print_growth(result["growth"])
     (ROOT / "bench.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     print(f"wrote {ROOT / 'bench.json'}")
     return result
