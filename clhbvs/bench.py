@@ -213,27 +213,37 @@ def _timed(walls: dict, key: str, fn, *args):
 
 
 def _logged_runs(i: int, cfg, setup, tmp: str, server, walls: dict, in_sink: dict) -> None:
-    """The paper run into MCAP, MCAP + Rerun, and MCAP + Rerun + a live stream."""
+    """The paper run into MCAP, MCAP + Rerun (as `clhbvs run` writes it: its recorder in a
+    process of its own, waited for at the end), and MCAP + Rerun + a live stream."""
     from clhbvs.recording.mcap_log import McapLog
+    from clhbvs.recording.rerun_child import RerunInChild
     from clhbvs.recording.rerun_log import RerunRecorder
 
     for key, rerun in (("closed loop + MCAP", False), ("closed loop + MCAP + Rerun", True)):
         t0 = time.perf_counter()
         sinks: list[Sink] = [McapLog(Path(tmp) / f"b{i}.mcap", "bench")]
-        if rerun:
-            sinks.append(RerunRecorder(Path(tmp) / f"b{i}.rrd", cfg, setup, f"b{i}"))
+        child = RerunInChild(Path(tmp) / f"b{i}.rrd", cfg, setup, f"b{i}") if rerun else None
+        if child is not None:
+            sinks.append(child)
         timed = _TimedSink(FanOut(sinks))
         timed.seconds = time.perf_counter() - t0  # opening the outputs counts too
         run_experiment(cfg, timed, setup)
         timed.close()
+        if child is not None:
+            t1 = time.perf_counter()
+            if why := child.wait():
+                raise RuntimeError(f"the Rerun recorder failed: {why}")
+            timed.seconds += time.perf_counter() - t1  # none of it overlaps anything here
         walls[key].append(time.perf_counter() - t0)
         in_sink[key].append(timed.seconds / (walls[key][-1] - timed.seconds))
     t0 = time.perf_counter()  # --live: the stream to a gRPC server nobody watches
     sinks = [McapLog(Path(tmp) / f"l{i}.mcap", "bench")]
-    sinks.append(RerunRecorder(Path(tmp) / f"l{i}.rrd", cfg, setup, f"l{i}"))
+    child = RerunInChild(Path(tmp) / f"l{i}.rrd", cfg, setup, f"l{i}")
+    sinks.append(child)
     sinks.append(RerunRecorder(None, cfg, setup, f"l{i}", server.data_url, LIVE_FLUSH_S))
     run_experiment(cfg, FanOut(sinks), setup)
     FanOut(sinks).close()
+    child.wait()
     walls["closed loop + MCAP + Rerun + live (no viewer)"].append(time.perf_counter() - t0)
 
 

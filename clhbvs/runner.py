@@ -6,6 +6,7 @@ import errno
 import json
 import shutil
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -24,6 +25,7 @@ from clhbvs.metrics import bound_inputs, compute_metrics, theta_ref_from_setup
 from clhbvs.options import ConfigError
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
 from clhbvs.recording.records import TickRecord
+from clhbvs.recording.rerun_child import RerunInChild
 from clhbvs.recording.sink import FanOut, Sink
 from clhbvs.rundir import (
     atomic_write_json,
@@ -135,10 +137,9 @@ def _simulate_into(
     images = CAMERA_MODELS[cfg.camera.model].images
     log = McapLog(run_dir / LOG_NAME, library=f"clhbvs/{__version__}", images=images)
     sinks: list[Sink] = [log]
-    if rerun:
-        from clhbvs.recording.rerun_log import RerunRecorder  # lazy: rerun-sdk only if asked
-
-        sinks.append(RerunRecorder(run_dir / RRD_NAME, cfg, setup, run_dir.name))
+    recording = RerunInChild(run_dir / RRD_NAME, cfg, setup, run_dir.name) if rerun else None
+    if recording is not None:  # written by a process of its own, beside the run
+        sinks.append(recording)
     if live is not None and live.connect:
         from clhbvs.recording.rerun_log import RerunRecorder
 
@@ -192,9 +193,13 @@ def _simulate_into(
             atomic_write_json(run_dir / "manifest.json", manifest)
         except OSError as exc:
             full, marked = full or exc, False
-    if full is not None:
-        raise DiskFull(run_dir, full, marked)
-    return metrics_for_run(run_dir)
+    try:
+        if full is not None:
+            raise DiskFull(run_dir, full, marked)
+        return metrics_for_run(run_dir)  # while the recording is finished
+    finally:
+        if recording is not None and (why := recording.wait()):
+            print(f"warning: {run_dir / RRD_NAME}: {why}", file=sys.stderr)
 
 
 def _disk_full_reason(exc: OSError) -> str:

@@ -28,20 +28,16 @@ from pathlib import Path
 import numpy as np
 import pybullet_data
 import rerun as rr
-from scipy.spatial.transform import Rotation
 
 from clhbvs.camera import camera_centre
-from clhbvs.frames import rpy_to_matrix
-from clhbvs.recording.panels import PANELS, PLOT_TICK_FIELDS, PLOT_TRUTH_FIELDS, plot_values
-from clhbvs.recording.records import Event, GroundTruth, Image, Record, TickRecord, Transforms
+from clhbvs.frames import matrix_to_quat_xyzw, rpy_to_matrix
+from clhbvs.recording.panels import PANELS, plot_values
+from clhbvs.recording.records import Event, Image, Record
+from clhbvs.recording.rerun_rows import SIGNALS, TICK_KEPT, TRUTH_KEPT, Row, row_of
 from clhbvs.recording.rerun_view import MARKS, TIMELINE, make_blueprint, series_style
 from clhbvs.recording.sink import Sink
 
 MEASURED, DESIRED, REFERENCE = [230, 30, 30], [30, 200, 30], [90, 110, 255]
-# the fields the recording shows (the others are in the MCAP log only)
-_SIGNALS = ("q", "qd", "qd_c", "xi")  # signals/<name>/<i>
-TICK_KEPT = ("t", *PLOT_TICK_FIELDS, "target_visible", "jp_cond", *_SIGNALS)
-TRUTH_KEPT = ("t", *PLOT_TRUTH_FIELDS, "x_base", "x_d_base")
 
 
 def robot_visuals(urdf: str = "franka_panda/panda.urdf") -> list[tuple[str, str, np.ndarray]]:
@@ -138,7 +134,7 @@ class RerunRecorder(Sink):
         """The true camera (static), the θ̂ ghost's frustum and the reference points p_ri."""
         rec, world, p_ref = self.rec, self.S.world, self.S.lab.p_ref
         R_base_cam = world.D[:, :3].T
-        quat = Rotation.from_matrix(R_base_cam).as_quat()  # xyzw, as the per-tick poses
+        quat = rr.Quaternion(xyzw=matrix_to_quat_xyzw(R_base_cam))  # as the per-tick poses
         pose = rr.Transform3D(translation=camera_centre(world.D), quaternion=quat)
         # a bumped camera moves: its pose is then logged per tick (a static one would hide it)
         rec.set_time(TIMELINE, duration=0.0)
@@ -183,28 +179,38 @@ class RerunRecorder(Sink):
 
     # ---- per tick -----------------------------------------------------------------------
     def write(self, record: Record) -> None:
-        if isinstance(record, TickRecord):
-            self.t.append(record.t)
-            values = vars(record)
-            for k, column in self.tick.items():
-                column.append(values[k])
-        elif isinstance(record, GroundTruth):  # written after its tick's TickRecord
-            values = vars(record)
-            for k, column in self.truth.items():
-                column.append(values[k])
+        row = row_of(record)
+        if row is not None:
+            self.add(row)
+
+    def add(self, row: Row) -> None:
+        """A row of rerun_rows.row_of."""
+        kind = row[0]
+        if kind == "tick":
+            self.t.append(row[1][0])
+            for column, v in zip(self.tick.values(), row[1]):
+                column.append(v)
+        elif kind == "truth":  # written after its tick's row
+            for column, v in zip(self.truth.values(), row[1]):
+                column.append(v)
             if self.flush_every_s and time.perf_counter() - self.last_flush >= self.flush_every_s:
                 self._flush()
                 self.last_flush = time.perf_counter()
-        elif isinstance(record, Transforms):
-            for _parent, child, p, q in record.frames:
-                self.tf[child].append((record.t, p, q))
-        elif isinstance(record, Image):
+        elif kind == "tf":
+            t = row[1]
+            for child, p, q in row[2]:
+                self.tf[child].append((t, p, q))
+        else:
+            self._record(row[1])
+
+    def _record(self, record: Image | Event) -> None:
+        if isinstance(record, Image):
             self.rec.set_time(TIMELINE, duration=record.t)
             self.rec.log(
                 "world/camera/image",
                 rr.EncodedImage(contents=record.data, media_type=f"image/{record.fmt}"),
             )
-        elif isinstance(record, Event):
+        else:
             if record.event == "learning_window_frozen":
                 self.frozen.append(record.t)
             self.rec.set_time(TIMELINE, duration=record.t)
@@ -253,7 +259,7 @@ class RerunRecorder(Sink):
             sc = self._scalars
             sc("signals/target_visible", tk["target_visible"])
             sc("signals/jp_cond", tk["jp_cond"])
-            for name in _SIGNALS:
+            for name in SIGNALS:
                 for i in range(tk[name].shape[1]):
                     sc(f"signals/{name}/{i + 1}", tk[name][:, i])
             self._image_points(tk)
