@@ -7,14 +7,14 @@ from collections import deque
 
 import numpy as np
 
+from clhbvs.lapack import dsyev
+
 
 def regularized_inverse(Psi: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
     """(33): Ψ_ϱ⁺ = U diag(1 / max(λ_i, ϱ)) Uᵀ for Ψ = U Σ Uᵀ (symmetric PSD).
 
     Returns (Ψ_ϱ⁺, eigenvalues of Ψ in ascending order).
     """
-    from scipy.linalg.lapack import dsyev  # here: the config imports every kind, SciPy is slow
-
     lam, U, info = dsyev(Psi)  # LAPACK directly: a third cheaper than np.linalg.eigh at 11×11
     if info != 0:
         raise np.linalg.LinAlgError(f"eigendecomposition of Ψ_e failed (LAPACK info {info})")
