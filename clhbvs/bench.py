@@ -221,8 +221,9 @@ def _logged_runs(i: int, cfg, setup, tmp: str, server, walls: dict, in_sink: dic
 
     for key, rerun in (("closed loop + MCAP", False), ("closed loop + MCAP + Rerun", True)):
         t0 = time.perf_counter()
-        sinks: list[Sink] = [McapLog(Path(tmp) / f"b{i}.mcap", "bench")]
         child = RerunInChild(Path(tmp) / f"b{i}.rrd", cfg, setup, f"b{i}") if rerun else None
+        tee = child.take if child is not None else None
+        sinks: list[Sink] = [McapLog(Path(tmp) / f"b{i}.mcap", "bench", tee=tee)]
         if child is not None:
             sinks.append(child)
         timed = _TimedSink(FanOut(sinks))
@@ -237,9 +238,8 @@ def _logged_runs(i: int, cfg, setup, tmp: str, server, walls: dict, in_sink: dic
         walls[key].append(time.perf_counter() - t0)
         in_sink[key].append(timed.seconds / (walls[key][-1] - timed.seconds))
     t0 = time.perf_counter()  # --live: the stream to a gRPC server nobody watches
-    sinks = [McapLog(Path(tmp) / f"l{i}.mcap", "bench")]
     child = RerunInChild(Path(tmp) / f"l{i}.rrd", cfg, setup, f"l{i}")
-    sinks.append(child)
+    sinks = [McapLog(Path(tmp) / f"l{i}.mcap", "bench", tee=child.take), child]
     sinks.append(RerunRecorder(None, cfg, setup, f"l{i}", server.data_url, LIVE_FLUSH_S))
     run_experiment(cfg, FanOut(sinks), setup)
     FanOut(sinks).close()

@@ -135,11 +135,11 @@ def _simulate_into(
     atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
     atomic_write_json(run_dir / "manifest.json", manifest)
     images = CAMERA_MODELS[cfg.camera.model].images
-    log = McapLog(run_dir / LOG_NAME, library=f"clhbvs/{__version__}", images=images)
-    sinks: list[Sink] = [log]
+    # recording.rrd: written by a process of its own, from the log's messages
     recording = RerunInChild(run_dir / RRD_NAME, cfg, setup, run_dir.name) if rerun else None
-    if recording is not None:  # written by a process of its own, beside the run
-        sinks.append(recording)
+    tee = recording.take if recording is not None else None
+    log = McapLog(run_dir / LOG_NAME, library=f"clhbvs/{__version__}", images=images, tee=tee)
+    sinks: list[Sink] = [log] if recording is None else [log, recording]  # closed in this order
     if live is not None and live.connect:
         from clhbvs.recording.rerun_log import RerunRecorder
 

@@ -89,3 +89,37 @@ def test_a_killed_run_leaves_a_complete_recording_and_no_process(tmp_path):
     # the plots, which the recorder sends as columns at its end, are in it
     shown = subprocess.run([RERUN, "rrd", "print", str(rrd)], capture_output=True, text=True)
     assert "/plots/pixels/u" in shown.stdout and "/world/tag" in shown.stdout
+
+
+def test_the_child_reads_from_the_log_the_rows_the_run_would_give_it(tmp_path):
+    from clhbvs.experiment import run_experiment
+    from clhbvs.recording.mcap_log import McapLog
+    from clhbvs.recording.records import Event, Image, Transforms
+    from clhbvs.recording.rerun_child import _Decoder
+    from clhbvs.recording.rerun_rows import row_of
+    from clhbvs.recording.sink import FanOut, MemorySink
+
+    cfg = load_config(ROOT / "configs" / "leave-view.yaml", ["duration_s=12.0"])  # has events
+    teed: list = []
+    memory = MemorySink()
+    log = McapLog(tmp_path / "log.mcap", "test", tee=teed.extend)
+    sink = FanOut([log, memory])
+    run_experiment(cfg, sink, build_setup(cfg))
+    sink.close()
+    decoder = _Decoder()
+    decoded = [r for m in teed if (r := decoder.row(*m)) is not None]
+    expected = [r for rec in memory.records if (r := row_of(rec)) is not None]
+    assert len(decoded) == len(expected) > 3 * 361
+    assert sum(1 for r in expected if r[0] == "record" and isinstance(r[1], Event)) >= 2
+    for got, want in zip(decoded, expected):
+        assert got[0] == want[0]
+        if want[0] == "tf":  # its time from the log's nanoseconds
+            assert got[1] == pytest.approx(want[1], abs=1e-9) and got[2] == tuple(
+                (c, tuple(p), tuple(q)) for c, p, q in want[2]
+            )
+        elif isinstance(want[1], Image):  # its time too from the log's nanoseconds
+            assert (got[1].data, got[1].fmt) == (want[1].data, want[1].fmt)
+            assert got[1].t == pytest.approx(want[1].t, abs=1e-9)
+        else:
+            assert got[1] == want[1]  # exact: the same doubles, the same event
+    assert any(isinstance(r, Transforms) for r in memory.records)

@@ -79,9 +79,12 @@ class McapLog(Sink):
         flush_every_s: float = 1.0,
         images: bool = True,
         plots: bool = True,
+        tee: Callable[[list[tuple[str, int, bytes]]], None] | None = None,
     ):
         """``images``: a /camera/image channel (the rendered camera); ``plots``: the /plots/*
-        channels, written at close from the ticks kept until then."""
+        channels, written at close from the ticks kept until then; ``tee``: given the
+        (topic, log time ns, bytes) of the messages added, once a flush (the Rerun recorder
+        reads the run from them: rerun_child.py)."""
         self._file = self._open(path)
         self._w = FastWriter(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._w.start(profile="", library=library)
@@ -101,6 +104,8 @@ class McapLog(Sink):
                 self._add_channel(topic, register_schema(self._w, cls))
         self._plots: list[tuple[TickRecord, GroundTruth]] | None = [] if plots else None
         self._pending: list[Record] = []
+        self._tee = tee
+        self._teed: list[tuple[str, int, bytes]] = []
         self._last_tick: TickRecord | None = None
         if plots:
             sid = self._w.register_schema(ros2.NAME, "ros2msg", ros2.DEFINITION.encode())
@@ -135,6 +140,8 @@ class McapLog(Sink):
         ns = int(round(t * 1e9))
         self._w.add_message(self._channels[topic], ns, data, ns, self._seq[topic])
         self._seq[topic] += 1
+        if self._tee is not None:
+            self._teed.append((topic, ns, data))
 
     def write(self, record: Record) -> None:
         self._pending.append(record)
@@ -164,6 +171,9 @@ class McapLog(Sink):
             else:
                 others[kind](record)
         self._pending.clear()
+        if self._tee is not None and self._teed:
+            self._tee(self._teed)
+            self._teed = []
 
     def _image(self, rec: Image) -> None:
         msg = CompressedImage(frame_id="camera", data=rec.data, format=rec.fmt)

@@ -1,8 +1,9 @@
 """The mcap library's Writer with a cheaper ``add_message``: the same bytes, a quarter of the cost.
 
 ``mcap.writer.Writer.add_message`` builds a Message record object and writes it field by field
-(≈ 5 µs a message; a paper run writes 23 000). Here the record is one ``struct.pack`` into the
-current chunk, with the same statistics, chunk bounds and message index entries, so the file is
+(≈ 5 µs a message; a paper run writes 23 000), and a chunk's message index takes two packs a
+message. Here the record is one ``struct.pack`` into the current chunk, with the same
+statistics, chunk bounds and message index entries (an index one pack), so the file is
 byte for byte the library's (tests/test_mcap_writer.py writes both and compares). It reaches
 into the Writer's private state; where that state is not what this code expects (another mcap
 version), the library's own ``add_message`` is used.
@@ -11,6 +12,7 @@ version), the library's own ``add_message`` is used.
 from __future__ import annotations
 
 import struct
+from itertools import chain
 
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
@@ -19,6 +21,17 @@ from mcap.writer import Writer
 # opcode, record length, channel id, sequence, log time, publish time
 _MESSAGE = struct.Struct("<BQHIQQ")
 _BODY = _MESSAGE.size - 9  # the fields after opcode and length
+
+
+class _Index(MessageIndex):
+    """A chunk's message index written with one pack (the library writes 2 per message)."""
+
+    def write(self, stream) -> None:
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        stream.write(struct.pack(f"<{2 * len(self.records)}Q", *chain.from_iterable(self.records)))
+        stream.finish_record()
 
 
 class FastWriter(Writer):
@@ -50,7 +63,7 @@ class FastWriter(Writer):
             cb.message_end_time = log_time
         index = cb.message_indices.get(channel_id)
         if index is None:
-            index = cb.message_indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
+            index = cb.message_indices[channel_id] = _Index(channel_id=channel_id, records=[])
         buffer = cb.record_writer._buffer
         index.records.append((log_time, buffer.tell()))
         cb.num_messages += 1

@@ -1,12 +1,15 @@
 """``recording.rrd`` written by a process of its own, beside the run.
 
 The recorder (rerun_log.py: importing rerun-sdk, the static scene, the columns, Rerun's
-encoder) then costs the run's process only the rows it keeps (rerun_rows.py) and their pickling;
-its work is done on another core, much of it while the run computes its metrics. A recorder
-that fails costs the recording alone: the run, its log and metrics go on, and ``wait`` says why.
+encoder) then costs the run's process only the piping of the MCAP log's messages, which the log
+has encoded anyway (McapLog's ``tee``): the child decodes them into the recorder's rows
+(rerun_rows.py), on another core, and finishes the file while the run computes its metrics. A
+recorder that fails costs the recording alone: the run, its log and metrics go on, and ``wait``
+says why.
 
-The child reads pickled messages from its stdin: first (path, cfg, setup, recording_id), then
-lists of rows; end of input (the run finished, or died by any signal) closes the recording.
+The child reads pickles from its stdin: first (path, cfg, setup, recording_id), then lists of
+(topic, log time ns, bytes); end of input (the run finished, or died by any signal) closes
+the recording.
 It ignores SIGINT and SIGTERM (its own session: a terminal's Ctrl-C goes to the run, which ends
 the recording), so a stopped run still leaves a complete recording.
 """
@@ -22,18 +25,20 @@ import sys
 import tempfile
 from pathlib import Path
 
-from clhbvs.recording.records import Record
-from clhbvs.recording.rerun_rows import Row, row_of
+from clhbvs.recording import topics
+from clhbvs.recording.records import Event, Image
+from clhbvs.recording.rerun_rows import TICK_KEPT, TRUTH_KEPT, Row
+from clhbvs.recording.schema import TICK_FIELDS, TRUTH_FIELDS
 from clhbvs.recording.sink import Sink
 
-SEND_EVERY_S = 1.0  # sim time between sends, once the child is ready
 READY = b"r"
 FLUSH_EVERY_S = 1.0
 
 
 class RerunInChild(Sink):
-    """The run's side: rows kept in memory until the child says it is ready, then sent once a
-    simulated second (a pipe holds 64 KiB: sending before it reads would stall the run)."""
+    """The run's side: ``take`` is the MCAP log's tee (it is given every message the log
+    adds, once a flush); they are kept until the child says it is ready, then sent as they
+    come (a pipe holds 64 KiB: sending before it reads would stall the run)."""
 
     def __init__(self, path: str | Path, cfg, setup, recording_id: str):
         self._err = tempfile.TemporaryFile()
@@ -44,9 +49,8 @@ class RerunInChild(Sink):
             stderr=self._err,
             start_new_session=True,
         )
-        self._rows: list[Row] = []
+        self._messages: list[tuple[str, int, bytes]] = []
         self._ready = False
-        self._next_send = 0.0
         self.failed = ""
         self._send((str(path), cfg, setup, recording_id))  # ≈ 8 kB: fits in the pipe
 
@@ -60,7 +64,7 @@ class RerunInChild(Sink):
             stdin.flush()
         except (BrokenPipeError, OSError) as exc:
             self.failed = f"the recorder's process is gone ({exc})"
-            self._rows.clear()
+            self._messages.clear()
 
     def _child_ready(self) -> bool:
         if not self._ready:
@@ -72,23 +76,21 @@ class RerunInChild(Sink):
                     self.failed = "the recorder's process ended before it was ready"
         return self._ready
 
-    def write(self, record: Record) -> None:
-        if not self.failed:
-            row = row_of(record)
-            if row is not None:
-                self._rows.append(row)
-
-    def end_tick(self, t: float) -> None:
-        if t >= self._next_send and self._rows and self._child_ready():
-            self._send(self._rows)
-            self._rows = []
-            self._next_send = t + SEND_EVERY_S
+    def take(self, messages: list[tuple[str, int, bytes]]) -> None:
+        """(topic, log time ns, bytes) of the log's messages, in the log's order."""
+        if self.failed:
+            return
+        self._messages += messages
+        if self._child_ready():
+            self._send(self._messages)
+            self._messages = []
 
     def close(self) -> None:
-        """Send what is left and end the child's input; ``wait`` waits for the file."""
-        if self._rows:
-            self._send(self._rows)
-            self._rows = []
+        """Send what is left and end the child's input (after the log's close, which hands
+        on its last messages); ``wait`` waits for the file."""
+        if self._messages:
+            self._send(self._messages)
+            self._messages = []
         try:
             self.proc.stdin.close()  # type: ignore[union-attr]
         except OSError:
@@ -114,6 +116,50 @@ class RerunInChild(Sink):
         return self.failed
 
 
+class _Decoder:
+    """The log's messages back into the recorder's rows (rerun_rows.py), in the child."""
+
+    def __init__(self):
+        from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+        from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+        from clhbvs.recording.protobuf_schema import message_classes
+
+        classes = message_classes()
+        self.tick = (classes["Tick"].FromString, _fields(TICK_KEPT, TICK_FIELDS))
+        self.truth = (classes["GroundTruth"].FromString, _fields(TRUTH_KEPT, TRUTH_FIELDS))
+        self.event = classes["Event"].FromString
+        self.tf, self.image = FrameTransforms.FromString, CompressedImage.FromString
+
+    def row(self, topic: str, ns: int, data: bytes) -> Row | None:
+        if topic == topics.TICK or topic == topics.GROUND_TRUTH:
+            parse, fields = self.tick if topic == topics.TICK else self.truth
+            msg = parse(data)
+            values = tuple(list(getattr(msg, k)) if n else getattr(msg, k) for k, n in fields)
+            return ("tick" if topic == topics.TICK else "truth", values)
+        if topic == topics.TF:
+            frames = tuple(
+                (
+                    f.child_frame_id,
+                    (f.translation.x, f.translation.y, f.translation.z),
+                    (f.rotation.x, f.rotation.y, f.rotation.z, f.rotation.w),
+                )
+                for f in self.tf(data).transforms
+            )
+            return ("tf", ns * 1e-9, frames)
+        if topic == topics.EVENTS:
+            e = self.event(data)
+            return ("record", Event(e.t, e.event, e.detail))
+        if topic == topics.CAMERA_IMAGE:
+            image = self.image(data)
+            return ("record", Image(ns * 1e-9, image.data, image.format))
+        return None  # the calibration and the tag's pose: not recorded
+
+
+def _fields(kept: tuple[str, ...], table: dict) -> tuple[tuple[str, int], ...]:
+    return tuple((k, table[k][0]) for k in kept)
+
+
 def main() -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
@@ -124,14 +170,17 @@ def main() -> None:
     # columns sent as the rows come (once a wall-clock second), not all at the end: the run
     # then waits for little more than the last second's
     recorder = RerunRecorder(path, cfg, setup, recording_id, flush_every_s=FLUSH_EVERY_S)
+    decoder = _Decoder()
     os.write(sys.stdout.fileno(), READY)
     while True:
         try:
-            rows = pickle.load(stdin)
+            messages = pickle.load(stdin)
         except (EOFError, pickle.UnpicklingError):  # the end, or a run killed mid-send
             break
-        for row in rows:
-            recorder.add(row)
+        for message in messages:
+            row = decoder.row(*message)
+            if row is not None:
+                recorder.add(row)
     recorder.close()  # flushed to the file and closed
     sys.stderr.flush()
     os._exit(0)  # the interpreter's teardown with rerun-sdk loaded takes 0.1 s, for nothing
