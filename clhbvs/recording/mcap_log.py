@@ -37,6 +37,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from mcap_protobuf.schema import register_schema
 
 from clhbvs.recording import ros2, topics
+from clhbvs.recording.log_arrays import read_arrays
 from clhbvs.recording.mcap_writer import FastWriter
 from clhbvs.recording.panels import PANELS, plot_values
 from clhbvs.recording.protobuf_schema import PACKAGE, descriptor_set_bytes, message_classes
@@ -279,14 +280,17 @@ def read_log(
     """topic → field → array stacked over ticks (scalars (T,), vectors (T, n)).
     ``only``: topic → the fields wanted (the others are not decoded into arrays)."""
     wanted = TOPICS if only is None else {t: TOPICS[t] for t in only}
+    if only is not None:
+        wanted = {t: {k: wanted[t][k] for k in only[t]} for t in wanted}
+    fast = read_arrays(path, wanted)  # the same arrays, decoded a layout at a time
+    if fast is not None:
+        return fast
     rows: dict[str, list] = {t: [] for t in wanted}
     for _, channel, _, msg in _decoded(path, list(wanted)):
         rows[channel.topic].append(msg)
     out: dict[str, dict[str, np.ndarray]] = {}
     for topic, fields in wanted.items():
         msgs = rows[topic]
-        if only is not None:
-            fields = {k: fields[k] for k in only[topic]}
         if msgs:  # a log written before a field existed simply lacks it
             known = set(msgs[0].DESCRIPTOR.fields_by_name)
             fields = {k: v for k, v in fields.items() if k in known}
