@@ -51,9 +51,11 @@ sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s, ≈ 6 min) on 2 wo
 	$(BIN)/clhbvs sweep configs/sweeps/monte-carlo.yaml --workers 2
 
 bench: $(STAMP)  ## benchmarks (≈ 25 min): real-time factors, logging, tick µs, sweep, whole processes, peak memory, growth → bench.json
+	$(BIN)/python -m compileall -q clhbvs  # bytecode cached, as an installed package has it
 	$(BIN)/python -m clhbvs.bench
 
 bench-growth: $(STAMP)  ## make bench's growth rows alone: wall per simulated second at 100/400/800 s (≈ 15 min) → bench-growth.json
+	$(BIN)/python -m compileall -q clhbvs
 	$(BIN)/python -m clhbvs.bench_growth
 
 screenshots: $(STAMP)  ## the README's Rerun web-viewer screenshot (needs chromium: apt-get install chromium)
