@@ -216,14 +216,13 @@ def _logged_runs(i: int, cfg, setup, tmp: str, server, walls: dict, in_sink: dic
     """The paper run into MCAP, MCAP + Rerun (as `clhbvs run` writes it: its recorder in a
     process of its own, waited for at the end), and MCAP + Rerun + a live stream."""
     from clhbvs.recording.mcap_log import McapLog
-    from clhbvs.recording.rerun_child import RerunInChild
-    from clhbvs.recording.rerun_log import RerunRecorder
+    from clhbvs.recording.rerun_child import RerunInChild, tee
 
     for key, rerun in (("closed loop + MCAP", False), ("closed loop + MCAP + Rerun", True)):
         t0 = time.perf_counter()
         child = RerunInChild(Path(tmp) / f"b{i}.rrd", cfg, setup, f"b{i}") if rerun else None
-        tee = child.take if child is not None else None
-        sinks: list[Sink] = [McapLog(Path(tmp) / f"b{i}.mcap", "bench", tee=tee)]
+        give = tee([child] if child is not None else [])
+        sinks: list[Sink] = [McapLog(Path(tmp) / f"b{i}.mcap", "bench", tee=give)]
         if child is not None:
             sinks.append(child)
         timed = _TimedSink(FanOut(sinks))
@@ -238,12 +237,16 @@ def _logged_runs(i: int, cfg, setup, tmp: str, server, walls: dict, in_sink: dic
         walls[key].append(time.perf_counter() - t0)
         in_sink[key].append(timed.seconds / (walls[key][-1] - timed.seconds))
     t0 = time.perf_counter()  # --live: the stream to a gRPC server nobody watches
-    child = RerunInChild(Path(tmp) / f"l{i}.rrd", cfg, setup, f"l{i}")
-    sinks = [McapLog(Path(tmp) / f"l{i}.mcap", "bench", tee=child.take), child]
-    sinks.append(RerunRecorder(None, cfg, setup, f"l{i}", server.data_url, LIVE_FLUSH_S))
+    children = [
+        RerunInChild(Path(tmp) / f"l{i}.rrd", cfg, setup, f"l{i}"),
+        RerunInChild(None, cfg, setup, f"l{i}", server.data_url, LIVE_FLUSH_S),
+    ]
+    sinks = [McapLog(Path(tmp) / f"l{i}.mcap", "bench", tee=tee(children)), *children]
     run_experiment(cfg, FanOut(sinks), setup)
     FanOut(sinks).close()
-    child.wait()
+    for child in children:
+        if why := child.wait():
+            raise RuntimeError(f"the Rerun recorder failed: {why}")
     walls["closed loop + MCAP + Rerun + live (no viewer)"].append(time.perf_counter() - t0)
 
 
@@ -396,5 +399,28 @@ def main(repeats: int = 3) -> dict:
     return result
 
 
+def logging_only(repeats: int) -> dict:
+    """``python -m clhbvs.bench logging N``: the logged runs alone, N repeats (the logging
+    overhead without the rest of the bench around it)."""
+    cfg = load_config(ROOT / "configs" / "paper.yaml")
+    setup = build_setup(cfg)
+    walls: dict[str, list[float]] = {k: [] for k in WALL_KEYS}
+    in_sink: dict[str, list[float]] = {"closed loop + MCAP": [], "closed loop + MCAP + Rerun": []}
+    with tempfile.TemporaryDirectory() as tmp, serve_live() as server:
+        for i in range(repeats):
+            print(f"repeat {i + 1}/{repeats} …", file=sys.stderr, flush=True)
+            _logged_runs(i, cfg, setup, tmp, server, walls, in_sink)
+    for key, fractions in in_sink.items():
+        each = ", ".join(f"{100 * f:.1f}" for f in fractions)
+        print(f"logging overhead, {key}: {100 * statistics.median(fractions):.1f} % ({each})")
+    live = "closed loop + MCAP + Rerun + live (no viewer)"
+    ratio = statistics.median(walls[live]) / statistics.median(walls["closed loop + MCAP + Rerun"])
+    print(f"--live (no viewer connected): +{100 * (ratio - 1):.1f} % wall time of the logged run")
+    return in_sink
+
+
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:2] == ["logging"]:
+        logging_only(int(sys.argv[2]) if len(sys.argv) > 2 else 5)
+    else:
+        main()

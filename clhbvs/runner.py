@@ -25,7 +25,7 @@ from clhbvs.metrics import bound_inputs, compute_metrics, theta_ref_from_setup
 from clhbvs.options import ConfigError
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
 from clhbvs.recording.records import TickRecord
-from clhbvs.recording.rerun_child import RerunInChild
+from clhbvs.recording.rerun_child import RerunInChild, tee
 from clhbvs.recording.sink import FanOut, Sink
 from clhbvs.rundir import (
     atomic_write_json,
@@ -60,6 +60,7 @@ class RunNotStarted(RuntimeError):
 
 
 LIVE_FLUSH_S = 0.5  # a live view is sent the buffered ticks twice a second (wall time)
+LIVE_CLOSE_TIMEOUT_S = 10.0  # after the run, a live view gets this long to take the rest
 
 
 @dataclass(frozen=True)
@@ -135,16 +136,21 @@ def _simulate_into(
     atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
     atomic_write_json(run_dir / "manifest.json", manifest)
     images = CAMERA_MODELS[cfg.camera.model].images
-    # recording.rrd: written by a process of its own, from the log's messages
-    recording = RerunInChild(run_dir / RRD_NAME, cfg, setup, run_dir.name) if rerun else None
-    tee = recording.take if recording is not None else None
-    log = McapLog(run_dir / LOG_NAME, library=f"clhbvs/{__version__}", images=images, tee=tee)
-    sinks: list[Sink] = [log] if recording is None else [log, recording]  # closed in this order
+    # recording.rrd and a live stream: each written by a process of its own, from the log's
+    # messages (one that fails or hangs costs itself alone)
+    recorders: list[tuple[Path | str, RerunInChild]] = []
+    if rerun:
+        recorders.append(
+            (run_dir / RRD_NAME, RerunInChild(run_dir / RRD_NAME, cfg, setup, run_dir.name))
+        )
     if live is not None and live.connect:
-        from clhbvs.recording.rerun_log import RerunRecorder
-
-        stream = RerunRecorder(None, cfg, setup, run_dir.name, live.connect, LIVE_FLUSH_S)
-        sinks.append(stream)
+        stream = RerunInChild(
+            None, cfg, setup, run_dir.name, live.connect, LIVE_FLUSH_S, LIVE_CLOSE_TIMEOUT_S
+        )
+        recorders.append((f"the live stream to {live.connect}", stream))
+    give = tee([r for _, r in recorders])
+    log = McapLog(run_dir / LOG_NAME, library=f"clhbvs/{__version__}", images=images, tee=give)
+    sinks: list[Sink] = [log, *(r for _, r in recorders)]  # closed in this order
     if live is not None and live.realtime:
         sinks.append(RealTimePacer())
     log.add_metadata("config", {"yaml": config_to_yaml(cfg)})
@@ -198,8 +204,9 @@ def _simulate_into(
             raise DiskFull(run_dir, full, marked)
         return metrics_for_run(run_dir)  # while the recording is finished
     finally:
-        if recording is not None and (why := recording.wait()):
-            print(f"warning: {run_dir / RRD_NAME}: {why}", file=sys.stderr)
+        for name, recorder in recorders:
+            if why := recorder.wait():
+                print(f"warning: {name}: {why}", file=sys.stderr)
 
 
 def _disk_full_reason(exc: OSError) -> str:

@@ -123,3 +123,27 @@ def test_the_child_reads_from_the_log_the_rows_the_run_would_give_it(tmp_path):
         else:
             assert got[1] == want[1]  # exact: the same doubles, the same event
     assert any(isinstance(r, Transforms) for r in memory.records)
+
+
+def test_a_live_view_that_is_not_there_costs_the_stream_alone(tmp_path):
+    """--live-connect to a port nobody listens on: the run hung for ever after its last tick,
+    deaf to SIGTERM. Now it ends with its log, metrics and recording, and a warning."""
+    import socket
+
+    with socket.socket() as s:  # a port that was free a moment ago, and nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cmd = [sys.executable, "-m", "clhbvs.cli", "run", str(ROOT / "configs" / "paper.yaml")]
+    cmd += ["--runs-dir", str(tmp_path), "-q", "--set", "duration_s=3.0"]
+    cmd += ["--live-connect", f"rerun+http://127.0.0.1:{port}/proxy"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        out, err = proc.communicate(timeout=600)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == 0, err.decode()
+    (run_dir,) = tmp_path.iterdir()
+    assert json.loads((run_dir / "metrics.json").read_text())["status"] == "completed"
+    assert (run_dir / "recording.rrd").stat().st_size > 0
+    assert f"warning: the live stream to rerun+http://127.0.0.1:{port}/proxy:" in err.decode()

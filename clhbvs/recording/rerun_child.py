@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import os
 import pickle
+import re
 import select
 import signal
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 from clhbvs.recording import topics
@@ -32,6 +34,9 @@ from clhbvs.recording.schema import TICK_FIELDS, TRUTH_FIELDS
 from clhbvs.recording.sink import Sink
 
 READY = b"r"
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")  # rerun-sdk colours its log lines
+# columns sent as the rows come (once a wall-clock second), not all at the end: the run then
+# waits for little more than the last second's
 FLUSH_EVERY_S = 1.0
 
 
@@ -40,7 +45,18 @@ class RerunInChild(Sink):
     adds, once a flush); they are kept until the child says it is ready, then sent as they
     come (a pipe holds 64 KiB: sending before it reads would stall the run)."""
 
-    def __init__(self, path: str | Path, cfg, setup, recording_id: str):
+    def __init__(
+        self,
+        path: str | Path | None,
+        cfg,
+        setup,
+        recording_id: str,
+        connect: str | None = None,
+        flush_every_s: float = FLUSH_EVERY_S,
+        close_timeout_s: float = float("inf"),
+    ):
+        """To the file ``path``, or streamed to the gRPC server ``connect`` (a live view);
+        ``flush_every_s`` and ``close_timeout_s`` as RerunRecorder's."""
         self._err = tempfile.TemporaryFile()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "clhbvs.recording.rerun_child"],
@@ -52,7 +68,10 @@ class RerunInChild(Sink):
         self._messages: list[tuple[str, int, bytes]] = []
         self._ready = False
         self.failed = ""
-        self._send((str(path), cfg, setup, recording_id))  # ≈ 8 kB: fits in the pipe
+        self.close_timeout_s = close_timeout_s
+        where = None if path is None else str(path)
+        opened = (where, cfg, setup, recording_id, connect, flush_every_s, close_timeout_s)
+        self._send(opened)  # ≈ 8 kB: fits in the pipe
 
     def _send(self, obj) -> None:
         if self.failed:
@@ -96,9 +115,11 @@ class RerunInChild(Sink):
         except OSError:
             pass
 
-    def wait(self, timeout_s: float = 300.0) -> str:
+    def wait(self, timeout_s: float | None = None) -> str:
         """'' once the recording is written, else why it is not (the child is killed after
-        ``timeout_s``)."""
+        ``timeout_s``; by default the close timeout and a minute)."""
+        if timeout_s is None:
+            timeout_s = min(self.close_timeout_s + 60.0, 3600.0)
         try:
             code = self.proc.wait(timeout_s)
         except subprocess.TimeoutExpired:
@@ -109,11 +130,24 @@ class RerunInChild(Sink):
             if self.proc.stdout is not None:
                 self.proc.stdout.close()
         self._err.seek(0)
-        lines = self._err.read().decode(errors="replace").strip().splitlines()
+        text = _ANSI.sub("", self._err.read().decode(errors="replace"))
+        lines = text.strip().splitlines()
         self._err.close()
         if code != 0:  # its own last word says more than the broken pipe it left
             return f"the recorder failed (exit {code})" + (f": {lines[-1]}" if lines else "")
         return self.failed
+
+
+def tee(recorders: list[RerunInChild]) -> Callable[[list[tuple[str, int, bytes]]], None] | None:
+    """McapLog's ``tee`` handing every message on to each of ``recorders`` (None: none)."""
+    if not recorders:
+        return None
+
+    def give(messages: list[tuple[str, int, bytes]]) -> None:
+        for recorder in recorders:
+            recorder.take(messages)
+
+    return give
 
 
 class _Decoder:
@@ -164,12 +198,12 @@ def main() -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     stdin = sys.stdin.buffer
-    path, cfg, setup, recording_id = pickle.load(stdin)
+    path, cfg, setup, recording_id, connect, flush_every_s, close_timeout_s = pickle.load(stdin)
     from clhbvs.recording.rerun_log import RerunRecorder  # the heavy import, after the start
 
-    # columns sent as the rows come (once a wall-clock second), not all at the end: the run
-    # then waits for little more than the last second's
-    recorder = RerunRecorder(path, cfg, setup, recording_id, flush_every_s=FLUSH_EVERY_S)
+    recorder = RerunRecorder(
+        path, cfg, setup, recording_id, connect, flush_every_s, close_timeout_s
+    )
     decoder = _Decoder()
     os.write(sys.stdout.fileno(), READY)
     while True:
@@ -181,9 +215,16 @@ def main() -> None:
             row = decoder.row(*message)
             if row is not None:
                 recorder.add(row)
-    recorder.close()  # flushed to the file and closed
+    code = 0
+    try:
+        recorder.close()  # flushed to the file and closed
+    except Exception as exc:  # a viewer that is not there: its time-out
+        print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
+        code = 1
     sys.stderr.flush()
-    os._exit(0)  # the interpreter's teardown with rerun-sdk loaded takes 0.1 s, for nothing
+    # the interpreter's teardown with rerun-sdk loaded takes 0.1 s, and after a failed flush
+    # rerun-sdk tries once more for its whole time-out
+    os._exit(code)
 
 
 if __name__ == "__main__":

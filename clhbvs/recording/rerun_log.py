@@ -71,11 +71,14 @@ class RerunRecorder(Sink):
         recording_id: str,
         connect: str | None = None,
         flush_every_s: float = 0.0,
+        close_timeout_s: float = float("inf"),
     ):
         """To the file ``path``, or streamed to the gRPC server ``connect`` (a live view).
         ``flush_every_s``: send the buffered ticks when this much wall time has passed since
         the last send (0: once, at the end). A viewer watches in wall time: a fast run is sent
-        in few large pieces (each send costs ≈ 100 µs per entity), a paced one in many."""
+        in few large pieces (each send costs ≈ 100 µs per entity), a paced one in many.
+        ``close_timeout_s``: how long ``close`` waits for everything to be sent (a viewer
+        that is not there would hold it for ever); past it, close raises TimeoutError."""
         self.rec = rr.RecordingStream("clhbvs", recording_id=recording_id)
         if connect:
             self.rec.connect_grpc(connect)
@@ -83,6 +86,7 @@ class RerunRecorder(Sink):
             self.rec.save(str(path))
         self.cfg, self.S = cfg, setup
         self.flush_every_s = flush_every_s
+        self.close_timeout_s = close_timeout_s
         self.last_flush = time.perf_counter()
         self.t: list[float] = []
         self.tick: dict[str, list] = {k: [] for k in TICK_KEPT}
@@ -237,7 +241,12 @@ class RerunRecorder(Sink):
             ):
                 path = rr.LineStrips3D([gt[key]], colors=color, radii=0.002)
                 self.rec.log(f"world/paths/{entity}", path, static=True)
-        self.rec.flush()
+        try:
+            self.rec.flush(timeout_sec=self.close_timeout_s)
+        except Exception as exc:  # rerun-sdk raises a plain error on timeout
+            raise TimeoutError(
+                f"not everything was sent within {self.close_timeout_s:g} s ({exc})"
+            ) from exc
         self.rec.disconnect()
 
     def _flush(self) -> None:
