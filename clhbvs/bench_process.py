@@ -70,15 +70,31 @@ def whole_process(repeats: int = 3) -> dict:
     }
 
 
+# the run's own high-water mark, read as it exits: a process forked from this (large) one
+# starts with this one's resident set counted in its ru_maxrss, exec or not
+_PEAK = (
+    "import atexit, runpy, sys\n"
+    "def peak(out=sys.argv[1]):\n"
+    "    for line in open('/proc/self/status'):\n"
+    "        if line.startswith('VmHWM:'):\n"
+    "            open(out, 'w').write(line.split()[1])\n"
+    "atexit.register(peak)\n"
+    "sys.argv = ['clhbvs', *sys.argv[2:]]\n"
+    "runpy.run_module('clhbvs.cli', run_name='__main__')\n"
+)
+
+
 def peak_memory(durations=(100.0, 400.0, 800.0)) -> dict:
-    """Peak resident memory and log size of logged paper runs (MCAP + Rerun) of each length."""
+    """Peak resident memory of the run's process (VmHWM; the recorder's process beside it
+    is not counted) and the log sizes of logged paper runs (MCAP + Rerun) of each length."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for T in durations:
             print(f"peak memory, {T:g}-s logged run …", file=sys.stderr, flush=True)
-            runs = Path(tmp) / f"{T:g}"
-            argv = [*CLI, "run", PAPER, "--runs-dir", str(runs), "-q", "--set", f"duration_s={T}"]
-            wall, rss = _process(argv)
+            runs, peak = Path(tmp) / f"{T:g}", Path(tmp) / f"{T:g}.peak"
+            args = ["run", PAPER, "--runs-dir", str(runs), "-q", "--set", f"duration_s={T}"]
+            wall, _ = _process([sys.executable, "-c", _PEAK, str(peak), *args])
+            rss = int(peak.read_text()) * 1024
             (run_dir,) = [p for p in runs.iterdir() if p.is_dir()]
             sizes = {p.name: p.stat().st_size for p in run_dir.iterdir() if p.is_file()}
             out[f"{T:g}"] = {
@@ -98,7 +114,7 @@ def print_process(result: dict, memory: dict) -> None:
         tail = f"  {ratio:.2f}× the physics floor" if ratio else ""
         print(f"  {k:48s} {r['wall_s_median']:6.2f} s{tail}")
     print(f"  {'clhbvs --help':48s} {result['help']['wall_s_median']:6.2f} s")
-    print("peak memory of a logged paper run (MCAP + Rerun)")
+    print("peak memory of a logged paper run's process (MCAP + Rerun)")
     for T, m in memory.items():
         print(
             f"  {T + ' s':>7s}: {m['peak_rss_bytes'] / 2**20:6.0f} MiB peak, log.mcap "

@@ -69,6 +69,46 @@ def _stamp(msg, ns: int) -> None:
     msg.seconds, msg.nanos = divmod(ns, 1_000_000_000)
 
 
+_PLOT_TICK: tuple[str, ...] = ("t", "p", "p_d", "e_v", "e_w", "z_hat", "z_d", "psi_min_eig")
+_PLOT_TICK += ("eps_p", "eps_p_ref", "theta_hat", "tau")
+_PLOT_TRUTH = ("theta", "z")
+
+
+class _PlotRows:
+    """The values of the /plots channels, kept at PLOT_HZ as the ticks come (every n-th tick,
+    n from the first two ticks' spacing), as arrays: not the records (memory that grew with the
+    run: 300 MiB in an 800-s run)."""
+
+    def __init__(self):
+        self.rows: list[tuple[list, list]] = []
+        self.n = 0  # ticks seen
+        self.step = 0  # known from the second tick on
+        self.t0 = 0.0
+
+    def add(self, tick: TickRecord, truth: GroundTruth) -> None:
+        i, self.n = self.n, self.n + 1
+        if i == 0:
+            self.t0 = tick.t
+        elif i == 1:
+            self.step = max(1, round(1.0 / (PLOT_HZ * (tick.t - self.t0))))
+        if i % (self.step or 1) and i != 1:
+            return
+        tk, gt = vars(tick), vars(truth)
+        self.rows.append(
+            (
+                [np.asarray(tk[f], float) for f in _PLOT_TICK],
+                [np.asarray(gt[f], float) for f in _PLOT_TRUTH],
+            )
+        )
+        if i == 1 and self.step != 1:
+            self.rows.pop()  # kept only to learn the spacing
+
+    def columns(self) -> tuple[dict, dict]:
+        tk = {f: np.array([r[0][j] for r in self.rows], float) for j, f in enumerate(_PLOT_TICK)}
+        gt = {f: np.array([r[1][j] for r in self.rows], float) for j, f in enumerate(_PLOT_TRUTH)}
+        return tk, gt
+
+
 class McapLog(Sink):
     """Append-only MCAP log with the channels above."""
 
@@ -103,7 +143,7 @@ class McapLog(Sink):
         for topic, cls in _FOXGLOVE.items():
             if topic != topics.CAMERA_IMAGE or images:
                 self._add_channel(topic, register_schema(self._w, cls))
-        self._plots: list[tuple[TickRecord, GroundTruth]] | None = [] if plots else None
+        self._plots = _PlotRows() if plots else None
         self._pending: list[Record] = []
         self._tee = tee
         self._teed: list[tuple[str, int, bytes]] = []
@@ -168,7 +208,7 @@ class McapLog(Sink):
                     if isinstance(record, TickRecord):
                         self._last_tick = record
                     elif isinstance(record, GroundTruth) and self._last_tick is not None:
-                        plots.append((self._last_tick, record))
+                        plots.add(self._last_tick, record)
             else:
                 others[kind](record)
         self._pending.clear()
@@ -227,28 +267,9 @@ class McapLog(Sink):
         self._w.add_metadata(name, data)
 
     def _write_plots(self) -> None:
-        pairs = self._plots or []
-        if len(pairs) > 1:  # every n-th tick, n from the ticks' own spacing
-            step = max(1, round(1.0 / (PLOT_HZ * (pairs[1][0].t - pairs[0][0].t))))
-            pairs = pairs[::step]
-        if not pairs:
+        if self._plots is None or not self._plots.rows:
             return
-        fields = (
-            "t",
-            "p",
-            "p_d",
-            "e_v",
-            "e_w",
-            "z_hat",
-            "z_d",
-            "psi_min_eig",
-            "eps_p",
-            "eps_p_ref",
-            "theta_hat",
-            "tau",
-        )
-        tk = {f: np.array([getattr(k, f) for k, _ in pairs], float) for f in fields}
-        gt = {f: np.array([getattr(g, f) for _, g in pairs], float) for f in ("theta", "z")}
+        tk, gt = self._plots.columns()
         values = plot_values(tk, gt)
         ns = np.round(tk["t"] * 1e9).astype(np.int64).tolist()
         for key, panel in PANELS.items():
