@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
@@ -67,38 +68,46 @@ def _chunk_records(f, index) -> bytes | None:
     return data
 
 
-def _messages(path: str | Path, topics: list[str]):
-    """(topic → [message bytes] in file order, topic → field table), or None."""
-    with open(path, "rb") as f:
-        try:
-            summary = make_reader(f).get_summary()
-        except Exception:  # a damaged file: the library path says what is wrong
-            return None
-        if summary is None or not summary.chunk_indexes:
-            return None
-        wanted, fields = {}, {}
-        for cid, channel in summary.channels.items():
-            if channel.topic in topics and channel.message_encoding == "protobuf":
-                table = _schema_fields(summary.schemas.get(channel.schema_id))
-                if table is None:
-                    return None
-                wanted[cid], fields[channel.topic] = channel.topic, table
-        out: dict[str, list[memoryview]] = {t: [] for t in topics}
-        for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-            data = _chunk_records(f, index)
-            if data is None:
+def _chunks(path: str | Path, topics: list[str]):
+    """(topic → field table, an iterator of (topic → [message bytes]) a chunk at a time, in
+    file order, ending with None where the file is not what this code expects), or None."""
+    f = open(path, "rb")
+    try:
+        summary = make_reader(f).get_summary()
+    except Exception:  # a damaged file: the library path says what is wrong
+        f.close()
+        return None
+    if summary is None or not summary.chunk_indexes:
+        f.close()
+        return None
+    wanted, fields = {}, {}
+    for cid, channel in summary.channels.items():
+        if channel.topic in topics and channel.message_encoding == "protobuf":
+            table = _schema_fields(summary.schemas.get(channel.schema_id))
+            if table is None:
+                f.close()
                 return None
-            view, pos, end = memoryview(data), 0, len(data)
-            while pos < end:
-                length = _U64.unpack_from(data, pos + 1)[0]
-                if data[pos] == _MESSAGE:
-                    topic = wanted.get(_U16.unpack_from(data, pos + 9)[0])
-                    if topic is not None:
-                        out[topic].append(view[pos + 31 : pos + 9 + length])
-                pos += 9 + length
-            if pos != end:
-                return None
-    return out, fields
+            wanted[cid], fields[channel.topic] = channel.topic, table
+
+    def each():
+        with f:
+            for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+                data = _chunk_records(f, index)
+                if data is None:
+                    yield None
+                    return
+                out: dict[str, list[memoryview]] = {t: [] for t in topics}
+                view, pos, end = memoryview(data), 0, len(data)
+                while pos < end:
+                    length = _U64.unpack_from(data, pos + 1)[0]
+                    if data[pos] == _MESSAGE:
+                        topic = wanted.get(_U16.unpack_from(data, pos + 9)[0])
+                        if topic is not None:
+                            out[topic].append(view[pos + 31 : pos + 9 + length])
+                    pos += 9 + length
+                yield out if pos == end else None
+
+    return fields, each()
 
 
 def _layout(msg: bytes, table: dict[int, tuple[str, bool]]):
@@ -176,19 +185,35 @@ def _decode(msgs: list, table: dict, fields: dict) -> dict[str, np.ndarray] | No
 def read_arrays(
     path: str | Path, wanted: dict[str, dict[str, tuple[int, str]]]
 ) -> dict[str, dict[str, np.ndarray]] | None:
-    """``read_log``'s result for ``wanted`` (topic → its fields, schema.py's tables), or None."""
-    found = _messages(path, list(wanted))
+    """``read_log``'s result for ``wanted`` (topic → its fields, schema.py's tables), or None.
+    Decoded a chunk at a time: the memory it needs is the result's and a chunk's."""
+    found = _chunks(path, list(wanted))
     if found is None:
         return None
-    messages, tables = found
+    tables, chunks = found
+    parts: dict[str, list[dict[str, np.ndarray]]] = {t: [] for t in wanted}
+    seen: dict[str, bool] = {t: False for t in wanted}
+    with closing(chunks):  # the file, closed if this stops early
+        for chunk in chunks:
+            if chunk is None:
+                return None
+            for topic, fields in wanted.items():
+                msgs = chunk[topic]
+                if not msgs:
+                    continue
+                seen[topic] = True
+                table = tables.get(topic, {})
+                known = {name for name, _ in table.values()}  # a log older than a field
+                decoded = _decode(msgs, table, {k: v for k, v in fields.items() if k in known})
+                if decoded is None:
+                    return None
+                parts[topic].append(decoded)
     out: dict[str, dict[str, np.ndarray]] = {}
     for topic, fields in wanted.items():
-        msgs, table = messages[topic], tables.get(topic, {})
-        if msgs:  # a log written before a field existed lacks it
-            known = {name for name, _ in table.values()}
-            fields = {k: v for k, v in fields.items() if k in known}
-        decoded = _decode(msgs, table, fields)
-        if decoded is None:
-            return None
-        out[topic] = decoded
+        if not seen[topic]:
+            out[topic] = _decode([], {}, fields) or {}
+            continue
+        names = parts[topic][0].keys()
+        out[topic] = {k: np.concatenate([p[k] for p in parts[topic]]) for k in names}
+        parts[topic] = []
     return out
