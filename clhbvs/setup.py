@@ -39,6 +39,9 @@ from clhbvs.urdf import N_LINKS
 from clhbvs.world import World
 
 REACH_SAMPLE_S = 0.5
+# the least a tag can span in the image: a tag of 6 × 6 data cells with its border is 8 cells
+# a side, and no detector reads less than a pixel a cell (smaller, the homography is noise)
+MIN_TAG_PX = 8.0
 
 
 def build_world(cfg: ExperimentConfig) -> World:
@@ -146,6 +149,12 @@ def _reference_image(cfg, world: World, intr: Intrinsics, p_base, R_base_tag) ->
     pix, z = view.truth(p_base, R_base_tag)
     if not in_image(pix, z, c.width_px, c.height_px):
         raise ConfigError("trajectory.reference: the reference tag pose is not inside the image")
+    side = min(np.linalg.norm(a - b) for i, a in enumerate(pix) for b in pix[i + 1 :])
+    if side < MIN_TAG_PX:
+        raise ConfigError(
+            f"robot.tag.size_m: a {cfg.robot.tag.size_m:g}-m tag is {side:.2g} px across in "
+            f"the reference image; at least {MIN_TAG_PX:g} px between any two corners"
+        )
     if cfg.trajectory.reference_image == "measured":
         camera = make_camera(c, world.tag_size, view, stream("reference_image", cfg.seed))
         n = cfg.trajectory.reference_frames

@@ -783,6 +783,17 @@ def test_unbounded_work_is_refused_at_validation(override, needle):
     assert res.exit_code == 2 and needle in res.output
 
 
+def test_a_tag_too_small_to_be_read_is_refused_at_validation():
+    """A 1e-9-m tag crashed validation (LinAlgError in the reference homography); a 1-mm one
+    passed. A tag must span 8 px in the reference image (8 cells a side, a pixel a cell)."""
+    for size, px in (("1e-9", "4.1e-07 px"), ("0.001", "0.41 px")):
+        res = runner.invoke(app, ["validate", str(PAPER), "--set", f"robot.tag.size_m={size}"])
+        assert res.exit_code == 2, res.output
+        assert "robot.tag.size_m" in res.output and px in res.output
+    res = runner.invoke(app, ["validate", str(PAPER), "--set", "robot.tag.size_m=0.02"])
+    assert res.exit_code == 0, res.output  # 8.2 px across: readable
+
+
 def _bomb(levels: int = 12) -> str:
     text = "a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1]\n"
     for i in range(1, levels):
