@@ -60,7 +60,9 @@ class RunNotStarted(RuntimeError):
 
 
 LIVE_FLUSH_S = 0.5  # a live view is sent the buffered ticks twice a second (wall time)
-LIVE_CLOSE_TIMEOUT_S = 10.0  # after the run, a live view gets this long to take the rest
+# after the run, a live view gets this long to take the rest (one that went away mid-run would
+# hold the run for ever; `clhbvs run` checks that one listens before it starts)
+LIVE_CLOSE_TIMEOUT_S = 120.0
 
 
 @dataclass(frozen=True)

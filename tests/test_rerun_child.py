@@ -125,25 +125,18 @@ def test_the_child_reads_from_the_log_the_rows_the_run_would_give_it(tmp_path):
     assert any(isinstance(r, Transforms) for r in memory.records)
 
 
-def test_a_live_view_that_is_not_there_costs_the_stream_alone(tmp_path):
+def test_a_live_view_that_is_not_there_is_refused_before_the_run(tmp_path):
     """--live-connect to a port nobody listens on: the run hung for ever after its last tick,
-    deaf to SIGTERM. Now it ends with its log, metrics and recording, and a warning."""
+    deaf to SIGTERM. Now nothing is started: exit 2 naming the address."""
     import socket
 
     with socket.socket() as s:  # a port that was free a moment ago, and nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
     cmd = [sys.executable, "-m", "clhbvs.cli", "run", str(ROOT / "configs" / "paper.yaml")]
-    cmd += ["--runs-dir", str(tmp_path), "-q", "--set", "duration_s=3.0"]
-    cmd += ["--live-connect", f"rerun+http://127.0.0.1:{port}/proxy"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        out, err = proc.communicate(timeout=600)
-    finally:
-        proc.kill()
-        proc.wait()
-    assert proc.returncode == 0, err.decode()
-    (run_dir,) = tmp_path.iterdir()
-    assert json.loads((run_dir / "metrics.json").read_text())["status"] == "completed"
-    assert (run_dir / "recording.rrd").stat().st_size > 0
-    assert f"warning: the live stream to rerun+http://127.0.0.1:{port}/proxy:" in err.decode()
+    cmd += ["--runs-dir", str(tmp_path / "runs"), "-q", "--live-connect", url]
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2, res.stderr
+    assert f"--live-connect {url}: nothing listens at 127.0.0.1:{port}" in res.stderr
+    assert not (tmp_path / "runs").exists()

@@ -90,6 +90,8 @@ def run(
         ("rerun://", "rerun+http://", "rerun+https://")
     ):
         fail(f"--live-connect {live_connect!r}: a rerun+http://HOST:PORT/proxy URL")
+    if live_connect and (why := _not_listening(live_connect)):
+        fail(f"--live-connect {live_connect}: {why}; start the viewer first, or use --live")
     cfg, setup = load_setup(config, set_)  # every check before anything is written
     with ExitStack() as stack:
         served = _serve(stack, live_port) if live else None
@@ -106,6 +108,26 @@ def run(
             except KeyboardInterrupt:
                 pass
     _exit_status(metrics, stop)
+
+
+def _not_listening(url: str, timeout_s: float = 5.0) -> str:
+    """'' when something accepts a connection at the URL's host and port, else why not (a
+    stream to nobody would wait for a viewer that never comes)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(url)
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:
+        return f"not a URL ({exc})"
+    if not host or port is None:
+        return "no host and port in it"
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return ""
+    except OSError as exc:
+        return f"nothing listens at {host}:{port} ({exc.strerror or exc})"
 
 
 def _serve(stack: ExitStack, port: int | None):
