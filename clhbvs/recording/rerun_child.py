@@ -222,8 +222,12 @@ def main() -> None:
         print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
         code = 1
     sys.stderr.flush()
-    # the interpreter's teardown with rerun-sdk loaded takes 0.1 s, and after a failed flush
-    # rerun-sdk tries once more for its whole time-out
+    if connect and code == 0:
+        # a stream: flushed is not yet delivered; rerun-sdk's own teardown sends what its
+        # gRPC client still holds (ended at once, a loaded machine's viewer received nothing)
+        sys.exit(0)
+    # a file is complete once flushed: the interpreter's teardown with rerun-sdk loaded takes
+    # 0.1 s; after a failed flush rerun-sdk would try once more for its whole time-out
     os._exit(code)
 
 
