@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: help install lock test test-fast paper beyond sweep bench bench-growth screenshots lint docs clean
+.PHONY: help install lock test test-fast paper beyond sweep results bench bench-growth screenshots lint docs clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -50,6 +50,12 @@ beyond: $(STAMP)  ## beyond the paper: excitation window, scale recovery, bumped
 sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s, ≈ 6 min) on 2 workers
 	$(BIN)/clhbvs sweep configs/sweeps/monte-carlo.yaml --workers 2
 
+results: $(STAMP)  ## rerun the sweeps behind the docs' results tables (≈ 6 min on 2 cores; resumable) and regenerate them
+	@start=$$(date +%s); set -e; for f in $$($(BIN)/clhbvs results --list); do \
+	  echo "== $$f"; $(BIN)/clhbvs sweep $$f --workers 2 --no-plots > /dev/null; done; \
+	$(BIN)/clhbvs results --sweeps-dir runs/sweeps; \
+	echo "make results: $$(( $$(date +%s) - start )) s"
+
 bench: $(STAMP)  ## benchmarks (≈ 25 min): real-time factors, logging, tick µs, sweep, whole processes, peak memory, growth → bench.json
 	$(BIN)/python -m compileall -q clhbvs  # bytecode cached, as an installed package has it
 	$(BIN)/python -m clhbvs.bench
@@ -58,7 +64,7 @@ bench-growth: $(STAMP)  ## make bench's growth rows alone: wall per simulated se
 	$(BIN)/python -m compileall -q clhbvs
 	$(BIN)/python -m clhbvs.bench_growth
 
-screenshots: $(STAMP)  ## the README's Rerun web-viewer screenshot (needs chromium: apt-get install chromium)
+screenshots: $(STAMP)  ## the Rerun web-viewer screenshot of docs/ (needs chromium: apt-get install chromium)
 	$(BIN)/clhbvs run configs/paper.yaml --runs-dir runs/screenshots -q | tee runs/.screenshot-last.txt
 	$(BIN)/python -m clhbvs.report.viewer_screenshot "$$(tail -n 1 runs/.screenshot-last.txt)" \
 	    --out docs/rerun-paper.png
@@ -68,10 +74,10 @@ lint: $(STAMP)  ## ruff (lint and format) and mypy on the package
 	$(BIN)/ruff format --check clhbvs tests
 	$(BIN)/mypy
 
-docs: $(STAMP)  ## regenerate configs/schema.json and the README's config table from the fields
+docs: $(STAMP)  ## regenerate configs/schema.json and docs/configuration.md's config table from the fields
 	$(BIN)/clhbvs config schema > configs/schema.json
 	$(BIN)/python -c "from clhbvs.config import ExperimentConfig as E; \
-	    from clhbvs.config_docs import write_readme_table; write_readme_table('README.md', E)"
+	    from clhbvs.config_docs import write_config_table; write_config_table('docs/configuration.md', E)"
 
 clean:  ## remove the virtual environment and caches (keeps runs/)
 	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache *.egg-info

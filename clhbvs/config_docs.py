@@ -1,6 +1,7 @@
 """What every config field means, read from the fields' own descriptions (``Field(description=…)``
 beside the code each section configures): the JSON Schema (``clhbvs config schema``,
-configs/schema.json, editors' hover help) and the README's table (``clhbvs config table``)."""
+configs/schema.json, editors' hover help) and the table of docs/configuration.md (``clhbvs config
+table``)."""
 
 from __future__ import annotations
 
@@ -113,12 +114,12 @@ def markdown_table(root: type[BaseModel]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_readme_table(readme: str, root: type[BaseModel]) -> None:
-    """Replace the README's configuration table (between its config-table markers) by
-    ``markdown_table(root)``."""
+def write_config_table(doc: str, root: type[BaseModel]) -> None:
+    """Replace the configuration table of the Markdown file ``doc`` (between its config-table
+    markers) by ``markdown_table(root)``."""
     from pathlib import Path
 
-    path = Path(readme)
+    path = Path(doc)
     text = path.read_text(encoding="utf-8")
     begin, end = "<!-- config-table:begin -->\n", "<!-- config-table:end -->"
     head, rest = text.split(begin)

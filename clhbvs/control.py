@@ -29,7 +29,7 @@ class ControllerConfig(Options):
         0.0,
         description="not in the paper: null-space pull of the joints towards mid-range, this "
         "speed at a limit (rad/s); 0: the paper, whose null space is free and where the "
-        'servo\'s joints drift (README, "Joint centering")',
+        'servo\'s joints drift (docs/information-limit.md, "Joint centering")',
     )
 
     feature_filter_s: Annotated[float, Field(ge=0.0, le=60.0, allow_inf_nan=False)] = Field(
@@ -37,7 +37,7 @@ class ControllerConfig(Options):
         description="not in the paper: the law's features are the learnt model's prediction "
         "from the joint reading plus the measured-minus-predicted residual low-passed with this "
         "time constant (s), a complementary filter, and its reference image the model's "
-        'prediction at the planned reference pose (README, "Tracking at the noise floor"); 0: '
+        "prediction at the planned reference pose (docs/noise-floor.md); 0: "
         "the measured pixels and reference image, the paper",
     )
     feature_filter_from: Literal["frozen", "start"] = Field(

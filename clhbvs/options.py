@@ -3,8 +3,8 @@ keys, the numeric field types, and the error every config problem raises.
 
 Each section is defined next to the code it configures (``trajectory.TrajectoryConfig``, each
 estimator kind's options in its own module, …); ``config.ExperimentConfig`` only composes them.
-Every field says what it means in ``Field(description=…)``: the JSON Schema, the README's table
-and the editors' hover help are generated from those descriptions.
+Every field says what it means in ``Field(description=…)``: the JSON Schema, the table of
+docs/configuration.md and the editors' hover help are generated from those descriptions.
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""One source for what the config fields mean: the schema, configs/schema.json, the README."""
+"""One source for what the config fields mean: the schema, configs/schema.json and
+docs/configuration.md."""
 
 import json
 
@@ -42,12 +43,12 @@ def test_a_config_may_extend_another_in_its_schema():
     assert "extends" in schema["properties"] and "required" not in json.dumps(schema)
 
 
-def test_shipped_schema_file_and_readme_table_are_generated():
+def test_shipped_schema_file_and_docs_table_are_generated():
     runner = CliRunner()
     out = runner.invoke(app, ["config", "schema"]).output
     assert json.loads(out) == json.loads((ROOT / "configs" / "schema.json").read_text())
-    readme = (ROOT / "README.md").read_text()
-    block = readme.split("<!-- config-table:begin -->\n")[1].split("<!-- config-table:end -->")[0]
+    doc = (ROOT / "docs" / "configuration.md").read_text()
+    block = doc.split("<!-- config-table:begin -->\n")[1].split("<!-- config-table:end -->")[0]
     assert (
         block == markdown_table(ExperimentConfig) == runner.invoke(app, ["config", "table"]).output
     )

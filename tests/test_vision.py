@@ -168,7 +168,7 @@ def test_target_lost_hold_backoff_and_recovery(tmp_path):
 def test_jpeg_compression_costs_corner_accuracy(rng):
     """A frame through JPEG (quality 80, 2 grey levels of noise): the image changes by a few
     grey levels (PSNR > 30 dB), the tag is still found and its corners move by less than
-    0.1 px RMS — but more than without compression (measured: see the README table)."""
+    0.1 px RMS — but more than without compression (measured: docs/rendered-camera.md)."""
     from clhbvs.vision.render import jpeg
 
     r = Renderer(K, 640, 480, TEX)

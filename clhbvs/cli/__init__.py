@@ -11,7 +11,7 @@ import sys
 
 import typer
 
-from clhbvs.cli import calibrate, configs, design, run, runs, sweep, view
+from clhbvs.cli import calibrate, configs, design, results, run, runs, sweep, view
 
 
 def _exit_130(signum, frame) -> None:
@@ -84,6 +84,7 @@ app.command()(sweep.sweep)
 app.command()(runs.salvage)
 app.command()(runs.plot)
 app.command()(runs.compare)
+app.command()(results.results)
 
 __all__ = ["app"]
 

@@ -23,7 +23,8 @@ def config_schema() -> None:
 
 @config_app.command("table")
 def config_table() -> None:
-    """Print every config field, its default and its meaning as a Markdown table (the README's)."""
+    """Print every config field, its default and its meaning as a Markdown table (the one in
+    docs/configuration.md)."""
     from clhbvs.config import ExperimentConfig
     from clhbvs.config_docs import markdown_table
 

@@ -1,0 +1,53 @@
+"""``clhbvs results``: the docs' results tables rewritten from the sweeps that measure them
+(report.results)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from clhbvs.cli.common import fail
+
+
+def results(
+    sweeps_dir: Annotated[
+        Path | None,
+        typer.Option(
+            "--sweeps-dir",
+            help="Take each table's numbers from DIR/<sweep name>/sweep.csv (a finished "
+            "`clhbvs sweep`) into docs/results/ first.",
+        ),
+    ] = None,
+    check: Annotated[
+        bool, typer.Option("--check", help="Write nothing; exit 1 naming the tables that differ.")
+    ] = False,
+    list_sweeps: Annotated[
+        bool, typer.Option("--list", help="Print the sweep files the tables need, one a line.")
+    ] = False,
+) -> None:
+    """Regenerate every results table of README.md and docs/ from docs/results/*.csv."""
+    from clhbvs.report.results import TABLES, refresh, rewrite
+
+    root = Path.cwd()
+    if list_sweeps:
+        for sweep in dict.fromkeys(t.sweep for t in TABLES):
+            typer.echo(sweep)
+        return
+    if not (root / "docs" / "results").is_dir():
+        fail(f"{root}: no docs/results/ here; run clhbvs results in the repository's root")
+    if sweeps_dir is not None:
+        if not sweeps_dir.is_dir():
+            fail(f"--sweeps-dir {sweeps_dir}: not a directory")
+        for path in refresh(sweeps_dir, root):
+            typer.echo(f"{path}: refreshed", err=True)
+    try:
+        differ = rewrite(root, check=check)
+    except ValueError as exc:
+        fail(str(exc))
+    if check and differ:
+        typer.echo(f"out of date: {', '.join(differ)} (run clhbvs results)", err=True)
+        raise typer.Exit(1)
+    verb = "differ" if check else "rewritten"
+    typer.echo(f"{len(TABLES)} tables, {len(differ)} {verb}")

@@ -1,0 +1,224 @@
+"""Results as code: every generated results table of the docs, the sweep that measures it and how
+its cells are computed from that sweep's jobs.
+
+A table lives in a Markdown file between ``<!-- results:NAME -->`` and ``<!-- results:end -->``.
+Its numbers come from a small CSV kept in the repo, ``docs/results/<sweep name>.csv`` (the
+columns of the sweep's sweep.csv the tables read, a row a job); ``clhbvs results`` rewrites the
+tables from those CSVs (``--sweeps-dir`` first refreshes them from finished sweeps), ``--check``
+says which table differs, and a test keeps them equal.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from clhbvs.report.efficiency import rms_over_runs
+
+RESULTS_DIR = Path("docs") / "results"
+DOCS = ("README.md", "docs")  # where tables may live: a file, or every .md in a folder
+BEGIN, END = "<!-- results:{} -->\n", "<!-- results:end -->"
+_UNITS = {"%": (100.0, " %"), "mm": (1e3, " mm"), "px": (1.0, " px"), "rad": (1.0, " rad")}
+
+
+@dataclass(frozen=True)
+class Col:
+    """A column: a metric of metrics.json, its unit and the statistic over a row's runs —
+    ``median`` [IQR] (``abs``: of the magnitude), or ``rms`` (the RMS over runs of an
+    error-over-bound ratio [95 % CI], efficiency.py)."""
+
+    header: str
+    metric: str
+    unit: str = ""
+    stat: str = "median"  # median | abs | rms
+    iqr: bool = True
+
+
+@dataclass(frozen=True)
+class Table:
+    name: str
+    sweep: str  # the sweep file, from the repository's root
+    by: str  # the sweep axis whose values are the rows (a grid field or "case")
+    rows: tuple[tuple[str, str], ...]  # (value of the axis in sweep.csv, the row's label)
+    cols: tuple[Col, ...]
+    first: str = "method"  # the first column's header
+    quoted: tuple[tuple[str, ...], ...] = ()  # rows of numbers quoted from elsewhere (the paper)
+
+
+THETA = Col("final ‖θ̃‖/‖θ‖", "theta_rel_error_final", "%")
+D34 = Col("\\|d̂34 − d34\\|", "d34_error_final_m", "mm", "abs")
+ZHAT = Col("max \\|ẑ − z\\|", "depth_estimation_error_max_steady_m", "mm")
+VS_REF = Col("‖θ̂ − θ̂_r‖/‖θ̂_r‖", "theta_rel_error_vs_reference_final", "%", iqr=False)
+PIX = Col("pixel RMS", "pixel_error_rms_steady", "px", iqr=False)
+
+TABLES = (
+    Table(
+        "paper-methods",
+        "configs/sweeps/paper-seeds.yaml",
+        "estimator.kind",
+        (
+            ("composite", "CL-HBVS (`configs/paper.yaml`)"),
+            ("fixed", "calibrated (ViSP-style)"),
+            ("gradient", "adaptive HBVS (gradient, γ = 0.4)"),
+        ),
+        (THETA, D34, ZHAT, VS_REF, PIX),
+        quoted=(("the paper (real robot), CL-HBVS", "—", "—", "< 2 cm", "4.88 %", "≈ 0.4 px"),),
+    ),
+    Table(
+        "lab-methods",
+        "configs/sweeps/lab-bundle.yaml",
+        "case",
+        (
+            ("kind ml", "kind ml (the pose alone)"),
+            ("kind bundle", "**kind bundle** (the pose, K, lens, joints, clock, tag)"),
+            ("calibrated", "the procedure calibration"),
+        ),
+        (
+            THETA,
+            D34,
+            ZHAT,
+            Col("θ efficiency", "theta_error_over_nuisance_bound", stat="rms"),
+            Col("d34 efficiency", "d34_error_over_nuisance_bound", stat="rms"),
+        ),
+        first="method on `lab.yaml`",
+    ),
+)
+
+
+def sweep_name(table: Table) -> str:
+    return Path(table.sweep).stem
+
+
+def _number(x: float, unit: str) -> str:
+    """Three significant figures, trailing zeros kept (0.100, not 0.1)."""
+    scale, _ = _UNITS.get(unit, (1.0, ""))
+    return f"{scale * x:#.3g}".rstrip(".")
+
+
+def cell(col: Col, values: list[float]) -> str:
+    """A row's cell: median [IQR] (or the RMS over runs [95 % CI]) of its runs' values."""
+    if col.stat == "rms":
+        r = rms_over_runs(list[float | None](values))
+        return "—" if r is None else f"{r[0]:.2f} [{r[1]:.2f}, {r[2]:.2f}]"
+    a = np.asarray(values, float)
+    a = np.abs(a) if col.stat == "abs" else a
+    a = a[np.isfinite(a)]
+    if len(a) == 0:
+        return "—"
+    q25, q50, q75 = np.percentile(a, [25, 50, 75])
+    suffix = _UNITS.get(col.unit, (1.0, ""))[1]
+    iqr = f" [{_number(q25, col.unit)}, {_number(q75, col.unit)}]" if col.iqr else ""
+    return f"{_number(q50, col.unit)}{suffix}{iqr}"
+
+
+def _float(text: str) -> float:
+    return float(text) if text not in ("", "None") else float("nan")
+
+
+def render(table: Table, rows: list[dict[str, str]]) -> str:
+    """The table's Markdown from the sweep's rows (sweep.csv's, as text), with the command that
+    regenerates it."""
+    lines = [
+        f"| {table.first} | runs | " + " | ".join(c.header for c in table.cols) + " |",
+        "|---|---|" + "---|" * len(table.cols),
+    ]
+    counts = []
+    for value, label in table.rows:
+        sel = [r for r in rows if r[table.by] == value and r["status"] in ("completed", "failed")]
+        counts.append(len(sel))
+        cells = [cell(c, [_float(r[c.metric]) for r in sel]) for c in table.cols]
+        lines.append(f"| {label} | {len(sel)} | " + " | ".join(cells) + " |")
+    for quoted in table.quoted:
+        lines.append(f"| {quoted[0]} | | " + " | ".join(quoted[1:]) + " |")
+    lines += [
+        "",
+        f"*Median [IQR] over the runs of a row (an efficiency: the RMS over runs of the error over "
+        f"its bound [95 % CI]). `clhbvs sweep {table.sweep}`, then `clhbvs results --sweeps-dir "
+        f"runs/sweeps` (`make results` does both for every table).*",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def metrics_of(sweep: str) -> list[str]:
+    """The columns of a sweep's CSV the tables read."""
+    cols = ["job_id", "status"]
+    for t in TABLES:
+        if t.sweep == sweep:
+            cols += [t.by, *(c.metric for c in t.cols)]
+    return list(dict.fromkeys(cols))
+
+
+def read_rows(path: Path) -> list[dict[str, str]]:
+    with open(path, encoding="utf-8", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def refresh(sweeps_dir: Path, root: Path) -> list[Path]:
+    """Copy the columns the tables read from each finished sweep's sweep.csv into
+    docs/results/<name>.csv; the CSVs written."""
+    written = []
+    for sweep in dict.fromkeys(t.sweep for t in TABLES):
+        name = Path(sweep).stem
+        src = sweeps_dir / name / "sweep.csv"
+        if not src.is_file():
+            continue
+        cols = metrics_of(sweep)
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, cols, extrasaction="ignore", lineterminator="\n")
+        w.writeheader()
+        w.writerows(read_rows(src))
+        dest = root / RESULTS_DIR / f"{name}.csv"
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_text(buf.getvalue(), encoding="utf-8")
+        written.append(dest)
+    return written
+
+
+def doc_files(root: Path) -> list[Path]:
+    out = []
+    for d in DOCS:
+        p = root / d
+        out += sorted(p.glob("*.md")) if p.is_dir() else [p]
+    return out
+
+
+def markers(text: str) -> list[str]:
+    return re.findall(r"<!-- results:([\w-]+) -->", text)
+
+
+def generated(root: Path) -> dict[str, str]:
+    """Every table's Markdown from the committed CSVs."""
+    return {
+        t.name: render(t, read_rows(root / RESULTS_DIR / f"{sweep_name(t)}.csv")) for t in TABLES
+    }
+
+
+def rewrite(root: Path, check: bool = False) -> list[str]:
+    """Put every table into its doc (or, with ``check``, only compare): the names of the tables
+    that differed."""
+    tables, differ = generated(root), []
+    for path in doc_files(root):
+        text = path.read_text(encoding="utf-8")
+        new = text
+        for name in markers(text):
+            if name == "end":
+                continue
+            if name not in tables:
+                raise ValueError(
+                    f"{path}: results table {name!r} is not one of clhbvs.report.results.TABLES "
+                    f"({', '.join(tables)})"
+                )
+            begin = BEGIN.format(name)
+            head, rest = new.split(begin, 1)
+            old, tail = rest.split(END, 1)
+            if old != tables[name]:
+                differ.append(name)
+            new = head + begin + tables[name] + END + tail
+        if new != text and not check:
+            path.write_text(new, encoding="utf-8")
+    return differ

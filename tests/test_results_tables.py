@@ -1,0 +1,102 @@
+"""Results as code: the docs' results tables are what their sweeps' committed CSVs generate."""
+
+import shutil
+
+import numpy as np
+import pytest
+from conftest import ROOT
+from typer.testing import CliRunner
+
+from clhbvs.cli import app
+from clhbvs.report import results
+from clhbvs.report.results import TABLES, Col, cell, doc_files, markers, rewrite
+
+
+def test_every_committed_table_is_what_its_sweep_generates():
+    assert rewrite(ROOT, check=True) == []
+
+
+def test_every_table_is_in_the_docs_and_every_marker_is_a_table():
+    found = [n for p in doc_files(ROOT) for n in markers(p.read_text(encoding="utf-8"))]
+    names = [n for n in found if n != "end"]
+    assert set(names) == {t.name for t in TABLES}
+    assert found.count("end") == len(names)
+    for t in TABLES:
+        assert (ROOT / t.sweep).is_file(), t.sweep
+        assert (ROOT / results.RESULTS_DIR / f"{results.sweep_name(t)}.csv").is_file()
+
+
+def test_a_cell_is_the_median_and_iqr_of_its_runs():
+    values = [0.01, 0.02, 0.03, 0.04, float("nan")]  # a run without the metric is left out
+    a = np.array(values[:4])
+    q25, q50, q75 = np.percentile(a, [25, 50, 75])  # 0.0175, 0.025, 0.0325
+    assert (q25, q50, q75) == pytest.approx((0.0175, 0.025, 0.0325))
+    assert cell(Col("θ", "m", "%"), values) == "2.50 % [1.75, 3.25]"
+    assert cell(Col("d", "m", "mm", "abs"), [-0.002, 0.004, -0.006]) == "4.00 mm [3.00, 5.00]"
+    assert cell(Col("p", "m", "px", iqr=False), [0.3, 0.5]) == "0.400 px"
+    assert cell(Col("z", "m", "mm"), [0.141]) == "141 mm [141, 141]"  # no trailing dot
+    assert cell(Col("p", "m", "px"), []) == "—"
+
+
+def test_an_efficiency_cell_is_the_rms_over_runs():
+    r = [1.0, 2.0, 2.0, 4.0]
+    text = cell(Col("eff", "m", stat="rms"), r)
+    assert text.startswith(f"{np.sqrt(np.mean(np.square(r))):.2f} [")  # √6.25 = 2.50, not a median
+    assert text.startswith("2.50 [")
+
+
+def _copy_docs(tmp_path):
+    shutil.copy(ROOT / "README.md", tmp_path)
+    shutil.copytree(ROOT / "docs", tmp_path / "docs", ignore=shutil.ignore_patterns("*.png"))
+    return tmp_path
+
+
+def test_results_check_names_a_table_that_differs_and_results_repairs_it(tmp_path, monkeypatch):
+    root = _copy_docs(tmp_path)
+    readme = root / "README.md"
+    readme.write_text(readme.read_text(encoding="utf-8").replace("| 7 |", "| 8 |", 1), "utf-8")
+    monkeypatch.chdir(root)
+    out = CliRunner().invoke(app, ["results", "--check"])
+    assert out.exit_code == 1 and "paper-methods" in out.output
+    out = CliRunner().invoke(app, ["results"])
+    assert out.exit_code == 0, out.output
+    assert readme.read_text(encoding="utf-8") == (ROOT / "README.md").read_text(encoding="utf-8")
+
+
+def test_a_marker_naming_no_table_exits_2_naming_the_file(tmp_path, monkeypatch):
+    root = _copy_docs(tmp_path)
+    (root / "docs" / "x.md").write_text("<!-- results:nope -->\n<!-- results:end -->\n", "utf-8")
+    monkeypatch.chdir(root)
+    out = CliRunner().invoke(app, ["results"])
+    assert out.exit_code == 2 and "x.md" in out.output and "'nope'" in out.output
+
+
+def test_sweeps_dir_takes_the_tables_columns_of_a_finished_sweep(tmp_path, monkeypatch):
+    root = _copy_docs(tmp_path)
+    table = TABLES[0]
+    src = (root / results.RESULTS_DIR / f"{results.sweep_name(table)}.csv").read_text("utf-8")
+    head, *rows = src.splitlines()
+    sweep = tmp_path / "sweeps" / results.sweep_name(table)
+    sweep.mkdir(parents=True)
+    # a sweep.csv has more columns than the tables read, in its own order
+    cols = head.split(",")
+    swapped = ["extra", *reversed(cols)]
+    lines = [",".join(swapped)] + [",".join(["x", *reversed(r.split(","))]) for r in rows]
+    (sweep / "sweep.csv").write_text("\n".join(lines) + "\n", "utf-8")
+    monkeypatch.chdir(root)
+    out = CliRunner().invoke(app, ["results", "--sweeps-dir", str(tmp_path / "sweeps")])
+    assert out.exit_code == 0, out.output
+    assert (root / results.RESULTS_DIR / f"{results.sweep_name(table)}.csv").read_text(
+        "utf-8"
+    ) == src
+
+
+@pytest.mark.parametrize("args", [["--sweeps-dir", "/nonexistent"], []])
+def test_results_outside_the_repository_or_with_a_missing_sweeps_dir_exits_2(
+    args, tmp_path, monkeypatch
+):
+    if args:
+        _copy_docs(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    out = CliRunner().invoke(app, ["results", *args])
+    assert out.exit_code == 2 and "error:" in out.output
