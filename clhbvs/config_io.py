@@ -19,6 +19,7 @@ import yaml
 from pydantic import ValidationError
 
 from clhbvs.config import ExperimentConfig, config_to_yaml
+from clhbvs.config_errors import format_validation_error, sweep_file_hint
 from clhbvs.estimators import ESTIMATORS, options_of, switch_kind
 from clhbvs.options import ConfigError
 
@@ -32,26 +33,6 @@ __all__ = [
     "read_text",
     "run_config",
 ]
-
-
-def _format_validation_error(err: ValidationError, source: str) -> str:
-    lines = [f"{source}: invalid configuration"]
-    for e in err.errors():
-        loc = [str(p) for p in e["loc"]]
-        kind = None
-        if len(loc) >= 2 and loc[0] == "estimator" and loc[1] in ESTIMATORS:
-            kind = loc.pop(1)  # the union's tag: the kind the section was read as
-        path = ".".join(loc) or "(top level)"
-        msg = e["msg"]
-        if e["type"] == "missing":
-            msg = "required field is missing"
-        elif e["type"] == "extra_forbidden":
-            msg = "unknown field" + (f" (not an option of estimator kind {kind})" if kind else "")
-        elif e["type"] == "union_tag_invalid":
-            path += ".kind"
-            msg = "Input should be " + " or ".join(repr(k) for k in ESTIMATORS)
-        lines.append(f"  {path}: {msg}")
-    return "\n".join(lines)
 
 
 class _Loader(yaml.SafeLoader):
@@ -303,7 +284,9 @@ def build_config(data: Any, source: str) -> ExperimentConfig:
     try:
         return ExperimentConfig.model_validate(data)
     except ValidationError as err:
-        raise ConfigError(_format_validation_error(err, source)) from None
+        raise ConfigError(
+            format_validation_error(err, source, ExperimentConfig, tuple(ESTIMATORS))
+        ) from None
 
 
 # Fields whose default changed after runs were made: a run directory's config.yaml that lacks
@@ -349,7 +332,11 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> Experim
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
-    data = resolve_extends(parse_yaml(read_text(path), str(path)), path)
+    raw = parse_yaml(read_text(path), str(path))
+    hint = sweep_file_hint(raw, str(path))
+    if hint:
+        raise ConfigError(hint)
+    data = resolve_extends(raw, path)
     for ov in overrides or []:
         data = apply_override(data, ov)
     source = str(path) + (" (with --set overrides)" if overrides else "")

@@ -146,13 +146,18 @@ def package_versions() -> dict:
 
 
 def new_manifest(
-    config_path: str, overrides: list[str], seed: int, command: list[str] | None = None
+    config_path: str,
+    overrides: list[str],
+    seed: int,
+    command: list[str] | None = None,
+    tags: list[str] | None = None,
 ) -> dict:
     return {
         "status": "running",
         "command": list(sys.argv if command is None else command),
         "config_file": str(config_path),
         "overrides": list(overrides),
+        "tags": list(tags or []),
         "seed": seed,
         "git": _git_info(),
         "packages": package_versions(),

@@ -41,7 +41,7 @@ WALL_CLOCK_FIELDS = ("started_utc", "started_unix", "finished_utc", "wall_time_s
 
 
 # how a run was launched: manifest.json keeps it, the log does not (same experiment, same bytes)
-LAUNCH_FIELDS = ("command", "config_file", "overrides")
+LAUNCH_FIELDS = ("command", "config_file", "overrides", "tags")
 
 
 def log_manifest(manifest: dict) -> dict:
@@ -104,6 +104,7 @@ def run_to_dir(
     rerun: bool = True,
     stop: StopOnSignals | None = None,
     live: Live | None = None,
+    tags: list[str] | None = None,
 ) -> tuple[Path, dict]:
     """Create the run directory, simulate, write metrics. Returns (dir, metrics). ``setup``:
     ``setup.build_setup(cfg)``, which makes every check before anything is written.
@@ -116,8 +117,9 @@ def run_to_dir(
         raise RunNotStarted(f"{why} before the run started: nothing was written")
     run_dir = create_run_dir(runs_root, cfg.name)
     metrics = _simulate_into(
-        cfg, setup, run_dir, config_path, overrides, progress, rerun, stop=stop, live=live
-    )
+        cfg, setup, run_dir, config_path, overrides, progress, rerun, stop=stop, live=live,
+        tags=tags,
+    )  # fmt: skip
     return run_dir, metrics
 
 
@@ -132,9 +134,10 @@ def run_into_dir(cfg: ExperimentConfig, setup: Setup, run_dir: Path, rerun: bool
 
 
 def _simulate_into(
-    cfg, setup, run_dir, config_path, overrides, progress, rerun, command=None, stop=None, live=None
-) -> dict:
-    manifest = new_manifest(config_path, overrides or [], cfg.seed, command)
+    cfg, setup, run_dir, config_path, overrides, progress, rerun, command=None, stop=None,
+    live=None, tags=None,
+) -> dict:  # fmt: skip
+    manifest = new_manifest(config_path, overrides or [], cfg.seed, command, tags)
     atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
     atomic_write_json(run_dir / "manifest.json", manifest)
     images = CAMERA_MODELS[cfg.camera.model].images

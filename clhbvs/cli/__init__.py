@@ -5,13 +5,15 @@ pybullet nor OpenCV, SciPy or matplotlib)."""
 
 from __future__ import annotations
 
+import inspect
 import os
 import signal
 import sys
+from typing import Annotated
 
 import typer
 
-from clhbvs.cli import calibrate, configs, design, results, run, runs, sweep, view
+from clhbvs.cli import calibrate, configs, design, index, results, run, runs, sweep, view
 
 
 def _exit_130(signum, frame) -> None:
@@ -73,18 +75,49 @@ app = _App(
     no_args_is_help=True,
     help="CL-HBVS experiment runner: simulate, log and measure adaptive visual servoing.",
 )
-app.command()(run.run)
+
+
+def _version(value: bool) -> None:
+    if value:
+        from clhbvs import __version__
+
+        typer.echo(f"clhbvs {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_version, is_eager=True, help="Print the version."),
+    ] = False,
+) -> None:
+    """CL-HBVS experiment runner: simulate, log and measure adaptive visual servoing."""
+
+
+def _unwrapped(doc: str | None) -> str:
+    """A docstring as --help shows it: its paragraphs, each one line (the terminal wraps)."""
+    paras = inspect.cleandoc(doc or "").split("\n\n")
+    return "\n\n".join(" ".join(p.split()) for p in paras)
+
+
+# in the order of a day's work: run, look, compare, sweep; then the tools
+for command in (
+    run.run,
+    configs.validate,
+    index.runs,
+    runs.plot,
+    runs.compare,
+    view.view,
+    sweep.sweep,
+    results.results,
+    runs.metrics,
+    runs.salvage,
+    design.design,
+    calibrate.calibrate,
+):
+    app.command(help=_unwrapped(command.__doc__))(command)
 app.add_typer(configs.config_app, name="config")
-app.command()(configs.validate)
-app.command()(runs.metrics)
-app.command()(calibrate.calibrate)
-app.command()(design.design)
-app.command()(view.view)
-app.command()(sweep.sweep)
-app.command()(runs.salvage)
-app.command()(runs.plot)
-app.command()(runs.compare)
-app.command()(results.results)
 
 __all__ = ["app"]
 

@@ -80,6 +80,10 @@ def run(
     realtime: Annotated[
         bool, typer.Option("--realtime", help="Pace the simulation at real time (to watch it).")
     ] = False,
+    tag: Annotated[
+        list[str] | None,
+        typer.Option("--tag", help="A label kept in manifest.json (`clhbvs runs --where tag=…`)."),
+    ] = None,
 ) -> None:
     """Simulate CONFIG and write a run directory; its path is the last line printed."""
     if live and live_connect:
@@ -99,7 +103,7 @@ def run(
             live_connect = served.data_url
         metrics, stop = _simulate(
             cfg, setup, runs_dir, config, set_ or [], quiet, no_rerun, progress_mode,
-            live_connect, realtime,
+            live_connect, realtime, tag or [],
         )  # fmt: skip
         if served is not None and not stop.requested():
             try:  # the message inside: a Ctrl-C right after it is still a clean end
@@ -144,7 +148,7 @@ def _serve(stack: ExitStack, port: int | None):
     return served
 
 
-def _simulate(cfg, setup, runs_dir, config, sets, quiet, no_rerun, mode, connect, realtime):
+def _simulate(cfg, setup, runs_dir, config, sets, quiet, no_rerun, mode, connect, realtime, tags):
     from clhbvs.options import ConfigError
     from clhbvs.rundir import RunsDirError
     from clhbvs.runner import DiskFull, Live, RunNotStarted, StopOnSignals, run_to_dir
@@ -154,7 +158,7 @@ def _simulate(cfg, setup, runs_dir, config, sets, quiet, no_rerun, mode, connect
     try:
         with StopOnSignals() as stop:  # from before the run directory exists to the metrics
             run_dir, metrics = run_to_dir(
-                cfg, setup, runs_dir, str(config), sets, progress, not no_rerun, stop, stream
+                cfg, setup, runs_dir, str(config), sets, progress, not no_rerun, stop, stream, tags
             )
     except (ConfigError, RunsDirError) as exc:
         fail(str(exc))

@@ -10,6 +10,7 @@ from typing import Annotated
 import typer
 
 from clhbvs.cli.common import RunDirArg, fail, load_run_or_exit
+from clhbvs.cli.index import WhereOpt, where_runs
 
 
 class FigureSize(str, Enum):
@@ -130,15 +131,27 @@ def _baselines(run, run_dir: Path) -> list:
 
 
 def compare(
-    run_dirs: Annotated[list[Path], typer.Argument(help="Run directories of one experiment.")],
+    run_dirs: Annotated[
+        list[Path] | None, typer.Argument(help="Run directories of one experiment.")
+    ] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Output directory.")] = None,
+    where: WhereOpt = None,
+    runs_dir: Annotated[
+        Path, typer.Option("--runs-dir", help="Where --where looks for runs.")
+    ] = Path("runs"),
 ) -> None:
-    """Compare runs; with one run, also run (or reuse) its baselines (the estimator kinds
-    registered as baselines: the calibrated and the gradient law)."""
+    """Compare runs — given, or found by --where as `clhbvs runs` finds them; with one run,
+    also run (or reuse) its baselines (the estimator kinds registered as baselines: the
+    calibrated and the gradient law)."""
     from clhbvs.report.compare import compare as do_compare
     from clhbvs.report.compare import incomplete
     from clhbvs.report.rundata import RunDirError
 
+    run_dirs = list(run_dirs or [])
+    if where:
+        run_dirs += [d for d in where_runs(runs_dir, where) if d not in run_dirs]
+    if not run_dirs:
+        fail("give run directories, or --where KEY=VALUE to find them")
     runs = [load_run_or_exit(d) for d in run_dirs]
     if len(runs) == 1:
         runs += _baselines(runs[0], run_dirs[0])
