@@ -129,3 +129,20 @@ def test_design_refuses_a_window_too_short_for_any_bound(tmp_path):
     assert res.exit_code == 2, res.output
     assert "estimator.t_e_s: 0.05 s leaves the design 1 pose(s)" in res.output
     assert "generation" not in res.output and not out.exists()
+
+
+def test_design_progress_says_how_long_at_most_is_left(monkeypatch, capsys):
+    import time
+
+    from clhbvs.cli.design import _progress
+
+    clock = iter([100.0, 110.0, 130.0])
+    monkeypatch.setattr(time, "perf_counter", lambda: next(clock))
+    progress = _progress(False)  # started at 100 s
+    progress(2, 10, 0.0123)  # 10 s for 2 generations: 8 more take at most 40 s
+    progress(10, 10, 0.01)
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        "  generation 2/10: predicted CRLB at 1 px 1.23 % (10 s, ≤ 40 s left)",
+        "  generation 10/10: predicted CRLB at 1 px 1 % (30 s, ≤ 0 s left)",
+    ]

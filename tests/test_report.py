@@ -50,6 +50,9 @@ def test_plot_writes_every_file_and_table1_matches_metrics(run_dir):
     assert res.exit_code == 0, res.output
     out = run_dir / "figures"
     stems = ["fig4", *(s for s, _ in FIG4_PANELS), *OTHER_FIGURES]
+    # a line a figure as it is drawn, k of n, on stderr (CliRunner mixes it in)
+    told = [line.split()[1] for line in res.output.splitlines() if line.startswith("[")]
+    assert told == stems and f"[{len(stems)}/{len(stems)}] " in res.output
     for stem in stems:
         for ext in ("png", "pdf"):
             f = out / f"{stem}.{ext}"
@@ -149,6 +152,7 @@ def test_compare_one_run_runs_then_reuses_baselines(run_dir, tmp_path):
     res = runner.invoke(app, ["compare", str(run_dir), "--out", str(out)])
     assert res.exit_code == 0, res.output
     assert "ran fixed baseline" in res.output and "ran gradient baseline" in res.output
+    assert f"fixed baseline: looking for one beside {run_dir}" in res.output  # before it runs
     # the gradient baseline runs with its own gain (the registry's), not CL-HBVS's γ
     grad = Path(res.output.split("ran gradient baseline: ")[1].split()[0])
     assert yaml.safe_load((grad / "config.yaml").read_text())["estimator"]["gamma"] == 50.0

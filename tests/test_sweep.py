@@ -466,3 +466,29 @@ def test_a_damaged_job_log_leaves_its_curve_out_not_the_sweep(tmp_path, capsys):
     assert curves[1] is None and curves[2] is None
     err = capsys.readouterr().err
     assert "jobs/flipped/log.mcap is damaged" in err and "jobs/cut/log.mcap is damaged" in err
+
+
+def test_summary_tables_keep_their_columns_when_a_header_or_case_holds_a_bar(tmp_path):
+    """|z − z_d| in a header and a case named "a|b": escaped, so every row of a table has as
+    many cells as its header (a Markdown reader splits on unescaped bars)."""
+    import re
+
+    from clhbvs.report.sweep_report import summary, write_summary
+
+    rows = [
+        {"case": name, "status": "completed", "theta_rel_error_final": 0.02,
+         "theta_convergence_time_s": None, "success": False,
+         "depth_tracking_error_max_steady_m": 0.004}
+        for name in ("a|b", "plain")
+    ]  # fmt: skip
+    write_summary(summary(rows, ["case"]), tmp_path / "s.md")
+    tables, width = [], None
+    for line in (tmp_path / "s.md").read_text().splitlines():
+        if not line.startswith("|"):
+            width = None
+            continue
+        n = len(re.split(r"(?<!\\)\|", line)) - 2
+        width = width or n
+        tables.append(n == width)
+    assert tables and all(tables)
+    assert '| case | "a\\|b" |' in (tmp_path / "s.md").read_text()

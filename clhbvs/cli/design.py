@@ -99,12 +99,21 @@ def _checked_options(data: str, check_noise: str, span: str, bound: str):
 
 
 def _progress(nuisance: bool):
+    import time
+
+    t0 = time.perf_counter()
+
     def progress(k: int, n: int, best) -> None:
         if k < 0:  # the result failed a check: its amplitudes shrink
             typer.echo(f"  shrinking the amplitudes by 0.85: {best}", err=True)
-        elif nuisance:
-            typer.echo(f"  generation {k}/{n}: θ bound × d34 bound {1e5 * best:.4g} % mm", err=True)
-        else:
-            typer.echo(f"  generation {k}/{n}: predicted CRLB at 1 px {100 * best:.3g} %", err=True)
+            return
+        what = (
+            f"θ bound × d34 bound {1e5 * best:.4g} % mm"
+            if nuisance
+            else f"predicted CRLB at 1 px {100 * best:.3g} %"
+        )
+        s = time.perf_counter() - t0
+        left = s / max(k, 1) * (n - k)  # at most: the search may converge sooner
+        typer.echo(f"  generation {k}/{n}: {what} ({s:.0f} s, ≤ {left:.0f} s left)", err=True)
 
     return progress

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from clhbvs.cli.common import RunDirArg, fail, load_run_or_exit
+from clhbvs.cli.common import RunDirArg, fail, load_run_or_exit, progress_printer
 from clhbvs.cli.index import WhereOpt, where_runs
 
 
@@ -89,8 +89,13 @@ def plot(
     for note in run.notes:
         typer.echo(f"warning: {note}", err=True)
     out = run_dir / "figures"
+
+    def drawn(task: str, k: int, n: int) -> None:
+        elapsed = time.perf_counter() - t0
+        typer.echo(f"[{k}/{n}] {task} ({elapsed:.1f} s)", err=True)
+
     try:
-        files = plot_run(run, out, workers, size.value)
+        files = plot_run(run, out, workers, size.value, drawn)
     except KeyboardInterrupt:
         typer.echo(f"interrupted: {out} may hold only some of the figures", err=True)
         raise typer.Exit(130) from None
@@ -111,13 +116,19 @@ def _baselines(run, run_dir: Path) -> list:
         for kind in baseline_kinds():
             if run.config.estimator.kind == kind:
                 continue
+            typer.echo(f"{kind} baseline: looking for one beside {run_dir} …", err=True)
+            duration = run.config.duration_s
+            progress, bar = progress_printer("auto", False, f"{kind} baseline", duration)
             try:
-                path, reused = find_or_run_variant(run_dir, kind, stop=stop)
+                path, reused = find_or_run_variant(run_dir, kind, progress, stop=stop)
             except ConfigError as exc:
                 fail(f"{kind} baseline of {run_dir}: {exc}")
             except RunNotStarted as exc:
                 typer.echo(f"interrupted: {exc} (the {kind} baseline)", err=True)
                 raise typer.Exit(130) from None
+            finally:
+                if bar is not None:
+                    bar.stop()
             if stop.requested():
                 typer.echo(
                     f"interrupted ({stop.requested()}): the {kind} baseline {path} ended there; "

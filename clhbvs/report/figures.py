@@ -314,9 +314,12 @@ OTHER_FIGURES = {
 TASKS = ["fig4", *PANELS, *OTHER_FIGURES]
 
 
-def write_figures(run: RunData, out: Path, workers: int = 2, size: str = "page") -> list[Path]:
+def write_figures(
+    run: RunData, out: Path, workers: int = 2, size: str = "page", drawn=None
+) -> list[Path]:
     """All figures of ``run`` as PNG and PDF into ``out`` at the print width ``size`` (column:
-    3.5 in, page: 7.16 in); returns the files written.
+    3.5 in, page: 7.16 in); returns the files written. ``drawn(task, k, n)`` is told of each
+    figure as it is done.
 
     Figures are independent, so they are drawn in ``workers`` processes (matplotlib is
     single-threaded); ``workers=1`` draws them here.
@@ -325,8 +328,13 @@ def write_figures(run: RunData, out: Path, workers: int = 2, size: str = "page")
 
     out.mkdir(parents=True, exist_ok=True)
     workers = min(workers, len(TASKS), os.cpu_count() or 1)  # no idle or oversubscribed ones
+    tell = drawn or (lambda task, k, n: None)
     if workers <= 1:
-        return [p for task in TASKS for p in _render(task, run, out, size)]
+        files = []
+        for k, task in enumerate(TASKS, 1):
+            files += _render(task, run, out, size)
+            tell(task, k, len(TASKS))
+        return files
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
@@ -344,7 +352,8 @@ def write_figures(run: RunData, out: Path, workers: int = 2, size: str = "page")
     try:
         with stop:
             futures = [pool.submit(_render, task, run, out, size) for task in TASKS]
-            list(as_completed(futures, stop))
+            for k, f in enumerate(as_completed(futures, stop), 1):
+                tell(TASKS[futures.index(f)], k, len(TASKS))
     except BaseException:
         stop_workers(pool)
         stop.check()  # a SIGTERM is the reason: say so
@@ -353,9 +362,11 @@ def write_figures(run: RunData, out: Path, workers: int = 2, size: str = "page")
     return [p for f in futures for p in f.result()]
 
 
-def plot_run(run: RunData, out: Path, workers: int = 2, size: str = "page") -> list[Path]:
+def plot_run(
+    run: RunData, out: Path, workers: int = 2, size: str = "page", drawn=None
+) -> list[Path]:
     """`clhbvs plot`: every figure and Table I of ``run`` into ``out``; Table I from metrics
     computed afresh from the log (the current definitions, also for old runs)."""
     from clhbvs.report.table1 import write_table1
 
-    return write_figures(run, out, workers, size) + write_table1(run.computed_metrics(), out)
+    return write_figures(run, out, workers, size, drawn) + write_table1(run.computed_metrics(), out)

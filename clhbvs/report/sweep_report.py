@@ -181,11 +181,20 @@ def summary(rows: list[dict], axes: list[str]) -> list[dict]:
     return out
 
 
+def _row(*cells) -> str:
+    """A Markdown table row; a | inside a cell (|z − z_d|, a case named a|b) escaped."""
+    return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+
+def _rule(n: int) -> str:
+    return "|" + "---|" * n
+
+
 def write_summary(summ: list[dict], path: Path) -> None:
+    head = ["axis", "value", "jobs", "success (θ err < 1 % at end)", "final ‖θ̃‖/‖θ‖ median [IQR]"]
     lines = [
-        "| axis | value | jobs | success (θ err < 1 % at end) | final ‖θ̃‖/‖θ‖ median [IQR] "
-        "| convergence time median [IQR] (s), of the jobs that reach < 1 % |",
-        "|---|---|---|---|---|---|",
+        _row(*head, "convergence time median [IQR] (s), of the jobs that reach < 1 %"),
+        _rule(6),
     ]
     for s in summ:
         rate = "—" if s["success_rate"] is None else f"{100 * s['success_rate']:.0f} %"
@@ -194,24 +203,18 @@ def write_summary(summ: list[dict], path: Path) -> None:
         n_conv = s.get("converged", 0)
         conv = f"{c:.3g} [{c1:.3g}, {c2:.3g}] (n = {n_conv})" if n_conv else "— (none)"
         err = "—" if np.isnan(e) else f"{100 * e:.3g} % [{100 * e1:.3g}, {100 * e2:.3g}]"
-        lines.append(
-            f"| {s['axis']} | {s['value']} | {s['finished']}/{s['jobs']} | {rate} "
-            f"| {err} | {conv} |"
-        )
-    lines += ["", "| axis | value | " + " | ".join(TRACKING.values()) + " |"]
-    lines.append("|---|---|" + "---|" * len(TRACKING))
+        lines.append(_row(s["axis"], s["value"], f"{s['finished']}/{s['jobs']}", rate, err, conv))
+    lines += ["", _row("axis", "value", *TRACKING.values()), _rule(2 + len(TRACKING))]
     for s in summ:
         cells = []
         for k, (a, m, b) in (s.get("tracking") or {}).items():
             f = 1e3 if k in MILLI else 100.0 if k in PERCENT else 1.0
             cells.append("—" if np.isnan(m) else f"{f * m:.3g} [{f * a:.3g}, {f * b:.3g}]")
-        lines.append(f"| {s['axis']} | {s['value']} | " + " | ".join(cells) + " |")
-    lines += ["", "| axis | value | " + " | ".join(EFFICIENCY.values()) + " |"]
-    lines.append("|---|---|" + "---|" * len(EFFICIENCY))
+        lines.append(_row(s["axis"], s["value"], *cells))
+    lines += ["", _row("axis", "value", *EFFICIENCY.values()), _rule(2 + len(EFFICIENCY))]
     for s in summ:
         eff = s.get("efficiency") or {}
-        cells = [format_rms(eff.get(k)) for k in EFFICIENCY]
-        lines.append(f"| {s['axis']} | {s['value']} | " + " | ".join(cells) + " |")
+        lines.append(_row(s["axis"], s["value"], *(format_rms(eff.get(k)) for k in EFFICIENCY)))
     names = list(dict.fromkeys(n for s in summ for n in s.get("nuisances") or {}))
     if names:
         lines += [
@@ -219,13 +222,12 @@ def write_summary(summ: list[dict], path: Path) -> None:
             "Learnt nuisances: RMS over runs of (ν̂ − ν) / the Bayesian nuisance bound's "
             "marginal [95 % CI]",
             "",
-            "| axis | value | " + " | ".join(names) + " |",
-            "|---|---|" + "---|" * len(names),
+            _row("axis", "value", *names),
+            _rule(2 + len(names)),
         ]
         for s in summ:
             nu = s.get("nuisances") or {}
-            cells = [format_rms(nu.get(n)) for n in names]
-            lines.append(f"| {s['axis']} | {s['value']} | " + " | ".join(cells) + " |")
+            lines.append(_row(s["axis"], s["value"], *(format_rms(nu.get(n)) for n in names)))
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
