@@ -228,3 +228,51 @@ def test_plot_starts_no_more_workers_than_figures_or_cores(monkeypatch, tmp_path
     with pytest.raises(Refused):
         write_figures(None, tmp_path, workers=40)  # type: ignore[arg-type]
     assert sizes == [min(40, len(TASKS)), 2]
+
+
+def test_no_titles_leaves_the_figures_titles_off_and_in_their_metadata(run_dir, tmp_path):
+    from PIL import Image
+
+    from clhbvs.report.figures import drop_titles, plt
+
+    run = load_run(run_dir)
+    with plt.rc_context(STYLE):
+        for task, want in [("fig3_path", "Fig. 3: "), ("fig5_prediction_error", "Fig. 5: ")]:
+            fig = draw_figure(task, run)
+            assert drop_titles(fig).startswith(want)
+            texts = [fig.get_suptitle(), *(ax.get_title() for ax in fig.axes)]
+            assert not any(s.startswith("Fig.") for s in texts), texts
+            plt.close(fig)
+        fig = draw_figure("fig4", run)
+        drop_titles(fig)
+        assert fig.axes[0].get_title().startswith("(a)")  # panel labels stay
+        plt.close(fig)
+    res = runner.invoke(app, ["plot", str(run_dir), "--no-titles", "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    with Image.open(run_dir / "figures" / "fig3_path.png") as im:
+        assert im.text["Title"].startswith("Fig. 3: desired and actual path")
+
+
+def test_fig3_shows_how_far_the_path_is_from_the_desired_one(run_dir):
+    """The panel under the 3-D path draws 1e3‖x − x_d‖ of the log's ground truth (mm)."""
+    from clhbvs.report.figures import plt
+
+    log = read_log(run_dir / "log.mcap")["/clhbvs/ground_truth"]
+    want = 1e3 * np.linalg.norm(log["x_base"] - log["x_d_base"], axis=1)
+    with plt.rc_context(STYLE):
+        fig = draw_figure("fig3_path", load_run(run_dir))
+        panel = next(ax for ax in fig.axes if ax.name != "3d")
+        drawn = np.concatenate([line.get_ydata() for line in panel.get_lines()])
+        plt.close(fig)
+    assert len(drawn) >= len(want)  # sub-tasks share their boundary samples
+    assert np.isin(want, drawn).all() and np.isin(drawn, want).all()
+
+
+def test_compare_averages_the_noisy_traces_over_one_second():
+    from clhbvs.report.compare import running_mean
+
+    t = np.arange(0, 3, 0.25)  # 4 samples a second
+    y = np.arange(len(t), dtype=float)
+    m = running_mean(t, y)
+    assert m[0] == 0 and m[1] == 0.5 and m[3] == 1.5  # fewer samples at the start
+    assert np.array_equal(m[3:], [np.mean(y[k - 3 : k + 1]) for k in range(3, len(y))])

@@ -12,6 +12,13 @@ import typer
 from clhbvs.cli.common import RunDirArg, fail, load_run_or_exit, progress_printer
 from clhbvs.cli.index import WhereOpt, where_runs
 
+TitlesOpt = Annotated[
+    bool,
+    typer.Option(
+        "--titles/--no-titles", help="The figures' own titles (off: for a LaTeX caption)."
+    ),
+]
+
 
 class FigureSize(str, Enum):
     column = "column"
@@ -77,6 +84,7 @@ def plot(
         FigureSize,
         typer.Option(help="Print width: an IEEE column (3.5 in) or the page (7.16 in)."),
     ] = FigureSize.page,
+    titles: TitlesOpt = True,
 ) -> None:
     """Draw Fig. 3, Fig. 4 (a)–(h), Fig. 5, extra panels and Table I into RUN_DIR/figures/
     (PNG and PDF at print size, fonts ≥ 8 pt; Fig. 4 is page-wide at either size)."""
@@ -95,7 +103,7 @@ def plot(
         typer.echo(f"[{k}/{n}] {task} ({elapsed:.1f} s)", err=True)
 
     try:
-        files = plot_run(run, out, workers, size.value, drawn)
+        files = plot_run(run, out, workers, size.value, drawn, titles)
     except KeyboardInterrupt:
         typer.echo(f"interrupted: {out} may hold only some of the figures", err=True)
         raise typer.Exit(130) from None
@@ -150,6 +158,7 @@ def compare(
     runs_dir: Annotated[
         Path, typer.Option("--runs-dir", help="Where --where looks for runs.")
     ] = Path("runs"),
+    titles: TitlesOpt = True,
 ) -> None:
     """Compare runs — given, or found by --where as `clhbvs runs` finds them; with one run,
     also run (or reuse) its baselines (the estimator kinds registered as baselines: the
@@ -171,7 +180,7 @@ def compare(
         if why := incomplete(run):
             typer.echo(f"warning: {why}: its final values are not comparable", err=True)
     try:
-        files, rows = do_compare(runs, out)
+        files, rows = do_compare(runs, out, titles)
     except RunDirError as exc:
         fail(str(exc))
     typer.echo((out / "compare.md").read_text(encoding="utf-8"))

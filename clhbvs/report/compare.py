@@ -116,25 +116,51 @@ def write_table(rows: list[dict], out: Path) -> list[Path]:
     return [out / "compare.md", out / "compare.csv"]
 
 
-def write_overlays(runs: list[RunData], out: Path) -> list[Path]:
+def running_mean(t: np.ndarray, y: np.ndarray, window_s: float = 1.0) -> np.ndarray:
+    """The mean of ``y`` over the last ``window_s`` (fewer samples at the start): noisy traces
+    of several runs stay readable on top of each other."""
+    n = max(1, int(round(window_s / np.median(np.diff(t))))) if len(t) > 1 else 1
+    c = np.concatenate([[0.0], np.cumsum(y)])
+    k = np.arange(1, len(y) + 1)
+    lo = np.maximum(k - n, 0)
+    return (c[k] - c[lo]) / (k - lo)
 
+
+def write_overlays(runs: list[RunData], out: Path, titles: bool = True) -> list[Path]:
+    # (label, log scale, 1-s running mean, the series): the noisy ones are averaged
     series = [
         (
-            "pixel error $\\|(e_{v1}, e_{v2})\\|$ (px)",
+            "$\\|(e_{v1}, e_{v2})\\|$ (px)",
             False,
+            True,
             lambda r: np.linalg.norm(r.tick["e_v"][:, :2], axis=1),
         ),
-        ("$\\|e_\\omega\\|$ (rad)", False, lambda r: np.linalg.norm(r.tick["e_w"], axis=1)),
-        ("$\\hat z - z$ (m)", False, lambda r: r.tick["z_hat"] - r.truth["z"]),
-        ("$\\|\\tilde\\theta\\| / \\|\\theta\\|$", True, lambda r: r.theta_rel_error),
-        ("$\\|\\epsilon_p\\|$", True, lambda r: np.linalg.norm(r.tick["eps_p"], axis=1)),
+        (
+            "$\\|e_\\omega\\|$ (rad)",
+            False,
+            True,
+            lambda r: np.linalg.norm(r.tick["e_w"], axis=1),
+        ),
+        ("$\\hat z - z$ (m)", False, False, lambda r: r.tick["z_hat"] - r.truth["z"]),
+        (
+            "$\\|\\tilde\\theta\\| / \\|\\theta\\|$",
+            True,
+            False,
+            lambda r: r.theta_rel_error,
+        ),
+        (
+            "$\\|\\epsilon_p\\|$",
+            True,
+            True,
+            lambda r: np.linalg.norm(r.tick["eps_p"], axis=1),
+        ),
     ]
     written: list[Path] = []
     with plt.rc_context(STYLE):
         fig, axs = plt.subplots(len(series), 1, figsize=(7.0, 10.5), sharex=True)
-        for ax, (label, log, fn) in zip(axs, series):
+        for ax, (label, log, smooth, fn) in zip(axs, series):
             for r in runs:
-                y = fn(r)
+                y = running_mean(r.t, fn(r)) if smooth else fn(r)
                 if log:
                     ax.semilogy(r.t, np.maximum(y, 1e-12), label=f"{r.label} ({r.path.name})")
                 else:
@@ -143,14 +169,22 @@ def write_overlays(runs: list[RunData], out: Path) -> list[Path]:
             mark_subtasks(ax, runs[0])
         for ax in axs[:-1]:
             ax.set_xlabel("")
-        axs[0].legend(fontsize=8)
-        axs[0].set_title("comparison of runs of the same experiment")
-        save_figure(fig, out, "compare", written)
+        fig.legend(
+            *axs[0].get_legend_handles_labels(),
+            loc="outside lower center",
+            fontsize=8,
+            title="pixel error, ‖e_ω‖ and ‖ε_p‖ as 1-s running means",
+            title_fontsize=8,
+        )
+        title = "comparison of runs of the same experiment"
+        if titles:
+            fig.suptitle(title)
+        save_figure(fig, out, "compare", written, title=title)
     return written
 
 
-def compare(runs: list[RunData], out: Path) -> tuple[list[Path], list[dict]]:
+def compare(runs: list[RunData], out: Path, titles: bool = True) -> tuple[list[Path], list[dict]]:
     check_comparable(runs)
     out.mkdir(parents=True, exist_ok=True)
     rows = [run_metrics(r) for r in runs]
-    return write_table(rows, out) + write_overlays(runs, out), rows
+    return write_table(rows, out) + write_overlays(runs, out, titles), rows

@@ -173,9 +173,13 @@ FIG4_PANELS: list[tuple[str, Callable[[Axes, RunData], None]]] = [
 
 
 def fig3_path(run: RunData, width: float) -> plt.Figure:
-    fig = plt.figure(figsize=(width, 1.05 * width if width < 5 else 0.7 * width))
-    ax = fig.add_subplot(projection="3d")
+    """The path in 3-D and, below it, how far the actual path is from the desired one: at the
+    path's scale the two lines of a well-tracked sub-task cannot be told apart."""
+    fig = plt.figure(figsize=(width, 1.4 * width if width < 5 else 0.9 * width))
+    grid = fig.add_gridspec(2, 1, height_ratios=[3.2, 1])
+    ax = fig.add_subplot(grid[0], projection="3d")
     x, xd, t = run.truth["x_base"], run.truth["x_d_base"], run.t
+    _path_error_panel(fig.add_subplot(grid[1]), run, x, xd)
     bounds = [w.t_s for w in run.config.trajectory.waypoints]
     edges = [0.0] + [b for b in bounds[1:-1]] + [t[-1] + 1]
     for k in range(len(edges) - 1):
@@ -203,9 +207,27 @@ def fig3_path(run: RunData, width: float) -> plt.Figure:
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     ax.set_box_aspect(None, zoom=0.85)  # room for the z label inside the figure
+    if width < 5:  # a column: fewer ticks, legible
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            axis.set_major_locator(matplotlib.ticker.MaxNLocator(4))
     fig.suptitle(r"Fig. 3: desired and actual path of $Q_e$ in {B}")
     fig.legend(loc="outside lower center", ncol=3)
     return fig
+
+
+def _path_error_panel(ax: Axes, run: RunData, x: np.ndarray, xd: np.ndarray) -> None:
+    """‖x − x_d‖ of Q_e in {B} over time (mm), by sub-task colour."""
+    t, err = run.t, 1e3 * np.linalg.norm(x - xd, axis=1)
+    bounds = [w.t_s for w in run.config.trajectory.waypoints]
+    edges = [0.0] + list(bounds[1:-1]) + [t[-1] + 1]
+    for k in range(len(edges) - 1):
+        m = (t >= edges[k]) & (t <= edges[k + 1])
+        ax.plot(t[m], err[m], color=SUBTASK_COLORS[k % len(SUBTASK_COLORS)], lw=0.8)
+    ax.set_ylim(0, 1.05 * max(err.max(), 1e-6))
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(r"$\|x - x_d\|$ (mm)")
+    ax.set_xlim(0, t[-1])
+    ax.grid(True, alpha=0.4)
 
 
 def fig5_prediction_error(run: RunData, width: float) -> plt.Figure:
@@ -260,11 +282,12 @@ def fig_excitation(run: RunData, width: float) -> plt.Figure:
 
 
 def save_figure(
-    fig: plt.Figure, out: Path, stem: str, written: list[Path], about: str = ""
+    fig: plt.Figure, out: Path, stem: str, written: list[Path], about: str = "", title: str = ""
 ) -> None:
     """Write ``fig`` as out/stem.png and out/stem.pdf at its exact size, append both paths,
-    close it. ``about`` (e.g. the run id) goes into the files' metadata, not onto the figure."""
-    title = fig.get_suptitle() or stem
+    close it. ``about`` (e.g. the run id) and ``title`` (default: the suptitle) go into the
+    files' metadata."""
+    title = title or fig.get_suptitle() or stem
     for ext in ("png", "pdf"):
         path = out / f"{stem}.{ext}"
         meta = {"Title": title, ("Subject" if ext == "pdf" else "Description"): about}
@@ -296,12 +319,30 @@ def draw_figure(task: str, run: RunData, size: str = "page") -> plt.Figure:
     return OTHER_FIGURES[task](run, width)
 
 
-def _render(task: str, run: RunData, out: Path, size: str = "page") -> list[Path]:
+def drop_titles(fig: plt.Figure) -> str:
+    """Take the figure's own title off it (its suptitle, or a first panel's title that names
+    the figure, "Fig. 5: …"), for a caption set by LaTeX; returns that title (for the files'
+    metadata). Panel labels, (a)…(h), stay."""
+    title = fig.get_suptitle()
+    if title:
+        fig.suptitle("")
+    for ax in fig.axes:
+        if ax.get_title().startswith("Fig. "):
+            title = title or ax.get_title()
+            ax.set_title("")
+    return title
+
+
+def _render(
+    task: str, run: RunData, out: Path, size: str = "page", titles: bool = True
+) -> list[Path]:
     """Draw and save one figure; the run id goes into the files' metadata."""
     written: list[Path] = []
     with plt.rc_context(STYLE):
         fig = draw_figure(task, run, size)
-        save_figure(fig, out, task, written, f"clhbvs run {run.path.name} ({run.label})")
+        title = fig.get_suptitle() if titles else drop_titles(fig)
+        about = f"clhbvs run {run.path.name} ({run.label})"
+        save_figure(fig, out, task, written, about, title)
     return written
 
 
@@ -315,11 +356,11 @@ TASKS = ["fig4", *PANELS, *OTHER_FIGURES]
 
 
 def write_figures(
-    run: RunData, out: Path, workers: int = 2, size: str = "page", drawn=None
+    run: RunData, out: Path, workers: int = 2, size: str = "page", drawn=None, titles=True
 ) -> list[Path]:
     """All figures of ``run`` as PNG and PDF into ``out`` at the print width ``size`` (column:
     3.5 in, page: 7.16 in); returns the files written. ``drawn(task, k, n)`` is told of each
-    figure as it is done.
+    figure as it is done; ``titles=False`` leaves the figures' own titles off (drop_titles).
 
     Figures are independent, so they are drawn in ``workers`` processes (matplotlib is
     single-threaded); ``workers=1`` draws them here.
@@ -332,7 +373,7 @@ def write_figures(
     if workers <= 1:
         files = []
         for k, task in enumerate(TASKS, 1):
-            files += _render(task, run, out, size)
+            files += _render(task, run, out, size, titles)
             tell(task, k, len(TASKS))
         return files
     import multiprocessing as mp
@@ -351,7 +392,7 @@ def write_figures(
     stop = ForwardTermination(lambda: pool_pids(pool))  # SIGTERM: the workers go too
     try:
         with stop:
-            futures = [pool.submit(_render, task, run, out, size) for task in TASKS]
+            futures = [pool.submit(_render, task, run, out, size, titles) for task in TASKS]
             for k, f in enumerate(as_completed(futures, stop), 1):
                 tell(TASKS[futures.index(f)], k, len(TASKS))
     except BaseException:
@@ -363,10 +404,12 @@ def write_figures(
 
 
 def plot_run(
-    run: RunData, out: Path, workers: int = 2, size: str = "page", drawn=None
+    run: RunData, out: Path, workers: int = 2, size: str = "page", drawn=None, titles=True
 ) -> list[Path]:
     """`clhbvs plot`: every figure and Table I of ``run`` into ``out``; Table I from metrics
     computed afresh from the log (the current definitions, also for old runs)."""
     from clhbvs.report.table1 import write_table1
 
-    return write_figures(run, out, workers, size, drawn) + write_table1(run.computed_metrics(), out)
+    return write_figures(run, out, workers, size, drawn, titles) + write_table1(
+        run.computed_metrics(), out
+    )

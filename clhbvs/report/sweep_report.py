@@ -264,6 +264,7 @@ def error_curves(out: Path, rows: list[dict], every: int = 15):
 def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
     # lazy: matplotlib only when plots are drawn (`clhbvs sweep --no-plots` does without)
     from clhbvs.report.figures import STYLE, plt, save_figure
+    from clhbvs.report.labels import field_label, value_label
 
     group_axis = axes[0] if axes else None
     groups = sorted({json.dumps(r[group_axis]) for r in rows}) if group_axis else ["all"]
@@ -286,7 +287,7 @@ def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
             (line,) = ax.semilogy(
                 t,
                 q50,
-                label=f"{group_axis} = {g} (median, n = {len(sel)})"
+                label=f"{value_label(group_axis, g)} (median, n = {len(sel)})"
                 if group_axis
                 else f"median, n = {len(sel)}",
             )
@@ -320,10 +321,12 @@ def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
                 if r["theta_convergence_time_s"] is not None
             ]
             if conv:
-                axs[1].scatter(*zip(*conv), s=12, alpha=0.7, label=f"{group_axis} = {g}")
+                label = value_label(group_axis, g) if group_axis else None
+                axs[1].scatter(*zip(*conv), s=12, alpha=0.7, label=label)
         axs[0].set_yscale("log")
-        axs[0].set_xticks(range(len(groups)), groups)
-        axs[0].set_xlabel(group_axis or "")
+        ticks = [value_label(group_axis, g, short=True) if group_axis else g for g in groups]
+        axs[0].set_xticks(range(len(groups)), ticks)
+        axs[0].set_xlabel(field_label(group_axis) if group_axis else "")
         axs[0].set_ylabel(r"final $\|\tilde\theta\| / \|\theta\|$ (%)")
         axs[0].axhline(100 * SUCCESS_REL_ERROR, color="0.4", ls="--", lw=0.8)
         axs[1].set_xlabel(r"initial $\|\tilde\theta\| / \|\theta\|$ (%)")
@@ -339,6 +342,8 @@ def write_plots(out: Path, rows: list[dict], axes: list[str]) -> list[Path]:
 def _error_vs_bound(out, rows, group_axis, groups, plt, save_figure, written) -> None:
     """Final ‖θ̃‖/‖θ‖ against each job's Cramér–Rao bound (log–log): on the diagonal an
     estimator is efficient; far above it, it wastes information or is biased."""
+    from clhbvs.report.labels import value_label
+
     fig, ax = plt.subplots(figsize=(6, 4.5))
     lo, hi = np.inf, 0.0
     for g in groups:
@@ -351,7 +356,9 @@ def _error_vs_bound(out, rows, group_axis, groups, plt, save_figure, written) ->
         ]
         if pts:
             x, y = np.array(pts).T
-            ax.scatter(x, y, s=10, alpha=0.7, label=f"{group_axis} = {g}" if group_axis else None)
+            ax.scatter(
+                x, y, s=10, alpha=0.7, label=value_label(group_axis, g) if group_axis else None
+            )
             lo, hi = min(lo, x.min(), y.min()), max(hi, x.max(), y.max())
     span = np.array([lo / 2, hi * 2])
     ax.plot(span, span, color="0.3", lw=0.8, label="error = bound")
