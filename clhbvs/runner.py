@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -23,6 +24,7 @@ from clhbvs.config_io import run_config
 from clhbvs.experiment import Setup, run_experiment
 from clhbvs.metrics import bound_inputs, compute_metrics, theta_ref_from_setup
 from clhbvs.options import ConfigError
+from clhbvs.recording.foxglove_live import FoxgloveLive
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
 from clhbvs.recording.records import TickRecord
 from clhbvs.recording.rerun_child import RerunInChild, tee
@@ -72,6 +74,7 @@ class Live:
 
     connect: str | None = None
     realtime: bool = False
+    foxglove: Any = None  # a recording.foxglove_live.FoxgloveServer: the log served as it runs
 
 
 class RealTimePacer(Sink):
@@ -133,13 +136,9 @@ def run_into_dir(cfg: ExperimentConfig, setup: Setup, run_dir: Path, rerun: bool
     )
 
 
-def _simulate_into(
-    cfg, setup, run_dir, config_path, overrides, progress, rerun, command=None, stop=None,
-    live=None, tags=None,
-) -> dict:  # fmt: skip
-    manifest = new_manifest(config_path, overrides or [], cfg.seed, command, tags)
-    atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
-    atomic_write_json(run_dir / "manifest.json", manifest)
+def _open_logs(cfg, setup, run_dir: Path, rerun: bool, live: Live | None):
+    """(log.mcap's McapLog, the Rerun recorders with their names, every sink in closing
+    order), the log's config and set-up metadata written."""
     images = CAMERA_MODELS[cfg.camera.model].images
     # recording.rrd and a live stream: each written by a process of its own, from the log's
     # messages (one that fails or hangs costs itself alone)
@@ -153,8 +152,17 @@ def _simulate_into(
             None, cfg, setup, run_dir.name, live.connect, LIVE_FLUSH_S, LIVE_CLOSE_TIMEOUT_S
         )
         recorders.append((f"the live stream to {live.connect}", stream))
-    give = tee([r for _, r in recorders])
-    log = McapLog(run_dir / LOG_NAME, library=f"clhbvs/{__version__}", images=images, tee=give)
+    foxglove = FoxgloveLive(live.foxglove) if live is not None and live.foxglove else None
+    give = tee([r for _, r in recorders] + ([foxglove] if foxglove else []))
+    log = McapLog(
+        run_dir / LOG_NAME,
+        library=f"clhbvs/{__version__}",
+        images=images,
+        tee=give,
+        live_plots=foxglove is not None,
+    )
+    if foxglove is not None:
+        foxglove.start(log)
     sinks: list[Sink] = [log, *(r for _, r in recorders)]  # closed in this order
     if live is not None and live.realtime:
         sinks.append(RealTimePacer())
@@ -170,6 +178,17 @@ def _simulate_into(
             "K": json.dumps(lab.K.tolist()),
         },
     )
+    return log, recorders, sinks
+
+
+def _simulate_into(
+    cfg, setup, run_dir, config_path, overrides, progress, rerun, command=None, stop=None,
+    live=None, tags=None,
+) -> dict:  # fmt: skip
+    manifest = new_manifest(config_path, overrides or [], cfg.seed, command, tags)
+    atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
+    atomic_write_json(run_dir / "manifest.json", manifest)
+    log, recorders, sinks = _open_logs(cfg, setup, run_dir, rerun, live)
     wall0 = time.perf_counter()
     status, reason, full, result = "failed", "the run did not start", None, None
     try:

@@ -177,7 +177,9 @@ def test_ideal_runs_have_no_image_channel(tmp_path):
 
 
 def test_foxglove_layout_plots_channels_of_the_log(rendered_run):
+    from clhbvs.recording import topics
     from clhbvs.recording.foxglove_layout import layout
+    from clhbvs.recording.panels import TABS
 
     shipped = json.loads(
         (Path(__file__).parent.parent / "docs" / "foxglove-layout.json").read_text()
@@ -185,20 +187,37 @@ def test_foxglove_layout_plots_channels_of_the_log(rendered_run):
     assert shipped == layout()  # generated: python -m clhbvs.recording.foxglove_layout
     with open(rendered_run / "log.mcap", "rb") as f:
         channels = {c.topic: c for c in make_reader(f).get_summary().channels.values()}
-    ids = set(shipped["configById"])
 
-    def leaves(node):
-        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+    def panels(node):
+        if node.get("type") == "panel":
+            return [node]
+        kids = [i["content"] for i in node.get("items", [])] + [
+            t["content"] for t in node.get("tabs", [])
+        ]
+        return [p for k in kids for p in panels(k)]
 
-    assert sorted(leaves(shipped["layout"])) == sorted(ids)
-    for panel in shipped["configById"].values():
-        for path in panel.get("paths", []):
+    def tabs(node):
+        if node.get("type") == "tabs":
+            return [t["title"] for t in node["tabs"]]
+        return [t for i in node.get("items", []) for t in tabs(i["content"])]
+
+    assert tabs(shipped["content"]) == list(TABS)
+    found = panels(shipped["content"])
+    assert {p["panelType"] for p in found} == {"ThreeDee", "Image", "Plot"}
+    plots = [p for p in found if p["panelType"] == "Plot"]
+    assert [p["title"] for p in plots] == [q.title for panel in TABS.values() for q in panel]
+    assert all(p.get("title") for p in found)  # every panel titled (the current field)
+    for panel in plots:
+        for path in panel["config"]["paths"]:
             m = re.fullmatch(r"(/plots/\w+)\.data\[(\d+)\]", path["value"])
             assert m and m.group(1) in channels, path["value"]
             names = channels[m.group(1)].metadata["series"].split("; ")
             assert names[int(m.group(2))] == path["label"]
-        for topic in panel.get("topics", {}):
-            assert topic in channels, topic
+    for panel in found:
+        config = panel["config"]
+        shown = [*config.get("topics", {}), *config.get("imageMode", {}).values()]
+        for topic in shown:
+            assert topic in channels or topic == topics.ROBOT, topic
 
 
 def test_mcap_schemas_are_foxglove_and_self_describing(rendered_run):
@@ -321,7 +340,7 @@ def test_robot_visuals_from_the_urdf_match_pybullet():
     import pybullet_data
 
     from clhbvs.frames import quat_xyzw_to_matrix, rpy_to_matrix
-    from clhbvs.recording.rerun_log import robot_visuals
+    from clhbvs.recording.robot_meshes import robot_visuals
 
     rng = np.random.default_rng(3)
     for rpy in rng.uniform(-3, 3, size=(20, 3)):

@@ -80,38 +80,79 @@ def run(
     realtime: Annotated[
         bool, typer.Option("--realtime", help="Pace the simulation at real time (to watch it).")
     ] = False,
+    foxglove: Annotated[
+        bool,
+        typer.Option(
+            "--foxglove",
+            help="Serve the run to Foxglove while it goes on (ws://127.0.0.1:8765: Open "
+            "connection → Foxglove WebSocket; it serves until Ctrl-C after the run).",
+        ),
+    ] = False,
+    foxglove_port: Annotated[
+        int | None, typer.Option(min=0, max=65535, help="--foxglove: its port (0: a free one).")
+    ] = None,
     tag: Annotated[
         list[str] | None,
         typer.Option("--tag", help="A label kept in manifest.json (`clhbvs runs --where tag=…`)."),
     ] = None,
 ) -> None:
     """Simulate CONFIG and write a run directory; its path is the last line printed."""
+    _check_live_options(live, live_connect, live_port, foxglove, foxglove_port)
+    cfg, setup = load_setup(config, set_)  # every check before anything is written
+    with ExitStack() as stack:
+        served = _serve(stack, live_port) if live else None
+        if served is not None:
+            live_connect = served.data_url
+        fox = _serve_foxglove(stack, foxglove_port) if foxglove else None
+        metrics, stop = _simulate(
+            cfg, setup, runs_dir, config, set_ or [], quiet, no_rerun, progress_mode,
+            live_connect, realtime, tag or [], fox,
+        )  # fmt: skip
+        if (served is not None or fox is not None) and not stop.requested():
+            try:  # the message inside: a Ctrl-C right after it is still a clean end
+                typer.echo("live: the run is over; serving it until Ctrl-C", err=True)
+                if served is not None:
+                    served.proc.wait()
+                else:
+                    _wait_for_ctrl_c()
+            except KeyboardInterrupt:
+                pass
+    _exit_status(metrics, stop)
+
+
+def _check_live_options(live, live_connect, live_port, foxglove, foxglove_port) -> None:
+    """Exit 2 on options that contradict each other or a viewer that is not there."""
     if live and live_connect:
         fail("--live serves a viewer, --live-connect streams to one: give one of them")
     if live_port is not None and not live:
         fail(f"--live-port {live_port}: the port of the viewer --live serves; give --live too")
+    if foxglove_port is not None and not foxglove:
+        fail(f"--foxglove-port {foxglove_port}: the port --foxglove serves on; give --foxglove too")
     if live_connect and not live_connect.startswith(
         ("rerun://", "rerun+http://", "rerun+https://")
     ):
         fail(f"--live-connect {live_connect!r}: a rerun+http://HOST:PORT/proxy URL")
     if live_connect and (why := _not_listening(live_connect)):
         fail(f"--live-connect {live_connect}: {why}; start the viewer first, or use --live")
-    cfg, setup = load_setup(config, set_)  # every check before anything is written
-    with ExitStack() as stack:
-        served = _serve(stack, live_port) if live else None
-        if served is not None:
-            live_connect = served.data_url
-        metrics, stop = _simulate(
-            cfg, setup, runs_dir, config, set_ or [], quiet, no_rerun, progress_mode,
-            live_connect, realtime, tag or [],
-        )  # fmt: skip
-        if served is not None and not stop.requested():
-            try:  # the message inside: a Ctrl-C right after it is still a clean end
-                typer.echo("live: the run is over; the viewer serves it until Ctrl-C", err=True)
-                served.proc.wait()
-            except KeyboardInterrupt:
-                pass
-    _exit_status(metrics, stop)
+
+
+def _wait_for_ctrl_c() -> None:
+    import threading
+
+    threading.Event().wait()  # until Ctrl-C (KeyboardInterrupt) or SIGTERM (exit 130)
+
+
+def _serve_foxglove(stack: ExitStack, port: int | None):
+    from clhbvs.recording.foxglove_live import DEFAULT_PORT, FoxgloveServer, FoxgloveTaken
+
+    try:
+        server = FoxgloveServer(DEFAULT_PORT if port is None else port)
+    except FoxgloveTaken as exc:
+        fail(f"--foxglove-port: {exc}; choose another with --foxglove-port (0: a free one)")
+    stack.callback(server.stop)
+    typer.echo(f"foxglove: open {server.url} (Open connection → Foxglove WebSocket)", err=True)
+    typer.echo(f"  from another machine: {server.tunnel_hint()}", err=True)
+    return server
 
 
 def _not_listening(url: str, timeout_s: float = 5.0) -> str:
@@ -148,13 +189,15 @@ def _serve(stack: ExitStack, port: int | None):
     return served
 
 
-def _simulate(cfg, setup, runs_dir, config, sets, quiet, no_rerun, mode, connect, realtime, tags):
+def _simulate(
+    cfg, setup, runs_dir, config, sets, quiet, no_rerun, mode, connect, realtime, tags, fox=None
+):
     from clhbvs.options import ConfigError
     from clhbvs.rundir import RunsDirError
     from clhbvs.runner import DiskFull, Live, RunNotStarted, StopOnSignals, run_to_dir
 
     progress, bar = progress_printer(mode.value, quiet, cfg.name, cfg.duration_s)
-    stream = Live(connect, realtime) if (connect or realtime) else None
+    stream = Live(connect, realtime, fox) if (connect or realtime or fox) else None
     try:
         with StopOnSignals() as stop:  # from before the run directory exists to the metrics
             run_dir, metrics = run_to_dir(

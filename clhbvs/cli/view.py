@@ -19,12 +19,35 @@ def view(
     ] = False,
     port: Annotated[
         int | None,
-        typer.Option(min=1, max=65535, help="The web viewer's port (default: a free one)."),
+        typer.Option(
+            min=0,
+            max=65535,
+            help="The server's port: --web's (default: a free one), --foxglove's (default "
+            "8765; 0: a free one).",
+        ),
     ] = None,
+    foxglove: Annotated[
+        bool,
+        typer.Option(
+            "--foxglove",
+            help="Serve RUN_DIR/log.mcap to Foxglove over ws://127.0.0.1 (Open connection → "
+            "Foxglove WebSocket), at --speed × its simulated time, until Ctrl-C.",
+        ),
+    ] = False,
+    speed: Annotated[
+        float, typer.Option(min=0.0, help="--foxglove: replay speed (0: as fast as it reads).")
+    ] = 1.0,
 ) -> None:
     """Open RUN_DIR/recording.rrd in the Rerun viewer: the native one where there is a display,
-    or (--web) the web viewer served from here, until Ctrl-C."""
+    or (--web) the web viewer served from here, until Ctrl-C; or (--foxglove) serve its log to
+    Foxglove."""
     import os
+
+    if foxglove:
+        _foxglove(run_dir, port, speed)
+        return
+    if port == 0:
+        fail("--port 0: a free port is the default of --web; leave --port out")
 
     from clhbvs.runner import RRD_NAME
     from clhbvs.viewer import PortTaken, ViewerDied, open_native, serve_web
@@ -62,3 +85,34 @@ def view(
             1,
         )
     typer.echo(f"opened {rrd} in the Rerun viewer")
+
+
+_WAITING = "foxglove: waiting for a client to subscribe; the replay starts then"
+
+
+def _foxglove(run_dir, port: int | None, speed: float) -> None:
+    import threading
+
+    from clhbvs.recording.foxglove_live import DEFAULT_PORT, FoxgloveServer, FoxgloveTaken, replay
+    from clhbvs.runner import LOG_NAME
+
+    log = run_dir / LOG_NAME
+    if not log.is_file():
+        fail(f"{log}: missing (not a run directory?)")
+    try:
+        server = FoxgloveServer(DEFAULT_PORT if port is None else port)
+    except FoxgloveTaken as exc:
+        fail(f"--port: {exc}; choose another with --port (0: a free one)")
+    try:
+        typer.echo(f"foxglove: open {server.url} (Open connection → Foxglove WebSocket)", err=True)
+        typer.echo(f"  from another machine: {server.tunnel_hint()}", err=True)
+        try:
+            n = replay(server, log, speed, waiting=lambda: typer.echo(_WAITING, err=True))
+        except Exception as exc:  # a damaged log: what it held up to there was sent
+            fail(f"{log}: {type(exc).__name__}: {exc} (`clhbvs salvage {run_dir}` repairs it)", 1)
+        typer.echo(f"foxglove: {n} messages sent; serving until Ctrl-C", err=True)
+        threading.Event().wait()
+    except KeyboardInterrupt:
+        raise typer.Exit(0) from None
+    finally:
+        server.stop()

@@ -1,5 +1,7 @@
-"""A Foxglove layout for a run's log.mcap: the 3-D scene (/tf, /tag/pose) beside one Plot panel
-per panel of panels.py, on its ``/plots/<panel>`` channel.
+"""A Foxglove layout for a run (its log.mcap, or `clhbvs run --foxglove` live), built with
+foxglove-sdk's layout classes: on the left the 3-D scene (/tf, the Panda's meshes on /robot, the
+tag's pose) above the camera image; on the right a tab per tab of the Rerun view (panels.py), a
+Plot panel per panel, titled, its series named with the paper's symbols.
 
     python -m clhbvs.recording.foxglove_layout > docs/foxglove-layout.json
 
@@ -11,63 +13,91 @@ from __future__ import annotations
 
 import json
 
-from clhbvs.recording.panels import PANELS
+from clhbvs.recording import topics
+from clhbvs.recording.panels import TABS, Panel
 
 
-def _plot(key: str) -> dict:
-    panel = PANELS[key]
-    return {
-        "title": panel.title,
-        "paths": [
-            {
-                "value": f"/plots/{key}.data[{i}]",
-                "enabled": True,
-                "timestampMethod": "receiveTime",  # the log time: simulated time
-                "label": name,
-            }
-            for i, (_, name) in enumerate(panel.series)
-        ],
-        "showXAxisLabels": True,
-        "showYAxisLabels": True,
-        "showLegend": True,
-        "legendDisplay": "top",
-        "isSynced": True,
-        "xAxisVal": "timestamp",
-    }
+def _plot(panel: Panel):
+    import foxglove.layouts as fl
+
+    return fl.PlotPanel(
+        title=panel.title,
+        config=fl.PlotConfig(
+            paths=[
+                fl.PlotSeries(
+                    value=f"/plots/{panel.key}.data[{i}]",
+                    label=name,
+                    timestamp_method="receiveTime",  # the log time: simulated time
+                )
+                for i, (_, name) in enumerate(panel.series)
+            ],
+            show_legend=True,
+            legend_display="top",
+            show_x_axis_labels=True,
+            show_y_axis_labels=True,
+            is_synced=True,
+            x_axis_val="timestamp",
+        ),
+    )
 
 
-def _split(ids: list[str], direction: str):
-    """A balanced tree of panels, alternating the split direction."""
-    if len(ids) == 1:
-        return ids[0]
-    h, other = len(ids) // 2, "row" if direction == "column" else "column"
-    return {
-        "first": _split(ids[:h], other),
-        "second": _split(ids[h:], other),
-        "direction": direction,
-        "splitPercentage": round(100 * h / len(ids), 2),
-    }
+def _column(panels):
+    import foxglove.layouts as fl
+
+    return fl.SplitContainer(direction="column", items=[fl.SplitItem(content=p) for p in panels])
+
+
+def build():
+    """The layout, a foxglove.layouts.Layout."""
+    import foxglove.layouts as fl
+
+    scene = fl.ThreeDeePanel(
+        title="scene: the Panda, the tag, the true camera and where θ̂ puts it",
+        config=fl.ThreeDeeConfig(
+            follow_tf="base",
+            topics={
+                t: fl.BaseRendererPoseTopicSettings(visible=True)
+                if t == topics.TAG_POSE
+                else fl.BaseRendererSceneUpdateTopicSettings(visible=True)
+                for t in (topics.ROBOT, topics.TAG_POSE)
+            },
+            camera_state=fl.ThreeDeeCameraState(
+                distance=3.0, perspective=True, phi=60.0, theta_offset=45.0
+            ),
+        ),
+    )
+    image = fl.ImagePanel(
+        title="camera image (rendered camera)",
+        config=fl.ImageConfig(
+            image_mode=fl.ImageModeConfig(
+                image_topic=topics.CAMERA_IMAGE, calibration_topic=topics.CAMERA_CALIBRATION
+            )
+        ),
+    )
+    tabs = fl.TabContainer(
+        tabs=[
+            fl.TabItem(title=name, content=_column([_plot(p) for p in panels]))
+            for name, panels in TABS.items()
+        ]
+    )
+    left = fl.SplitContainer(
+        direction="column",
+        items=[fl.SplitItem(proportion=2, content=scene), fl.SplitItem(content=image)],
+    )
+    return fl.Layout(
+        content=fl.SplitContainer(
+            direction="row",
+            items=[
+                fl.SplitItem(proportion=1, content=left),
+                fl.SplitItem(proportion=2, content=tabs),
+            ],
+        )
+    )
 
 
 def layout() -> dict:
-    plots = {f"Plot!{key}": _plot(key) for key in PANELS}
-    scene = {
-        "followTf": "base",
-        "topics": {"/tf": {"visible": True}, "/tag/pose": {"visible": True}},
-        "cameraState": {"distance": 3.0, "perspective": True, "phi": 60, "thetaOffset": 45},
-    }
-    return {
-        "configById": {"3D!scene": scene, **plots},
-        "globalVariables": {},
-        "userNodes": {},
-        "playbackConfig": {"speed": 1.0},
-        "layout": {
-            "first": "3D!scene",
-            "second": _split(list(plots), "column"),
-            "direction": "row",
-            "splitPercentage": 30,
-        },
-    }
+    """The layout as Foxglove imports it (JSON)."""
+    return json.loads(build().to_json())
 
 
 if __name__ == "__main__":

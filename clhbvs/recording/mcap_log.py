@@ -103,9 +103,10 @@ class _PlotRows:
         if i == 1 and self.step != 1:
             self.rows.pop()  # kept only to learn the spacing
 
-    def columns(self) -> tuple[dict, dict]:
-        tk = {f: np.array([r[0][j] for r in self.rows], float) for j, f in enumerate(_PLOT_TICK)}
-        gt = {f: np.array([r[1][j] for r in self.rows], float) for j, f in enumerate(_PLOT_TRUTH)}
+    def columns(self, start: int = 0) -> tuple[dict, dict]:
+        rows = self.rows[start:]
+        tk = {f: np.array([r[0][j] for r in rows], float) for j, f in enumerate(_PLOT_TICK)}
+        gt = {f: np.array([r[1][j] for r in rows], float) for j, f in enumerate(_PLOT_TRUTH)}
         return tk, gt
 
 
@@ -121,11 +122,13 @@ class McapLog(Sink):
         images: bool = True,
         plots: bool = True,
         tee: Callable[[list[tuple[str, int, bytes]]], None] | None = None,
+        live_plots: bool = False,
     ):
         """``images``: a /camera/image channel (the rendered camera); ``plots``: the /plots/*
         channels, written at close from the ticks kept until then; ``tee``: given the
         (topic, log time ns, bytes) of the messages added, once a flush (the Rerun recorder
-        reads the run from them: rerun_child.py)."""
+        reads the run from them: rerun_child.py); ``live_plots``: the tee is given the /plots
+        messages of each flush's ticks too (a live Foxglove view; the file has them at close)."""
         self._file = self._open(path)
         self._w = FastWriter(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._w.start(profile="", library=library)
@@ -147,6 +150,8 @@ class McapLog(Sink):
         self._pending: list[Record] = []
         self._tee = tee
         self._teed: list[tuple[str, int, bytes]] = []
+        self._live_plots = live_plots and plots and tee is not None
+        self._plots_teed = 0  # plot rows handed to the tee so far
         self._last_tick: TickRecord | None = None
         if plots:
             sid = self._w.register_schema(ros2.NAME, "ros2msg", ros2.DEFINITION.encode())
@@ -212,6 +217,10 @@ class McapLog(Sink):
             else:
                 others[kind](record)
         self._pending.clear()
+        if self._live_plots and plots is not None and len(plots.rows) > self._plots_teed:
+            for topic, ns, messages in self._plot_messages(self._plots_teed):
+                self._teed += [(topic, t, data) for t, data in zip(ns, messages)]
+            self._plots_teed = len(plots.rows)
         if self._tee is not None and self._teed:
             self._tee(self._teed)
             self._teed = []
@@ -266,20 +275,34 @@ class McapLog(Sink):
         self._drain()  # the records before it stay before it in the file
         self._w.add_metadata(name, data)
 
-    def _write_plots(self) -> None:
-        if self._plots is None or not self._plots.rows:
-            return
-        tk, gt = self._plots.columns()
+    def _plot_messages(self, start: int = 0) -> list[tuple[str, list[int], list[bytes]]]:
+        """(topic, log times, CDR messages) of every /plots channel, from plot row ``start``."""
+        assert self._plots is not None
+        tk, gt = self._plots.columns(start)
         values = plot_values(tk, gt)
         ns = np.round(tk["t"] * 1e9).astype(np.int64).tolist()
+        out = []
         for key, panel in PANELS.items():
             rows = np.column_stack([values[f"plots/{key}/{leaf}"] for leaf, _ in panel.series])
             names = "; ".join(name for _, name in panel.series)
-            channel, topic = self._channels[f"/plots/{key}"], f"/plots/{key}"
             prefix = ros2.layout(names, rows.shape[1])
-            for seq, (t, data) in enumerate(zip(ns, ros2.encode_rows(prefix, rows))):
+            out.append((f"/plots/{key}", ns, ros2.encode_rows(prefix, rows)))
+        return out
+
+    def _write_plots(self) -> None:
+        if self._plots is None or not self._plots.rows:
+            return
+        for topic, ns, messages in self._plot_messages():
+            channel = self._channels[topic]
+            for seq, (t, data) in enumerate(zip(ns, messages)):
                 self._w.add_message(channel, t, data, t, seq)
             self._seq[topic] = len(ns)
+
+    def channels(self) -> list[tuple[str, str, str, str, bytes, dict[str, str]]]:
+        """(topic, message encoding, schema name, schema encoding, schema data, metadata) of
+        every channel, in the order registered."""
+        schemas, specs = self._w.schemas, self._w.channel_specs
+        return [(topic, enc, *schemas[sid], meta) for topic, (enc, sid, meta) in specs.items()]
 
     def close(self) -> None:
         self._drain()

@@ -37,6 +37,9 @@ class _Index(MessageIndex):
 class FastWriter(Writer):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
+        # what was registered, for a live server that republishes the log's messages
+        self.schemas: dict[int, tuple[str, str, bytes]] = {}
+        self.channel_specs: dict[str, tuple[str, int, dict[str, str]]] = {}
         names = ("statistics", "chunk_builder", "chunk_size", "finalize_chunk")
         found = [getattr(self, f"_Writer__{n}", None) for n in names]
         builder = found[1]
@@ -75,3 +78,15 @@ class FastWriter(Writer):
         buffer.write(data)
         if buffer.tell() > self._chunk_size:
             self._finalize()
+
+    def register_schema(self, name: str, encoding: str, data: bytes):
+        sid = super().register_schema(name, encoding, data)
+        self.schemas[sid] = (name, encoding, data)
+        return sid
+
+    def register_channel(
+        self, topic: str, message_encoding: str, schema_id: int, metadata: dict | None = None
+    ) -> int:
+        cid = super().register_channel(topic, message_encoding, schema_id, dict(metadata or {}))
+        self.channel_specs[topic] = (message_encoding, schema_id, dict(metadata or {}))
+        return cid

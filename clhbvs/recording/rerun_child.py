@@ -138,8 +138,9 @@ class RerunInChild(Sink):
         return self.failed
 
 
-def tee(recorders: list[RerunInChild]) -> Callable[[list[tuple[str, int, bytes]]], None] | None:
-    """McapLog's ``tee`` handing every message on to each of ``recorders`` (None: none)."""
+def tee(recorders: list) -> Callable[[list[tuple[str, int, bytes]]], None] | None:
+    """McapLog's ``tee`` handing every message on to each of ``recorders`` (anything with a
+    ``take``: RerunInChild, foxglove_live.FoxgloveLive; None: none)."""
     if not recorders:
         return None
 

@@ -26,40 +26,18 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-import pybullet_data
 import rerun as rr
 
 from clhbvs.camera import camera_centre
-from clhbvs.frames import matrix_to_quat_xyzw, rpy_to_matrix
+from clhbvs.frames import matrix_to_quat_xyzw
 from clhbvs.recording.panels import PANELS, plot_values
 from clhbvs.recording.records import Event, Image, Record
 from clhbvs.recording.rerun_rows import SIGNALS, TICK_KEPT, TRUTH_KEPT, Row, row_of
 from clhbvs.recording.rerun_view import MARKS, TIMELINE, make_blueprint, series_style
+from clhbvs.recording.robot_meshes import robot_visuals
 from clhbvs.recording.sink import Sink
 
 MEASURED, DESIRED, REFERENCE = [230, 30, 30], [30, 200, 30], [90, 110, 255]
-
-
-def robot_visuals(urdf: str = "franka_panda/panda.urdf") -> list[tuple[str, str, np.ndarray]]:
-    """(link name, mesh file, T_link_visual (4, 4)) of each visual mesh of the URDF, read from
-    the file itself (loading it into pybullet just for this costs ≈ 70 ms a run)."""
-    import xml.etree.ElementTree as ET
-
-    path = Path(pybullet_data.getDataPath()) / urdf
-    out = []
-    for link in ET.parse(path).getroot().iter("link"):
-        for visual in link.iter("visual"):
-            mesh = visual.find("geometry/mesh")
-            if mesh is None:
-                continue
-            origin = visual.find("origin")
-            T = np.eye(4)
-            if origin is not None:
-                T[:3, 3] = [float(v) for v in origin.get("xyz", "0 0 0").split()]
-                T[:3, :3] = rpy_to_matrix(*(float(v) for v in origin.get("rpy", "0 0 0").split()))
-            mesh_file = path.parent / mesh.get("filename", "").split("://")[-1]  # package://
-            out.append((link.get("name", ""), str(mesh_file), T))
-    return out
 
 
 class RerunRecorder(Sink):

@@ -7,3 +7,4 @@ TF = "/tf"
 CAMERA_CALIBRATION = "/camera/calibration"
 CAMERA_IMAGE = "/camera/image"
 TAG_POSE = "/tag/pose"
+ROBOT = "/robot"  # the Panda's meshes (a foxglove.SceneUpdate): Foxglove live only, not in the log
