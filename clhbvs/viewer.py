@@ -52,6 +52,31 @@ def rerun_binary() -> str:
     return shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
 
 
+DEFAULT_PORT = 9090  # the commands' web viewer: Rerun's own default; what it shows on 9091
+
+
+def port_pair(port: int | None) -> tuple[int, int]:
+    """(the web viewer's port, the port of what it shows): ``port`` and the next one, each
+    checked (PortTaken), so that one SSH tunnel command always works; None: two free ones."""
+    if port is None:
+        return free_port(), free_port()
+    for p in (port, port + 1):
+        check_port(p)
+    return port, port + 1
+
+
+def free_pair() -> int:
+    """A port whose next port is free too (for port_pair)."""
+    for _ in range(100):
+        port = free_port()
+        try:
+            port_pair(port)
+            return port
+        except PortTaken:
+            continue
+    raise PortTaken("no two adjacent free ports found")
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind((HOST, 0))
@@ -136,12 +161,11 @@ def _viewer_process(args: list[str], viewer_port: int):
 
 @contextmanager
 def serve_web(rrd: Path, port: int | None = None):
-    """Serve ``rrd`` to Rerun's web viewer on HOST → Served once its page answers.
-    PortTaken if ``port`` (the viewer's) is taken; ViewerDied if the viewer exits first."""
-    if port is not None:
-        check_port(port)
-    viewer_port = port or free_port()
-    with serve_file(rrd.parent) as file_port:
+    """Serve ``rrd`` to Rerun's web viewer on HOST → Served once its page answers; the viewer
+    on ``port``, the file on the next (port_pair). PortTaken if either is taken; ViewerDied if
+    the viewer exits first."""
+    viewer_port, file_port = port_pair(port)
+    with serve_file(rrd.parent, file_port) as file_port:
         file_url = f"http://{HOST}:{file_port}/{rrd.name}"
         with _viewer_process([file_url], viewer_port) as proc:
             url = f"http://{HOST}:{viewer_port}/?url={file_url}"
@@ -151,10 +175,9 @@ def serve_web(rrd: Path, port: int | None = None):
 @contextmanager
 def serve_live(port: int | None = None):
     """Rerun's gRPC server and web viewer on HOST, for a run to stream into (``data_url``) →
-    Served once the page answers. ``port``: the web viewer's (PortTaken if taken)."""
-    if port is not None:
-        check_port(port)
-    viewer_port, grpc_port = port or free_port(), free_port()
+    Served once the page answers. ``port``: the web viewer's, the gRPC server's the next one
+    (port_pair; PortTaken if either is taken)."""
+    viewer_port, grpc_port = port_pair(port)
     with _viewer_process(["--port", str(grpc_port)], viewer_port) as proc:
         grpc_url = f"rerun+http://{HOST}:{grpc_port}/proxy"
         url = f"http://{HOST}:{viewer_port}/?url=rerun%2Bhttp://{HOST}:{grpc_port}/proxy"

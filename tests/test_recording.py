@@ -278,14 +278,16 @@ def test_view_web_serves_the_viewer_and_the_recording_on_localhost(rendered_run)
     import signal
     import urllib.request
 
-    from clhbvs.viewer import PortTaken, check_port, free_port
+    from clhbvs.viewer import PortTaken, check_port, free_pair
 
-    port = free_port()
+    port = free_pair()
     proc = _clhbvs("view", str(rendered_run), "--web", "--port", str(port))
     try:
         lines = [proc.stdout.readline() for _ in range(3)]
         url = lines[1].split("open ", 1)[1].strip()
-        assert url.startswith(f"http://127.0.0.1:{port}/?url=http://127.0.0.1:")
+        # the viewer on the port given, the recording on the next: one fixed tunnel command
+        assert url.startswith(f"http://127.0.0.1:{port}/?url=http://127.0.0.1:{port + 1}/")
+        assert f"-L {port}:127.0.0.1:{port} -L {port + 1}:127.0.0.1:{port + 1}" in lines[2]
         with urllib.request.urlopen(url, timeout=10) as r:  # the viewer's page
             assert r.status == 200 and b"re_viewer" in r.read()
         rrd_url = url.split("?url=", 1)[1]
@@ -304,9 +306,9 @@ def test_the_web_viewer_dies_with_a_killed_parent(rendered_run):
     import signal
     import time
 
-    from clhbvs.viewer import PortTaken, check_port, free_port
+    from clhbvs.viewer import PortTaken, check_port, free_pair
 
-    port = free_port()
+    port = free_pair()
     proc = _clhbvs("view", str(rendered_run), "--web", "--port", str(port))
     proc.stdout.readline()  # serving: the viewer answers
     with pytest.raises(PortTaken):
@@ -402,9 +404,9 @@ def _rows(rrd: Path, entity: str) -> int:
 
 
 def test_live_streams_ticks_while_the_run_goes_on(tmp_path):
-    """At real time, a run killed (SIGKILL: no end-of-run flush) 2 s (simulated, so ≥ 2 s of
+    """At real time, a run killed (SIGKILL: no end-of-run flush) 5 s (simulated, so ≥ 5 s of
     wall time at real time whatever the machine's load) into its 6 s has already sent its first
-    ticks to the viewer."""
+    ticks to the viewer, the paths so far and the mark of T_e (4 s), passed by then."""
     import time
 
     d = tiny_dict()
@@ -418,18 +420,21 @@ def test_live_streams_ticks_while_the_run_goes_on(tmp_path):
         )  # fmt: skip
         try:
             for line in proc.stderr:  # "sim t = 1.000 s" a simulated second
-                if line.startswith("sim t = 2.000"):
+                if line.startswith("sim t = 5.000"):
                     break
             else:
-                raise AssertionError("the run ended before 2 s of simulation")
+                raise AssertionError("the run ended before 5 s of simulation")
         finally:
             proc.kill()
             proc.wait()
         time.sleep(0.5)
     n = _rows(saved, "/plots/pixels/u")
     # ticks arrived while the run went on (an end-of-run send would give 0), and it was cut
-    # before its end (how many depends on the machine's load: ≈ 75 when it is idle)
+    # before its end (how many depends on the machine's load: ≈ 150 when it is idle)
     assert 0 < n < 6 * 30, n
+    ents, _ = entities(saved)
+    assert {"/world/paths/actual", "/world/paths/desired"} <= ents  # not only at the end
+    assert _rows(saved, "/plots/pixels/marks") >= 1  # T_e, marked as it was passed
 
 
 def test_live_run_directory_is_the_one_without_live(tmp_path):
@@ -476,11 +481,16 @@ def test_live_serves_a_web_viewer_and_refuses_bad_options(tmp_path, rendered_run
         taken = s.getsockname()[1]
         res = runner.invoke(app, ["run", str(cfg), "--live", "--live-port", str(taken)])
     assert res.exit_code == 2 and "taken" in res.output
+    from clhbvs.viewer import free_pair
+
+    port = free_pair()
     proc = _clhbvs(
-        "run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--live", stderr=subprocess.PIPE
-    )
+        "run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--live", "--live-port",
+        str(port), stderr=subprocess.PIPE,
+    )  # fmt: skip
     try:
         url = proc.stderr.readline().split("open ", 1)[1].strip()
+        assert url.startswith(f"http://127.0.0.1:{port}/?url=rerun%2Bhttp://127.0.0.1:{port + 1}/")
         import urllib.request
 
         with urllib.request.urlopen(url, timeout=10) as r:
@@ -490,3 +500,41 @@ def test_live_serves_a_web_viewer_and_refuses_bad_options(tmp_path, rendered_run
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=20)
     assert proc.returncode == 0 and Path(out.strip().splitlines()[-1]).is_dir()
+
+
+def test_the_viewers_ports_are_fixed_by_default(monkeypatch, rendered_run):
+    """view --web and run --live use 9090 and 9091 unless told (one SSH tunnel always works);
+    --port N takes N and N + 1, both checked; 0 takes free ones."""
+    import contextlib
+
+    from clhbvs import viewer
+    from clhbvs.viewer import PortTaken, port_pair
+
+    asked = []
+
+    @contextlib.contextmanager
+    def fake(rrd, port=None):
+        asked.append(port)
+        raise PortTaken("stop here")
+        yield
+
+    monkeypatch.setattr(viewer, "serve_web", fake)
+    for args, want in (([], 9090), (["--port", "7000"], 7000), (["--port", "0"], None)):
+        res = runner.invoke(app, ["view", str(rendered_run), "--web", *args])
+        assert res.exit_code == 2 and asked[-1] == want, res.output
+    port = viewer.free_pair()
+    assert port_pair(port) == (port, port + 1)
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port + 1))
+        s.listen()
+        with pytest.raises(PortTaken, match=str(port + 1)):
+            port_pair(port)
+
+
+def test_the_live_view_follows_the_newest_data_and_a_file_opens_paused():
+    from clhbvs.recording.rerun_view import make_blueprint
+
+    assert str(make_blueprint(100.0, 640, 480, live=True).time_panel.play_state) == "following"
+    assert str(make_blueprint(100.0, 640, 480).time_panel.play_state) == "paused"

@@ -75,7 +75,13 @@ def run(
         ),
     ] = None,
     live_port: Annotated[
-        int | None, typer.Option(min=1, max=65535, help="--live: the web viewer's port.")
+        int | None,
+        typer.Option(
+            min=0,
+            max=65534,
+            help="--live: the web viewer's port (default 9090; the run's stream on the next "
+            "port); 0: free ones.",
+        ),
     ] = None,
     realtime: Annotated[
         bool, typer.Option("--realtime", help="Pace the simulation at real time (to watch it).")
@@ -176,12 +182,13 @@ def _not_listening(url: str, timeout_s: float = 5.0) -> str:
 
 
 def _serve(stack: ExitStack, port: int | None):
-    from clhbvs.viewer import PortTaken, ViewerDied, serve_live
+    from clhbvs.viewer import DEFAULT_PORT, PortTaken, ViewerDied, serve_live
 
     try:
-        served = stack.enter_context(serve_live(port))
+        served = stack.enter_context(serve_live(DEFAULT_PORT if port is None else (port or None)))
     except PortTaken as exc:
-        fail(f"--live-port {port}: {exc}; choose another, or leave it out")
+        taken = port or DEFAULT_PORT
+        fail(f"--live-port {taken}: {exc}; choose another with --live-port (0: free ones)")
     except ViewerDied as exc:
         fail(f"the live viewer did not start ({exc})", 1)
     typer.echo(f"live: open {served.url}", err=True)

@@ -22,8 +22,8 @@ def view(
         typer.Option(
             min=0,
             max=65535,
-            help="The server's port: --web's (default: a free one), --foxglove's (default "
-            "8765; 0: a free one).",
+            help="The server's port: --web's (default 9090, the recording on the next port), "
+            "--foxglove's (default 8765); 0: free ones.",
         ),
     ] = None,
     foxglove: Annotated[
@@ -46,25 +46,23 @@ def view(
     if foxglove:
         _foxglove(run_dir, port, speed)
         return
-    if port == 0:
-        fail("--port 0: a free port is the default of --web; leave --port out")
 
     from clhbvs.runner import RRD_NAME
-    from clhbvs.viewer import PortTaken, ViewerDied, open_native, serve_web
+    from clhbvs.viewer import DEFAULT_PORT, PortTaken, ViewerDied, open_native, serve_web
 
     rrd = run_dir / RRD_NAME
     if not rrd.is_file():
         fail(f"{rrd}: missing (was the run made with --no-rerun?)")
     if web:
         try:
-            with serve_web(rrd, port) as v:
+            with serve_web(rrd, DEFAULT_PORT if port is None else (port or None)) as v:
                 typer.echo(f"serving {rrd} to Rerun's web viewer on 127.0.0.1 (Ctrl-C stops):")
                 typer.echo(f"  open {v.url}")
                 typer.echo(f"  from another machine: {v.tunnel_hint()}, then open the same URL")
                 code = v.proc.wait()
             fail(f"the web viewer exited (exit code {code})", 1)
         except PortTaken as exc:
-            fail(f"--port {port}: {exc}; choose another, or leave --port out for a free one")
+            fail(f"--port {port or DEFAULT_PORT}: {exc}; choose another with --port (0: free ones)")
         except ViewerDied as exc:
             fail(f"the web viewer did not start ({exc})", 1)
         except KeyboardInterrupt:

@@ -58,6 +58,9 @@ class RerunRecorder(Sink):
         ``close_timeout_s``: how long ``close`` waits for everything to be sent (a viewer
         that is not there would hold it for ever); past it, close raises TimeoutError."""
         self.rec = rr.RecordingStream("clhbvs", recording_id=recording_id)
+        self.connect = connect or None  # live: the cursor follows, paths and marks as they come
+        self.marked: set[float] = set()  # mark times already sent (live: after each flush)
+        self.started: set[float] = set()  # sub-task starts already in the events log
         if connect:
             self.rec.connect_grpc(connect)
         else:
@@ -149,7 +152,8 @@ class RerunRecorder(Sink):
 
     def _send_blueprint(self) -> None:
         c = self.cfg.camera
-        self.rec.send_blueprint(make_blueprint(self.cfg.duration_s, c.width_px, c.height_px))
+        live = self.connect is not None
+        self.rec.send_blueprint(make_blueprint(self.cfg.duration_s, c.width_px, c.height_px, live))
         for panel in PANELS.values():
             for entity, name, color, width in series_style(panel):
                 style = rr.SeriesLines(names=name, colors=color, widths=width)
@@ -210,15 +214,7 @@ class RerunRecorder(Sink):
     def close(self) -> None:
         self._flush()
         if self.sent:
-            tk = {k: np.concatenate(v) for k, v in self.sent_tick.items()}
-            gt = {k: np.concatenate(v) for k, v in self.sent_truth.items()}
-            self._marks(plot_values(tk, gt))
-            for entity, key, color in (
-                ("actual", "x_base", MEASURED),
-                ("desired", "x_d_base", DESIRED),
-            ):
-                path = rr.LineStrips3D([gt[key]], colors=color, radii=0.002)
-                self.rec.log(f"world/paths/{entity}", path, static=True)
+            self._paths_and_marks()
         try:
             self.rec.flush(timeout_sec=self.close_timeout_s)
         except Exception as exc:  # rerun-sdk raises a plain error on timeout
@@ -226,6 +222,19 @@ class RerunRecorder(Sink):
                 f"not everything was sent within {self.close_timeout_s:g} s ({exc})"
             ) from exc
         self.rec.disconnect()
+
+    def _paths_and_marks(self) -> None:
+        """The paths of Q_e so far and the marks of the times passed (each once): at the end
+        of a recording's file, after every flush of a live one."""
+        tk = {k: np.concatenate(v) for k, v in self.sent_tick.items()}
+        gt = {k: np.concatenate(v) for k, v in self.sent_truth.items()}
+        self._marks(plot_values(tk, gt))
+        for entity, key, color in (
+            ("actual", "x_base", MEASURED),
+            ("desired", "x_d_base", DESIRED),
+        ):
+            path = rr.LineStrips3D([gt[key]], colors=color, radii=0.002)
+            self.rec.log(f"world/paths/{entity}", path, static=True)
 
     def _flush(self) -> None:
         """Send the ticks and transforms buffered since the last flush, as columns."""
@@ -251,17 +260,23 @@ class RerunRecorder(Sink):
                     sc(f"signals/{name}/{i + 1}", tk[name][:, i])
             self._image_points(tk)
             self.sent = b
+            if self.connect is not None:
+                self._paths_and_marks()
         self._flush_transforms()
 
     def _marks(self, values: dict[str, np.ndarray]) -> None:
         """Crosses along the bottom of each panel's first series at the freeze of Ψ_e and at each
         sub-task start, and the sub-task starts in the events log."""
+        t = np.asarray(self.t[: self.sent])
         starts = [w.t_s for w in self.cfg.trajectory.waypoints[1:-1]]
-        for k, t in enumerate(starts):
-            self.rec.set_time(TIMELINE, duration=t)
-            self.rec.log("events", rr.TextLog(f"sub-task {k + 2} starts", level="INFO"))
-        t = np.asarray(self.t)
-        times = np.array(sorted(x for x in self.frozen + starts if t[0] <= x <= t[-1]))
+        for k, s in enumerate(starts):
+            if s <= t[-1] and s not in self.started:
+                self.started.add(s)
+                self.rec.set_time(TIMELINE, duration=s)
+                self.rec.log("events", rr.TextLog(f"sub-task {k + 2} starts", level="INFO"))
+        new = [x for x in self.frozen + starts if t[0] <= x <= t[-1] and x not in self.marked]
+        self.marked.update(new)
+        times = np.array(sorted(new))
         if times.size == 0:
             return
         at = np.minimum(np.searchsorted(t, times), len(t) - 1)

@@ -47,9 +47,11 @@ def blueprint_views() -> list[tuple[str, str, str]]:
     ] + [("series", p.title, f"plots/{p.key}") for p in PANELS.values()]
 
 
-def make_blueprint(duration_s: float, width_px: int, height_px: int) -> rrb.Blueprint:
+def make_blueprint(
+    duration_s: float, width_px: int, height_px: int, live: bool = False
+) -> rrb.Blueprint:
     """The whole run in every plot (0 … duration_s, whatever the time cursor), the cursor paused
-    at the start, the camera view framed on the image."""
+    at the start (``live``: following the newest data), the camera view framed on the image."""
     whole = rrb.TimeAxis(
         view_range=rrb.TimeRange(
             start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
@@ -91,6 +93,8 @@ def make_blueprint(duration_s: float, width_px: int, height_px: int) -> rrb.Blue
             rrb.Tabs(*tabs, active_tab=0),
             column_shares=[2, 3],
         ),
-        rrb.TimePanel(timeline=TIMELINE, play_state="paused", state="collapsed"),
+        rrb.TimePanel(
+            timeline=TIMELINE, play_state="following" if live else "paused", state="collapsed"
+        ),
         collapse_panels=True,
     )
