@@ -223,11 +223,15 @@ def _simulate_into(
             atomic_write_json(run_dir / "manifest.json", manifest)
         except OSError as exc:
             full, marked = full or exc, False
+    metrics = None
     try:
         if full is not None:
             raise DiskFull(run_dir, full, marked)
-        return metrics_for_run(run_dir)  # while the recording is finished
+        metrics = metrics_for_run(run_dir)  # while the recording is finished
+        return metrics
     finally:
+        for _, recorder in recorders:
+            recorder.finish(metrics)  # its results panel
         for name, recorder in recorders:
             if why := recorder.wait():
                 print(f"warning: {name}: {why}", file=sys.stderr)

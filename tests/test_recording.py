@@ -16,7 +16,15 @@ from mcap.reader import make_reader
 from typer.testing import CliRunner
 
 from clhbvs.cli import app
-from clhbvs.recording.rerun_view import MARKS, PANELS, blueprint_views, make_blueprint, series_style
+from clhbvs.recording.rerun_view import (
+    MARKS,
+    PANELS,
+    REFERENCE_LINES,
+    SUBTASK_MARKS,
+    blueprint_views,
+    make_blueprint,
+    series_style,
+)
 
 pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
 
@@ -57,7 +65,7 @@ def test_recording_verifies(rendered_run):
 def test_blueprint_views_point_at_logged_entities(rendered_run):
     ents, out = entities(rendered_run / "recording.rrd")
     views = blueprint_views()
-    assert {k for k, _, _ in views} == {"3d", "2d", "text", "series"}
+    assert {k for k, _, _ in views} == {"3d", "2d", "text", "document", "series"}
     for _, name, origin in views:
         assert any(e == "/" + origin or e.startswith("/" + origin + "/") for e in ents), name
     for must in (
@@ -73,8 +81,10 @@ def test_blueprint_views_point_at_logged_entities(rendered_run):
         assert must in ents, must
     # every series the panels name is logged, with its marks, and nothing under plots/ is not
     named = {"/" + e for p in PANELS.values() for e, *_ in series_style(p)}
-    marks = {f"/plots/{k}/{MARKS}" for k in PANELS}
-    assert named | marks == {e for e in ents if e.startswith("/plots/") and e.count("/") == 3}
+    marks = {f"/plots/{k}/{m}" for k in PANELS for m in (MARKS, SUBTASK_MARKS)}
+    lines = {f"/plots/{k}/{leaf}" for k, leaf, *_ in REFERENCE_LINES}
+    logged = {e for e in ents if e.startswith("/plots/") and e.count("/") == 3}
+    assert named | marks | lines == logged
     assert any(e.startswith("/view/") for e in ents)  # the blueprint travels with the data
     assert "EncodedImage" in out and "Pinhole" in out and "Asset3D" in out
     assert "SeriesLines:names" in out and "TextLog:text" in out
@@ -538,3 +548,34 @@ def test_the_live_view_follows_the_newest_data_and_a_file_opens_paused():
 
     assert str(make_blueprint(100.0, 640, 480, live=True).time_panel.play_state) == "following"
     assert str(make_blueprint(100.0, 640, 480).time_panel.play_state) == "paused"
+
+
+def test_the_results_panel_holds_the_runs_metrics_beside_the_papers(rendered_run):
+    """The recording's results document is written from the run's metrics.json once they are
+    computed (the recorder's process is handed them before it closes the file)."""
+    from rerun.chunk import RrdReader  # rerun-sdk 0.41's reader of its own files
+
+    from clhbvs.recording.results_doc import results_markdown
+
+    docs = [
+        text[0]
+        for chunk in RrdReader(str(rendered_run / "recording.rrd")).store().stream().to_chunks()
+        if str(chunk.entity_path) == "/results"
+        for text in chunk.to_record_batch().column("TextDocument:text").to_pylist()
+    ]
+    metrics = json.loads((rendered_run / "metrics.json").read_text())
+    text = results_markdown(metrics)
+    assert "| final ‖θ̂ − θ̂_r‖/‖θ̂_r‖ | " in text and "| 4.88 % |" in text
+    want = f"{100 * metrics['theta_rel_error_final']:.3g} %"
+    assert f"| final ‖θ̃‖/‖θ‖ (d34 left out) | {want} |" in text
+    assert docs[-1] == text  # the last one logged: the run's own metrics.json, as written
+
+
+def test_desired_bands_share_the_colour_of_their_signal():
+    from clhbvs.recording.panels import PANELS
+
+    style = {e.rsplit("/", 1)[1]: (c, w) for e, _, c, w in series_style(PANELS["pixels"])}
+    assert style["desired_u"][0][:3] == style["u"][0] and style["desired_v"][0][:3] == style["v"][0]
+    assert style["desired_u"][1] > style["u"][1]  # a band under the line
+    depth = {e.rsplit("/", 1)[1]: c for e, _, c, _ in series_style(PANELS["depth"])}
+    assert depth["desired_z"][:3] == depth["z"]

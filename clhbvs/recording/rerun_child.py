@@ -38,6 +38,7 @@ _ANSI = re.compile(r"\x1b\[[0-9;]*m")  # rerun-sdk colours its log lines
 # columns sent as the rows come (once a wall-clock second), not all at the end: the run then
 # waits for little more than the last second's
 FLUSH_EVERY_S = 1.0
+DATA_DONE = "data done"  # every message sent: the child finishes the data (then the metrics)
 
 
 class RerunInChild(Sink):
@@ -105,11 +106,19 @@ class RerunInChild(Sink):
             self._messages = []
 
     def close(self) -> None:
-        """Send what is left and end the child's input (after the log's close, which hands
-        on its last messages); ``wait`` waits for the file."""
+        """Send what is left (after the log's close, which hands on its last messages) and
+        say that the data is complete: the child finishes it while the run computes its
+        metrics; ``finish`` then hands it those and ends its input."""
         if self._messages:
             self._send(self._messages)
             self._messages = []
+        self._send(DATA_DONE)
+
+    def finish(self, metrics: dict | None = None) -> None:
+        """The run's metrics for the results panel (None: none), then the end of the child's
+        input; ``wait`` waits for the file."""
+        if metrics is not None:
+            self._send({"metrics": metrics})
         try:
             self.proc.stdin.close()  # type: ignore[union-attr]
         except OSError:
@@ -120,6 +129,7 @@ class RerunInChild(Sink):
         ``timeout_s``; by default the close timeout and a minute)."""
         if timeout_s is None:
             timeout_s = min(self.close_timeout_s + 60.0, 3600.0)
+        self.finish()  # its input ends (if finish was not called)
         try:
             code = self.proc.wait(timeout_s)
         except subprocess.TimeoutExpired:
@@ -212,6 +222,12 @@ def main() -> None:
             messages = pickle.load(stdin)
         except (EOFError, pickle.UnpicklingError):  # the end, or a run killed mid-send
             break
+        if messages == DATA_DONE:
+            recorder.end_data()  # while the run computes its metrics
+            continue
+        if isinstance(messages, dict):
+            recorder.results(messages["metrics"])
+            continue
         for message in messages:
             row = decoder.row(*message)
             if row is not None:

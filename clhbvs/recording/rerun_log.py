@@ -33,7 +33,16 @@ from clhbvs.frames import matrix_to_quat_xyzw
 from clhbvs.recording.panels import PANELS, plot_values
 from clhbvs.recording.records import Event, Image, Record
 from clhbvs.recording.rerun_rows import SIGNALS, TICK_KEPT, TRUTH_KEPT, Row, row_of
-from clhbvs.recording.rerun_view import MARKS, TIMELINE, make_blueprint, series_style
+from clhbvs.recording.rerun_view import (
+    MARKS,
+    REFERENCE_LINES,
+    RESULTS,
+    SUBTASK_MARKS,
+    TIMELINE,
+    make_blueprint,
+    series_style,
+)
+from clhbvs.recording.results_doc import results_markdown
 from clhbvs.recording.robot_meshes import robot_visuals
 from clhbvs.recording.sink import Sink
 
@@ -59,8 +68,9 @@ class RerunRecorder(Sink):
         that is not there would hold it for ever); past it, close raises TimeoutError."""
         self.rec = rr.RecordingStream("clhbvs", recording_id=recording_id)
         self.connect = connect or None  # live: the cursor follows, paths and marks as they come
-        self.marked: set[float] = set()  # mark times already sent (live: after each flush)
+        self.marked: set[tuple[str, float]] = set()  # marks already sent (live: every flush)
         self.started: set[float] = set()  # sub-task starts already in the events log
+        self.ended = False  # end_data done
         if connect:
             self.rec.connect_grpc(connect)
         else:
@@ -95,6 +105,8 @@ class RerunRecorder(Sink):
             f"({c.camera.model} camera)"
         )
         self.rec.log("events", rr.TextLog(summary, level="INFO"))
+        waiting = "The run's results beside the paper's appear here when it ends."
+        self.rec.log(RESULTS, rr.TextDocument(waiting), static=True)
 
     def _log_robot(self) -> None:
         for link, mesh, T in robot_visuals():
@@ -146,9 +158,11 @@ class RerunRecorder(Sink):
             fill_mode="solid",
         )
         self.rec.log("world/tag/plate", plate, static=True)
-        labels = [f"Q_{i + 1}" for i in range(4)]
-        points = rr.Points3D(self.S.world.P_tag, radii=0.006, colors=[255, 40, 40], labels=labels)
+        points = rr.Points3D(self.S.world.P_tag, radii=0.006, colors=[255, 40, 40])
         self.rec.log("world/tag/features", points, static=True)
+        # one label in 3-D (four would pile up at the scene's scale): Q_e = Q_1, the origin
+        q_e = rr.Points3D(self.S.world.P_tag[:1], radii=0.0, labels=["Q_e"], show_labels=True)
+        self.rec.log("world/tag/Q_e", q_e, static=True)
 
     def _send_blueprint(self) -> None:
         c = self.cfg.camera
@@ -159,9 +173,20 @@ class RerunRecorder(Sink):
                 style = rr.SeriesLines(names=name, colors=color, widths=width)
                 self.rec.log(entity, style, static=True)
             marks = rr.SeriesPoints(
-                names="T_e, sub-task starts", colors=[0, 0, 0], markers="cross", marker_sizes=5.0
+                names="T_e: Ψ_e frozen", colors=[0, 0, 0], markers="cross", marker_sizes=6.0
             )
             self.rec.log(f"plots/{panel.key}/{MARKS}", marks, static=True)
+            starts = rr.SeriesPoints(
+                names="sub-task starts", colors=[90, 90, 90], markers="diamond", marker_sizes=4.0
+            )
+            self.rec.log(f"plots/{panel.key}/{SUBTASK_MARKS}", starts, static=True)
+        ends = rr.TimeColumn(TIMELINE, duration=np.array([0.0, self.cfg.duration_s]))
+        for key, leaf, name, value in REFERENCE_LINES:
+            entity = f"plots/{key}/{leaf}"
+            style = rr.SeriesLines(names=name, colors=[120, 120, 120], widths=1.0)
+            self.rec.log(entity, style, static=True)
+            level = np.full(2, float(value(self.cfg)))
+            self.rec.send_columns(entity, indexes=[ends], columns=rr.Scalars.columns(scalars=level))
 
     # ---- per tick -----------------------------------------------------------------------
     def write(self, record: Record) -> None:
@@ -211,10 +236,21 @@ class RerunRecorder(Sink):
             columns=rr.Scalars.columns(scalars=np.asarray(values, float)),
         )
 
+    def end_data(self) -> None:
+        """Every tick is in: send the rest, the paths and the marks (close does it if not)."""
+        if not self.ended:
+            self._flush()
+            if self.sent:
+                self._paths_and_marks()
+            self.ended = True
+
+    def results(self, metrics: dict) -> None:
+        """The results panel: the run's metrics beside the paper's values."""
+        text = results_markdown(metrics)
+        self.rec.log(RESULTS, rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
     def close(self) -> None:
-        self._flush()
-        if self.sent:
-            self._paths_and_marks()
+        self.end_data()
         try:
             self.rec.flush(timeout_sec=self.close_timeout_s)
         except Exception as exc:  # rerun-sdk raises a plain error on timeout
@@ -274,22 +310,22 @@ class RerunRecorder(Sink):
                 self.started.add(s)
                 self.rec.set_time(TIMELINE, duration=s)
                 self.rec.log("events", rr.TextLog(f"sub-task {k + 2} starts", level="INFO"))
-        new = [x for x in self.frozen + starts if t[0] <= x <= t[-1] and x not in self.marked]
-        self.marked.update(new)
-        times = np.array(sorted(new))
-        if times.size == 0:
-            return
-        at = np.minimum(np.searchsorted(t, times), len(t) - 1)
-        index = rr.TimeColumn(TIMELINE, duration=t[at])
-        for panel in PANELS.values():
-            first = values[f"plots/{panel.key}/{panel.series[0][0]}"]
-            finite = first[np.isfinite(first)]
-            bottom = np.full(len(at), finite.min() if finite.size else 0.0)
-            self.rec.send_columns(
-                f"plots/{panel.key}/{MARKS}",
-                indexes=[index],
-                columns=rr.Scalars.columns(scalars=bottom),
-            )
+        for leaf, kind in ((MARKS, self.frozen), (SUBTASK_MARKS, starts)):
+            new = [x for x in kind if t[0] <= x <= t[-1] and (leaf, x) not in self.marked]
+            self.marked.update((leaf, x) for x in new)
+            if not new:
+                continue
+            at = np.minimum(np.searchsorted(t, np.array(sorted(new))), len(t) - 1)
+            index = rr.TimeColumn(TIMELINE, duration=t[at])
+            for panel in PANELS.values():
+                first = values[f"plots/{panel.key}/{panel.series[0][0]}"]
+                finite = first[np.isfinite(first)]
+                bottom = np.full(len(at), finite.min() if finite.size else 0.0)
+                self.rec.send_columns(
+                    f"plots/{panel.key}/{leaf}",
+                    indexes=[index],
+                    columns=rr.Scalars.columns(scalars=bottom),
+                )
 
     def _image_points(self, tk: dict[str, np.ndarray]) -> None:
         """Measured and desired corners with the tag's outline through them, per tick."""

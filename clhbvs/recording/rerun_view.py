@@ -2,8 +2,9 @@
 blueprint that lays them out with the 3-D scene, the camera image and the events.
 
 Every series of panels.py is the entity ``plots/<panel>/<leaf>``.
-Each panel also has ``plots/<panel>/marks``: crosses along the bottom of its first series at the
-freeze of Ψ_e (T_e) and at the start of every sub-task after the first.
+Each panel also has ``plots/<panel>/marks`` (crosses along the bottom of its first series at the
+freeze of Ψ_e, T_e) and ``plots/<panel>/subtask_marks`` (diamonds at the start of every sub-task
+after the first), each named in the legend; two panels have a reference line (REFERENCE_LINES).
 """
 
 from __future__ import annotations
@@ -23,17 +24,29 @@ PALETTE = [  # matplotlib's tab10
     (227, 119, 194),
 ]
 MARKS = "marks"
+SUBTASK_MARKS = "subtask_marks"
+# (panel, entity leaf, legend name, value from the config): the levels a reader compares with
+REFERENCE_LINES = (
+    ("theta_rel_error", "one_percent", "1 % (log₁₀ = −2)", lambda cfg: -2.0),
+    ("excitation", "rho", "ϱ, the freeze threshold", lambda cfg: cfg.estimator.rho),
+)
+RESULTS = "results"  # the run's metrics beside the paper's, a Markdown document
 
 
 def series_style(panel: Panel) -> list[tuple[str, str, tuple[int, ...], float]]:
     """(entity, legend name, colour, width) of every line of a panel: a desired signal is a wide
     translucent band, its entity named to sort (and be drawn) before the measured one on it."""
     out = []
+    leaves = [leaf for leaf, _ in panel.series]
     for i, (leaf, name) in enumerate(panel.series):
-        color: tuple[int, ...] = PALETTE[i % len(PALETTE)]
         width = 1.5
-        if leaf.startswith("desired_"):
-            color, width = (*color, 110), 5.0
+        if leaf.startswith("desired_"):  # the band of the signal it is the desired value of
+            pair = leaf.removeprefix("desired_")
+            j = leaves.index(pair) if pair in leaves else i
+            color: tuple[int, ...] = (*PALETTE[j % len(PALETTE)], 90)
+            width = 6.0
+        else:
+            color = PALETTE[i % len(PALETTE)]
         out.append((f"plots/{panel.key}/{leaf}", name, color, width))
     return out
 
@@ -44,14 +57,16 @@ def blueprint_views() -> list[tuple[str, str, str]]:
         ("3d", "3-D scene", "world"),
         ("2d", "camera image", "world/camera/image"),
         ("text", "events", "events"),
+        ("document", "results", RESULTS),
     ] + [("series", p.title, f"plots/{p.key}") for p in PANELS.values()]
 
 
 def make_blueprint(
-    duration_s: float, width_px: int, height_px: int, live: bool = False
+    duration_s: float, width_px: int, height_px: int, live: bool = False, active_tab: int = 0
 ) -> rrb.Blueprint:
     """The whole run in every plot (0 … duration_s, whatever the time cursor), the cursor paused
-    at the start (``live``: following the newest data), the camera view framed on the image."""
+    at the start (``live``: following the newest data), the camera view framed on the image,
+    the tab ``active_tab`` of TABS shown."""
     whole = rrb.TimeAxis(
         view_range=rrb.TimeRange(
             start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
@@ -73,10 +88,13 @@ def make_blueprint(
             plot_legend=rrb.PlotLegend(corner=p.legend, visible=True),
         )
 
-    tabs = [
-        rrb.Grid(*(series(p) for p in panels), grid_columns=2, name=name)
-        for name, panels in TABS.items()
-    ]
+    def cells(panels: list[Panel]) -> list:
+        views: list = [series(p) for p in panels]
+        if len(views) % 2:  # the grid's last cell: the run's results beside the paper's
+            views.append(rrb.TextDocumentView(origin=RESULTS, name="results"))
+        return views
+
+    tabs = [rrb.Grid(*cells(panels), grid_columns=2, name=name) for name, panels in TABS.items()]
     image = rrb.Spatial2DView(
         origin="world/camera/image",
         name="camera image",
@@ -90,7 +108,7 @@ def make_blueprint(
                 rrb.TextLogView(origin="events", name="events"),
                 row_shares=[3, 3, 2],
             ),
-            rrb.Tabs(*tabs, active_tab=0),
+            rrb.Tabs(*tabs, active_tab=active_tab),
             column_shares=[2, 3],
         ),
         rrb.TimePanel(

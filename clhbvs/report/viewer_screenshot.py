@@ -1,6 +1,8 @@
 """A screenshot of a run in Rerun's web viewer, taken in headless Chromium (no display, no GPU).
 
     python -m clhbvs.report.viewer_screenshot RUN_DIR --out docs/rerun-paper.png
+    python -m clhbvs.report.viewer_screenshot RUN_DIR --tabs --out docs/
+    python -m clhbvs.report.viewer_screenshot configs/paper.yaml --live 40 --out docs/rerun-live.png
 
 The run's recording is served as ``clhbvs view --web`` serves it; Chromium (Debian's
 ``chromium``) renders the viewer with SwiftShader and is driven through the DevTools protocol
@@ -46,11 +48,15 @@ class DevTools:
         self.from_chrome, from_chrome_w = os.pipe()
 
         cmd = [browser, *FLAGS, f"--window-size={size[0]},{size[1]}", f"--user-data-dir={profile}"]
-        # the pipe's ends become the child's fds 3 (commands in) and 4 (replies out)
-        redirect = f'exec "$@" 3<&{to_chrome_r} 4>&{from_chrome_w}'
+
+        def as_3_and_4() -> None:  # the pipe's ends become the child's fds 3 (commands in)
+            os.dup2(to_chrome_r, 3)  # and 4 (replies out), whatever their numbers here
+            os.dup2(from_chrome_w, 4)
+
         self.proc = subprocess.Popen(
-            ["sh", "-c", redirect, "sh", *cmd, url],
-            pass_fds=(to_chrome_r, from_chrome_w),
+            [*cmd, url],
+            pass_fds=(3, 4),
+            preexec_fn=as_3_and_4,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
@@ -94,37 +100,137 @@ class DevTools:
         stop(self.proc)
 
 
+def _settled(chrome: DevTools, session: str, settle_s: float, timeout_s: float) -> bytes:
+    """A screenshot once two taken ``settle_s`` apart are the same (the viewer has drawn)."""
+    t_end, last = time.monotonic() + timeout_s, None
+    time.sleep(10.0)  # the wasm viewer (≈ 30 MB) compiles under SwiftShader
+    while time.monotonic() < t_end:
+        png = chrome.call("Page.captureScreenshot", session, format="png")["data"]
+        if png == last:
+            break
+        last = png
+        time.sleep(settle_s)
+    else:
+        print(f"warning: the page kept changing for {timeout_s:g} s", file=sys.stderr)
+    return base64.b64decode(last or "")
+
+
 def screenshot(run_dir: Path, out: Path, size=(1920, 1080), settle_s=4.0, timeout_s=180.0) -> None:
     with serve_web(run_dir / "recording.rrd") as viewer, tempfile.TemporaryDirectory() as profile:
         chrome = DevTools(viewer.url, size, profile)
         try:
-            session = chrome.page_session()
-            t_end, last = time.monotonic() + timeout_s, None
-            time.sleep(10.0)  # the wasm viewer (≈ 30 MB) compiles under SwiftShader
-            while time.monotonic() < t_end:
-                png = chrome.call("Page.captureScreenshot", session, format="png")["data"]
-                if png == last:
-                    break
-                last = png
-                time.sleep(settle_s)
-            else:
-                print(f"warning: the page kept changing for {timeout_s:g} s", file=sys.stderr)
-            out.write_bytes(base64.b64decode(last or ""))
+            out.write_bytes(_settled(chrome, chrome.page_session(), settle_s, timeout_s))
         finally:
             chrome.close()
     print(out)
 
 
+def tab_screenshots(run_dir: Path, out_dir: Path, size=(1920, 1080)) -> list[Path]:
+    """A screenshot of every tab of the view: the recording with a blueprint file whose active
+    tab is that one (the viewer takes the newest blueprint of the application)."""
+    import yaml
+
+    from clhbvs.recording.panels import TABS
+    from clhbvs.recording.rerun_view import make_blueprint
+    from clhbvs.viewer import serve_file
+
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8"))
+    c = cfg["camera"]
+    written = []
+    with tempfile.TemporaryDirectory() as tmp, serve_file(run_dir) as rrd_port:
+        for i in range(len(TABS)):
+            bp = make_blueprint(cfg["duration_s"], c["width_px"], c["height_px"], active_tab=i)
+            bp.save("clhbvs", Path(tmp) / f"tab{i}.rbl")
+        with serve_file(Path(tmp)) as bp_port:
+            for i, name in enumerate(TABS):
+                rrd = f"http://127.0.0.1:{rrd_port}/recording.rrd"
+                rbl = f"http://127.0.0.1:{bp_port}/tab{i}.rbl"
+                profile = tempfile.mkdtemp(dir=tmp)  # a browser of its own each time
+                with serve_web(run_dir / "recording.rrd") as viewer:
+                    base = viewer.url.split("?", 1)[0]
+                    chrome = DevTools(f"{base}?url={rrd}&url={rbl}", size, profile)
+                    try:
+                        png = _settled(chrome, chrome.page_session(), 4.0, 180.0)
+                    finally:
+                        chrome.close()
+                path = out_dir / f"rerun-{name.split(',')[0].replace(' ', '-')}.png"
+                path.write_bytes(png)
+                written.append(path)
+                print(path)
+    return written
+
+
+def live_screenshot(config: Path, out: Path, at_s: float, size=(1920, 1080)) -> str:
+    """``clhbvs run CONFIG --live --realtime`` watched in the browser: a screenshot ``at_s``
+    of wall time after the page opened, and the run's simulated time at that instant (from its
+    progress lines), to read the viewer's lag against. Returns the line that says both."""
+    import re
+    import threading
+
+    from clhbvs.viewer import free_pair
+
+    port = free_pair()
+    exe = str(Path(sys.executable).with_name("clhbvs"))
+    cmd = [exe, "run", str(config), "--live", "--live-port", str(port), "--realtime"]
+    run = subprocess.Popen(
+        [*cmd, "--progress", "plain", "--no-rerun", "--runs-dir", tempfile.mkdtemp()],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    sim = {"t": 0.0}
+    url, err = None, run.stderr
+    assert err is not None
+    try:
+        for line in err:  # the URL comes first
+            if "open http" in line:
+                url = line.split("open ", 1)[1].strip()
+                break
+        if url is None:
+            raise RuntimeError("the live run printed no URL")
+
+        def follow() -> None:
+            for line in err:
+                m = re.match(r"sim t = ([0-9.]+) s", line)
+                if m:
+                    sim["t"] = float(m.group(1))
+
+        threading.Thread(target=follow, daemon=True).start()
+        with tempfile.TemporaryDirectory() as profile:
+            chrome = DevTools(url, size, profile)
+            try:
+                session = chrome.page_session()
+                time.sleep(at_s)
+                t_run = sim["t"]
+                png = chrome.call("Page.captureScreenshot", session, format="png")["data"]
+            finally:
+                chrome.close()
+        out.write_bytes(base64.b64decode(png))
+    finally:
+        stop(run)
+    line = f"{out}: taken {at_s:g} s after the page opened, the run at {t_run:.1f} s of sim time"
+    print(line)
+    return line
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("run_dir", type=Path)
-    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("run_dir", type=Path, help="a run directory (or, with --live, a config)")
+    ap.add_argument("--out", type=Path, required=True, help="a PNG (--tabs: a folder)")
     ap.add_argument("--size", default="1920x1080", help="window size, WxH")
+    ap.add_argument("--tabs", action="store_true", help="a screenshot of every tab")
+    ap.add_argument("--live", type=float, default=None, help="watch a live run: seconds to wait")
     a = ap.parse_args()
+    w, h = (int(x) for x in a.size.split("x"))
+    if a.live is not None:
+        live_screenshot(a.run_dir, a.out, a.live, (w, h))
+        return
     if not (a.run_dir / "recording.rrd").is_file():
         sys.exit(f"error: {a.run_dir / 'recording.rrd'}: missing")
-    w, h = (int(x) for x in a.size.split("x"))
-    screenshot(a.run_dir, a.out, (w, h))
+    if a.tabs:
+        tab_screenshots(a.run_dir, a.out, (w, h))
+    else:
+        screenshot(a.run_dir, a.out, (w, h))
 
 
 if __name__ == "__main__":
