@@ -64,10 +64,11 @@ bench-growth: $(STAMP)  ## make bench's growth rows alone: wall per simulated se
 	$(BIN)/python -m compileall -q clhbvs
 	$(BIN)/python -m clhbvs.bench_growth
 
-screenshots: $(STAMP)  ## the Rerun web-viewer screenshot of docs/ (needs chromium: apt-get install chromium)
+screenshots: $(STAMP)  ## Rerun web-viewer screenshots for docs/: every tab, and the live view 45 s into a --realtime run (needs chromium: apt-get install chromium)
 	$(BIN)/clhbvs run configs/paper.yaml --runs-dir runs/screenshots -q | tee runs/.screenshot-last.txt
-	$(BIN)/python -m clhbvs.report.viewer_screenshot "$$(tail -n 1 runs/.screenshot-last.txt)" \
-	    --out docs/rerun-paper.png
+	$(BIN)/python -m clhbvs.report.viewer_screenshot "$$(tail -n 1 runs/.screenshot-last.txt)" --tabs --out docs/
+	$(BIN)/python -m clhbvs.report.viewer_screenshot configs/paper.yaml --live 45 --size 1280x720 \
+	    --out docs/rerun-live.png
 
 lint: $(STAMP)  ## ruff (lint and format) and mypy on the package
 	$(BIN)/ruff check clhbvs tests

@@ -180,13 +180,19 @@ class RerunRecorder(Sink):
                 names="sub-task starts", colors=[90, 90, 90], markers="diamond", marker_sizes=4.0
             )
             self.rec.log(f"plots/{panel.key}/{SUBTASK_MARKS}", starts, static=True)
-        ends = rr.TimeColumn(TIMELINE, duration=np.array([0.0, self.cfg.duration_s]))
-        for key, leaf, name, value in REFERENCE_LINES:
-            entity = f"plots/{key}/{leaf}"
+        for key, leaf, name, _ in REFERENCE_LINES:
             style = rr.SeriesLines(names=name, colors=[120, 120, 120], widths=1.0)
-            self.rec.log(entity, style, static=True)
-            level = np.full(2, float(value(self.cfg)))
-            self.rec.send_columns(entity, indexes=[ends], columns=rr.Scalars.columns(scalars=level))
+            self.rec.log(f"plots/{key}/{leaf}", style, static=True)
+
+    def _reference_lines(self, times: np.ndarray) -> None:
+        """The reference levels at ``times`` (a line drawn as far as the data: a point past
+        the last tick would move a following cursor there)."""
+        index = rr.TimeColumn(TIMELINE, duration=times)
+        for key, leaf, _, value in REFERENCE_LINES:
+            level = np.full(len(times), float(value(self.cfg)))
+            self.rec.send_columns(
+                f"plots/{key}/{leaf}", indexes=[index], columns=rr.Scalars.columns(scalars=level)
+            )
 
     # ---- per tick -----------------------------------------------------------------------
     def write(self, record: Record) -> None:
@@ -295,6 +301,7 @@ class RerunRecorder(Sink):
                 for i in range(tk[name].shape[1]):
                     sc(f"signals/{name}/{i + 1}", tk[name][:, i])
             self._image_points(tk)
+            self._reference_lines(np.unique([self.t[0], self.t[b - 1]]))
             self.sent = b
             if self.connect is not None:
                 self._paths_and_marks()
