@@ -102,8 +102,40 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child before e
 
 
 class _FileHandler(SimpleHTTPRequestHandler):
+    """The files named (``only``; None: the directory's regular files), to requests whose Host
+    is this server (a page elsewhere that rebinds a name to 127.0.0.1 is refused), with CORS for
+    ``origin`` alone (the viewer's page), no listings, no symlinks."""
+
+    only: frozenset[str] | None = None
+    origin = "*"
+
+    def _allowed(self) -> bool:
+        port = self.server.server_address[1]  # type: ignore[index]  # an (host, port) pair
+        if self.headers.get("Host", "") not in (f"{HOST}:{port}", f"localhost:{port}"):
+            self.send_error(403, "not this host")
+            return False
+        name = self.path.split("?", 1)[0].lstrip("/")
+        path = Path(self.directory) / name
+        if (
+            "/" in name
+            or (self.only is not None and name not in self.only)
+            or path.is_symlink()
+            or not path.is_file()
+        ):
+            self.send_error(404)
+            return False
+        return True
+
+    def do_GET(self) -> None:
+        if self._allowed():
+            super().do_GET()
+
+    def do_HEAD(self) -> None:
+        if self._allowed():
+            super().do_HEAD()
+
     def end_headers(self) -> None:
-        self.send_header("Access-Control-Allow-Origin", "*")
+        self.send_header("Access-Control-Allow-Origin", self.origin)
         super().end_headers()
 
     def log_message(self, *args) -> None:  # quiet: the command prints what matters
@@ -111,9 +143,12 @@ class _FileHandler(SimpleHTTPRequestHandler):
 
 
 @contextmanager
-def serve_file(directory: Path, port: int | None = None):
-    """An HTTP server of ``directory`` on HOST (a free port unless given) → its port."""
-    handler = partial(_FileHandler, directory=str(directory))
+def serve_file(directory: Path, port: int | None = None, only=None, origin: str = "*"):
+    """An HTTP server of ``directory``'s files (``only``: those names alone) on HOST (a free
+    port unless given), CORS for ``origin`` → its port."""
+    fields = {"only": None if only is None else frozenset(only), "origin": origin}
+    handler_class = type("_Files", (_FileHandler,), fields)
+    handler = partial(handler_class, directory=str(directory))
     server = ThreadingHTTPServer((HOST, port or 0), handler)
     thread = threading.Thread(target=server.serve_forever, name="rrd-server", daemon=True)
     thread.start()
@@ -165,7 +200,8 @@ def serve_web(rrd: Path, port: int | None = None):
     on ``port``, the file on the next (port_pair). PortTaken if either is taken; ViewerDied if
     the viewer exits first."""
     viewer_port, file_port = port_pair(port)
-    with serve_file(rrd.parent, file_port) as file_port:
+    origin = f"http://{HOST}:{viewer_port}"  # the viewer's page alone may fetch the recording
+    with serve_file(rrd.parent, file_port, only={rrd.name}, origin=origin) as file_port:
         file_url = f"http://{HOST}:{file_port}/{rrd.name}"
         with _viewer_process([file_url], viewer_port) as proc:
             url = f"http://{HOST}:{viewer_port}/?url={file_url}"

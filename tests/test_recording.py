@@ -286,6 +286,7 @@ def _clhbvs(*args, **kw) -> subprocess.Popen:
 
 def test_view_web_serves_the_viewer_and_the_recording_on_localhost(rendered_run):
     import signal
+    import urllib.error
     import urllib.request
 
     from clhbvs.viewer import PortTaken, check_port, free_pair
@@ -302,8 +303,18 @@ def test_view_web_serves_the_viewer_and_the_recording_on_localhost(rendered_run)
             assert r.status == 200 and b"re_viewer" in r.read()
         rrd_url = url.split("?url=", 1)[1]
         with urllib.request.urlopen(rrd_url, timeout=10) as r:  # the recording it is told of
-            assert r.headers["Access-Control-Allow-Origin"] == "*"
+            # fetched by the viewer's page alone: CORS for its origin, not any page's
+            assert r.headers["Access-Control-Allow-Origin"] == f"http://127.0.0.1:{port}"
             assert r.read() == (rendered_run / "recording.rrd").read_bytes()
+        base = rrd_url.rsplit("/", 1)[0]
+        for name in ("", "manifest.json", "log.mcap", "../config.yaml", "%2e%2e/config.yaml"):
+            with pytest.raises(urllib.error.HTTPError) as e:  # the recording alone is served
+                urllib.request.urlopen(f"{base}/{name}", timeout=10)
+            assert e.value.code == 404, name
+        rebound = urllib.request.Request(rrd_url, headers={"Host": f"evil.example:{port + 1}"})
+        with pytest.raises(urllib.error.HTTPError) as e:  # a page that rebinds a name to us
+            urllib.request.urlopen(rebound, timeout=10)
+        assert e.value.code == 403
         with pytest.raises(PortTaken):
             check_port(port)
     finally:
@@ -579,3 +590,19 @@ def test_desired_bands_share_the_colour_of_their_signal():
     assert style["desired_u"][1] > style["u"][1]  # a band under the line
     depth = {e.rsplit("/", 1)[1]: c for e, _, c, _ in series_style(PANELS["depth"])}
     assert depth["desired_z"][:3] == depth["z"]
+
+
+def test_the_recording_server_follows_no_symlink(tmp_path):
+    import urllib.error
+    import urllib.request
+
+    from clhbvs.viewer import serve_file
+
+    (tmp_path / "secret.txt").write_text("not for the viewer")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "recording.rrd").symlink_to(tmp_path / "secret.txt")
+    with serve_file(run, only={"recording.rrd"}, origin="http://127.0.0.1:1") as port:
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/recording.rrd", timeout=10)
+    assert e.value.code == 404

@@ -23,7 +23,7 @@ def test_every_table_is_in_the_docs_and_every_marker_is_a_table():
     assert found.count("end") == len(names)
     for t in TABLES:
         assert (ROOT / t.sweep).is_file(), t.sweep
-        assert (ROOT / results.RESULTS_DIR / f"{results.sweep_name(t)}.csv").is_file()
+        assert (ROOT / results.RESULTS_DIR / f"{results.sweep_name(t, ROOT)}.csv").is_file()
 
 
 def test_a_cell_is_the_median_and_iqr_of_its_runs():
@@ -48,6 +48,7 @@ def test_an_efficiency_cell_is_the_rms_over_runs():
 def _copy_docs(tmp_path):
     shutil.copy(ROOT / "README.md", tmp_path)
     shutil.copytree(ROOT / "docs", tmp_path / "docs", ignore=shutil.ignore_patterns("*.png"))
+    shutil.copytree(ROOT / "configs" / "sweeps", tmp_path / "configs" / "sweeps")
     return tmp_path
 
 
@@ -74,9 +75,9 @@ def test_a_marker_naming_no_table_exits_2_naming_the_file(tmp_path, monkeypatch)
 def test_sweeps_dir_takes_the_tables_columns_of_a_finished_sweep(tmp_path, monkeypatch):
     root = _copy_docs(tmp_path)
     table = TABLES[0]
-    src = (root / results.RESULTS_DIR / f"{results.sweep_name(table)}.csv").read_text("utf-8")
+    src = (root / results.RESULTS_DIR / f"{results.sweep_name(table, ROOT)}.csv").read_text("utf-8")
     head, *rows = src.splitlines()
-    sweep = tmp_path / "sweeps" / results.sweep_name(table)
+    sweep = tmp_path / "sweeps" / results.sweep_name(table, ROOT)
     sweep.mkdir(parents=True)
     # a sweep.csv has more columns than the tables read, in its own order
     cols = head.split(",")
@@ -86,7 +87,7 @@ def test_sweeps_dir_takes_the_tables_columns_of_a_finished_sweep(tmp_path, monke
     monkeypatch.chdir(root)
     out = CliRunner().invoke(app, ["results", "--sweeps-dir", str(tmp_path / "sweeps")])
     assert out.exit_code == 0, out.output
-    assert (root / results.RESULTS_DIR / f"{results.sweep_name(table)}.csv").read_text(
+    assert (root / results.RESULTS_DIR / f"{results.sweep_name(table, ROOT)}.csv").read_text(
         "utf-8"
     ) == src
 

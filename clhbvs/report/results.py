@@ -43,8 +43,8 @@ class Col:
 class Table:
     name: str
     sweep: str  # the sweep file, from the repository's root
-    by: str  # the sweep axis whose values are the rows (a grid field or "case")
-    rows: tuple[tuple[str, str], ...]  # (value of the axis in sweep.csv, the row's label)
+    by: tuple[str, ...]  # the sweep axes whose values make the rows (grid fields or "case")
+    rows: tuple[tuple[tuple[str, ...], str], ...]  # (values of the axes in sweep.csv, label)
     cols: tuple[Col, ...]
     first: str = "method"  # the first column's header
     quoted: tuple[tuple[str, ...], ...] = ()  # rows of numbers quoted from elsewhere (the paper)
@@ -60,11 +60,11 @@ TABLES = (
     Table(
         "paper-methods",
         "configs/sweeps/paper-seeds.yaml",
-        "estimator.kind",
+        ("estimator.kind",),
         (
-            ("composite", "CL-HBVS (`configs/paper.yaml`)"),
-            ("fixed", "calibrated (ViSP-style)"),
-            ("gradient", "adaptive HBVS (gradient, γ = 0.4)"),
+            (("composite",), "CL-HBVS (`configs/paper.yaml`)"),
+            (("fixed",), "calibrated (ViSP-style)"),
+            (("gradient",), "adaptive HBVS (gradient, γ = 0.4)"),
         ),
         (THETA, D34, ZHAT, VS_REF, PIX),
         quoted=(("the paper (real robot), CL-HBVS", "—", "—", "< 2 cm", "4.88 %", "≈ 0.4 px"),),
@@ -72,11 +72,11 @@ TABLES = (
     Table(
         "lab-methods",
         "configs/sweeps/lab-bundle.yaml",
-        "case",
+        ("case",),
         (
-            ("kind ml", "kind ml (the pose alone)"),
-            ("kind bundle", "**kind bundle** (the pose, K, lens, joints, clock, tag)"),
-            ("calibrated", "the procedure calibration"),
+            (("kind ml",), "kind ml (the pose alone)"),
+            (("kind bundle",), "**kind bundle** (the pose, K, lens, joints, clock, tag)"),
+            (("calibrated",), "the procedure calibration"),
         ),
         (
             THETA,
@@ -90,8 +90,18 @@ TABLES = (
 )
 
 
-def sweep_name(table: Table) -> str:
-    return Path(table.sweep).stem
+def sweep_name(table: Table, root: Path = Path(".")) -> str:
+    """The sweep's own name (its file's ``name:``, else the file's stem): its directory under
+    runs/sweeps/ and its CSV's under docs/results/."""
+    import yaml
+
+    path = root / table.sweep
+    try:
+        spec = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError:
+        spec = None
+    name = spec.get("name") if isinstance(spec, dict) else None
+    return str(name or path.stem)
 
 
 def _number(x: float, unit: str) -> str:
@@ -128,8 +138,12 @@ def render(table: Table, rows: list[dict[str, str]]) -> str:
         "|---|---|" + "---|" * len(table.cols),
     ]
     counts = []
-    for value, label in table.rows:
-        sel = [r for r in rows if r[table.by] == value and r["status"] in ("completed", "failed")]
+    for values, label in table.rows:
+        sel = [
+            r
+            for r in rows
+            if tuple(r[a] for a in table.by) == values and r["status"] in ("completed", "failed")
+        ]
         counts.append(len(sel))
         cells = [cell(c, [_float(r[c.metric]) for r in sel]) for c in table.cols]
         lines.append(f"| {label} | {len(sel)} | " + " | ".join(cells) + " |")
@@ -149,7 +163,7 @@ def metrics_of(sweep: str) -> list[str]:
     cols = ["job_id", "status"]
     for t in TABLES:
         if t.sweep == sweep:
-            cols += [t.by, *(c.metric for c in t.cols)]
+            cols += [*t.by, *(c.metric for c in t.cols)]
     return list(dict.fromkeys(cols))
 
 
@@ -162,8 +176,8 @@ def refresh(sweeps_dir: Path, root: Path) -> list[Path]:
     """Copy the columns the tables read from each finished sweep's sweep.csv into
     docs/results/<name>.csv; the CSVs written."""
     written = []
-    for sweep in dict.fromkeys(t.sweep for t in TABLES):
-        name = Path(sweep).stem
+    for table in {t.sweep: t for t in TABLES}.values():
+        sweep, name = table.sweep, sweep_name(table, root)
         src = sweeps_dir / name / "sweep.csv"
         if not src.is_file():
             continue
@@ -194,7 +208,8 @@ def markers(text: str) -> list[str]:
 def generated(root: Path) -> dict[str, str]:
     """Every table's Markdown from the committed CSVs."""
     return {
-        t.name: render(t, read_rows(root / RESULTS_DIR / f"{sweep_name(t)}.csv")) for t in TABLES
+        t.name: render(t, read_rows(root / RESULTS_DIR / f"{sweep_name(t, root)}.csv"))
+        for t in TABLES
     }
 
 
