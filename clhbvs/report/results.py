@@ -55,8 +55,43 @@ D34 = Col("\\|d̂34 − d34\\|", "d34_error_final_m", "mm", "abs")
 ZHAT = Col("max \\|ẑ − z\\|", "depth_estimation_error_max_steady_m", "mm")
 VS_REF = Col("‖θ̂ − θ̂_r‖/‖θ̂_r‖", "theta_rel_error_vs_reference_final", "%", iqr=False)
 PIX = Col("pixel RMS", "pixel_error_rms_steady", "px", iqr=False)
+PIX_TRUE = Col("true pixel RMS", "pixel_error_true_rms_steady", "px", iqr=False)
+EW = Col("mean ‖e_ω‖", "rotation_error_mean_steady", "rad", iqr=False)
+EW_TRUE = Col("true mean ‖e_ω‖", "rotation_error_true_mean_steady", "rad", iqr=False)
+ZD = Col("max \\|z − z_d\\|", "depth_tracking_error_max_steady_m", "mm", iqr=False)
+XD = Col("max ‖x − x_d‖ in {B}", "base_path_error_max_steady_m", "mm", iqr=False)
+PAPER_ROW = ("the paper (real robot), CL-HBVS", "—", "4.88 %", "≈ 0.4 px", "—", "≈ 0.1 rad")
 
 TABLES = (
+    Table(
+        "rendered",
+        "configs/sweeps/rendered.yaml",
+        ("case",),
+        (
+            (("ideal, 0.2 px noise",), "ideal, 0.2 px noise"),
+            (("rendered, 2 grey levels",), "**rendered**, 2 grey levels"),
+            (("rendered, true d34",), "rendered, `estimator.d34=truth`"),
+        ),
+        (THETA, VS_REF, PIX, PIX_TRUE, EW, EW_TRUE, ZD, ZHAT),
+        first="camera",
+    ),
+    Table(
+        "desired-through",
+        "configs/sweeps/desired-through.yaml",
+        ("trajectory.desired_through", "estimator.kind"),
+        tuple(
+            ((through, kind), f"{where} · {method}")
+            for through, where in (("reference", "p_d through D̂_r"), ("truth", "through the truth"))
+            for kind, method in (
+                ("composite", "CL-HBVS"),
+                ("fixed", "calibrated"),
+                ("gradient", "gradient"),
+            )
+        ),
+        (THETA, VS_REF, PIX, PIX_TRUE, EW, EW_TRUE, ZD, ZHAT, XD),
+        first="desired features, method",
+        quoted=(PAPER_ROW + ("—", "≈ 2 cm", "< 2 cm", "—"),),
+    ),
     Table(
         "paper-methods",
         "configs/sweeps/paper-seeds.yaml",
