@@ -73,23 +73,32 @@ def test_a_marker_naming_no_table_exits_2_naming_the_file(tmp_path, monkeypatch)
 
 
 def test_sweeps_dir_takes_the_tables_columns_of_a_finished_sweep(tmp_path, monkeypatch):
+    import csv
+    import io
+
     root = _copy_docs(tmp_path)
-    table = TABLES[0]
-    src = (root / results.RESULTS_DIR / f"{results.sweep_name(table, ROOT)}.csv").read_text("utf-8")
-    head, *rows = src.splitlines()
-    sweep = tmp_path / "sweeps" / results.sweep_name(table, ROOT)
-    sweep.mkdir(parents=True)
-    # a sweep.csv has more columns than the tables read, in its own order
-    cols = head.split(",")
-    swapped = ["extra", *reversed(cols)]
-    lines = [",".join(swapped)] + [",".join(["x", *reversed(r.split(","))]) for r in rows]
-    (sweep / "sweep.csv").write_text("\n".join(lines) + "\n", "utf-8")
+    for table in TABLES:
+        dest = root / results.RESULTS_DIR / f"{results.sweep_name(table, ROOT)}.csv"
+        src = dest.read_text("utf-8")
+        rows = list(csv.DictReader(io.StringIO(src)))
+        sweep = tmp_path / "sweeps" / results.sweep_name(table, ROOT)
+        sweep.mkdir(parents=True, exist_ok=True)
+        # a sweep.csv has more columns than the tables read, in its own order
+        cols = ["extra", *reversed(list(rows[0]))]
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, cols, lineterminator="\n")
+        w.writeheader()
+        w.writerows({"extra": "x", **r} for r in rows)
+        (sweep / "sweep.csv").write_text(buf.getvalue(), "utf-8")
+        dest.unlink()
     monkeypatch.chdir(root)
     out = CliRunner().invoke(app, ["results", "--sweeps-dir", str(tmp_path / "sweeps")])
     assert out.exit_code == 0, out.output
-    assert (root / results.RESULTS_DIR / f"{results.sweep_name(table, ROOT)}.csv").read_text(
-        "utf-8"
-    ) == src
+    for table in TABLES:
+        name = results.sweep_name(table, ROOT)
+        got = (root / results.RESULTS_DIR / f"{name}.csv").read_text("utf-8")
+        assert got == (ROOT / results.RESULTS_DIR / f"{name}.csv").read_text("utf-8"), name
+    assert out.output.endswith(f"{len(TABLES)} tables, 0 rewritten\n")
 
 
 @pytest.mark.parametrize("args", [["--sweeps-dir", "/nonexistent"], []])
