@@ -24,6 +24,7 @@ from clhbvs.config_io import run_config
 from clhbvs.experiment import Setup, run_experiment
 from clhbvs.metrics import bound_inputs, compute_metrics, theta_ref_from_setup
 from clhbvs.options import ConfigError
+from clhbvs.ownership import own_run
 from clhbvs.recording.foxglove_live import FoxgloveLive
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
 from clhbvs.recording.records import TickRecord
@@ -185,6 +186,16 @@ def _simulate_into(
     cfg, setup, run_dir, config_path, overrides, progress, rerun, command=None, stop=None,
     live=None, tags=None,
 ) -> dict:  # fmt: skip
+    """The run owns its directory from before its first file to its metrics (ownership.py):
+    salvage, metrics and plot refuse it meanwhile."""
+    with own_run(run_dir, "clhbvs run"):
+        args = (config_path, overrides, progress, rerun, command, stop, live, tags)
+        return _simulate_owned(cfg, setup, run_dir, *args)
+
+
+def _simulate_owned(
+    cfg, setup, run_dir, config_path, overrides, progress, rerun, command, stop, live, tags
+) -> dict:
     manifest = new_manifest(config_path, overrides or [], cfg.seed, command, tags)
     atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
     atomic_write_json(run_dir / "manifest.json", manifest)
@@ -326,7 +337,8 @@ def salvage_run(run_dir: str | Path):
     metrics.json. Returns (report, outcome: intact | empty | salvaged)."""
     from clhbvs.recording.salvage import salvage_run_dir
 
-    report, outcome = salvage_run_dir(run_dir, LOG_NAME)
-    if outcome == "salvaged":
-        metrics_for_run(run_dir)
+    with own_run(run_dir, "clhbvs salvage"):  # not a run still going, not two at once
+        report, outcome = salvage_run_dir(run_dir, LOG_NAME)
+        if outcome == "salvaged":
+            metrics_for_run(run_dir)
     return report, outcome

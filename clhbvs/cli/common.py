@@ -4,6 +4,7 @@ by several commands. Imports nothing heavy (``clhbvs --help`` loads only typer).
 from __future__ import annotations
 
 import sys
+from contextlib import contextmanager
 from enum import Enum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, NoReturn
@@ -78,6 +79,29 @@ def check_out_file(out: Path) -> None:
         os.unlink(probe)
     except OSError as exc:
         fail(f"--out {out}: cannot write in {out.parent} ({exc.strerror})")
+
+
+@contextmanager
+def owned(run_dir: Path, what: str):
+    """The run directory owned while a command writes into it (exit 2 when another process
+    owns it: a run still going, another salvage, metrics or plot)."""
+    from clhbvs.ownership import RunInUse, own_run
+
+    if not run_dir.is_dir():
+        fail(f"{run_dir}: no such run directory")
+    try:
+        with own_run(run_dir, what):
+            yield
+    except RunInUse as exc:
+        fail(str(exc))
+
+
+def not_in_use(run_dir: Path) -> None:
+    """Exit 2 when a process owns ``run_dir`` (a run still going: its log is not complete)."""
+    from clhbvs.ownership import owner
+
+    if run_dir.is_dir() and (who := owner(run_dir)):
+        fail(f"{run_dir}: in use by {who}; its log is not complete until that has ended")
 
 
 def load_run_or_exit(path: Path) -> RunData:

@@ -9,7 +9,14 @@ from typing import Annotated
 
 import typer
 
-from clhbvs.cli.common import RunDirArg, fail, load_run_or_exit, progress_printer
+from clhbvs.cli.common import (
+    RunDirArg,
+    fail,
+    load_run_or_exit,
+    not_in_use,
+    owned,
+    progress_printer,
+)
 from clhbvs.cli.index import WhereOpt, where_runs
 
 TitlesOpt = Annotated[
@@ -35,9 +42,14 @@ def _need_run_dir(run_dir: Path) -> None:
 def metrics(run_dir: RunDirArg) -> None:
     """Recompute metrics.json of RUN_DIR from its log and print it. A damaged log is read
     through a salvaged copy, as `plot` does, and metrics.json is then left as it is."""
+    _need_run_dir(run_dir)
+    with owned(run_dir, "clhbvs metrics"):
+        _metrics(run_dir)
+
+
+def _metrics(run_dir: Path) -> None:
     from clhbvs.runner import metrics_for_run
 
-    _need_run_dir(run_dir)
     run = load_run_or_exit(run_dir)  # a bad manifest or config: exit 2, named
     if run.notes:  # the log on disk is damaged: report from the salvaged copy, write nothing
         for note in run.notes:
@@ -55,6 +67,7 @@ def metrics(run_dir: RunDirArg) -> None:
 def salvage(run_dir: RunDirArg) -> None:
     """Recover a killed or damaged run: keep log.mcap as log.damaged.mcap, write every intact
     chunk into a new, indexed log.mcap, mark the manifest and recompute metrics.json."""
+    from clhbvs.ownership import RunInUse
     from clhbvs.recording.salvage import DAMAGED_NAME
     from clhbvs.rundir import RunDirError
     from clhbvs.runner import LOG_NAME, salvage_run
@@ -62,7 +75,7 @@ def salvage(run_dir: RunDirArg) -> None:
     _need_run_dir(run_dir)
     try:
         report, outcome = salvage_run(run_dir)
-    except RunDirError as exc:
+    except (RunDirError, RunInUse) as exc:
         fail(str(exc))
     if outcome == "intact":
         typer.echo(report.summary() + ": nothing to do")
@@ -90,13 +103,22 @@ def plot(
     (PNG and PDF at print size, fonts ≥ 8 pt; Fig. 4 is page-wide at either size)."""
     import time
 
+    t0 = time.perf_counter()
+    with owned(run_dir, "clhbvs plot"):
+        _plot(run_dir, t0, workers, size, titles)
+
+
+def _plot(run_dir: Path, t0: float, workers: int, size: FigureSize, titles: bool) -> None:
+    import time
+
     from clhbvs.report.figures import plot_run
 
-    t0 = time.perf_counter()
     run = load_run_or_exit(run_dir)
     for note in run.notes:
         typer.echo(f"warning: {note}", err=True)
     out = run_dir / "figures"
+    if out.is_symlink():  # nothing is written through a link out of the directory
+        fail(f"{out}: a symbolic link; remove it (figures are written into the run directory)")
 
     def drawn(task: str, k: int, n: int) -> None:
         elapsed = time.perf_counter() - t0
@@ -172,6 +194,8 @@ def compare(
         run_dirs += [d for d in where_runs(runs_dir, where) if d not in run_dirs]
     if not run_dirs:
         fail("give run directories, or --where KEY=VALUE to find them")
+    for d in run_dirs:
+        not_in_use(d)
     runs = [load_run_or_exit(d) for d in run_dirs]
     if len(runs) == 1:
         runs += _baselines(runs[0], run_dirs[0])

@@ -8,6 +8,7 @@ located). Schemas, channels, metadata and every message of the intact chunks are
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -84,7 +85,8 @@ def salvage(src: str | Path, dst: str | Path) -> SalvageReport:
     schemas: dict[int, int] = {}
     channels: dict[int, int] = {}
     pending: dict[int, Channel] = {}
-    with open(dst, "wb") as out:
+    flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW  # never through a link
+    with os.fdopen(os.open(dst, flags, 0o644), "wb") as out:
         w = Writer(out, compression=CompressionType.ZSTD)
         w.start(profile="", library="clhbvs-salvage")
         gen = scan(src)

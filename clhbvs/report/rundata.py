@@ -83,6 +83,8 @@ def load_run(path: str | Path) -> RunData:
         log, meta = read_log(log_path), read_metadata(log_path)
     except Exception as exc:  # mcap raises several types for damaged or unfinished files
         salvaged = path / SALVAGED_NAME
+        if salvaged.is_symlink():  # a link planted there is removed, not written through
+            salvaged.unlink()
         try:
             report = salvage(log_path, salvaged)
             log, meta = read_log(salvaged), read_metadata(salvaged)
