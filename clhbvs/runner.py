@@ -18,6 +18,7 @@ from typing import Any
 import yaml
 
 from clhbvs import __version__
+from clhbvs.calibration.cache import cache_pin
 from clhbvs.cameras import CAMERA_MODELS
 from clhbvs.config import ExperimentConfig, config_to_yaml
 from clhbvs.config_io import run_config
@@ -51,7 +52,7 @@ def log_manifest(manifest: dict) -> dict:
     """The manifest as stored in the MCAP: no wall-clock or host fields and nothing of how the
     run was launched (the log's bytes depend on the resolved experiment only), no dirty diff
     (it can be large; manifest.json keeps it)."""
-    drop = (*WALL_CLOCK_FIELDS, *LAUNCH_FIELDS)
+    drop = (*WALL_CLOCK_FIELDS, *LAUNCH_FIELDS, "calibration_cache")  # a path of this machine
     out = {k: v for k, v in manifest.items() if k not in drop}
     if isinstance(out.get("git"), dict):
         out["git"] = {k: v for k, v in out["git"].items() if k != "diff"}
@@ -197,6 +198,8 @@ def _simulate_owned(
     cfg, setup, run_dir, config_path, overrides, progress, rerun, command, stop, live, tags
 ) -> dict:
     manifest = new_manifest(config_path, overrides or [], cfg.seed, command, tags)
+    if pin := cache_pin(cfg):  # the procedure calibration's cache entry D̂_r came from
+        manifest["calibration_cache"] = pin
     atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
     atomic_write_json(run_dir / "manifest.json", manifest)
     log, recorders, sinks = _open_logs(cfg, setup, run_dir, rerun, live)

@@ -37,7 +37,8 @@ def find_or_run_variant(
     runner.StopOnSignals, as for run_to_dir).  Returns (directory, reused)."""
     run_dir = Path(run_dir)
     base = run_config(yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")), "")
-    code = _code_version(read_manifest(run_dir))
+    manifest = read_manifest(run_dir)
+    code = _code_version(manifest)
     data = base.model_dump(mode="json")
     sets = variant_sets(kind)
     for s in sets:
@@ -51,18 +52,41 @@ def find_or_run_variant(
             continue
         try:
             found = run_config(yaml.safe_load(cfg_file.read_text(encoding="utf-8")), str(cfg_file))
-            manifest = json.loads(man_file.read_text(encoding="utf-8"))
+            other_manifest = json.loads(man_file.read_text(encoding="utf-8"))
         except (yaml.YAMLError, json.JSONDecodeError, OSError, ConfigError):
             continue
         if (
-            manifest.get("status") == "completed"
-            and _code_version(manifest) == code
+            other_manifest.get("status") == "completed"
+            and _code_version(other_manifest) == code
+            and _pinned(other_manifest) == _pinned(manifest)  # the same D̂_r from the cache
             and (other / "metrics.json").is_file()
             and found.model_dump(exclude={"name"}) == wanted
         ):
             return other, True
     setup = build_setup(cfg)
+    _same_calibration(run_dir, manifest, cfg)
     new_dir, _ = run_to_dir(
         cfg, setup, run_dir.parent, str(run_dir / "config.yaml"), sets, progress, stop=stop
     )
     return new_dir, False
+
+
+def _pinned(manifest: dict) -> str | None:
+    """The sha256 of the calibration cache entry a run's D̂_r came from (None: not the cache)."""
+    pin = manifest.get("calibration_cache")
+    return pin.get("sha256") if isinstance(pin, dict) else None
+
+
+def _same_calibration(run_dir: Path, manifest: dict, cfg) -> None:
+    """ConfigError when the cache entry the run used has changed since: the baseline would be
+    run on another D̂_r than the run it is compared with."""
+    from clhbvs.calibration.cache import cache_pin
+
+    was, now = _pinned(manifest), (cache_pin(cfg) or {}).get("sha256")
+    if was is not None and now != was:
+        entry = manifest["calibration_cache"].get("entry", "?")
+        raise ConfigError(
+            f"{run_dir} used the calibration {entry} (sha256 {was[:12]}…), which has changed "
+            f"since (now {str(now)[:12]}…): its baselines would be run on another D̂_r; "
+            "run the experiment again to compare it"
+        )
