@@ -606,3 +606,55 @@ def test_the_recording_server_follows_no_symlink(tmp_path):
         with pytest.raises(urllib.error.HTTPError) as e:
             urllib.request.urlopen(f"http://127.0.0.1:{port}/recording.rrd", timeout=10)
     assert e.value.code == 404
+
+
+def test_a_viewer_closed_mid_run_costs_the_stream_alone(tmp_path):
+    """The viewer a run streams to dies (SIGKILL) 2 s into a 6-s run at real time: the run
+    ends completed with its log and metrics, and a warning names the stream."""
+    import socket
+    import time
+
+    from clhbvs.viewer import free_port, rerun_binary, stop
+
+    d = tiny_dict()
+    cfg = tmp_path / "t.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+    port = free_port()
+    viewer = subprocess.Popen(
+        [
+            rerun_binary(),
+            "--bind",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--save",
+            str(tmp_path / "v.rrd"),
+        ],
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "RERUN_ANALYTICS": "0"},
+    )
+    try:
+        for _ in range(100):
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.1)
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        proc = _clhbvs(
+            "run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--live-connect", url,
+            "--realtime", "--progress", "plain", stderr=subprocess.PIPE,
+        )  # fmt: skip
+        err = []
+        for line in proc.stderr:
+            err.append(line)
+            if line.startswith("sim t = 2.000"):
+                viewer.kill()  # the viewer goes away mid-run
+                break
+        out, rest = proc.communicate(timeout=300)
+    finally:
+        stop(viewer)
+    assert proc.returncode == 0, "".join(err) + rest
+    run = Path(out.strip().splitlines()[-1])
+    assert json.loads((run / "manifest.json").read_text())["status"] == "completed"
+    assert (run / "metrics.json").is_file() and (run / "recording.rrd").is_file()
+    assert f"warning: the live stream to {url}:" in rest

@@ -260,9 +260,7 @@ class RerunRecorder(Sink):
         try:
             self.rec.flush(timeout_sec=self.close_timeout_s)
         except Exception as exc:  # rerun-sdk raises a plain error on timeout
-            raise TimeoutError(
-                f"not everything was sent within {self.close_timeout_s:g} s ({exc})"
-            ) from exc
+            raise TimeoutError(f"not everything could be sent ({exc})") from exc
         self.rec.disconnect()
 
     def _paths_and_marks(self) -> None:

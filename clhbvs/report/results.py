@@ -62,7 +62,32 @@ ZD = Col("max \\|z − z_d\\|", "depth_tracking_error_max_steady_m", "mm", iqr=F
 XD = Col("max ‖x − x_d‖ in {B}", "base_path_error_max_steady_m", "mm", iqr=False)
 PAPER_ROW = ("the paper (real robot), CL-HBVS", "—", "4.88 %", "≈ 0.4 px", "—", "≈ 0.1 rad")
 
+_WAYS = (
+    "as a lab knows",
+    "as a lab knows, 30 frames",
+    "exact reference image",
+    "path facing the true camera",
+    "idealised",
+)
+_REFERENCE_COLS = (
+    THETA,
+    Col("true mean ‖e_ω‖", "rotation_error_true_mean_steady", "rad"),
+    Col("max \\|z − z_d\\|", "depth_tracking_error_max_steady_m", "mm"),
+    Col("max ‖x − x_d‖ in {B}", "base_path_error_max_steady_m", "mm"),
+)
+
 TABLES = (
+    *(
+        Table(
+            f"reference-knowledge{suffix}",
+            f"configs/sweeps/reference-knowledge{suffix}.yaml",
+            ("case",),
+            tuple(((way,), way) for way in _WAYS),
+            _REFERENCE_COLS,
+            first=f"{config}: reference image and path",
+        )
+        for suffix, config in (("", "paper.yaml"), ("-lab", "lab.yaml"))
+    ),
     Table(
         "rendered",
         "configs/sweeps/rendered.yaml",
