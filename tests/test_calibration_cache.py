@@ -4,6 +4,7 @@ since is not compared on another D̂_r; $CLHBVS_CACHE is checked."""
 
 import hashlib
 import json
+import os
 
 import numpy as np
 import pytest
@@ -97,3 +98,37 @@ def test_a_cache_that_cannot_be_written_costs_the_cache_alone(tmp_path, monkeypa
     err = capsys.readouterr().err
     assert "cannot be kept there (Permission denied); used for this run only" in err
     assert D.shape == (3, 4) and not any(tmp_path.rglob("*.yaml"))
+
+
+def test_calibration_files_get_the_configs_caps(tmp_path):
+    """A calibration file is read as a config is: no FIFO or device read, 1 MiB at most, no
+    alias bomb, no duplicate key resolved silently."""
+    D = "D_ref: [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 1.8]]\n"
+    cases = {
+        "fifo": None,
+        "big.yaml": D + "# " + "x" * (2 << 20) + "\n",
+        "bomb.yaml": 'a: &a ["x","x","x","x","x","x","x","x","x","x"]\n'
+        + "".join(
+            f"{c}: &{c} [*{p},*{p},*{p},*{p},*{p},*{p},*{p},*{p},*{p},*{p}]\n"
+            for p, c in zip("abcdefgh", "bcdefghi")
+        )  # fmt: skip
+        + D,
+        "twice.yaml": D + D,
+    }
+    want = {
+        "fifo": "not a regular file",
+        "big.yaml": "MiB",
+        "bomb.yaml": "values",
+        "twice.yaml": "duplicate key 'D_ref'",
+    }
+    for name, text in cases.items():
+        path = tmp_path / name
+        if text is None:
+            os.mkfifo(path)
+        else:
+            path.write_text(text)
+        with pytest.raises(ValueError, match=want[name]) as exc:
+            load_calibration(path)
+        assert str(path) in str(exc.value), name
+    (tmp_path / "ok.yaml").write_text(D)
+    assert load_calibration(tmp_path / "ok.yaml")[2, 3] == 1.8

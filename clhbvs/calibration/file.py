@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from clhbvs.options import ConfigError
 from clhbvs.rundir import atomic_write_text
+from clhbvs.yaml_io import parse_yaml, read_text  # the configs' caps: size, depth, keys
 
 
 def write_calibration_file(path: str | Path, doc: dict) -> None:
@@ -18,12 +20,17 @@ def write_calibration_file(path: str | Path, doc: dict) -> None:
 def load_calibration(path: str | Path) -> np.ndarray:
     """D_ref (3, 4) from a calibration.yaml; ValueError names the file and the problem."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise ValueError(f"{path}: calibration file not found")
+    if not path.is_file():  # a FIFO, /dev/zero, a directory: never read
+        raise ValueError(f"{path}: not a regular file")
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        doc = parse_yaml(read_text(path), str(path))
+    except ConfigError as exc:
+        raise ValueError(str(exc)) from None
+    try:
         D = np.array(doc["D_ref"], float)
-    except (yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise ValueError(f"{path}: not a calibration file ({type(exc).__name__}: {exc})") from None
     if D.shape != (3, 4) or not np.all(np.isfinite(D)):
         raise ValueError(f"{path}: D_ref must be 3×4 finite numbers, got shape {D.shape}")
