@@ -86,3 +86,26 @@ def test_help_lists_the_commands_in_workflow_order_with_unwrapped_texts():
     assert names[:7] == ["run", "validate", "runs", "plot", "compare", "view", "sweep"]
     for c in app.registered_commands:
         assert c.help and not re.search(r"[^\n]\n[^\n]", c.help), c.help  # no hard wraps
+
+
+def test_an_os_error_names_what_failed_not_always_standard_output():
+    from clhbvs.cli import os_error_line
+
+    refused = ConnectionRefusedError(111, "Connection refused")  # Ray's, a socket's: no file
+    assert os_error_line(refused) == "error: ConnectionRefusedError: Connection refused"
+    full = OSError(28, "No space left on device", "runs/x/figures/fig4.png")
+    assert os_error_line(full) == "error: runs/x/figures/fig4.png: No space left on device"
+    import io
+
+    import typer
+
+    class Full(io.StringIO):
+        def write(self, s):
+            raise OSError(28, "No space left on device")
+
+    for err, stream in ((False, "standard output"), (True, "standard error")):
+        with pytest.raises(OSError) as exc:
+            typer.echo("the run directory", file=Full(), err=err)  # as a command prints
+        assert (
+            os_error_line(exc.value) == f"error: cannot write to {stream}: No space left on device"
+        )

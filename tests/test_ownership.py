@@ -91,3 +91,31 @@ def test_nothing_is_written_through_a_link_planted_in_a_run(tmp_path):
     res = runner.invoke(app, ["plot", str(a), "--workers", "1"])
     assert res.exit_code == 2 and "figures: a symbolic link" in res.output
     assert not (tmp_path / "elsewhere").exists()
+
+
+@pytest.mark.system
+def test_a_disk_that_fills_while_a_log_is_salvaged_for_reading_leaves_no_partial_copy(
+    tmp_path, monkeypatch
+):
+    import clhbvs.report.rundata as rundata
+    from clhbvs.rundir import RunDirError
+
+    cfg = tmp_path / "tiny.yaml"
+    d = tiny_dict()
+    d["duration_s"] = 2.0
+    cfg.write_text(yaml.safe_dump(d))
+    res = runner.invoke(
+        app, ["run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--no-rerun"]
+    )
+    run = Path(res.output.strip().splitlines()[-1])
+    data = (run / "log.mcap").read_bytes()
+    (run / "log.mcap").write_bytes(data[: len(data) // 2])
+
+    def fills(src, dst):
+        Path(dst).write_bytes(b"MCAP")  # what was written before the disk filled
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(rundata, "salvage", fills)
+    with pytest.raises(RunDirError, match="No space left on device"):
+        rundata.load_run(run)
+    assert not [p.name for p in run.iterdir() if "salvaged" in p.name]  # nor its temp file

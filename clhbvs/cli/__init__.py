@@ -54,17 +54,46 @@ signal.signal(signal.SIGTERM, _exit_now if _in_a_worker() else _exit_130)
 sys.unraisablehook = _unraisable(sys.unraisablehook)
 
 
+def _stream_of(exc: BaseException) -> str:
+    """'standard output' (or error) when ``exc`` came from writing a command's output (an
+    ``echo``), '' when from anything else (a file, a socket): the innermost frame decides."""
+    frames = []
+    tb = exc.__traceback__
+    while tb is not None:
+        frames.append(tb.tb_frame)
+        tb = tb.tb_next
+    for frame in reversed(frames):
+        code = frame.f_code
+        if code.co_name == "echo" and ("click" in code.co_filename or "typer" in code.co_filename):
+            return "standard error" if frame.f_locals.get("err") else "standard output"
+        if "clhbvs" in code.co_filename:
+            return ""
+    return ""
+
+
+def os_error_line(exc: OSError) -> str:
+    """What an OSError a command did not handle says: the file it names, standard output when
+    that is what cannot be written (a full disk, a closed pipe), else the error itself (a
+    connection refused, …) — never standard output for an error that is not of it."""
+    why = exc.strerror or str(exc) or type(exc).__name__
+    if exc.filename is not None:
+        return f"error: {exc.filename}: {why}"
+    if stream := _stream_of(exc):
+        return f"error: cannot write to {stream}: {why}"
+    return f"error: {type(exc).__name__}: {why}"
+
+
 class _App(typer.Typer):
-    """The command line: an output it cannot write (stdout on a full disk or a closed pipe) is a
-    one-line error and exit 1, not a traceback (what was computed is already on disk)."""
+    """The command line: an OSError no command handled (stdout on a full disk or a closed
+    pipe, a file it could not write) is a one-line error and exit 1, not a traceback (what was
+    computed is already on disk)."""
 
     def __call__(self, *args, **kwargs):
         try:
             return super().__call__(*args, **kwargs)
         except OSError as exc:
-            where = exc.filename or "standard output"
             try:
-                sys.stderr.write(f"error: cannot write to {where}: {exc.strerror or exc}\n")
+                sys.stderr.write(os_error_line(exc) + "\n")
             except OSError:
                 pass
             raise SystemExit(1) from None
@@ -119,7 +148,7 @@ for command in (
     app.command(help=_unwrapped(command.__doc__))(command)
 app.add_typer(configs.config_app, name="config")
 
-__all__ = ["app"]
+__all__ = ["app", "os_error_line"]
 
 if __name__ == "__main__":
     app()

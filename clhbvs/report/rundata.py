@@ -85,8 +85,13 @@ def load_run(path: str | Path) -> RunData:
         salvaged = path / SALVAGED_NAME
         if salvaged.is_symlink():  # a link planted there is removed, not written through
             salvaged.unlink()
+        tmp = path / f".{SALVAGED_NAME}.tmp"
         try:
-            report = salvage(log_path, salvaged)
+            try:
+                report = salvage(log_path, tmp)  # a full disk leaves no partial copy behind
+                tmp.replace(salvaged)
+            finally:
+                tmp.unlink(missing_ok=True)
             log, meta = read_log(salvaged), read_metadata(salvaged)
         except Exception as exc2:
             raise RunDirError(
