@@ -48,7 +48,7 @@ estimator:
 
 trajectory:
   # as the paper's lab: the designed base-frame trajectory becomes desired image features
-  # through the calibrated D̂_r (`truth` for the idealised study of earlier runs)
+  # through the calibrated D̂_r (`truth`: the idealised study, through the true camera)
   desired_through: reference
   # Q_e in the base frame; three sub-tasks between waypoints at 0 / 30 / 60 / 100 s
   waypoints:

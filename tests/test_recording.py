@@ -568,18 +568,20 @@ def test_the_results_panel_holds_the_runs_metrics_beside_the_papers(rendered_run
 
     from clhbvs.recording.results_doc import results_markdown
 
-    docs = [
-        text[0]
-        for chunk in RrdReader(str(rendered_run / "recording.rrd")).store().stream().to_chunks()
-        if str(chunk.entity_path) == "/results"
-        for text in chunk.to_record_batch().column("TextDocument:text").to_pylist()
-    ]
+    docs = []  # (row id: the order they were logged in, text)
+    for chunk in RrdReader(str(rendered_run / "recording.rrd")).store().stream().to_chunks():
+        if str(chunk.entity_path) == "/results":
+            batch = chunk.to_record_batch()
+            rows = batch.column(batch.schema.names[0]).to_pylist()  # rerun.controls.RowId
+            texts = batch.column("TextDocument:text").to_pylist()
+            docs += [(bytes(r), x[0]) for r, x in zip(rows, texts)]
     metrics = json.loads((rendered_run / "metrics.json").read_text())
     text = results_markdown(metrics)
     assert "| final ‖θ̂ − θ̂_r‖/‖θ̂_r‖ | " in text and "| 4.88 % |" in text
     want = f"{100 * metrics['theta_rel_error_final']:.3g} %"
     assert f"| final ‖θ̃‖/‖θ‖ (d34 left out) | {want} |" in text
-    assert docs[-1] == text  # the last one logged: the run's own metrics.json, as written
+    assert text in [x for _, x in docs]  # the run's own metrics.json, as written
+    assert max(docs)[1] == text  # and the newest: what the viewer shows
 
 
 def test_desired_bands_share_the_colour_of_their_signal():

@@ -5,7 +5,7 @@ base: ../paper.yaml
 name: monte-carlo
 seed: 0
 # the d34 scale effect and the desired features' calibration error are studied elsewhere:
-# measure learning itself (as when the README's table was made, before issue 13)
+# measure learning itself: the true d34 and the desired features through the true camera
 # the reference image exact and the path facing the true camera, as the README's tables were
 # measured (configs/sweeps/reference-knowledge.yaml measures what the lab's way costs)
 set: ["estimator.d34=truth", "trajectory.desired_through=truth", trajectory.reference_image=exact, trajectory.orientation_from=truth]
