@@ -110,3 +110,11 @@ def test_results_outside_the_repository_or_with_a_missing_sweeps_dir_exits_2(
     monkeypatch.chdir(tmp_path)
     out = CliRunner().invoke(app, ["results", *args])
     assert out.exit_code == 2 and "error:" in out.output
+
+
+def test_a_share_and_a_time_reached_count_their_runs():
+    errs = [0.001, 0.02, 0.005, float("nan"), 0.5]
+    assert cell(Col("ok", "m", stat="share", below=0.01), errs) == "2/5 (40 %)"
+    times = [12.0, float("nan"), 14.0, 13.0, float("nan")]  # two never converged
+    assert cell(Col("t", "m", stat="reached"), times) == "13.0 [12.5, 13.5] (n = 3)"
+    assert cell(Col("t", "m", stat="reached"), [float("nan")] * 3) == "— (none)"

@@ -35,8 +35,9 @@ class Col:
     header: str
     metric: str
     unit: str = ""
-    stat: str = "median"  # median | abs | rms
+    stat: str = "median"  # median | abs | rms | share (of runs below ``below``) | reached
     iqr: bool = True
+    below: float = 0.0  # share: the threshold
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,20 @@ _REFERENCE_COLS = (
 )
 
 TABLES = (
+    Table(
+        "monte-carlo",
+        "configs/sweeps/monte-carlo.yaml",
+        ("camera.pixel_noise_std_px",),
+        tuple(((f"{v}",), f"{v:g} px") for v in (0.0, 0.5, 1.0)),
+        (
+            Col(
+                "success: ‖θ̃‖/‖θ‖ < 1 % at 100 s", "theta_rel_error_final", stat="share", below=0.01
+            ),
+            THETA,
+            Col("time to < 1 % (s)", "theta_convergence_time_s", stat="reached"),
+        ),
+        first="pixel noise",
+    ),
     *(
         Table(
             f"reference-knowledge{suffix}",
@@ -171,7 +186,21 @@ def _number(x: float, unit: str) -> str:
 
 
 def cell(col: Col, values: list[float]) -> str:
-    """A row's cell: median [IQR] (or the RMS over runs [95 % CI]) of its runs' values."""
+    """A row's cell: median [IQR] (or the RMS over runs [95 % CI]) of its runs' values; share:
+    the runs whose value is below ``col.below`` (k/n and %); reached: median [IQR] over the
+    runs that have a value at all (a convergence time), with their count."""
+    if col.stat == "share":
+        a = np.asarray(values, float)
+        k = int(np.sum(np.isfinite(a) & (a < col.below)))
+        return f"{k}/{len(a)} ({100 * k / len(a):.0f} %)" if len(a) else "—"
+    if col.stat == "reached":
+        a = np.asarray(values, float)
+        a = a[np.isfinite(a)]
+        if len(a) == 0:
+            return "— (none)"
+        q25, q50, q75 = np.percentile(a, [25, 50, 75])
+        u = col.unit
+        return f"{_number(q50, u)} [{_number(q25, u)}, {_number(q75, u)}] (n = {len(a)})"
     if col.stat == "rms":
         r = rms_over_runs(list[float | None](values))
         return "—" if r is None else f"{r[0]:.2f} [{r[1]:.2f}, {r[2]:.2f}]"
