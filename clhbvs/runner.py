@@ -77,6 +77,7 @@ class Live:
     connect: str | None = None
     realtime: bool = False
     foxglove: Any = None  # a recording.foxglove_live.FoxgloveServer: the log served as it runs
+    gone: Any = None  # () → why the viewer ``connect`` streams to is gone ('' while it is there)
 
 
 class RealTimePacer(Sink):
@@ -247,7 +248,12 @@ def _simulate_owned(
         for _, recorder in recorders:
             recorder.finish(metrics)  # its results panel
         for name, recorder in recorders:
-            if why := recorder.wait():
+            gone = (
+                live.gone
+                if live is not None and name == f"the live stream to {live.connect}"
+                else None
+            )
+            if why := recorder.wait(gone=gone):
                 print(f"warning: {name}: {why}", file=sys.stderr)
 
 

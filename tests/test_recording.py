@@ -660,3 +660,35 @@ def test_a_viewer_closed_mid_run_costs_the_stream_alone(tmp_path):
     assert json.loads((run / "manifest.json").read_text())["status"] == "completed"
     assert (run / "metrics.json").is_file() and (run / "recording.rrd").is_file()
     assert f"warning: the live stream to {url}:" in rest
+
+
+def test_a_live_viewer_that_died_is_not_announced_as_serving(tmp_path):
+    """--live's web viewer killed during a run at real time: the run ends (exit 0) saying the
+    viewer exited, instead of "serving it until Ctrl-C" with nothing there."""
+    import signal as sig
+
+    from clhbvs.viewer import free_pair
+
+    d = tiny_dict()
+    d["duration_s"] = 3.0
+    cfg = tmp_path / "t.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+    proc = _clhbvs(
+        "run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--no-rerun", "--live",
+        "--live-port", str(free_pair()), "--realtime", stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        proc.stderr.readline()  # the URL: the viewer answers
+        children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+        viewers = [c for c in children if b"serve-web" in Path(f"/proc/{c}/cmdline").read_bytes()]
+        assert len(viewers) == 1, children
+        os.kill(int(viewers[0]), sig.SIGKILL)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert "warning: the live viewer exited during the run" in err
+    assert "serving it until Ctrl-C" not in err
+    assert Path(out.strip().splitlines()[-1]).is_dir()

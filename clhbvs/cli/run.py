@@ -110,19 +110,13 @@ def run(
         if served is not None:
             live_connect = served.data_url
         fox = _serve_foxglove(stack, foxglove_port) if foxglove else None
+        gone = _viewer_gone(served) if served is not None else None
         metrics, stop = _simulate(
             cfg, setup, runs_dir, config, set_ or [], quiet, no_rerun, progress_mode,
-            live_connect, realtime, tag or [], fox,
+            live_connect, realtime, tag or [], fox, gone,
         )  # fmt: skip
-        if (served is not None or fox is not None) and not stop.requested():
-            try:  # the message inside: a Ctrl-C right after it is still a clean end
-                typer.echo("live: the run is over; serving it until Ctrl-C", err=True)
-                if served is not None:
-                    served.proc.wait()
-                else:
-                    _wait_for_ctrl_c()
-            except KeyboardInterrupt:
-                pass
+        if not stop.requested():
+            _serve_after_the_run(served, fox)
     _exit_status(metrics, stop)
 
 
@@ -140,6 +134,38 @@ def _check_live_options(live, live_connect, live_port, foxglove, foxglove_port) 
         fail(f"--live-connect {live_connect!r}: a rerun+http://HOST:PORT/proxy URL")
     if live_connect and (why := _not_listening(live_connect)):
         fail(f"--live-connect {live_connect}: {why}; start the viewer first, or use --live")
+
+
+def _viewer_gone(served):
+    """() → why --live's viewer is gone ('' while it runs): its stream stops waiting then."""
+
+    def gone() -> str:
+        code = served.proc.poll()
+        return "" if code is None else f"the live viewer exited (exit code {code})"
+
+    return gone
+
+
+def _serve_after_the_run(served, fox) -> None:
+    """The live viewer (or Foxglove server) serves the finished run until Ctrl-C; a viewer
+    that died during the run is said to have, not announced as serving."""
+    if served is not None and (code := served.proc.poll()) is not None:
+        typer.echo(
+            f"warning: the live viewer exited during the run (exit code {code}); the run "
+            "directory is complete (`clhbvs view RUN_DIR --web` shows it)",
+            err=True,
+        )
+        served = None
+    if served is None and fox is None:
+        return
+    try:  # the message inside: a Ctrl-C right after it is still a clean end
+        typer.echo("live: the run is over; serving it until Ctrl-C", err=True)
+        if served is not None:
+            served.proc.wait()
+        else:
+            _wait_for_ctrl_c()
+    except KeyboardInterrupt:
+        pass
 
 
 def _wait_for_ctrl_c() -> None:
@@ -197,14 +223,15 @@ def _serve(stack: ExitStack, port: int | None):
 
 
 def _simulate(
-    cfg, setup, runs_dir, config, sets, quiet, no_rerun, mode, connect, realtime, tags, fox=None
-):
+    cfg, setup, runs_dir, config, sets, quiet, no_rerun, mode, connect, realtime, tags, fox=None,
+    gone=None,
+):  # fmt: skip
     from clhbvs.options import ConfigError
     from clhbvs.rundir import RunsDirError
     from clhbvs.runner import DiskFull, Live, RunNotStarted, StopOnSignals, run_to_dir
 
     progress, bar = progress_printer(mode.value, quiet, cfg.name, cfg.duration_s)
-    stream = Live(connect, realtime, fox) if (connect or realtime or fox) else None
+    stream = Live(connect, realtime, fox, gone) if (connect or realtime or fox) else None
     try:
         with StopOnSignals() as stop:  # from before the run directory exists to the metrics
             run_dir, metrics = run_to_dir(

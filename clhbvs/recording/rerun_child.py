@@ -24,6 +24,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -124,18 +125,28 @@ class RerunInChild(Sink):
         except OSError:
             pass
 
-    def wait(self, timeout_s: float | None = None) -> str:
+    def wait(self, timeout_s: float | None = None, gone=None) -> str:
         """'' once the recording is written, else why it is not (the child is killed after
-        ``timeout_s``; by default the close timeout and a minute)."""
+        ``timeout_s``, by default the close timeout and a minute, or as soon as ``gone()``
+        says what it sends to is gone: a live viewer that exited)."""
         if timeout_s is None:
             timeout_s = min(self.close_timeout_s + 60.0, 3600.0)
         self.finish()  # its input ends (if finish was not called)
+        t_end = time.monotonic() + timeout_s
         try:
-            code = self.proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-            return f"the recorder took more than {timeout_s:g} s and was stopped"
+            while True:
+                try:
+                    code = self.proc.wait(min(0.5, max(t_end - time.monotonic(), 0.0)))
+                    break
+                except subprocess.TimeoutExpired:
+                    if gone is not None and (why := gone()):
+                        self.proc.kill()
+                        self.proc.wait()
+                        return f"stopped: {why}"
+                    if time.monotonic() >= t_end:
+                        self.proc.kill()
+                        self.proc.wait()
+                        return f"the recorder took more than {timeout_s:g} s and was stopped"
         finally:
             if self.proc.stdout is not None:
                 self.proc.stdout.close()
