@@ -79,6 +79,24 @@ _REFERENCE_COLS = (
 
 TABLES = (
     Table(
+        "lab-designed",
+        "configs/sweeps/lab-designed.yaml",
+        ("case",),
+        (
+            (("kind bundle",), "**kind bundle**"),
+            (("calibrated",), "the procedure calibration"),
+        ),
+        (
+            THETA,
+            D34,
+            ZHAT,
+            Col("max \\|z − z_d\\|", "depth_tracking_error_max_steady_m", "mm"),
+            Col("θ efficiency", "theta_error_over_nuisance_bound", stat="rms"),
+            Col("d34 efficiency", "d34_error_over_nuisance_bound", stat="rms"),
+        ),
+        first="method on `lab-designed.yaml`",
+    ),
+    Table(
         "monte-carlo",
         "configs/sweeps/monte-carlo.yaml",
         ("camera.pixel_noise_std_px",),
