@@ -152,8 +152,9 @@ def _open_logs(cfg, setup, run_dir: Path, rerun: bool, live: Live | None):
         )
     if live is not None and live.connect:
         stream = RerunInChild(
-            None, cfg, setup, run_dir.name, live.connect, LIVE_FLUSH_S, LIVE_CLOSE_TIMEOUT_S
-        )
+            None, cfg, setup, run_dir.name, live.connect, LIVE_FLUSH_S, LIVE_CLOSE_TIMEOUT_S,
+            live.gone,
+        )  # fmt: skip
         recorders.append((f"the live stream to {live.connect}", stream))
     foxglove = FoxgloveLive(live.foxglove) if live is not None and live.foxglove else None
     give = tee([r for _, r in recorders] + ([foxglove] if foxglove else []))
@@ -248,12 +249,7 @@ def _simulate_owned(
         for _, recorder in recorders:
             recorder.finish(metrics)  # its results panel
         for name, recorder in recorders:
-            gone = (
-                live.gone
-                if live is not None and name == f"the live stream to {live.connect}"
-                else None
-            )
-            if why := recorder.wait(gone=gone):
+            if why := recorder.wait():
                 print(f"warning: {name}: {why}", file=sys.stderr)
 
 

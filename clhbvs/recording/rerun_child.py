@@ -56,9 +56,12 @@ class RerunInChild(Sink):
         connect: str | None = None,
         flush_every_s: float = FLUSH_EVERY_S,
         close_timeout_s: float = float("inf"),
+        gone=None,
     ):
         """To the file ``path``, or streamed to the gRPC server ``connect`` (a live view);
-        ``flush_every_s`` and ``close_timeout_s`` as RerunRecorder's."""
+        ``flush_every_s`` and ``close_timeout_s`` as RerunRecorder's; ``gone()``: why what it
+        streams to is gone ('' while it is there), so that ``wait`` need not wait for it."""
+        self.gone = gone
         self._err = tempfile.TemporaryFile()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "clhbvs.recording.rerun_child"],
@@ -125,10 +128,11 @@ class RerunInChild(Sink):
         except OSError:
             pass
 
-    def wait(self, timeout_s: float | None = None, gone=None) -> str:
+    def wait(self, timeout_s: float | None = None) -> str:
         """'' once the recording is written, else why it is not (the child is killed after
         ``timeout_s``, by default the close timeout and a minute, or as soon as ``gone()``
         says what it sends to is gone: a live viewer that exited)."""
+        gone = self.gone
         if timeout_s is None:
             timeout_s = min(self.close_timeout_s + 60.0, 3600.0)
         self.finish()  # its input ends (if finish was not called)
