@@ -66,17 +66,21 @@ def test_a_running_run_is_refused_by_salvage_metrics_plot_and_compare(tmp_path):
     assert res.exit_code == 0, res.output
 
 
-@pytest.mark.system
-def test_nothing_is_written_through_a_link_planted_in_a_run(tmp_path):
+def _short_run(tmp_path) -> Path:
+    """A finished 2-s run directory (no recording)."""
     cfg = tmp_path / "tiny.yaml"
     d = tiny_dict()
     d["duration_s"] = 2.0
     cfg.write_text(yaml.safe_dump(d))
-    res = runner.invoke(
-        app, ["run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--no-rerun"]
-    )
+    args = ["run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--no-rerun"]
+    res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
-    b = Path(res.output.strip().splitlines()[-1])
+    return Path(res.output.strip().splitlines()[-1])
+
+
+@pytest.mark.system
+def test_nothing_is_written_through_a_link_planted_in_a_run(tmp_path):
+    b = _short_run(tmp_path)
     a = tmp_path / "a"
     shutil.copytree(b, a)
     data = (a / "log.mcap").read_bytes()
@@ -100,14 +104,7 @@ def test_a_disk_that_fills_while_a_log_is_salvaged_for_reading_leaves_no_partial
     import clhbvs.report.rundata as rundata
     from clhbvs.rundir import RunDirError
 
-    cfg = tmp_path / "tiny.yaml"
-    d = tiny_dict()
-    d["duration_s"] = 2.0
-    cfg.write_text(yaml.safe_dump(d))
-    res = runner.invoke(
-        app, ["run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--no-rerun"]
-    )
-    run = Path(res.output.strip().splitlines()[-1])
+    run = _short_run(tmp_path)
     data = (run / "log.mcap").read_bytes()
     (run / "log.mcap").write_bytes(data[: len(data) // 2])
 

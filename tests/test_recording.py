@@ -388,8 +388,9 @@ def test_robot_visuals_from_the_urdf_match_pybullet():
 
 
 @contextmanager
-def _saving_server(saved: Path):
-    """A Rerun gRPC server that writes what it receives to ``saved``: the test's viewer."""
+def _saving_server(saved: Path, with_process: bool = False):
+    """A Rerun gRPC server that writes what it receives to ``saved``: the test's viewer → its
+    URL (``with_process``: and its process, for a test to kill it)."""
     import socket
     import time
 
@@ -407,7 +408,8 @@ def _saving_server(saved: Path):
                 if s.connect_ex(("127.0.0.1", port)) == 0:
                     break
             time.sleep(0.1)
-        yield f"rerun+http://127.0.0.1:{port}/proxy"
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        yield (url, server) if with_process else url
     finally:
         server.send_signal(signal.SIGINT)  # it finishes its file
         server.wait(15)
@@ -613,35 +615,10 @@ def test_the_recording_server_follows_no_symlink(tmp_path):
 def test_a_viewer_closed_mid_run_costs_the_stream_alone(tmp_path):
     """The viewer a run streams to dies (SIGKILL) 2 s into a 6-s run at real time: the run
     ends completed with its log and metrics, and a warning names the stream."""
-    import socket
-    import time
-
-    from clhbvs.viewer import free_port, rerun_binary, stop
-
     d = tiny_dict()
     cfg = tmp_path / "t.yaml"
     cfg.write_text(yaml.safe_dump(d))
-    port = free_port()
-    viewer = subprocess.Popen(
-        [
-            rerun_binary(),
-            "--bind",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--save",
-            str(tmp_path / "v.rrd"),
-        ],
-        stderr=subprocess.DEVNULL,
-        env={**os.environ, "RERUN_ANALYTICS": "0"},
-    )
-    try:
-        for _ in range(100):
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            time.sleep(0.1)
-        url = f"rerun+http://127.0.0.1:{port}/proxy"
+    with _saving_server(tmp_path / "v.rrd", with_process=True) as (url, viewer):
         proc = _clhbvs(
             "run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--live-connect", url,
             "--realtime", "--progress", "plain", stderr=subprocess.PIPE,
@@ -653,8 +630,6 @@ def test_a_viewer_closed_mid_run_costs_the_stream_alone(tmp_path):
                 viewer.kill()  # the viewer goes away mid-run
                 break
         out, rest = proc.communicate(timeout=300)
-    finally:
-        stop(viewer)
     assert proc.returncode == 0, "".join(err) + rest
     run = Path(out.strip().splitlines()[-1])
     assert json.loads((run / "manifest.json").read_text())["status"] == "completed"
