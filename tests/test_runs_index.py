@@ -117,3 +117,14 @@ def test_a_damaged_manifest_leaves_its_run_listed_and_unknown_values_sort_last(t
     assert [e.path.name for e in select(entries, [], "-x")] == ["r1", "r2", "r3"]
     assert [e.path.name for e in select(entries, ["status=completed"])] == ["r1"]
     assert [e.path.name for e in select(entries, [])] == ["r3", "r1", "r2"]  # by start time
+
+
+def test_runs_started_in_one_minute_list_by_their_full_start_time(tmp_path):
+    # The table shows minutes; the order must not fall back to the directories' names.
+    for name, started in [("a", "2026-01-01T00:00:59.5"), ("b", "2026-01-01T00:00:10.25")]:
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "manifest.json").write_text(json.dumps({"started_utc": started}))
+    entries = find_runs(tmp_path)
+    assert [e.value("started") for e in entries] == ["2026-01-01 00:00"] * 2
+    assert [e.path.name for e in select(entries, [])] == ["b", "a"]
+    assert [e.path.name for e in select(entries, [], "-started")] == ["a", "b"]
