@@ -109,6 +109,9 @@ def stop_workers(pool, timeout_s: float = 5.0) -> None:
     pipe that thread is closing (EBADF, a traceback at exit in CPython 3.11)."""
     pids = pool_pids(pool)
     manager = getattr(pool, "_executor_manager_thread", None)
+    calls = getattr(pool, "_call_queue", None)
+    if calls is not None:  # what it still holds is dropped: exit must not wait to feed it
+        calls.cancel_join_thread()
     pool.shutdown(wait=False, cancel_futures=True)
     for pid in pids:
         _kill(pid, signal.SIGTERM)

@@ -111,3 +111,33 @@ def _sigint_not_ignored():
     if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     yield
+
+
+@pytest.fixture(autouse=True)
+def _nothing_started_outlives_its_test(monkeypatch):
+    """Every process a test starts with subprocess.Popen (run, communicate and check_output go
+    through it) is killed when the test ends — with its process group when it has one of its
+    own — so a test that fails or times out waiting for one leaves nothing behind."""
+    import os
+    import signal
+    import subprocess
+
+    started: list[tuple[subprocess.Popen, bool]] = []
+    init = subprocess.Popen.__init__
+
+    def recording_init(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        own_group = bool(kwargs.get("start_new_session")) or kwargs.get("process_group") == 0
+        started.append((self, own_group))
+
+    monkeypatch.setattr(subprocess.Popen, "__init__", recording_init)
+    yield
+    for proc, own_group in started:
+        try:
+            if own_group:  # its group, even once the leader is gone
+                os.killpg(proc.pid, signal.SIGKILL)
+            elif proc.poll() is None:
+                proc.kill()
+        except (ProcessLookupError, PermissionError):
+            pass
+        proc.poll()

@@ -276,3 +276,23 @@ def test_compare_averages_the_noisy_traces_over_one_second():
     m = running_mean(t, y)
     assert m[0] == 0 and m[1] == 0.5 and m[3] == 1.5  # fewer samples at the start
     assert np.array_equal(m[3:], [np.mean(y[k - 3 : k + 1]) for k in range(3, len(y))])
+
+
+def test_figure_workers_get_the_run_from_memory_not_through_the_pipe(run_dir, tmp_path):
+    """The run is never pickled to the figure workers (3 MB a figure through the pool's pipe
+    once blocked its feeder thread at a stop): a run that refuses pickling still draws, and
+    every figure equals the one drawn in this process."""
+    from clhbvs.report.figures import write_figures
+
+    class Unpicklable(type(load_run(run_dir))):
+        def __reduce_ex__(self, protocol):
+            raise AssertionError("the run was pickled")
+
+    run = load_run(run_dir)
+    object.__setattr__(run, "__class__", Unpicklable)
+    pooled = write_figures(run, tmp_path / "pooled", workers=2)
+    serial = write_figures(run, tmp_path / "serial", workers=1)
+    assert [p.name for p in pooled] == [p.name for p in serial] and len(pooled) == 2 * len(TASKS)
+    for a, b in zip(pooled, serial):
+        if a.suffix == ".png":
+            assert a.read_bytes() == b.read_bytes(), a.name

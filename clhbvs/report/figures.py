@@ -379,28 +379,39 @@ def write_figures(
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    from clhbvs.children import (
-        ForwardTermination,
-        as_completed,
-        pool_pids,
-        stop_workers,
-        worker_init,
-    )
+    from clhbvs.children import ForwardTermination, as_completed, pool_pids, stop_workers
 
-    ctx, parent = mp.get_context("fork"), (os.getpid(),)
-    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=worker_init, initargs=parent)
+    # The run goes to the forked workers with their memory, not pickled through the pool's
+    # pipe once a figure (3 MB each for the paper run): a task is a few bytes, so the queue's
+    # feeder thread never blocks on a pipe a stopped worker no longer reads.
+    ctx, args = mp.get_context("fork"), (os.getpid(), run)
+    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init, initargs=args)
     stop = ForwardTermination(lambda: pool_pids(pool))  # SIGTERM: the workers go too
     try:
         with stop:
-            futures = [pool.submit(_render, task, run, out, size, titles) for task in TASKS]
+            futures = [pool.submit(_render_forked, task, out, size, titles) for task in TASKS]
             for k, f in enumerate(as_completed(futures, stop), 1):
                 tell(TASKS[futures.index(f)], k, len(TASKS))
+            pool.shutdown()
     except BaseException:
         stop_workers(pool)
         stop.check()  # a SIGTERM is the reason: say so
         raise
-    pool.shutdown()
     return [p for f in futures for p in f.result()]
+
+
+_WORKER_RUN: list[RunData] = []  # a figure worker's run, from its parent's memory (fork)
+
+
+def _worker_init(parent: int, run: RunData) -> None:
+    from clhbvs.children import worker_init
+
+    worker_init(parent)
+    _WORKER_RUN[:] = [run]
+
+
+def _render_forked(task: str, out: Path, size: str, titles: bool) -> list[Path]:
+    return _render(task, _WORKER_RUN[0], out, size, titles)
 
 
 def plot_run(
