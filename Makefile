@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: help install lock test test-fast paper beyond sweep results bench bench-growth screenshots lint docs clean
+.PHONY: help install lock test test-fast paper beyond sweep results bench bench-growth screenshots lint docs clean visp
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -25,6 +25,22 @@ lock:  ## refresh constraints.txt: the newest versions pyproject.toml allows, in
 	{ head -n 2 constraints.txt; .lock-venv/bin/python -m pip freeze --exclude-editable; } > constraints.new
 	mv constraints.new constraints.txt && rm -rf .lock-venv
 	@echo "constraints.txt refreshed: run make test, then commit it"
+
+# The optional ViSP 3.5 backend (docs/visp.md): Debian's packages and a small C++ helper.
+VISP_PKGS   := libvisp-core-dev libvisp-vision-dev libvisp-detection-dev g++
+VISP_HELPER := $(BIN)/clhbvs-visp
+SUDO        := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+visp: $(VISP_HELPER)  ## the optional ViSP 3.5 backend: Debian's libvisp packages (apt) and clhbvs-visp (≈ 1 min)
+	@echo "ViSP $$(echo version | $(VISP_HELPER) | cut -d' ' -f2): $(VISP_HELPER)"
+
+$(VISP_HELPER): clhbvs/visp/helper.cpp $(STAMP)
+	@dpkg -s $(VISP_PKGS) >/dev/null 2>&1 || { \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends $(VISP_PKGS) >/dev/null || { \
+	    $(SUDO) apt-get update -q >/dev/null && \
+	    DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends $(VISP_PKGS) >/dev/null; }; }
+	g++ -O2 -std=c++17 -I/usr/include/$$(gcc -print-multiarch) -o $@.tmp $< \
+	  -lvisp_detection -lvisp_vision -lvisp_core && mv $@.tmp $@
 
 test: $(STAMP)  ## the whole test suite (what CI runs)
 	$(BIN)/python -m pytest

@@ -68,8 +68,10 @@ class CalibrationConfig(Options):
     poses: Annotated[int, Field(strict=True, ge=3, le=200)] = Field(
         15, description="procedure: robot poses M of the calibration"
     )
-    method: Literal["shah", "li"] = Field(
-        "shah", description="procedure: OpenCV's robot-world/hand-eye method (shah or li)"
+    method: Literal["shah", "li", "visp"] = Field(
+        "shah",
+        description="procedure: OpenCV's robot-world/hand-eye method (shah or li), or visp: "
+        "ViSP 3.5's vpPose and vpHandEyeCalibration instead (`make visp`)",
     )
     undistort: StrictBool = Field(
         True,

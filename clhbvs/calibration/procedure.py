@@ -96,11 +96,30 @@ def calibrate(
     """The procedure in ``world`` (``calibration.poses``, ``.method`` unless given; its own
     random stream of ``calibration.seed``), solved from the lab's K̂ and nominal tag P_tag."""
     cal = cfg.calibration
+    if (method or cal.method) == "visp":  # before the work, not after it
+        from clhbvs.options import ConfigError
+        from clhbvs.visp import INSTALL, available
+
+        if not available():
+            raise ConfigError(f"calibration.method: visp: {INSTALL}")
+    intr, obs = observe(cfg, world, intrinsics, n_poses)
+    if (method or cal.method) == "visp":
+        from clhbvs.calibration.visp_solver import solve_visp
+
+        return solve_visp(intr, P_tag, obs)
+    return solve(intr, P_tag, obs, method or cal.method)
+
+
+def observe(
+    cfg: ExperimentConfig, world: World, intrinsics: Intrinsics, n_poses: int | None = None
+) -> tuple[Intrinsics, Observations]:
+    """The procedure's observations (its own random stream of ``calibration.seed``) and the
+    intrinsics the solver undistorts them with."""
+    cal = cfg.calibration
     rng = stream("calibration_procedure", cal.seed)
     # the lens as the lab models it, or (undistort: false) none: the raw pixels as a pinhole's
     intr = intrinsics if cal.undistort else Intrinsics(intrinsics.K, (0.0,) * 5)
-    obs = collect(cfg, world, intr, n_poses or cal.poses, rng)
-    return solve(intr, P_tag, obs, method or cal.method)
+    return intr, collect(cfg, world, intr, n_poses or cal.poses, rng)
 
 
 def write_calibration(path, result: CalibrationResult, cfg: ExperimentConfig, truth: dict) -> None:

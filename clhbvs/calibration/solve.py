@@ -20,7 +20,8 @@ from clhbvs.camera import camera_centre, project
 from clhbvs.frames import matrix_to_rotvec, rotvec_to_matrix
 from clhbvs.lab import Intrinsics
 
-# calibration.method → OpenCV's robot-world/hand-eye method (OpenCV is imported when solving)
+# calibration.method → OpenCV's robot-world/hand-eye method (OpenCV is imported when solving);
+# "visp" is ViSP 3.5's calibration instead (visp_solver.py, chosen in procedure.py)
 METHODS = {"shah": "CALIB_ROBOT_WORLD_HAND_EYE_SHAH", "li": "CALIB_ROBOT_WORLD_HAND_EYE_LI"}
 
 
@@ -104,12 +105,17 @@ def solve(intr: Intrinsics, P_tag: np.ndarray, obs: Observations, method: str) -
     T_tag_hand[:3, :3], T_tag_hand[:3, 3] = R_tag_hand, t_tag_hand.reshape(3)
     T_hand_tag = np.linalg.inv(T_tag_hand)
     D, T_hand_tag = _refine(K, P_tag, obs, pixels, D, T_hand_tag)
-    residuals = [
+    residuals = reprojection_rms(K, P_tag, obs, pixels, D, T_hand_tag)
+    how = f"opencv-robot-world-hand-eye-{method}+reprojection-refinement"
+    return CalibrationResult(D, T_hand_tag, residuals, len(obs), how)
+
+
+def reprojection_rms(K, P_tag, obs: Observations, pixels, D, T_hand_tag) -> list[float]:
+    """Per pose: the RMS reprojection error of the four corners (px)."""
+    return [
         float(np.sqrt(np.mean(r.reshape(-1, 2) ** 2)))
         for r in _reprojection(K, P_tag, obs, pixels, D, T_hand_tag)
     ]
-    how = f"opencv-robot-world-hand-eye-{method}+reprojection-refinement"
-    return CalibrationResult(D, T_hand_tag, residuals, len(obs), how)
 
 
 def _reprojection(K, P_tag, obs: Observations, pixels, D, T_hand_tag) -> list[np.ndarray]:

@@ -17,6 +17,11 @@ class HandEyeMethod(str, Enum):
     li = "li"
 
 
+class Solver(str, Enum):
+    clhbvs = "clhbvs"
+    visp = "visp"
+
+
 def calibrate(
     config: ConfigArg,
     set_: SetOpt = None,
@@ -33,6 +38,14 @@ def calibrate(
         HandEyeMethod | None,
         typer.Option(help="OpenCV robot-world/hand-eye method (default: calibration.method)."),
     ] = None,
+    solver: Annotated[
+        Solver | None,
+        typer.Option(
+            help="clhbvs: PnP, OpenCV's hand-eye solver, our bundle adjustment; visp: ViSP 3.5's "
+            "vpPose and vpHandEyeCalibration on the same images (`make visp`). Default: "
+            "calibration.method."
+        ),
+    ] = None,
 ) -> None:
     """Eye-to-hand calibration in simulation: rendered images of the tag in M robot poses,
     solvePnP (IPPE_SQUARE) and OpenCV's robot-world/hand-eye solver → calibration.yaml. With
@@ -45,10 +58,19 @@ def calibrate(
     from clhbvs.setup import calibrate_lab
 
     check_out_file(out)
+    if solver is Solver.visp and method is not None:
+        fail("--method chooses among OpenCV's solvers: give it with --solver clhbvs, or neither")
     cfg = load(config, set_)
     n = poses or cfg.calibration.poses
+    how: str | None
+    if solver is Solver.visp:
+        how = "visp"
+    elif method is not None or solver is None:
+        how = method.value if method else None
+    else:  # --solver clhbvs: the config's OpenCV method, shah where it names visp
+        how = cfg.calibration.method if cfg.calibration.method != "visp" else "shah"
     try:
-        result, truth = calibrate_lab(cfg, n, method.value if method else None)
+        result, truth = calibrate_lab(cfg, n, how)
     except ConfigError as exc:
         fail(str(exc))
     except RuntimeError as exc:

@@ -179,7 +179,7 @@ def select(entries: list[Entry], where: list[str], sort: str | None = None) -> l
         raise _unknown(key, entries)
 
     def order(e: Entry) -> tuple[float, str]:
-        v = e.manifest.get("started_utc") if key == "started" else e.value(key)  # to the µs
+        v: Any = e.manifest.get("started_utc") if key == "started" else e.value(key)  # to the µs
         n = _number(v) if not isinstance(v, bool | list) else None
         return (n if n is not None else math.inf, str(v))
 
