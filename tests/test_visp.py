@@ -5,7 +5,9 @@ calibrate command through it, and clear refusals without it.
 Without clhbvs-visp these tests are skipped, unless CLHBVS_REQUIRE_VISP=1 (CI sets it after
 `make visp`): then they fail, so a missing install cannot pass as a skip."""
 
+import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -172,3 +174,64 @@ def test_without_the_helper_visp_asks_exit_2_saying_how_to_install(tmp_path, mon
     assert "make visp" in res.output and not (tmp_path / "c.yaml.out").exists()
     res = runner.invoke(app, ["calibrate", str(cfg_file), "--solver", "visp", "--method", "li"])
     assert res.exit_code == 2 and "--method" in res.output
+    rendered = ["--set", "camera.model=rendered", "--set", "camera.detector=visp"]
+    runs = ["--runs-dir", str(tmp_path / "runs")]
+    res = runner.invoke(app, ["run", str(cfg_file), *runs, *rendered])
+    assert res.exit_code == 2 and "camera.detector: visp" in res.output
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+    res = runner.invoke(app, ["results", "--list"])  # make results leaves ViSP's sweep out
+    assert res.exit_code == 0 and "configs/sweeps/detectors.yaml" not in res.stdout
+    assert "skipped configs/sweeps/detectors.yaml" in res.output
+
+
+def _run(tmp_path, d, *sets):
+    cfg_file = tmp_path / f"{d['name']}.yaml"
+    cfg_file.write_text(yaml.safe_dump(d))
+    args = ["run", str(cfg_file), "--runs-dir", str(tmp_path / "runs"), "-q", "--no-rerun"]
+    res = runner.invoke(app, args + [a for s in sets for a in ("--set", s)])
+    assert res.exit_code == 0, res.output
+    return Path(res.output.strip().splitlines()[-1])
+
+
+@needs_visp
+def test_a_rendered_run_with_the_visp_detector_measures_its_corner_error(tmp_path):
+    """camera.detector: visp in a closed-loop run: the corners the controller got are ViSP's,
+    0.03–0.1 px from the truth (metrics' p − p_true), where ours are ≈ 0.012 px."""
+    d = tiny_dict()
+    d.update(name="det", duration_s=3.0)
+    noise = {}
+    for det in ("visp", "clhbvs"):
+        run = _run(tmp_path, d, "camera.model=rendered", f"camera.detector={det}")
+        noise[det] = json.loads((run / "metrics.json").read_text())["pixel_noise_std_measured"]
+    assert 0.03 < noise["visp"] < 0.1 and noise["clhbvs"] < 0.02, noise
+
+
+@needs_visp
+def test_compare_visp_adds_the_calibrated_baseline_on_visps_calibration(tmp_path):
+    """compare --visp on a procedure-calibrated run: a fourth row, "calibrated (ViSP 3.5)",
+    whose D̂_r is ViSP's calibration of the lab (a cache entry of its own), the others'
+    the run's."""
+    d = tiny_dict()
+    d.update(name="cv", duration_s=2.0)
+    d["calibration"].update(source="procedure", poses=6)
+    run = _run(tmp_path, d)
+    res = runner.invoke(app, ["compare", str(run), "--visp", "--out", str(tmp_path / "cmp")])
+    assert res.exit_code == 0, res.output
+    md = (tmp_path / "cmp" / "compare.md").read_text()
+    assert "calibrated (ViSP 3.5)" in md and "calibrated (ViSP-style)" in md
+    pins = {}
+    for other in (tmp_path / "runs").iterdir():
+        cfg = yaml.safe_load((other / "config.yaml").read_text())
+        pins[(cfg["estimator"]["kind"], cfg["calibration"]["method"])] = json.loads(
+            (other / "manifest.json").read_text()
+        )["calibration_cache"]["sha256"]
+    assert len(pins) == 4 and pins[("fixed", "visp")] != pins[("fixed", "shah")]
+    assert pins[("fixed", "shah")] == pins[("composite", "shah")] == pins[("gradient", "shah")]
+
+
+def test_compare_visp_refuses_a_run_without_a_procedure_calibration(tmp_path):
+    d = tiny_dict()
+    d.update(name="pert", duration_s=1.0)
+    run = _run(tmp_path, d)
+    res = runner.invoke(app, ["compare", str(run), "--visp"])
+    assert res.exit_code == 2 and "calibration.source: procedure" in res.output

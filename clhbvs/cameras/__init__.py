@@ -60,7 +60,7 @@ CAMERA_MODELS: dict[str, CameraModel] = {
     ),
     "rendered": CameraModel(
         lambda c, size, view, rng: rendered.build(
-            c.sensor, c.supersample, c.background_gray, size, view, rng, c.readout_s
+            c.sensor, c.supersample, c.background_gray, size, view, rng, c.readout_s, c.detector
         ),
         True,
         "rendered images, features detected",
@@ -127,6 +127,11 @@ class CameraConfig(Options):
     )
     background_gray: Annotated[int, Field(strict=True, ge=0, le=255)] = Field(
         80, description="rendered model: grey level of the scene behind the tag (0–255)"
+    )
+    detector: Literal["clhbvs", "visp"] = Field(
+        "clhbvs",
+        description="rendered model: the tag detector — clhbvs (OpenCV ArUco + edge "
+        "refinement) or visp (ViSP 3.5's vpDetectorAprilTag, `make visp`)",
     )
     log_images_every: Annotated[int, Field(strict=True, ge=0)] = Field(
         5, description="rendered model: log every n-th frame to the recordings (0: none)"

@@ -1,5 +1,6 @@
 """The rendered camera model: each frame synthesised from the tag texture through the true
-lens and the sensor's effects, the features detected in it (OpenCV ArUco + edge refinement).
+lens and the sensor's effects, the features detected in it (ours: OpenCV ArUco + edge
+refinement; or ViSP's AprilTag detector, camera.detector).
 
 The image modules (OpenCV) are imported when a rendered camera is built, not with the config.
 """
@@ -166,10 +167,11 @@ def build(
     view: PinholeView,
     rng,
     readout_s: float = 0.0,
+    detector: str = "clhbvs",
 ) -> RenderedCamera:
-    """The camera over ``view`` with the sensor ``s``, ``supersample`` samples per pixel side
-    and a scene of grey level ``background`` behind the tag of side ``tag_size_m``."""
-    from clhbvs.vision.detect import TagDetector
+    """The camera over ``view`` with the sensor ``s``, ``supersample`` samples per pixel side,
+    a scene of grey level ``background`` behind the tag of side ``tag_size_m``, and
+    ``detector`` (clhbvs or visp) finding the tag's corners."""
     from clhbvs.vision.render import Renderer, SensorModel, distortion_maps
     from clhbvs.vision.tag import make_texture
 
@@ -183,4 +185,22 @@ def build(
         K, dist = view.K, view.dist
         maps = distortion_maps(lambda pix: undistort(K, dist, pix), view.w, view.h)
     readout = (readout_s, s.exposure_s)
-    return RenderedCamera(view, renderer, TagDetector(), sensor, rng, maps, readout)
+    found = _detector(detector, tag_size_m, view.K)
+    return RenderedCamera(view, renderer, found, sensor, rng, maps, readout)
+
+
+def _detector(name: str, tag_size_m: float, K: np.ndarray):
+    """Our detector, or ViSP's in a clhbvs-visp process of its own (it ends with its stdin,
+    when this process does). Only its corners leave the camera."""
+    if name == "clhbvs":
+        from clhbvs.vision.detect import TagDetector
+
+        return TagDetector()
+    from clhbvs.options import ConfigError
+    from clhbvs.visp import INSTALL, Visp, VispMissing
+    from clhbvs.visp.detect import VispTagDetector
+
+    try:
+        return VispTagDetector(Visp(), tag_size_m, K)
+    except VispMissing:
+        raise ConfigError(f"camera.detector: visp: {INSTALL}") from None

@@ -24,7 +24,12 @@ def results(
         bool, typer.Option("--check", help="Write nothing; exit 1 naming the tables that differ.")
     ] = False,
     list_sweeps: Annotated[
-        bool, typer.Option("--list", help="Print the sweep files the tables need, one a line.")
+        bool,
+        typer.Option(
+            "--list",
+            help="Print the sweep files the tables need, one a line (those of an optional "
+            "backend that is not installed are named on stderr instead).",
+        ),
     ] = False,
 ) -> None:
     """Regenerate every results table of README.md and docs/ from docs/results/*.csv."""
@@ -32,8 +37,13 @@ def results(
 
     root = Path.cwd()
     if list_sweeps:
-        for sweep in dict.fromkeys(t.sweep for t in TABLES):
-            typer.echo(sweep)
+        from clhbvs.visp import available
+
+        for sweep, needs in dict.fromkeys((t.sweep, t.needs) for t in TABLES):
+            if needs == "visp" and not available():
+                typer.echo(f"skipped {sweep}: it needs the ViSP backend (make visp)", err=True)
+            else:
+                typer.echo(sweep)
         return
     if not (root / "docs" / "results").is_dir():
         fail(f"{root}: no docs/results/ here; run clhbvs results in the repository's root")

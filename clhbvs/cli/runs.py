@@ -132,25 +132,35 @@ def _plot(run_dir: Path, t0: float, workers: int, size: FigureSize, titles: bool
     typer.echo(f"{len(files)} files in {out} ({time.perf_counter() - t0:.1f} s)")
 
 
-def _baselines(run, run_dir: Path) -> list:
-    """The baselines' runs of ``run`` (made or reused); a SIGINT/SIGTERM ends the baseline that
-    runs (its directory complete, status interrupted) and then compare, exit 130: the same
-    command resumes, reusing the baselines already completed."""
+def _baselines(run, run_dir: Path, visp: bool = False) -> list:
+    """The baselines' runs of ``run`` (made or reused; ``visp``: also the calibrated one on
+    ViSP's calibration); a SIGINT/SIGTERM ends the baseline that runs (its directory complete,
+    status interrupted) and then compare, exit 130: the same command resumes, reusing the
+    baselines already completed."""
     from clhbvs.estimators import baseline_kinds
     from clhbvs.options import ConfigError
     from clhbvs.report.baselines import find_or_run_variant
     from clhbvs.runner import RunNotStarted, StopOnSignals
 
+    variants: list[tuple[str, tuple[str, ...]]] = [
+        (k, ()) for k in baseline_kinds() if k != run.config.estimator.kind
+    ]
+    if visp:
+        if run.config.calibration.source != "procedure" or run.config.calibration.file:
+            fail(
+                f"--visp: {run_dir}'s D̂_r is not the procedure's (calibration.source: "
+                "procedure, as configs/lab.yaml has it), so there is no calibration for ViSP "
+                "to redo"
+            )
+        variants.append(("fixed", ("calibration.method=visp",)))
     out = []
     with StopOnSignals() as stop:
-        for kind in baseline_kinds():
-            if run.config.estimator.kind == kind:
-                continue
+        for kind, extra in variants:
             typer.echo(f"{kind} baseline: looking for one beside {run_dir} …", err=True)
             duration = run.config.duration_s
             progress, bar = progress_printer("auto", False, f"{kind} baseline", duration)
             try:
-                path, reused = find_or_run_variant(run_dir, kind, progress, stop=stop)
+                path, reused = find_or_run_variant(run_dir, kind, progress, stop, extra)
             except ConfigError as exc:
                 fail(f"{kind} baseline of {run_dir}: {exc}")
             except RunNotStarted as exc:
@@ -181,6 +191,14 @@ def compare(
         Path, typer.Option("--runs-dir", help="Where --where looks for runs.")
     ] = Path("runs"),
     titles: TitlesOpt = True,
+    visp: Annotated[
+        bool,
+        typer.Option(
+            "--visp",
+            help="With one run of a procedure-calibrated lab: also the calibrated baseline on "
+            "ViSP 3.5's calibration of the same images (`make visp`).",
+        ),
+    ] = False,
 ) -> None:
     """Compare runs — given, or found by --where as `clhbvs runs` finds them; with one run,
     also run (or reuse) its baselines (the estimator kinds registered as baselines: the
@@ -197,8 +215,10 @@ def compare(
     for d in run_dirs:
         not_in_use(d)
     runs = [load_run_or_exit(d) for d in run_dirs]
+    if visp and len(runs) != 1:
+        fail("--visp runs baselines, which compare does for one run only")
     if len(runs) == 1:
-        runs += _baselines(runs[0], run_dirs[0])
+        runs += _baselines(runs[0], run_dirs[0], visp)
     out = out or (run_dirs[0] / "compare")
     for run in runs:
         if why := incomplete(run):

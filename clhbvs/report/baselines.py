@@ -29,21 +29,22 @@ def variant_sets(kind: str) -> list[str]:
 
 
 def find_or_run_variant(
-    run_dir: str | Path, kind: str, progress=None, stop=None
+    run_dir: str | Path, kind: str, progress=None, stop=None, extra: tuple[str, ...] = ()
 ) -> tuple[Path, bool]:
     """A completed run of ``run_dir``'s experiment with ``estimator.kind = kind``: reused if an
     identical one (same resolved config but the name, made by the same code: git commit, diff
     and package versions) exists beside it, else run now (``stop``: the caller's
-    runner.StopOnSignals, as for run_to_dir).  Returns (directory, reused)."""
+    runner.StopOnSignals, as for run_to_dir; ``extra``: overrides of a variant that is meant
+    to have its own calibration, as calibration.method=visp).  Returns (directory, reused)."""
     run_dir = Path(run_dir)
     base = run_config(yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")), "")
     manifest = read_manifest(run_dir)
     code = _code_version(manifest)
     data = base.model_dump(mode="json")
-    sets = variant_sets(kind)
+    sets = variant_sets(kind) + list(extra)
     for s in sets:
         data = apply_override(data, s)
-    data["name"] = f"{base.name}-{kind}"
+    data["name"] = f"{base.name}-{kind}" + ("-visp" if extra else "")
     cfg = run_config(data, f"{run_dir / 'config.yaml'} with {', '.join(sets)}")
     wanted = cfg.model_dump(exclude={"name"})
     for other in sorted(run_dir.parent.iterdir()):
@@ -58,13 +59,14 @@ def find_or_run_variant(
         if (
             other_manifest.get("status") == "completed"
             and _code_version(other_manifest) == code
-            and _pinned(other_manifest) == _pinned(manifest)  # the same D̂_r from the cache
+            and (extra or _pinned(other_manifest) == _pinned(manifest))  # the run's D̂_r
             and (other / "metrics.json").is_file()
             and found.model_dump(exclude={"name"}) == wanted
         ):
             return other, True
     setup = build_setup(cfg)
-    _same_calibration(run_dir, manifest, cfg)
+    if not extra:
+        _same_calibration(run_dir, manifest, cfg)
     new_dir, _ = run_to_dir(
         cfg, setup, run_dir.parent, str(run_dir / "config.yaml"), sets, progress, stop=stop
     )

@@ -49,6 +49,7 @@ class Table:
     cols: tuple[Col, ...]
     first: str = "method"  # the first column's header
     quoted: tuple[tuple[str, ...], ...] = ()  # rows of numbers quoted from elsewhere (the paper)
+    needs: str = ""  # an optional backend its sweep needs ("visp": `make visp`)
 
 
 THETA = Col("final ‖θ̃‖/‖θ‖", "theta_rel_error_final", "%")
@@ -60,6 +61,7 @@ PIX_TRUE = Col("true pixel RMS", "pixel_error_true_rms_steady", "px", iqr=False)
 EW = Col("mean ‖e_ω‖", "rotation_error_mean_steady", "rad", iqr=False)
 EW_TRUE = Col("true mean ‖e_ω‖", "rotation_error_true_mean_steady", "rad", iqr=False)
 ZD = Col("max \\|z − z_d\\|", "depth_tracking_error_max_steady_m", "mm", iqr=False)
+NOISE = Col("corner error RMS", "pixel_noise_std_measured", "px", iqr=False)
 XD = Col("max ‖x − x_d‖ in {B}", "base_path_error_max_steady_m", "mm", iqr=False)
 PAPER_ROW = ("the paper (real robot), CL-HBVS", "—", "4.88 %", "≈ 0.4 px", "—", "≈ 0.1 rad")
 
@@ -132,6 +134,18 @@ TABLES = (
         ),
         (THETA, VS_REF, PIX, PIX_TRUE, EW, EW_TRUE, ZD, ZHAT),
         first="camera",
+    ),
+    Table(
+        "detectors",
+        "configs/sweeps/detectors.yaml",
+        ("case",),
+        (
+            (("clhbvs",), "ours (OpenCV ArUco + edge refinement)"),
+            (("visp",), "ViSP 3.5 `vpDetectorAprilTag`"),
+        ),
+        (NOISE, THETA, VS_REF, PIX_TRUE, EW_TRUE, ZHAT),
+        first="detector",
+        needs="visp",
     ),
     Table(
         "desired-through",

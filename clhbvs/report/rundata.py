@@ -37,6 +37,13 @@ class RunData:
     def label(self) -> str:
         e = self.config.estimator
         base = ESTIMATORS[e.kind].label
+        if (
+            self.config.calibration.method == "visp"
+            and self.config.calibration.source == "procedure"
+        ):
+            # D̂_r from ViSP's calibration (compare --visp): "calibrated (ViSP 3.5)"
+            visp = base.replace("ViSP-style", "ViSP 3.5")
+            base = visp if visp != base else f"{base}, D̂_r by ViSP 3.5"
         extras = [
             name
             for on, name in (

@@ -28,6 +28,7 @@ TRACKING = {
     "pixel_error_true_rms_steady": "true pixel RMS (px)",
     "pixel_error_true_same_instant_rms_steady": "true pixel RMS, same instant (px)",
     "pixel_latency_lead_rms_steady": "latency's lead: the first's floor on p_d (px)",
+    "pixel_noise_std_measured": "corner error RMS, p − p_true (px)",
     "rotation_error_mean_steady": "mean ‖e_ω‖ (rad)",
     "rotation_error_true_mean_steady": "true mean ‖e_ω‖ (rad)",
     "depth_tracking_error_max_steady_m": "max |z − z_d| (mm)",

@@ -127,7 +127,8 @@ def detector(frames: int, seed: int = 0) -> dict:
             found = ours.detect(frame)
             t1 = time.perf_counter()
             tag = theirs.find(frame, size, K)
-            cost["ours"].append(t1 - t0), cost["visp"].append(time.perf_counter() - t1)
+            cost["ours"].append(t1 - t0)
+            cost["visp"].append(time.perf_counter() - t1)
             if found is not None:
                 ours_err.append(found - true)
             if tag is not None:
