@@ -35,7 +35,7 @@ visp: $(VISP_HELPER)  ## the optional ViSP 3.5 backend: Debian's libvisp package
 	@echo "ViSP $$(echo version | $(VISP_HELPER) | cut -d' ' -f2): $(VISP_HELPER)"
 
 $(VISP_HELPER): clhbvs/visp/helper.cpp $(STAMP)
-	@dpkg -s $(VISP_PKGS) >/dev/null 2>&1 || { \
+	@dpkg -s $(VISP_PKGS) >/dev/null 2>&1 || { echo "installing $(VISP_PKGS) (apt-get) …"; \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends $(VISP_PKGS) >/dev/null || { \
 	    $(SUDO) apt-get update -q >/dev/null && \
 	    DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends $(VISP_PKGS) >/dev/null; }; }
