@@ -16,10 +16,12 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterable
+from contextlib import contextmanager
 from typing import Any
 
 POLL_S = 0.2
 ORPHAN_EXIT = 128 + signal.SIGTERM  # as if terminated
+PARENT_ENV = "CLHBVS_POOL_PARENT"  # a spawning parent's pid, for its workers' first import
 
 
 def die_with_parent(parent: int, poll_s: float = POLL_S) -> None:
@@ -36,6 +38,31 @@ def die_with_parent(parent: int, poll_s: float = POLL_S) -> None:
                 os._exit(ORPHAN_EXIT)
 
     threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
+@contextmanager
+def spawning_workers():
+    """While a pool spawns its workers: the parent's pid in their environment (PARENT_ENV), so
+    that each watches it from its first import of clhbvs.cli (watch_parent_early), before the
+    ≈ 1 s of imports that come ahead of the pool's initializer — even a worker whose parent
+    died before it ran a line."""
+    old = os.environ.get(PARENT_ENV)
+    os.environ[PARENT_ENV] = str(os.getpid())
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(PARENT_ENV, None)
+        else:
+            os.environ[PARENT_ENV] = old
+
+
+def watch_parent_early() -> None:
+    """In a spawned worker: die_with_parent for the pid its parent left in PARENT_ENV, taken
+    out of the environment so that the worker's own children do not inherit it."""
+    pid = os.environ.pop(PARENT_ENV, "")
+    if pid.isdigit():
+        die_with_parent(int(pid))
 
 
 def worker_init(parent: int) -> None:

@@ -723,6 +723,39 @@ def test_sigkill_to_a_sweep_leaves_no_worker(tmp_path):
     assert _wait_gone(workers, timeout=5) == []  # they notice within POLL_S
 
 
+def test_a_spawned_worker_whose_parent_dies_during_its_imports_ends_then(tmp_path):
+    """A sweep worker is spawned: it imports the main module (clhbvs.cli, then the rest, ≈ 1 s,
+    more on a loaded machine) before the pool's initializer runs. Killed in that window, its
+    parent left it to finish them first (1.7–2.6 s seen). Here the main module imports
+    clhbvs.cli and then takes 60 s more; the parent exits at once: the worker is gone long
+    before (it watches its parent from clhbvs.cli's import on)."""
+    import time
+
+    main = tmp_path / "slow_main.py"  # the parent exits before the worker runs a line
+    main.write_text(
+        "import time\n"
+        "import clhbvs.cli\n"
+        "if __name__ != '__main__':\n"
+        "    time.sleep(60)  # the rest of a slow start-up\n"
+        "def work():\n"
+        "    pass\n"
+        "if __name__ == '__main__':\n"
+        "    import multiprocessing as mp, os\n"
+        "    from clhbvs.children import spawning_workers\n"
+        "    with spawning_workers():  # as the sweep's pool starts its workers\n"
+        "        p = mp.get_context('spawn').Process(target=work)\n"
+        "        p.start()\n"
+        "    print(p.pid, flush=True)\n"
+        "    os._exit(0)\n"
+    )
+    parent = subprocess.Popen([sys.executable, str(main)], stdout=subprocess.PIPE, text=True)
+    child = int(parent.stdout.readline())  # (the child holds the pipe: no communicate)
+    assert parent.wait(timeout=60) == 0
+    t0 = time.monotonic()
+    assert _wait_gone([child], timeout=30) == [], "the worker outlived its parent"
+    assert time.monotonic() - t0 < 30
+
+
 def test_a_second_sweep_on_the_same_directory_is_refused(tmp_path):
     proc, workers, cmd, out = _start_sweep(tmp_path)
     try:

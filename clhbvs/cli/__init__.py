@@ -11,9 +11,18 @@ import signal
 import sys
 from typing import Annotated
 
-import typer
 
-from clhbvs.cli import calibrate, configs, design, index, results, run, runs, sweep, view
+def _in_a_worker() -> bool:
+    """Imported by a multiprocessing child (a sweep's or plot's worker) as its copy of the main
+    module: it has multiprocessing loaded already, under a name of its own."""
+    mp = sys.modules.get("multiprocessing")
+    return mp is not None and mp.current_process().name != "MainProcess"
+
+
+if _in_a_worker():  # a spawned worker watches its parent from here, before its ≈ 1 s of imports
+    from clhbvs.children import watch_parent_early
+
+    watch_parent_early()
 
 
 def _exit_130(signum, frame) -> None:
@@ -26,8 +35,6 @@ def _unraisable(hook):
 
     def handle(info) -> None:
         if isinstance(info.exc_value, SystemExit) and info.exc_value.code == 130:
-            import os
-
             sys.stderr.flush()
             os._exit(130)
         hook(info)
@@ -39,19 +46,18 @@ def _exit_now(signum, frame) -> None:
     os._exit(130)
 
 
-def _in_a_worker() -> bool:
-    """Imported by a multiprocessing child (a sweep's or plot's worker) as its copy of the main
-    module: it has multiprocessing loaded already, under a name of its own."""
-    mp = sys.modules.get("multiprocessing")
-    return mp is not None and mp.current_process().name != "MainProcess"
-
-
-# until a command installs its own handling (a run finishes its directory, a sweep stops its
-# workers), SIGTERM exits 130 like an interrupt: nothing has been written yet. A worker ends at
-# once: stopped while it starts (inside an import, where an exception becomes a RuntimeError
-# and a traceback on the shared stderr) there is nothing of its own to finish
+# from before the imports below (≈ 0.1 s) until a command installs its own handling (a run
+# finishes its directory, a sweep stops its workers), SIGTERM exits 130 like an interrupt:
+# nothing has been written yet. A worker ends at once: stopped while it starts (inside an
+# import, where an exception becomes a RuntimeError and a traceback on the shared stderr)
+# there is nothing of its own to finish
 signal.signal(signal.SIGTERM, _exit_now if _in_a_worker() else _exit_130)
 sys.unraisablehook = _unraisable(sys.unraisablehook)
+
+
+import typer  # noqa: E402
+
+from clhbvs.cli import calibrate, configs, design, index, results, run, runs, sweep, view  # noqa: E402
 
 
 def _stream_of(exc: BaseException) -> str:

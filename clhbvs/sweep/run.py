@@ -17,6 +17,7 @@ from clhbvs.children import (
     as_completed,
     hold_signals,
     pool_pids,
+    spawning_workers,
     stop_workers,
     worker_init,
 )
@@ -190,7 +191,7 @@ def _start_pool(workers: int):
     pool = None
     held = hold_signals()
     try:
-        with held:
+        with held, spawning_workers():
             pool = ProcessPoolExecutor(
                 workers, mp_context=ctx, initializer=_warm_up, initargs=(os.getpid(),)
             )
