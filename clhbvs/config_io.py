@@ -189,6 +189,8 @@ def run_config(data: Any, source: str) -> ExperimentConfig:
 def load_config(path: str | Path, overrides: list[str] | None = None) -> ExperimentConfig:
     """Load a YAML config and apply ``--set`` overrides; raises ConfigError naming the problem."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: a directory, not a config file (give a .yaml file in it)")
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
     raw = parse_yaml(read_text(path), str(path))

@@ -89,6 +89,10 @@ def test_missing_field_and_missing_file(tmp_path):
         build_config(d, "x.yaml")
     with pytest.raises(ConfigError, match="config file not found"):
         load_config(tmp_path / "nope.yaml")
+    with pytest.raises(ConfigError, match="a directory, not a config file"):
+        load_config(tmp_path)
+    with pytest.raises(ConfigError, match="camera.sensor.blur_sigma_px.*less than or equal to 50"):
+        load_config(ROOT / "configs" / "paper.yaml", ["camera.sensor.blur_sigma_px=1000"])
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_with(tmp_path, "name: [unclosed")
     with pytest.raises(ConfigError, match="duplicate key"):

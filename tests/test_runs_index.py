@@ -128,3 +128,16 @@ def test_runs_started_in_one_minute_list_by_their_full_start_time(tmp_path):
     assert [e.value("started") for e in entries] == ["2026-01-01 00:00"] * 2
     assert [e.path.name for e in select(entries, [])] == ["b", "a"]
     assert [e.path.name for e in select(entries, [], "-started")] == ["a", "b"]
+
+
+def test_runs_whose_manifests_are_all_damaged_are_still_listed(tmp_path):
+    """No start time anywhere (every manifest.json a list, a string, a number): the default
+    order has nothing to sort by, which is no error; an explicit --sort by it is one."""
+    for name, text in [("a", "[1, 2]"), ("b", '"str"'), ("c", "3")]:
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "manifest.json").write_text(text)
+    res = runner.invoke(app, ["runs", str(tmp_path), "--json"])
+    assert res.exit_code == 0, res.output
+    assert sorted(r["run"].split("/")[-1] for r in json.loads(res.output)) == ["a", "b", "c"]
+    res = runner.invoke(app, ["runs", str(tmp_path), "--sort", "started"])
+    assert res.exit_code == 2 and "'started': no run here has it" in res.output

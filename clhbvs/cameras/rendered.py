@@ -31,7 +31,11 @@ class SensorConfig(Options):
     noise_std_gray: NonNegFloat = Field(
         2.0, description="Gaussian image noise (grey levels of 255)"
     )
-    blur_sigma_px: NonNegFloat = Field(0.0, description="Gaussian optical blur (px)")
+    blur_sigma_px: Annotated[float, Field(strict=True, ge=0, le=50, allow_inf_nan=False)] = Field(
+        0.0,
+        description="Gaussian optical blur (px), ≤ 50: from 8 px the paper's ≈ 80-px tag is no "
+        "longer found (measured), and 50 px bounds a frame's blur at ≈ 30 ms",
+    )
     gain: PosFloat = Field(1.0, description="exposure/gain multiplier of the image")
     drop_probability: Annotated[float, Field(strict=True, ge=0, lt=1, allow_inf_nan=False)] = Field(
         0.0, description="probability that a frame is lost (0 ≤ p < 1)"

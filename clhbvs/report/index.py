@@ -130,7 +130,7 @@ def _keys(entries: list[Entry]) -> set[str]:
 
 def _unknown(key: str, entries: list[Entry]) -> QueryError:
     keys = _keys(entries)
-    close = difflib.get_close_matches(key, sorted(keys), n=3, cutoff=0.6)
+    close = difflib.get_close_matches(key, sorted(keys - {key}), n=3, cutoff=0.6)
     hint = f"; did you mean {' or '.join(close)}?" if close else ""
     return QueryError(f"{key!r}: no run here has it{hint}")
 
@@ -175,7 +175,7 @@ def select(entries: list[Entry], where: list[str], sort: str | None = None) -> l
             raise _unknown(key, entries)
         entries = [e for e in entries if matches(e, key, op, want)]
     key = (sort or "started").lstrip("-")
-    if entries and all(e.value(key) is None for e in entries):
+    if sort and entries and all(e.value(key) is None for e in entries):  # (not the default's)
         raise _unknown(key, entries)
 
     def order(e: Entry) -> tuple[float, str]:
