@@ -525,6 +525,30 @@ def test_live_serves_a_web_viewer_and_refuses_bad_options(tmp_path, rendered_run
     assert proc.returncode == 0 and Path(out.strip().splitlines()[-1]).is_dir()
 
 
+def test_a_run_started_with_sigint_ignored_still_stops_serving_on_sigint(tmp_path):
+    """`clhbvs run --live &` in a script starts with SIGINT ignored; a supervisor's SIGINT then
+    stopped the run but not the serving after it ("until Ctrl-C"). Now it ends both."""
+    from clhbvs.viewer import free_pair
+
+    d = tiny_dict()
+    d["duration_s"] = 0.5
+    cfg = tmp_path / "t.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+    import signal
+
+    ignored = lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)  # noqa: E731
+    proc = _clhbvs(
+        "run", str(cfg), "--runs-dir", str(tmp_path / "r"), "-q", "--live", "--live-port",
+        str(free_pair()), stderr=subprocess.PIPE, preexec_fn=ignored,
+    )  # fmt: skip
+    for line in proc.stderr:
+        if "until Ctrl-C" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and Path(out.strip().splitlines()[-1]).is_dir()
+
+
 def test_the_viewers_ports_are_fixed_by_default(monkeypatch, rendered_run):
     """view --web and run --live use 9090 and 9091 unless told (one SSH tunnel always works);
     --port N takes N and N + 1, both checked; 0 takes free ones."""

@@ -1230,3 +1230,15 @@ def test_sigterm_stops_compare_and_its_baselines(tmp_path):
     again = subprocess.run([CLHBVS, "compare", str(run_dir)], capture_output=True, text=True)
     assert again.returncode == 0, again.stderr
     assert again.stdout.count("ran ") == 2, again.stdout  # the interrupted one is not reused
+
+
+def test_a_closed_stdout_is_refused_before_any_work(tiny_config_file, tmp_path):
+    """`clhbvs run … >&-`: nowhere to print the run's directory. Exit 2 saying so, nothing
+    made (it used to run, print nothing and exit 0, the directory's name lost)."""
+    runs = tmp_path / "runs"
+    cmd = [CLHBVS, "run", str(tiny_config_file), "--runs-dir", str(runs), "-q", "--no-rerun"]
+    res = subprocess.run(
+        cmd, preexec_fn=lambda: os.close(1), stderr=subprocess.PIPE, text=True, timeout=120
+    )
+    assert res.returncode == 2 and "standard output is closed" in res.stderr
+    assert not runs.exists()

@@ -95,6 +95,13 @@ class _App(typer.Typer):
     computed is already on disk)."""
 
     def __call__(self, *args, **kwargs):
+        if sys.stdout is None:  # started with its standard output closed (`>&-`)
+            if sys.stderr is not None:
+                sys.stderr.write(
+                    "error: standard output is closed: clhbvs prints what it made there (a "
+                    "run's directory, a table); give it one (> FILE, or > /dev/null)\n"
+                )
+            raise SystemExit(2)
         try:
             return super().__call__(*args, **kwargs)
         except OSError as exc:

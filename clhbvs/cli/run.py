@@ -158,6 +158,11 @@ def _serve_after_the_run(served, fox) -> None:
         served = None
     if served is None and fox is None:
         return
+    import signal
+
+    # "until Ctrl-C" holds even where SIGINT came ignored (a background job of a script, which
+    # a supervisor then signals): the run itself took it (StopOnSignals), so does this wait
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:  # the message inside: a Ctrl-C right after it is still a clean end
         typer.echo("live: the run is over; serving it until Ctrl-C", err=True)
         if served is not None:
@@ -166,6 +171,8 @@ def _serve_after_the_run(served, fox) -> None:
             _wait_for_ctrl_c()
     except KeyboardInterrupt:
         pass
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _wait_for_ctrl_c() -> None:
