@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from conftest import tiny_dict
@@ -116,3 +117,32 @@ def test_a_disk_that_fills_while_a_log_is_salvaged_for_reading_leaves_no_partial
     with pytest.raises(RunDirError, match="No space left on device"):
         rundata.load_run(run)
     assert not [p.name for p in run.iterdir() if "salvaged" in p.name]  # nor its temp file
+
+
+def test_a_damaged_run_that_cannot_be_written_is_read_through_a_private_copy(tmp_path, monkeypatch):
+    """metrics/plot of a damaged run in a read-only place said "nothing could be salvaged":
+    the copy they salvage to read it could not be written there. Now a private copy is read
+    (not kept), the same data as the copy made beside the log."""
+    import errno
+
+    import clhbvs.report.rundata as rundata
+
+    run = _short_run(tmp_path)
+    data = (run / "log.mcap").read_bytes()
+    (run / "log.mcap").write_bytes(data[: len(data) // 2])
+    real = rundata.salvage
+
+    def read_only(src, dst):
+        if Path(dst).parent == run:
+            raise OSError(errno.EROFS, "Read-only file system", str(dst))
+        return real(src, dst)
+
+    monkeypatch.setattr(rundata, "salvage", read_only)
+    private = rundata.load_run(run)
+    assert "read through a private salvaged copy" in private.notes[0]
+    assert "Read-only file system" in private.notes[0]
+    assert not [p.name for p in run.iterdir() if "salvaged" in p.name]
+    monkeypatch.setattr(rundata, "salvage", real)
+    beside = rundata.load_run(run)
+    assert (run / "log.salvaged.mcap").is_file() and len(private.t) == len(beside.t) > 0
+    assert all(np.array_equal(private.tick[k], beside.tick[k]) for k in beside.tick)

@@ -71,6 +71,35 @@ class RunData:
         return np.linalg.norm(self.tick["theta_hat"] - th, axis=1) / np.linalg.norm(th, axis=1)
 
 
+def _read_salvaged(path: Path, log_path: Path) -> tuple[dict, dict, str]:
+    """The damaged log read through a salvaged copy: kept beside it as log.salvaged.mcap, or,
+    where the run directory cannot be written (read-only), a private copy not kept."""
+    import errno
+    import tempfile
+
+    salvaged = path / SALVAGED_NAME
+    if salvaged.is_symlink():  # a link planted there is removed, not written through
+        salvaged.unlink()
+    tmp = path / f".{SALVAGED_NAME}.tmp"
+    try:
+        try:
+            report = salvage(log_path, tmp)  # a full disk leaves no partial copy behind
+            tmp.replace(salvaged)
+        finally:
+            tmp.unlink(missing_ok=True)
+    except OSError as exc:
+        if exc.errno not in (errno.EROFS, errno.EACCES, errno.EPERM):
+            raise
+        with tempfile.TemporaryDirectory(prefix="clhbvs-salvaged-") as private:
+            copy = Path(private) / SALVAGED_NAME
+            report = salvage(log_path, copy)
+            log, meta = read_log(copy), read_metadata(copy)
+        why = f"{path} cannot be written ({exc.strerror})"
+        return log, meta, f"{report.summary()}; read through a private salvaged copy ({why})"
+    note = f"{report.summary()}; using the salvaged copy {salvaged}"
+    return read_log(salvaged), read_metadata(salvaged), note
+
+
 def load_run(path: str | Path) -> RunData:
     path = Path(path)
     if not path.is_dir():
@@ -89,23 +118,14 @@ def load_run(path: str | Path) -> RunData:
     try:
         log, meta = read_log(log_path), read_metadata(log_path)
     except Exception as exc:  # mcap raises several types for damaged or unfinished files
-        salvaged = path / SALVAGED_NAME
-        if salvaged.is_symlink():  # a link planted there is removed, not written through
-            salvaged.unlink()
-        tmp = path / f".{SALVAGED_NAME}.tmp"
         try:
-            try:
-                report = salvage(log_path, tmp)  # a full disk leaves no partial copy behind
-                tmp.replace(salvaged)
-            finally:
-                tmp.unlink(missing_ok=True)
-            log, meta = read_log(salvaged), read_metadata(salvaged)
+            log, meta, note = _read_salvaged(path, log_path)
         except Exception as exc2:
             raise RunDirError(
                 f"{log_path}: cannot be read ({type(exc).__name__}: {exc}) and "
                 f"nothing could be salvaged ({type(exc2).__name__}: {exc2})"
             ) from None
-        notes.append(f"{report.summary()}; using the salvaged copy {salvaged}")
+        notes.append(note)
     metrics_file = path / "metrics.json"
     metrics: dict = {}
     if metrics_file.is_file():
