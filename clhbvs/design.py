@@ -394,6 +394,9 @@ def designed_config(
     (``source``: where ``cfg`` came from)."""
     from clhbvs.config import config_to_yaml
 
+    # one comment line whatever the path holds (a newline, a tab): those written escaped
+    source = "".join(c if c.isprintable() else repr(c)[1:-1] for c in source)
+
     tr = cfg.trajectory.model_copy(update={"excitation": d.excitation})
     designed = cfg.model_copy(update={"trajectory": tr})
     bounds = "; ".join(f"{k} {100 * a:.3g} % → {100 * b:.3g} %" for k, (a, b) in d.crlb.items())

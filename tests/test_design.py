@@ -146,3 +146,16 @@ def test_design_progress_says_how_long_at_most_is_left(monkeypatch, capsys):
         "  generation 2/10: predicted CRLB at 1 px 1.23 % (10 s, ≤ 40 s left)",
         "  generation 10/10: predicted CRLB at 1 px 1 % (30 s, ≤ 0 s left)",
     ]
+
+
+def test_a_config_path_with_a_newline_stays_one_comment_line(designed):
+    """The designed config names its source in a comment: a path holding a newline broke it
+    (the rest of the path became YAML, a traceback after all the work)."""
+    import yaml
+
+    from clhbvs.design import designed_config
+
+    cfg, S, d = designed
+    _, text = designed_config(cfg, "/tmp/a\nb\t.yaml", "composite", d, Limits())
+    assert "# /tmp/a\\nb\\t.yaml with the learning-window" in text
+    assert build_config(yaml.safe_load(text), "x").trajectory.excitation == d.excitation
