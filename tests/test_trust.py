@@ -1242,3 +1242,26 @@ def test_a_closed_stdout_is_refused_before_any_work(tiny_config_file, tmp_path):
     )
     assert res.returncode == 2 and "standard output is closed" in res.stderr
     assert not runs.exists()
+
+
+def test_a_salvaged_log_keeps_a_chunk_for_each_intact_chunk(run20, tmp_path):
+    """salvage wrote everything it recovered into ≈ 1 MiB chunks (5 for a cut 100-s log): one
+    bit flipped later in the copy lost up to 15 s. Now the copy has a chunk for each intact one
+    of the source (one a simulated second), so a flip in it costs one chunk."""
+    from mcap.reader import make_reader
+
+    from clhbvs.recording.salvage import salvage
+
+    src = tmp_path / "cut.mcap"
+    data = (run20 / "log.mcap").read_bytes()
+    src.write_bytes(data[: int(0.8 * len(data))])
+    first = salvage(src, tmp_path / "s1.mcap")
+    with open(tmp_path / "s1.mcap", "rb") as f:
+        indexes = make_reader(f).get_summary().chunk_indexes
+    assert len(indexes) == first.chunks_ok >= 5
+    copy = bytearray((tmp_path / "s1.mcap").read_bytes())
+    middle = indexes[len(indexes) // 2]
+    copy[middle.chunk_start_offset + middle.chunk_length // 2] ^= 0x40  # inside its data
+    (tmp_path / "flipped.mcap").write_bytes(bytes(copy))
+    again = salvage(tmp_path / "flipped.mcap", tmp_path / "s2.mcap")
+    assert again.chunks_bad == 1 and again.chunks_ok == first.chunks_ok - 1

@@ -47,8 +47,12 @@ class SalvageReport:
         )
 
 
+CHUNK_END = object()  # scan's mark after each intact chunk's records
+
+
 def scan(path: str | Path):
-    """Yield the records an MCAP still holds; returns a SalvageReport when exhausted."""
+    """Yield the records an MCAP still holds (CHUNK_END after each intact chunk's); returns a
+    SalvageReport when exhausted."""
     path = Path(path)
     report = SalvageReport(str(path), path.stat().st_size)
     with open(path, "rb") as f:
@@ -72,6 +76,7 @@ def scan(path: str | Path):
                     continue
                 report.chunks_ok += 1
                 yield from inner
+                yield CHUNK_END
             else:
                 yield record
             if isinstance(record, Footer):
@@ -81,7 +86,8 @@ def scan(path: str | Path):
 
 
 def salvage(src: str | Path, dst: str | Path) -> SalvageReport:
-    """Write everything recoverable from ``src`` into a new, indexed MCAP ``dst``."""
+    """Write everything recoverable from ``src`` into a new, indexed MCAP ``dst``, a chunk for
+    each of its intact chunks (a later damage to the copy costs a chunk, ≈ 1 s, not all)."""
     schemas: dict[int, int] = {}
     channels: dict[int, int] = {}
     pending: dict[int, Channel] = {}
@@ -100,7 +106,9 @@ def salvage(src: str | Path, dst: str | Path) -> SalvageReport:
             except StopIteration as stop:
                 report = stop.value
                 break
-            if isinstance(rec, Schema) and rec.id not in schemas:
+            if rec is CHUNK_END:
+                w.flush()  # (a chunk with no messages is not written)
+            elif isinstance(rec, Schema) and rec.id not in schemas:
                 schemas[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
             elif isinstance(rec, Channel) and rec.id not in channels:
                 pending[rec.id] = rec
