@@ -65,6 +65,16 @@ def watch_parent_early() -> None:
         die_with_parent(int(pid))
 
 
+_WATCHED: set[int] = set()  # the parents this process watches already (a reused Ray worker)
+
+
+def die_with_parent_once(parent: int) -> None:
+    """die_with_parent, once a process for a given parent (a Ray worker runs many tasks)."""
+    if parent not in _WATCHED:
+        _WATCHED.add(parent)
+        die_with_parent(parent)
+
+
 def worker_init(parent: int) -> None:
     """A pool worker's first step (``initargs=(os.getpid(),)`` in the parent): the default
     SIGTERM (a forked worker would inherit the parent's forwarding handler), ``die_with_parent``."""
@@ -100,6 +110,13 @@ class ForwardTermination:
         for sig, old in self._old.items():
             signal.signal(sig, old)
         self._old = {}
+
+    def reinstall(self) -> None:
+        """Take the signals back inside the block (a library's start-up — Ray's — installed
+        handlers of its own); the ones to restore at its end stay those from before it."""
+        if self._old:
+            for sig in self.signals:
+                signal.signal(sig, self._handler)
 
     def check(self) -> None:
         if self.signal is not None:

@@ -108,14 +108,18 @@ def atomic_write_json(path: str | Path, obj) -> None:
     atomic_write_text(path, text + "\n")
 
 
+GIT = ["git", "--no-optional-locks"]  # status never takes .git/index.lock (a killed run's
+# git would leave it behind, and the user's next git command would refuse to run)
+
+
 def _git_info() -> dict:
     repo = Path(__file__).resolve().parent.parent
     try:
         commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=5
+            [*GIT, "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=5
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            [*GIT, "status", "--porcelain", "--untracked-files=no"],
             cwd=repo,
             capture_output=True,
             text=True,
@@ -123,7 +127,7 @@ def _git_info() -> dict:
         ).stdout.strip()
         diff = (
             subprocess.run(
-                ["git", "diff", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=10
+                [*GIT, "diff", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=10
             ).stdout
             if dirty
             else ""

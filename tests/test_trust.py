@@ -1265,3 +1265,79 @@ def test_a_salvaged_log_keeps_a_chunk_for_each_intact_chunk(run20, tmp_path):
     (tmp_path / "flipped.mcap").write_bytes(bytes(copy))
     again = salvage(tmp_path / "flipped.mcap", tmp_path / "s2.mcap")
     assert again.chunks_bad == 1 and again.chunks_ok == first.chunks_ok - 1
+
+
+def _ray_sweep(tmp_path, name):
+    d = tiny_dict()
+    d["duration_s"] = 30.0
+    d["trajectory"]["waypoints"][-1]["t_s"] = 30.0
+    base = write_cfg(tmp_path, d, f"{name}-base.yaml")
+    spec = {"base": str(base), "name": name, "grid": {"seed": list(range(8))}}
+    sweep = write_cfg(tmp_path, spec, f"{name}.yaml")
+    cmd = [CLHBVS, "sweep", str(sweep), "--out", str(tmp_path / name), "-j", "2", "--no-plots",
+           "--backend", "ray"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    lines = []
+    for line in proc.stderr:  # stopped once a first job is done and two more run
+        lines.append(line)
+        if "completed" in line:
+            break
+    return proc, lines, tmp_path / name
+
+
+def _ray_job_workers() -> list[int]:
+    return [
+        int(p.parent.name)
+        for p in Path("/proc").glob("[0-9]*/cmdline")
+        if _alive(int(p.parent.name)) and b"ray::_ray_job" in _read(p)
+    ]
+
+
+def _read(p: Path) -> bytes:
+    try:
+        return p.read_bytes()
+    except OSError:
+        return b""
+
+
+def test_sigterm_and_sigkill_to_a_ray_sweep(tmp_path):
+    """Ray's own SIGTERM handler dumped a C++ stack and exited 1, leaving its jobs `running`;
+    after SIGKILL its workers simulated on until Ray noticed (≈ 60 s). Now SIGTERM cancels the
+    jobs as Ctrl-C does (each ends `interrupted`), exit 130 with the resume line; after
+    SIGKILL the job workers end with their raylet (Ray's fate sharing), within seconds."""
+    import time
+
+    proc, _, out = _ray_sweep(tmp_path, "rterm")
+    proc.send_signal(signal.SIGTERM)
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 130, err
+    assert "the same command resumes" in err and "SIGTERM received" not in err
+    states = [json.loads(m.read_text())["status"] for m in (out / "jobs").glob("*/manifest.json")]
+    assert states and "running" not in states and "interrupted" in states, states
+    proc, _, out = _ray_sweep(tmp_path, "rkill")
+    assert _ray_job_workers()
+    proc.kill()  # the sweep alone, as the OOM killer would
+    proc.wait(timeout=30)
+    t0 = time.monotonic()
+    while _ray_job_workers() and time.monotonic() - t0 < 20:
+        time.sleep(0.1)
+    assert not _ray_job_workers(), "Ray's job workers outlived the sweep"
+
+
+def test_a_runs_git_queries_take_no_index_lock(monkeypatch):
+    """A run asks git for its commit, status and diff. `git status` refreshes the index under
+    .git/index.lock; a run killed meanwhile (a sweep's group SIGKILLed) left the lock and the
+    user's next git command refused to run. Every query is made with --no-optional-locks."""
+    import clhbvs.rundir as rundir
+
+    calls = []
+    real = subprocess.run
+
+    def spy(cmd, *args, **kwargs):
+        calls.append(cmd)
+        return real(cmd, *args, **kwargs)
+
+    monkeypatch.setattr(rundir.subprocess, "run", spy)
+    info = rundir._git_info()
+    assert info["commit"] and len(calls) >= 2
+    assert all(c[:2] == ["git", "--no-optional-locks"] for c in calls), calls

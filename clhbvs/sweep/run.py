@@ -152,7 +152,7 @@ def _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done,
     )
     todo = [j for j in jobs if not job_done(out / JOBS_DIR / j.id)]
     if backend == "ray":
-        results = _run_ray(todo, out, workers, address, on_done)
+        results = _run_ray(todo, out, workers, address, on_done, stop)
     else:
         results = _run_processes(todo, out, pool, on_done, stop)
     ran = [j.id for j in results]
@@ -259,7 +259,28 @@ def check_ray_address(address: str, timeout_s: float = RAY_CONNECT_S) -> None:
         ) from None
 
 
-def _run_ray(todo, out, workers, address, on_done):
+def _ray_job(config: dict, job_dir: str) -> dict:
+    """run_job in a Ray worker that ends within 0.2 s of its raylet — which Ray's fate sharing
+    ends with a local sweep, even a SIGKILLed one — not when Ray notices, ≈ 60 s later."""
+    from clhbvs.children import die_with_parent_once
+
+    die_with_parent_once(os.getppid())
+    return run_job(config, job_dir)
+
+
+def _cancel_gently(ray, refs: list, timeout_s: float = 60.0) -> None:
+    """Cancel Ray tasks as Ctrl-C would (KeyboardInterrupt in a running one: its run ends
+    ``interrupted`` with its directory complete) and wait for them to end."""
+    for ref in refs:
+        ray.cancel(ref, force=False)
+    if refs:
+        ray.wait(refs, num_returns=len(refs), timeout=timeout_s)
+
+
+def _run_ray(todo, out, workers, address, on_done, stop: ForwardTermination):
+    """The jobs as Ray tasks. A SIGTERM (``stop``, taken back from Ray's own handler, which
+    dumps a stack and exits 1) or Ctrl-C cancels them gently — a running job ends
+    ``interrupted`` as a run does on Ctrl-C — and ends the sweep with KeyboardInterrupt."""
     if address:
         check_ray_address(address)
     try:
@@ -273,19 +294,25 @@ def _run_ray(todo, out, workers, address, on_done):
         else:
             ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
         started = True
+    stop.reinstall()
+    pending: list = []
     try:
-        remote = ray.remote(num_cpus=1)(run_job)
+        remote = ray.remote(num_cpus=1)(_ray_job)
         refs = {remote.remote(j.config, str(out / JOBS_DIR / j.id)): j for j in todo}
         done = []
         pending = list(refs)
         while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            j = refs[ready[0]]
-            m = ray.get(ready[0])
-            done.append(j)
-            if on_done:
-                on_done(j, m)
+            ready, pending = ray.wait(pending, num_returns=1, timeout=0.2)
+            for ref in ready:
+                j, m = refs[ref], ray.get(ref)
+                done.append(j)
+                if on_done:
+                    on_done(j, m)
+            stop.check()
         return done
+    except KeyboardInterrupt:
+        _cancel_gently(ray, pending)
+        raise
     finally:
         if started:
             ray.shutdown()
