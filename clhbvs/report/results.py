@@ -148,6 +148,27 @@ TABLES = (
         needs="visp",
     ),
     Table(
+        "gradient-gain",
+        "configs/sweeps/gradient-gain.yaml",
+        ("estimator.gamma",),
+        tuple(
+            (
+                (g,),
+                f"**γ = {g[:-2]}** (compare's)"
+                if g == "50.0"
+                else f"γ = {g.rstrip('0').rstrip('.')}",
+            )
+            for g in ("0.4", "2.0", "10.0", "50.0", "250.0")
+        ),
+        (
+            THETA,
+            ZHAT,
+            PIX,
+            Col("not diverged", "theta_rel_error_final", stat="share", below=1.0),
+        ),
+        first="gradient baseline's gain",
+    ),
+    Table(
         "desired-through",
         "configs/sweeps/desired-through.yaml",
         ("trajectory.desired_through", "estimator.kind"),
