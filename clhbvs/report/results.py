@@ -148,6 +148,16 @@ TABLES = (
         needs="visp",
     ),
     Table(
+        "lab-rendered",
+        "configs/sweeps/lab-rendered.yaml",
+        ("estimator.kind",),
+        (
+            (("composite",), "**CL-HBVS**"),
+            (("fixed",), "calibrated (the lab's procedure)"),
+        ),
+        (THETA, ZHAT, PIX, EW, ZD, XD),
+    ),
+    Table(
         "gradient-gain",
         "configs/sweeps/gradient-gain.yaml",
         ("estimator.gamma",),
