@@ -1269,8 +1269,8 @@ def test_a_salvaged_log_keeps_a_chunk_for_each_intact_chunk(run20, tmp_path):
 
 def _ray_sweep(tmp_path, name):
     d = tiny_dict()
-    d["duration_s"] = 30.0
-    d["trajectory"]["waypoints"][-1]["t_s"] = 30.0
+    d["duration_s"] = 90.0  # ≈ 6 s a job: a SIGTERM lands in one, not between
+    d["trajectory"]["waypoints"][-1]["t_s"] = 90.0
     base = write_cfg(tmp_path, d, f"{name}-base.yaml")
     spec = {"base": str(base), "name": name, "grid": {"seed": list(range(8))}}
     sweep = write_cfg(tmp_path, spec, f"{name}.yaml")
@@ -1278,11 +1278,30 @@ def _ray_sweep(tmp_path, name):
            "--backend", "ray"]  # fmt: skip
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
     lines = []
-    for line in proc.stderr:  # stopped once a first job is done and two more run
+    for line in proc.stderr:  # stopped once a first job is done …
         lines.append(line)
         if "completed" in line:
             break
+    import time
+
+    first = set(_job_states(tmp_path / name))  # the first two (they end together) …
+    t0 = time.monotonic()  # … and one started after them, running
+    while time.monotonic() - t0 < 60:
+        later = {k: v for k, v in _job_states(tmp_path / name).items() if k not in first}
+        if "running" in later.values():
+            break
+        time.sleep(0.05)
     return proc, lines, tmp_path / name
+
+
+def _job_states(out: Path) -> dict[str, str]:
+    states = {}
+    for m in (out / "jobs").glob("*/manifest.json"):
+        try:
+            states[m.parent.name] = json.loads(m.read_text())["status"]
+        except (OSError, ValueError, KeyError):
+            pass  # being written
+    return states
 
 
 def _ray_job_workers() -> list[int]:
@@ -1312,8 +1331,9 @@ def test_sigterm_and_sigkill_to_a_ray_sweep(tmp_path):
     err = proc.stderr.read()
     assert proc.wait(timeout=120) == 130, err
     assert "the same command resumes" in err and "SIGTERM received" not in err
-    states = [json.loads(m.read_text())["status"] for m in (out / "jobs").glob("*/manifest.json")]
+    states = list(_job_states(out).values())
     assert states and "running" not in states and "interrupted" in states, states
+    assert len(states) < 8  # the jobs not yet started were cancelled
     proc, _, out = _ray_sweep(tmp_path, "rkill")
     assert _ray_job_workers()
     proc.kill()  # the sweep alone, as the OOM killer would
