@@ -1304,12 +1304,15 @@ def _job_states(out: Path) -> dict[str, str]:
     return states
 
 
-def _ray_job_workers() -> list[int]:
+def _ray_job_workers(marks=(b"ray::_ray_job",)) -> list[int]:
     return [
         int(p.parent.name)
         for p in Path("/proc").glob("[0-9]*/cmdline")
-        if _alive(int(p.parent.name)) and b"ray::_ray_job" in _read(p)
+        if _alive(int(p.parent.name)) and any(m in _read(p) for m in marks)
     ]
+
+
+RAY_PROCESSES = (b"ray::", b"raylet", b"gcs_server", b"clhbvs.reaper")
 
 
 def _read(p: Path) -> bytes:
@@ -1323,7 +1326,8 @@ def test_sigterm_and_sigkill_to_a_ray_sweep(tmp_path):
     """Ray's own SIGTERM handler dumped a C++ stack and exited 1, leaving its jobs `running`;
     after SIGKILL its workers simulated on until Ray noticed (≈ 60 s). Now SIGTERM cancels the
     jobs as Ctrl-C does (each ends `interrupted`), exit 130 with the resume line; after
-    SIGKILL the job workers end with their raylet (Ray's fate sharing), within seconds."""
+    SIGKILL the job workers end with their raylet (Ray's fate sharing), within seconds, and so
+    do Ray's idle node agents (≈ 40–60 s on their own), killed by clhbvs/reaper.py."""
     import time
 
     proc, _, out = _ray_sweep(tmp_path, "rterm")
@@ -1339,9 +1343,9 @@ def test_sigterm_and_sigkill_to_a_ray_sweep(tmp_path):
     proc.kill()  # the sweep alone, as the OOM killer would
     proc.wait(timeout=30)
     t0 = time.monotonic()
-    while _ray_job_workers() and time.monotonic() - t0 < 20:
+    while _ray_job_workers(RAY_PROCESSES) and time.monotonic() - t0 < 20:
         time.sleep(0.1)
-    assert not _ray_job_workers(), "Ray's job workers outlived the sweep"
+    assert not _ray_job_workers(RAY_PROCESSES), "Ray's processes outlived the sweep"
 
 
 def test_a_runs_git_queries_take_no_index_lock(monkeypatch):
@@ -1361,3 +1365,32 @@ def test_a_runs_git_queries_take_no_index_lock(monkeypatch):
     info = rundir._git_info()
     assert info["commit"] and len(calls) >= 2
     assert all(c[:2] == ["git", "--no-optional-locks"] for c in calls), calls
+
+
+def test_the_reaper_kills_what_it_saw_under_its_root_when_its_stdin_ends():
+    """clhbvs/reaper.py: a process tree under ROOT; the reaper's stdin closed without `done`
+    kills the descendants it saw even after ROOT died (they are init's then); `done` kills
+    nothing."""
+    import time
+
+    def tree():
+        root = subprocess.Popen([sys.executable, "-c", (
+            "import subprocess, sys, time\n"
+            "c = subprocess.Popen(['sleep', '120'])\n"
+            "print(c.pid, flush=True)\n"
+            "time.sleep(120)\n"
+        )], stdout=subprocess.PIPE, text=True)  # fmt: skip
+        return root, int(root.stdout.readline())
+
+    for word, killed in ((b"", True), (b"done", False)):
+        root, child = tree()
+        reaper = subprocess.Popen(
+            [sys.executable, "-m", "clhbvs.reaper", str(root.pid)], stdin=subprocess.PIPE
+        )
+        time.sleep(1.5)  # it has seen the tree
+        root.kill()
+        root.wait()
+        reaper.communicate(word, timeout=30)
+        assert _wait_gone([child], timeout=5 if killed else 0.5) == ([] if killed else [child])
+        if not killed:
+            os.kill(child, signal.SIGKILL)

@@ -6,6 +6,8 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import subprocess
+import sys
 from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
@@ -268,6 +270,17 @@ def _ray_job(config: dict, job_dir: str) -> dict:
     return run_job(config, job_dir)
 
 
+def _start_reaper(ray):
+    """clhbvs/reaper.py watching the raylet Ray just started (None where Ray's private node
+    API does not say which process that is)."""
+    try:
+        raylet = ray._private.worker._global_node.all_processes["raylet"][0].process.pid
+    except (AttributeError, KeyError, IndexError, TypeError):
+        return None
+    cmd = [sys.executable, "-m", "clhbvs.reaper", str(raylet)]
+    return subprocess.Popen(cmd, stdin=subprocess.PIPE)
+
+
 def _cancel_gently(ray, refs: list, timeout_s: float = 60.0) -> None:
     """Cancel Ray tasks as Ctrl-C would (KeyboardInterrupt in a running one: its run ends
     ``interrupted`` with its directory complete) and wait for them to end."""
@@ -294,6 +307,7 @@ def _run_ray(todo, out, workers, address, on_done, stop: ForwardTermination):
         else:
             ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
         started = True
+    reaper = _start_reaper(ray) if started else None
     stop.reinstall()
     pending: list = []
     try:
@@ -316,3 +330,8 @@ def _run_ray(todo, out, workers, address, on_done, stop: ForwardTermination):
     finally:
         if started:
             ray.shutdown()
+        if reaper is not None:  # Ray ended its processes itself: nothing for the reaper to do
+            try:
+                reaper.communicate(b"done", timeout=10)
+            except (OSError, subprocess.TimeoutExpired):
+                reaper.kill()
