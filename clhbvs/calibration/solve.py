@@ -25,6 +25,11 @@ from clhbvs.lab import Intrinsics
 METHODS = {"shah": "CALIB_ROBOT_WORLD_HAND_EYE_SHAH", "li": "CALIB_ROBOT_WORLD_HAND_EYE_LI"}
 
 
+def opencv_method(method: str) -> str:
+    """calibration.method as one of OpenCV's (shah where it names ViSP's)."""
+    return method if method in METHODS else "shah"
+
+
 @dataclass
 class Observations:
     """What the procedure saw, pose by pose: the tag's pose from its image (A), the hand pose

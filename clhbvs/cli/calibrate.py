@@ -54,6 +54,7 @@ def calibrate(
     import numpy as np
 
     from clhbvs.calibration.procedure import write_calibration
+    from clhbvs.calibration.solve import opencv_method
     from clhbvs.options import ConfigError
     from clhbvs.setup import calibrate_lab
 
@@ -62,13 +63,11 @@ def calibrate(
         fail("--method chooses among OpenCV's solvers: give it with --solver clhbvs, or neither")
     cfg = load(config, set_)
     n = poses or cfg.calibration.poses
-    how: str | None
+    how: str | None = method.value if method else None
     if solver is Solver.visp:
         how = "visp"
-    elif method is not None or solver is None:
-        how = method.value if method else None
-    else:  # --solver clhbvs: the config's OpenCV method, shah where it names visp
-        how = cfg.calibration.method if cfg.calibration.method != "visp" else "shah"
+    elif solver is Solver.clhbvs and how is None:  # the config's OpenCV method
+        how = opencv_method(cfg.calibration.method)
     try:
         result, truth = calibrate_lab(cfg, n, how)
     except ConfigError as exc:

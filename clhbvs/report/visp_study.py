@@ -45,7 +45,7 @@ def _spread(Ds: list[np.ndarray]) -> dict:
 
 def calibration(config: str, seeds: int) -> dict:
     from clhbvs.calibration.procedure import observe
-    from clhbvs.calibration.solve import solve
+    from clhbvs.calibration.solve import opencv_method, solve
     from clhbvs.calibration.visp_solver import solve_visp
     from clhbvs.config_io import load_config
     from clhbvs.robot import tag_mount
@@ -58,7 +58,7 @@ def calibration(config: str, seeds: int) -> dict:
         world = build_world(cfg)
         _, P_tag = tag_mount(cfg.robot.tag.size_m, cfg.robot.tag.center_in_hand_m)  # nominal
         intr, obs = observe(cfg, world, lab_intrinsics(cfg))
-        a = solve(intr, P_tag, obs, "li" if cfg.calibration.method == "li" else "shah")
+        a = solve(intr, P_tag, obs, opencv_method(cfg.calibration.method))
         b = solve_visp(intr, P_tag, obs)
         ours.append(a.D)
         visp.append(b.D)
