@@ -31,7 +31,7 @@ from clhbvs.supervision import (
     TargetLostConfig,
     TargetLostPolicy,
 )
-from clhbvs.trajectory import DesiredFeatures, desired_features
+from clhbvs.trajectory import DesiredFeatures, desired_features_many
 
 
 @dataclass
@@ -68,13 +68,12 @@ class Agent:
         self.change_detection = change_detection
         self.detector = ChangeDetector(dt, threshold=change_threshold)
         self.lost = TargetLostPolicy(target_lost, dt)
-        # the desired trajectory is a known function of time: generate it ahead of the loop, as
-        # a real-time reference generator would (≈ 70 µs a tick that the control tick need not pay)
-        self.reference = [lab.trajectory.sample(k * dt) for k in range(n_ticks)]
-        self.desired: list[DesiredFeatures] = [
-            desired_features(lab.K, lab.D_desired, lab.P_tag, pose, lab.R_cam_tag_ref, lab.z_ref)
-            for pose in self.reference
-        ]
+        # the desired trajectory is a known function of time: generated ahead of the loop, as a
+        # real-time reference generator would, every tick at once (the same bits as one by one)
+        self.reference = lab.trajectory.sample_many([k * dt for k in range(n_ticks)])
+        self.desired: list[DesiredFeatures] = desired_features_many(
+            lab.K, lab.D_desired, lab.P_tag, self.reference, lab.R_cam_tag_ref, lab.z_ref
+        )
         self.arm = arm  # the nominal arm (lab.T_hand_tag), in a client of its own
         tau = controller.feature_filter_s
         self.features = FeatureFilter(tau, dt) if tau > 0 else None

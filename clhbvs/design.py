@@ -111,7 +111,7 @@ def _trajectory(lab: Lab, excs: list[Excitation]) -> TagTrajectory:
 
 
 def _window_samples(traj: TagTrajectory, t_e: float):
-    return [traj.sample(float(t)) for t in np.arange(0.0, t_e, 1.0 / SAMPLE_HZ)]
+    return traj.sample_many(np.arange(0.0, t_e, 1.0 / SAMPLE_HZ))
 
 
 def _data_samples(traj: TagTrajectory, data: DataModel, span: str, t_e: float, duration_s: float):
@@ -171,8 +171,8 @@ def robot_feasible(
     robot.q0) within its limits, else why not."""
     q = np.array(cfg.robot.q0, float)
     dt, qs = 1.0 / hz, []
-    for t in np.arange(0.0, until_s + 1e-9, dt):
-        s = traj.sample(float(t))
+    times = np.arange(0.0, until_s + 1e-9, dt)
+    for t, s in zip(times, traj.sample_many(times)):
         q, err = solve_ik(robot, s.p, s.R, q)
         if err > REACH_TOL:
             return f"out of reach at t = {t:.1f} s (IK error {err:.3g})"

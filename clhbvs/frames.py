@@ -158,3 +158,61 @@ def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
             [-sp, cp * sr, cp * cr],
         ]
     )
+
+
+# ---- many at once: the same IEEE operations as the one-at-a-time functions above, bit for bit
+# (numpy's stacked matmul calls the same BLAS routine per matrix; x**2 of a float is C's pow,
+# which numpy's array power replaces by x·x, so it is taken element by element)
+
+
+def pow2(x: np.ndarray) -> np.ndarray:
+    """x**2 as a Python float computes it (C's pow), element by element."""
+    return np.array([math.pow(v, 2.0) for v in x.tolist()]).reshape(x.shape)
+
+
+def skew_many(v: np.ndarray) -> np.ndarray:
+    """skew of each row.  v: (n, 3) → (n, 3, 3)."""
+    S = np.zeros((len(v), 3, 3))
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return S
+
+
+def _rodrigues_many(rv: np.ndarray, small, first, second) -> np.ndarray:
+    """I + a(φ)[ϑ]× + b(φ)[ϑ]×² for each row, the small-angle series where φ < 1e-6."""
+    phi = np.sqrt((rv * rv).sum(axis=1))  # np.linalg.norm's own sum of 3 squares
+    S = skew_many(rv)
+    out = np.empty_like(S)
+    lo = phi < 1e-6
+    if lo.any():
+        out[lo] = small(S[lo])
+    hi = ~lo
+    if hi.any():
+        p, Sh = phi[hi], S[hi]
+        out[hi] = np.eye(3) + first(p)[:, None, None] * Sh + (second(p)[:, None, None] * Sh) @ Sh
+    return out
+
+
+def rotvec_to_matrix_many(rv: np.ndarray) -> np.ndarray:
+    """rotvec_to_matrix of each row.  rv: (n, 3) → (n, 3, 3)."""
+    return _rodrigues_many(
+        rv,
+        lambda S: np.eye(3) + S + (0.5 * S) @ S,
+        lambda p: np.sin(p) / p,
+        lambda p: (1.0 - np.cos(p)) / pow2(p),
+    )
+
+
+def left_jacobian_many(rv: np.ndarray) -> np.ndarray:
+    """left_jacobian of each row.  rv: (n, 3) → (n, 3, 3)."""
+    return _rodrigues_many(
+        rv,
+        lambda S: np.eye(3) + 0.5 * S + (S @ S) / 6.0,
+        lambda p: (1.0 - np.cos(p)) / pow2(p),
+        lambda p: (p - np.sin(p)) / np.power(p, 3.0),
+    )
+
+
+def matvec_many(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """M @ x for each row x (M one matrix or a stack): the product a (3, 3) @ (3,) computes."""
+    return np.matmul(M, x[:, :, None])[:, :, 0]

@@ -323,14 +323,14 @@ def solve_ik(
     lo, hi = robot.q_lower + 0.05, robot.q_upper - 0.05
     q = np.clip(np.asarray(q_seed, float), lo, hi)
     err = np.inf
+    fingers = [FINGER_OPENING_M] * 2
     for _ in range(iterations):
         robot.reset(q)
-        p, R = robot.tag_pose()
-        e = np.concatenate([p_target - p, matrix_to_rotvec(R_target @ R.T)])
+        kin = robot.kinematics(np.concatenate([q, fingers]))  # its pose is tag_pose()'s
+        e = np.concatenate([p_target - kin.bx[:3], matrix_to_rotvec(R_target @ kin.R_base_tag.T)])
         err = float(np.linalg.norm(e))
         if err < tol:
             break
-        kin = robot.kinematics(np.concatenate([q, [FINGER_OPENING_M] * 2]))
         J = np.vstack([kin.J_v[:3], kin.J_w])
         J_pinv = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(6))
         # null-space pull towards mid-range only far from the goal, so the last steps converge

@@ -124,8 +124,8 @@ def _plane_normal(cfg, K, D, P_tag, traj: TagTrajectory, p_ref) -> np.ndarray:
     stay in view, against the reference image p_ref."""
     measurer = HomographyMeasurer(K, p_ref)
     frames = []
-    for t in np.linspace(0.0, cfg.duration_s, 61):
-        s = traj.sample(float(t))
+    times = np.linspace(0.0, cfg.duration_s, 61)
+    for t, s in zip(times, traj.sample_many(times)):
         pix, z = project(K, D, s.p + P_tag @ s.R.T)
         if in_image(pix, z, cfg.camera.width_px, cfg.camera.height_px) and faces_camera(
             D, s.p, s.R
@@ -276,8 +276,8 @@ def _check_reachable(cfg: ExperimentConfig, arm, traj: TagTrajectory, q0) -> Non
     """Every desired tag pose (sampled every 0.5 s) has an IK solution within the joint limits
     (continuation from q0), so an unreachable trajectory is refused before running."""
     q = np.array(q0, float)
-    for t in np.arange(0.0, cfg.duration_s + 1e-9, REACH_SAMPLE_S):
-        s = traj.sample(float(t))
+    times = np.arange(0.0, cfg.duration_s + 1e-9, REACH_SAMPLE_S)
+    for t, s in zip(times, traj.sample_many(times)):
         q, err = solve_ik(arm, s.p, s.R, q)
         if err > REACH_TOL:
             raise ConfigError(

@@ -17,7 +17,16 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, field_validator
 
-from clhbvs.frames import L_omega, left_jacobian, matrix_to_rotvec, rotvec_to_matrix
+from clhbvs.frames import (
+    L_omega,
+    left_jacobian,
+    left_jacobian_many,
+    matrix_to_rotvec,
+    matvec_many,
+    pow2,
+    rotvec_to_matrix,
+    rotvec_to_matrix_many,
+)
 from clhbvs.options import Degrees, NonNegFloat, Options, Position, StrictBool, Vec3
 
 
@@ -149,6 +158,28 @@ class Excitation:
             self.rot_amp * (dw * sr + w * dsr),
         )
 
+    def many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """__call__ at each of t (n,), bit for bit: four (n, 3)."""
+        out = np.zeros((4, len(t), 3))
+        inside = (self.from_s < t) & (t < self.until_s)
+        if not inside.any():
+            return out[0], out[1], out[2], out[3]
+        a = np.pi / (self.until_s - self.from_s)
+        ti = t[inside]
+        x = a * (ti - self.from_s)
+        sn, cs = np.sin(x)[:, None], np.cos(x)[:, None]
+        w, dw = np.power(sn, 3.0), 3 * sn * sn * cs * a
+        om = 2 * np.pi * np.asarray(self.freq, float)
+        om_r = om[[1, 2, 0]]
+        ot, ort = om * ti[:, None], om_r * ti[:, None] + 1.0
+        sp, dsp = np.sin(ot), om * np.cos(ot)
+        sr, dsr = np.sin(ort), om_r * np.cos(ort)
+        out[0, inside] = w * self.pos_amp * sp
+        out[1, inside] = self.pos_amp * (dw * sp + w * dsp)
+        out[2, inside] = w * self.rot_amp * sr
+        out[3, inside] = self.rot_amp * (dw * sr + w * dsr)
+        return out[0], out[1], out[2], out[3]
+
 
 class TagTrajectory:
     def __init__(self, times, positions, rotvecs, R0, excitations: Sequence[Excitation] = ()):
@@ -178,6 +209,35 @@ class TagTrajectory:
             ep, ev, er, edr = exc(t)
             p, v, r, dr = p + ep, v + ev, r + er, dr + edr
         return PoseSample(p, v, rotvec_to_matrix(r) @ self.R0, left_jacobian(r) @ dr)
+
+    def _waypoints_many(self, t: np.ndarray) -> np.ndarray:
+        """_waypoints at each of t (n,), bit for bit: (4, n, 3) = p, v, r, ṙ."""
+        ts, out = self.times, np.zeros((4, len(t), 3))
+        first, last = t <= ts[0], t >= ts[-1]
+        last &= ~first
+        out[0, first], out[2, first] = self.positions[0], self.rotvecs[0]
+        out[0, last], out[2, last] = self.positions[-1], self.rotvecs[-1]
+        mid = ~(first | last)
+        k = np.searchsorted(ts, t[mid], side="right") - 1
+        T = ts[k + 1] - ts[k]
+        x = (t[mid] - ts[k]) / T
+        s, ds = np.power(x, 3.0) * (10 - 15 * x + 6 * x * x), 30 * x * x * pow2(1 - x)
+        for i, values in ((0, self.positions), (2, self.rotvecs)):
+            d = values[k + 1] - values[k]
+            out[i, mid] = values[k] + s[:, None] * d
+            out[i + 1, mid] = (ds / T)[:, None] * d
+        return out
+
+    def sample_many(self, t: np.ndarray) -> list[PoseSample]:
+        """sample at each of t (n,), bit for bit, computed together."""
+        t = np.asarray(t, float)
+        p, v, r, dr = self._waypoints_many(t)
+        for exc in self.excitations:
+            ep, ev, er, edr = exc.many(t)
+            p, v, r, dr = p + ep, v + ev, r + er, dr + edr
+        R = rotvec_to_matrix_many(r) @ self.R0
+        w = matvec_many(left_jacobian_many(r), dr)
+        return [PoseSample(*x) for x in zip(p, v, R, w)]
 
 
 def excitation_of(x: ExcitationConfig) -> Excitation:
@@ -247,3 +307,34 @@ def desired_features(
         alpha_d=z_ref / z,
         z_d=float(z),
     )
+
+
+def desired_features_many(
+    K: np.ndarray,
+    D: np.ndarray,
+    P_tag: np.ndarray,
+    poses: Sequence[PoseSample],
+    R_cam_tag_ref: np.ndarray,
+    z_ref: float,
+) -> list[DesiredFeatures]:
+    """desired_features of each pose, bit for bit, computed together."""
+    R_cb, t_cb = D[:, :3], D[:, 3]
+    p, v = np.array([s.p for s in poses]), np.array([s.v for s in poses])
+    R, w = np.array([s.R for s in poses]), np.array([s.w for s in poses])
+    P_cam = (P_tag @ R.transpose(0, 2, 1) + p[:, None, :]) @ R_cb.T + t_cb  # (n, N, 3)
+    p_d = (P_cam @ K.T)[:, :, :2] / P_cam[:, :, 2:3]
+    Xdot = matvec_many(R_cb, v)
+    z, zdot = P_cam[:, 0, 2], Xdot[:, 2]
+    h = np.stack([p_d[:, 0, 0], p_d[:, 0, 1], np.ones(len(z))], axis=1)
+    pdot = (matvec_many(K, Xdot) - h * zdot[:, None]) / z[:, None]
+    vartheta = np.array([matrix_to_rotvec(M) for M in (R_cb @ R) @ R_cam_tag_ref.T])
+    L = np.array([L_omega(x) for x in vartheta])
+    varthetadot = matvec_many(L, matvec_many(R_cb, w))
+    p_ed = np.stack([p_d[:, 0, 0], p_d[:, 0, 1], np.log(z / z_ref)], axis=1)
+    pdot_ed = np.stack([pdot[:, 0], pdot[:, 1], zdot / z], axis=1)
+    return [
+        DesiredFeatures(
+            p_d[i], p_ed[i], pdot_ed[i], vartheta[i], varthetadot[i], z_ref / z[i], float(z[i])
+        )
+        for i in range(len(z))
+    ]

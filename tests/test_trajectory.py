@@ -2,7 +2,7 @@ import numpy as np
 
 from clhbvs.camera import look_at_extrinsics
 from clhbvs.frames import matrix_to_rotvec
-from clhbvs.trajectory import Excitation, TagTrajectory, desired_features
+from clhbvs.trajectory import Excitation, TagTrajectory, desired_features, desired_features_many
 
 K = np.array([[608.0, 0.0, 327.0], [0.0, 608.0, 232.0], [0.0, 0.0, 1.0]])
 D = look_at_extrinsics([1.808, 0.131, 0.726], [0.32, -0.05, 0.675])
@@ -64,3 +64,27 @@ def test_desired_feature_derivatives():
         assert np.allclose((fp.p_ed - fm.p_ed) / (2 * h), f.pdot_ed, rtol=1e-5, atol=1e-5)
         assert np.allclose((fp.vartheta_d - fm.vartheta_d) / (2 * h), f.varthetadot_d, atol=1e-6)
         assert np.isclose(f.alpha_d, 1.5 / f.z_d)
+
+
+def _bits(a) -> bytes:
+    return np.asarray(a, float).tobytes()
+
+
+def test_sampled_together_the_trajectory_has_the_bits_of_one_sample_at_a_time():
+    """sample_many and desired_features_many (the reference generated ahead of the loop) give
+    exactly what sample and desired_features give one instant at a time: before, on and after
+    the waypoints, at both ends of the excitation window, at a rest (φ = 0 rotation)."""
+    tr = make()
+    rest = TagTrajectory([0, 10], [[0.35, -0.15, 0.5]] * 2, np.zeros((2, 3)), R0)
+    ts = np.r_[np.arange(0, 3600) / 30.0, [0.0, 25.0, 30.0, 60.0, 100.0, 120.0, 1e-9, 24.999999]]
+    for traj in (tr, rest):
+        many = traj.sample_many(ts)
+        one = [traj.sample(float(t)) for t in ts]
+        for a, b in zip(one, many, strict=True):
+            assert all(_bits(getattr(a, f)) == _bits(getattr(b, f)) for f in "pvRw")
+        D1 = [desired_features(K, D, P_TAG, s, R0.T @ D[:, :3].T, 1.2) for s in one]
+        D2 = desired_features_many(K, D, P_TAG, many, R0.T @ D[:, :3].T, 1.2)
+        fields = ("p_d", "p_ed", "pdot_ed", "vartheta_d", "varthetadot_d", "alpha_d", "z_d")
+        for a, b in zip(D1, D2, strict=True):
+            assert all(_bits(getattr(a, f)) == _bits(getattr(b, f)) for f in fields)
+    assert np.array_equal(rest.sample_many([3.0])[0].R, R0)  # the φ < 1e-6 series taken
