@@ -31,7 +31,7 @@ from clhbvs.recording.sink import FanOut, Forward, Sink
 from clhbvs.robot import Panda, tag_mount
 from clhbvs.runner import LIVE_FLUSH_S, run_to_dir
 from clhbvs.setup import build_setup
-from clhbvs.trajectory import desired_features
+from clhbvs.trajectory import desired_features_many
 from clhbvs.viewer import serve_live
 from clhbvs.vision.detect import TagDetector
 from clhbvs.vision.render import Renderer, SensorModel, apply_sensor
@@ -136,12 +136,10 @@ def tick_bench(n: int = 3000) -> dict:
     t_ctrl, t_est = [], []
     qd = rng.normal(0, 0.1, 7)
     t0 = time.perf_counter()  # the reference generator, run ahead of the loop as in the runs
-    desired = [
-        desired_features(
-            K, lab.D_desired, lab.P_tag, lab.trajectory.sample(k / 30), lab.R_cam_tag_ref, lab.z_ref
-        )
-        for k in range(n)
-    ]
+    poses = lab.trajectory.sample_many([k / 30 for k in range(n)])
+    desired = desired_features_many(
+        K, lab.D_desired, lab.P_tag, poses, lab.R_cam_tag_ref, lab.z_ref
+    )
     t_ref = (time.perf_counter() - t0) / n
     for k in range(n):
         pix = pix0 + rng.normal(0, 0.2, pix0.shape)
