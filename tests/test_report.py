@@ -296,3 +296,37 @@ def test_figure_workers_get_the_run_from_memory_not_through_the_pipe(run_dir, tm
     for a, b in zip(pooled, serial):
         if a.suffix == ".png":
             assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_fig3_numbers_each_waypoint_beside_its_point_not_on_it(run_dir):
+    """Column and page width: one label a waypoint (1…4), drawn beside the waypoint's marker
+    (its box clear of the marker's centre, ≥ 5 px away horizontally) and inside the figure."""
+    from mpl_toolkits.mplot3d import proj3d
+
+    from clhbvs.report.figures import plt
+
+    run = load_run(run_dir)
+    n = sum(1 for w in run.config.trajectory.waypoints if w.t_s <= run.t[-1] + 1.0)
+    with plt.rc_context(STYLE):
+        for size in ("column", "page"):
+            fig = draw_figure("fig3_path", run, size)
+            fig.canvas.draw()
+            renderer = fig.canvas.get_renderer()
+            ax = next(a for a in fig.axes if a.name == "3d")
+            labels = [t for t in ax.texts if t.get_text().isdigit()]
+            assert sorted(t.get_text() for t in labels) == [str(i + 1) for i in range(n)]
+            marks = [c for c in ax.collections if len(c.get_offsets()) == 1]  # the waypoints
+            centres = [ax.transData.transform(c.get_offsets()[0]) for c in marks]  # as drawn
+            assert len(centres) == n
+            for t in labels:
+                x, y, z = t._x, t._y, t.get_position_3d()[2]
+                u, v, _ = proj3d.proj_transform(x, y, z, ax.get_proj())
+                anchor = ax.transData.transform((u, v))
+                mark = min(centres, key=lambda c: np.hypot(*(c - anchor)))
+                assert np.hypot(*(mark - anchor)) < 1.0  # the label belongs to this marker
+                t.set_position((u, v))  # where draw() puts it
+                box = t.get_window_extent(renderer)
+                assert fig.bbox.contains(box.x0, box.y0) and fig.bbox.contains(box.x1, box.y1)
+                assert not box.contains(*mark), (size, t.get_text())
+                assert min(abs(box.x0 - mark[0]), abs(box.x1 - mark[0])) >= 5.0
+            plt.close(fig)

@@ -190,29 +190,46 @@ def fig3_path(run: RunData, width: float) -> plt.Figure:
         ax.plot([], [], color=c, lw=3, label=f"sub-task {k + 1}")
     ax.plot([], [], color="0.2", ls="--", lw=1.2, label="desired")
     ax.plot([], [], color="0.2", lw=0.8, label="actual")
-    span = np.ptp(np.vstack([x, xd]), axis=0).max()
+    marked = []
     for i, w in enumerate(run.config.trajectory.waypoints):
         k = int(np.argmin(np.abs(t - w.t_s)))
         if abs(t[k] - w.t_s) < 1.0:
             ax.scatter(*xd[k], color="limegreen", s=18, depthshade=False, zorder=5)
-            ax.text(
-                *(xd[k] + [0.0, 0.0, 0.06 * span]),
-                f"{i + 1}",
-                color="darkgreen",
-                ha="center",
-                va="bottom",
-                bbox={"fc": "white", "ec": "none", "pad": 0.5},
-            )
+            marked.append((i + 1, xd[k]))
+    _label_waypoints(fig, ax, marked)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.set_box_aspect(None, zoom=0.85)  # room for the z label inside the figure
+    ax.set_box_aspect(None, zoom=0.8 if width < 5 else 0.85)  # room for the z label
     if width < 5:  # a column: fewer ticks, legible
         for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
             axis.set_major_locator(matplotlib.ticker.MaxNLocator(4))
     fig.suptitle(r"Fig. 3: desired and actual path of $Q_e$ in {B}")
     fig.legend(loc="outside lower center", ncol=3)
     return fig
+
+
+def _label_waypoints(fig: plt.Figure, ax, marked: list[tuple[int, np.ndarray]]) -> None:
+    """Each waypoint's number beside its point, 7 pt to its left or right in the image —
+    the side away from the points' median (the path runs between them), so it sits off the path."""
+    from matplotlib.transforms import offset_copy
+    from mpl_toolkits.mplot3d import proj3d
+
+    fig.canvas.draw()  # the 3-D projection is set when drawn
+    u = [proj3d.proj_transform(*p, ax.get_proj())[0] for _, p in marked]
+    mid = float(np.median(u)) if u else 0.0
+    for (n, p), ui in zip(marked, u):
+        right = ui >= mid
+        shift = offset_copy(ax.transData, fig=fig, x=7 if right else -7, units="points")
+        ax.text(
+            *p,
+            f"{n}",
+            transform=shift,
+            ha="left" if right else "right",
+            va="center",
+            color="darkgreen",
+            bbox={"fc": "white", "ec": "none", "pad": 0.5},
+        )
 
 
 def _path_error_panel(ax: Axes, run: RunData, x: np.ndarray, xd: np.ndarray) -> None:
