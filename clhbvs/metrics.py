@@ -359,6 +359,18 @@ def _d_errors(tick: dict, gt: dict) -> dict:
     }
 
 
+def _after_30s(t: np.ndarray, visible: np.ndarray, pix_err: np.ndarray, depth_err) -> dict:
+    """Two steady statistics from t = 30 s whenever Ψ_e froze (or not): runs whose window
+    freezes late, or is relearnt, compared over one window."""
+    late = (t >= STEADY_FROM_S - 1e-9) & visible
+    if not late.any():
+        return {"pixel_error_rms_after_30s": None, "depth_estimation_error_max_after_30s_m": None}
+    return {
+        "pixel_error_rms_after_30s": float(np.sqrt(np.mean(pix_err[late] ** 2))),
+        "depth_estimation_error_max_after_30s_m": float(np.max(depth_err[late])),
+    }
+
+
 def compute_metrics(
     log: dict[str, dict[str, np.ndarray]],
     theta_ref: np.ndarray | None = None,
@@ -410,6 +422,7 @@ def compute_metrics(
         "rotation_error_mean_steady": steady_stat(rot_err, np.mean),
         "depth_tracking_error_max_steady_m": steady_stat(np.abs(z - z_d), np.max),
         "depth_estimation_error_max_steady_m": steady_stat(np.abs(z_hat - z), np.max),
+        **_after_30s(t, visible, pix_err, np.abs(z_hat - z)),
         "psi_min_eig_frozen": float(tick["psi_min_eig"][frozen[0]]) if len(frozen) else None,
         **_prediction_errors(tick, float(t[frozen[0]]) if len(frozen) else np.inf),
         **_true_errors(tick, gt, steady_stat),

@@ -130,3 +130,26 @@ def test_convergence_time_edges():
     assert convergence_time(t, np.array([0.0, 0, 0, 0, 0])) == 0.0  # always below
     assert convergence_time(t, np.array([1.0, 1, 0, 1, 0])) == 4.0  # the last entry counts
     assert convergence_time(t, np.array([0.0, 0, 0, 0, 1])) is None  # above at the end
+
+
+def test_the_after_30s_statistics_start_at_30_s_wherever_the_window_froze():
+    """From t = 30 s whatever the freeze (25 s here, or never, or late at 38 s), measured ticks
+    only: the same numbers for the three; the steady ones move with the freeze."""
+    ts = [x for x in np.arange(30.0, 40.01, 0.5) if x not in (33.0, 33.5)]
+    want_depth = 0.001 * np.abs(np.sin(ts)).max()
+    log = hand_log()
+    tick = log[topics.TICK]
+    tick["e_v"][tick["t"] >= 38.0, :2] = [6.0, 8.0]  # 10 px over the last 5 ticks
+    late = np.array([10.0 if x >= 38.0 else 5.0 for x in ts])
+    for frozen_at in (25.0, None, 38.0):
+        tick["window_frozen"] = (tick["t"] >= (frozen_at or 1e9)).astype(float)
+        m = compute_metrics(log)
+        assert m["pixel_error_rms_after_30s"] == pytest.approx(np.sqrt(np.mean(late**2)))
+        assert m["depth_estimation_error_max_after_30s_m"] == pytest.approx(want_depth)
+    assert m["pixel_error_rms_steady"] == pytest.approx(10.0)  # from the freeze at 38 s
+    tick["target_visible"][tick["t"] >= 30.0] = 0.0
+    m = compute_metrics(log)
+    assert (
+        m["pixel_error_rms_after_30s"] is None
+        and m["depth_estimation_error_max_after_30s_m"] is None
+    )
