@@ -31,7 +31,7 @@ from clhbvs.supervision import (
     TargetLostConfig,
     TargetLostPolicy,
 )
-from clhbvs.trajectory import DesiredFeatures, desired_features_many
+from clhbvs.trajectory import DesiredFeatures, Rows, desired_features_many
 
 
 @dataclass
@@ -71,7 +71,7 @@ class Agent:
         # the desired trajectory is a known function of time: generated ahead of the loop, as a
         # real-time reference generator would, every tick at once (the same bits as one by one)
         self.reference = lab.trajectory.sample_many([k * dt for k in range(n_ticks)])
-        self.desired: list[DesiredFeatures] = desired_features_many(
+        self.desired: Rows[DesiredFeatures] = desired_features_many(
             lab.K, lab.D_desired, lab.P_tag, self.reference, lab.R_cam_tag_ref, lab.z_ref
         )
         self.arm = arm  # the nominal arm (lab.T_hand_tag), in a client of its own

@@ -10,9 +10,9 @@ learning window and interval excitation (Definition 1) can hold. Velocities are 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Annotated, Literal
+from typing import Annotated, Literal, TypeVar
 
 import numpy as np
 from pydantic import Field, field_validator
@@ -113,6 +113,24 @@ class TrajectoryConfig(Options):
     @property
     def reference_pose(self) -> Waypoint:
         return self.reference or self.waypoints[0]
+
+
+T = TypeVar("T")
+
+
+class Rows(Sequence[T]):
+    """Per-instant objects made when asked for, from arrays of n rows: a run's reference keeps
+    its numbers (≈ 300 bytes a tick), not an object and a small array per field for every tick
+    (≈ 1.6 kB)."""
+
+    def __init__(self, make: Callable[..., T], *arrays: np.ndarray):
+        self.make, self.arrays = make, arrays
+
+    def __len__(self) -> int:
+        return len(self.arrays[0])
+
+    def __getitem__(self, k):  # an int (a slice is not needed)
+        return self.make(*(a[k] for a in self.arrays))
 
 
 @dataclass(frozen=True)
@@ -228,7 +246,7 @@ class TagTrajectory:
             out[i + 1, mid] = (ds / T)[:, None] * d
         return out
 
-    def sample_many(self, t: np.ndarray) -> list[PoseSample]:
+    def sample_many(self, t: np.ndarray) -> Rows[PoseSample]:
         """sample at each of t (n,), bit for bit, computed together."""
         t = np.asarray(t, float)
         p, v, r, dr = self._waypoints_many(t)
@@ -237,7 +255,7 @@ class TagTrajectory:
             p, v, r, dr = p + ep, v + ev, r + er, dr + edr
         R = rotvec_to_matrix_many(r) @ self.R0
         w = matvec_many(left_jacobian_many(r), dr)
-        return [PoseSample(*x) for x in zip(p, v, R, w)]
+        return Rows(PoseSample, p, v, R, w)
 
 
 def excitation_of(x: ExcitationConfig) -> Excitation:
@@ -316,11 +334,14 @@ def desired_features_many(
     poses: Sequence[PoseSample],
     R_cam_tag_ref: np.ndarray,
     z_ref: float,
-) -> list[DesiredFeatures]:
+) -> Rows[DesiredFeatures]:
     """desired_features of each pose, bit for bit, computed together."""
     R_cb, t_cb = D[:, :3], D[:, 3]
-    p, v = np.array([s.p for s in poses]), np.array([s.v for s in poses])
-    R, w = np.array([s.R for s in poses]), np.array([s.w for s in poses])
+    if isinstance(poses, Rows):
+        p, v, R, w = poses.arrays
+    else:
+        p, v = np.array([s.p for s in poses]), np.array([s.v for s in poses])
+        R, w = np.array([s.R for s in poses]), np.array([s.w for s in poses])
     P_cam = (P_tag @ R.transpose(0, 2, 1) + p[:, None, :]) @ R_cb.T + t_cb  # (n, N, 3)
     p_d = (P_cam @ K.T)[:, :, :2] / P_cam[:, :, 2:3]
     Xdot = matvec_many(R_cb, v)
@@ -332,9 +353,8 @@ def desired_features_many(
     varthetadot = matvec_many(L, matvec_many(R_cb, w))
     p_ed = np.stack([p_d[:, 0, 0], p_d[:, 0, 1], np.log(z / z_ref)], axis=1)
     pdot_ed = np.stack([pdot[:, 0], pdot[:, 1], zdot / z], axis=1)
-    return [
-        DesiredFeatures(
-            p_d[i], p_ed[i], pdot_ed[i], vartheta[i], varthetadot[i], z_ref / z[i], float(z[i])
-        )
-        for i in range(len(z))
-    ]
+    return Rows(_desired, p_d, p_ed, pdot_ed, vartheta, varthetadot, z_ref / z, z)
+
+
+def _desired(p_d, p_ed, pdot_ed, vartheta_d, varthetadot_d, alpha_d, z_d) -> DesiredFeatures:
+    return DesiredFeatures(p_d, p_ed, pdot_ed, vartheta_d, varthetadot_d, alpha_d, float(z_d))
