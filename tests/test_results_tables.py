@@ -36,6 +36,7 @@ def test_a_cell_is_the_median_and_iqr_of_its_runs():
     assert cell(Col("p", "m", "px", iqr=False), [0.3, 0.5]) == "0.400 px"
     assert cell(Col("z", "m", "mm"), [0.141]) == "141 mm [141, 141]"  # no trailing dot
     assert cell(Col("p", "m", "px"), []) == "—"
+    assert cell(Col("z", "m", "mm", iqr=False), [1.1154]) == "1115 mm"  # not 1.12e+03
 
 
 def test_an_efficiency_cell_is_the_rms_over_runs():
@@ -118,3 +119,39 @@ def test_a_share_and_a_time_reached_count_their_runs():
     times = [12.0, float("nan"), 14.0, 13.0, float("nan")]  # two never converged
     assert cell(Col("t", "m", stat="reached"), times) == "13.0 [12.5, 13.5] (n = 3)"
     assert cell(Col("t", "m", stat="reached"), [float("nan")] * 3) == "— (none)"
+
+
+def test_a_column_can_take_another_rows_runs_and_show_an_efficiency_beside_its_median():
+    """``take``: the cell is over the runs whose axis has the given value (a baseline beside a
+    method, a noise level as a column); ``paren``: the RMS over those runs of a second metric."""
+    from clhbvs.report.results import Table, render
+
+    rows = [
+        {"job_id": str(i), "status": "completed", "kind": k, "noise": n, "e": e, "r": r}
+        for i, (k, n, e, r) in enumerate(
+            [
+                ("a", "0.5", 0.01, 1.0),
+                ("a", "0.5", 0.03, 3.0),
+                ("a", "1.0", 0.05, 1.0),
+                ("b", "0.5", 0.20, 2.0),
+                ("b", "0.5", 0.40, 2.0),
+                ("b", "1.0", 0.60, None),
+            ]
+        )
+    ]
+    for r in rows:
+        r.update({k: "" if v is None else str(v) for k, v in r.items()})
+    table = Table(
+        "t",
+        "x.yaml",
+        ("kind",),
+        ((("a",), "A"),),
+        (
+            Col("0.5 px", "e", "%", iqr=False, take=(("noise", "0.5"),), paren="r"),
+            Col("B at 0.5 px", "e", "%", iqr=False, take=(("kind", "b"), ("noise", "0.5"))),
+            Col("1 px", "e", "%", iqr=False, take=(("noise", "1.0"),), paren="r"),
+        ),
+    )
+    line = render(table, rows).splitlines()[2]
+    rms = np.sqrt((1.0 + 9.0) / 2)  # √5 = 2.24, over the two runs of A at 0.5 px
+    assert line == f"| A | 3 | 2.00 % ({rms:.2f}) | 30.0 % | 5.00 % |"  # one run: no RMS

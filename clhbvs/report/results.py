@@ -13,219 +13,19 @@ from __future__ import annotations
 import csv
 import io
 import re
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from clhbvs.report.efficiency import rms_over_runs
+from clhbvs.report.results_tables import TABLES, Col, Table
+
+__all__ = ["TABLES", "Col", "Table", "cell", "render", "rewrite", "refresh"]
 
 RESULTS_DIR = Path("docs") / "results"
 DOCS = ("README.md", "docs")  # where tables may live: a file, or every .md in a folder
 BEGIN, END = "<!-- results:{} -->\n", "<!-- results:end -->"
 _UNITS = {"%": (100.0, " %"), "mm": (1e3, " mm"), "px": (1.0, " px"), "rad": (1.0, " rad")}
-
-
-@dataclass(frozen=True)
-class Col:
-    """A column: a metric of metrics.json, its unit and the statistic over a row's runs —
-    ``median`` [IQR] (``abs``: of the magnitude), or ``rms`` (the RMS over runs of an
-    error-over-bound ratio [95 % CI], efficiency.py)."""
-
-    header: str
-    metric: str
-    unit: str = ""
-    stat: str = "median"  # median | abs | rms | share (of runs below ``below``) | reached
-    iqr: bool = True
-    below: float = 0.0  # share: the threshold
-
-
-@dataclass(frozen=True)
-class Table:
-    name: str
-    sweep: str  # the sweep file, from the repository's root
-    by: tuple[str, ...]  # the sweep axes whose values make the rows (grid fields or "case")
-    rows: tuple[tuple[tuple[str, ...], str], ...]  # (values of the axes in sweep.csv, label)
-    cols: tuple[Col, ...]
-    first: str = "method"  # the first column's header
-    quoted: tuple[tuple[str, ...], ...] = ()  # rows of numbers quoted from elsewhere (the paper)
-    needs: str = ""  # an optional backend its sweep needs ("visp": `make visp`)
-
-
-THETA = Col("final ‖θ̃‖/‖θ‖", "theta_rel_error_final", "%")
-D34 = Col("\\|d̂34 − d34\\|", "d34_error_final_m", "mm", "abs")
-ZHAT = Col("max \\|ẑ − z\\|", "depth_estimation_error_max_steady_m", "mm")
-VS_REF = Col("‖θ̂ − θ̂_r‖/‖θ̂_r‖", "theta_rel_error_vs_reference_final", "%", iqr=False)
-PIX = Col("pixel RMS", "pixel_error_rms_steady", "px", iqr=False)
-PIX_TRUE = Col("true pixel RMS", "pixel_error_true_rms_steady", "px", iqr=False)
-EW = Col("mean ‖e_ω‖", "rotation_error_mean_steady", "rad", iqr=False)
-EW_TRUE = Col("true mean ‖e_ω‖", "rotation_error_true_mean_steady", "rad", iqr=False)
-ZD = Col("max \\|z − z_d\\|", "depth_tracking_error_max_steady_m", "mm", iqr=False)
-NOISE = Col("corner error RMS", "pixel_noise_std_measured", "px", iqr=False)
-XD = Col("max ‖x − x_d‖ in {B}", "base_path_error_max_steady_m", "mm", iqr=False)
-PAPER_ROW = ("the paper (real robot), CL-HBVS", "—", "4.88 %", "≈ 0.4 px", "—", "≈ 0.1 rad")
-
-_WAYS = (
-    "as a lab knows",
-    "as a lab knows, 30 frames",
-    "exact reference image",
-    "path facing the true camera",
-    "idealised",
-)
-_REFERENCE_COLS = (
-    THETA,
-    Col("true mean ‖e_ω‖", "rotation_error_true_mean_steady", "rad"),
-    Col("max \\|z − z_d\\|", "depth_tracking_error_max_steady_m", "mm"),
-    Col("max ‖x − x_d‖ in {B}", "base_path_error_max_steady_m", "mm"),
-)
-
-TABLES = (
-    Table(
-        "lab-designed",
-        "configs/sweeps/lab-designed.yaml",
-        ("case",),
-        (
-            (("kind bundle",), "**kind bundle**"),
-            (("calibrated",), "the procedure calibration"),
-        ),
-        (
-            THETA,
-            D34,
-            ZHAT,
-            Col("max \\|z − z_d\\|", "depth_tracking_error_max_steady_m", "mm"),
-            Col("θ efficiency", "theta_error_over_nuisance_bound", stat="rms"),
-            Col("d34 efficiency", "d34_error_over_nuisance_bound", stat="rms"),
-        ),
-        first="method on `lab-designed.yaml`",
-    ),
-    Table(
-        "monte-carlo",
-        "configs/sweeps/monte-carlo.yaml",
-        ("camera.pixel_noise_std_px",),
-        tuple(((f"{v}",), f"{v:g} px") for v in (0.0, 0.5, 1.0)),
-        (
-            Col(
-                "success: ‖θ̃‖/‖θ‖ < 1 % at 100 s", "theta_rel_error_final", stat="share", below=0.01
-            ),
-            THETA,
-            Col("time to < 1 % (s)", "theta_convergence_time_s", stat="reached"),
-        ),
-        first="pixel noise",
-    ),
-    *(
-        Table(
-            f"reference-knowledge{suffix}",
-            f"configs/sweeps/reference-knowledge{suffix}.yaml",
-            ("case",),
-            tuple(((way,), way) for way in _WAYS),
-            _REFERENCE_COLS,
-            first=f"{config}: reference image and path",
-        )
-        for suffix, config in (("", "paper.yaml"), ("-lab", "lab.yaml"))
-    ),
-    Table(
-        "rendered",
-        "configs/sweeps/rendered.yaml",
-        ("case",),
-        (
-            (("ideal, 0.2 px noise",), "ideal, 0.2 px noise"),
-            (("rendered, 2 grey levels",), "**rendered**, 2 grey levels"),
-            (("rendered, true d34",), "rendered, `estimator.d34=truth`"),
-        ),
-        (THETA, VS_REF, PIX, PIX_TRUE, EW, EW_TRUE, ZD, ZHAT),
-        first="camera",
-    ),
-    Table(
-        "detectors",
-        "configs/sweeps/detectors.yaml",
-        ("case",),
-        (
-            (("clhbvs",), "ours (OpenCV ArUco + edge refinement)"),
-            (("visp",), "ViSP 3.5 `vpDetectorAprilTag`"),
-        ),
-        (NOISE, THETA, VS_REF, PIX_TRUE, EW_TRUE, ZHAT),
-        first="detector",
-        needs="visp",
-    ),
-    Table(
-        "lab-rendered",
-        "configs/sweeps/lab-rendered.yaml",
-        ("estimator.kind",),
-        (
-            (("composite",), "**CL-HBVS**"),
-            (("fixed",), "calibrated (the lab's procedure)"),
-        ),
-        (THETA, ZHAT, PIX, EW, ZD, XD),
-    ),
-    Table(
-        "gradient-gain",
-        "configs/sweeps/gradient-gain.yaml",
-        ("estimator.gamma",),
-        tuple(
-            (
-                (g,),
-                f"**γ = {g[:-2]}** (compare's)"
-                if g == "50.0"
-                else f"γ = {g.rstrip('0').rstrip('.')}",
-            )
-            for g in ("0.4", "2.0", "10.0", "50.0", "250.0")
-        ),
-        (
-            THETA,
-            ZHAT,
-            PIX,
-            Col("not diverged", "theta_rel_error_final", stat="share", below=1.0),
-        ),
-        first="gradient baseline's gain",
-    ),
-    Table(
-        "desired-through",
-        "configs/sweeps/desired-through.yaml",
-        ("trajectory.desired_through", "estimator.kind"),
-        tuple(
-            ((through, kind), f"{where} · {method}")
-            for through, where in (("reference", "p_d through D̂_r"), ("truth", "through the truth"))
-            for kind, method in (
-                ("composite", "CL-HBVS"),
-                ("fixed", "calibrated"),
-                ("gradient", "gradient"),
-            )
-        ),
-        (THETA, VS_REF, PIX, PIX_TRUE, EW, EW_TRUE, ZD, ZHAT, XD),
-        first="desired features, method",
-        quoted=(PAPER_ROW + ("—", "≈ 2 cm", "< 2 cm", "—"),),
-    ),
-    Table(
-        "paper-methods",
-        "configs/sweeps/paper-seeds.yaml",
-        ("estimator.kind",),
-        (
-            (("composite",), "CL-HBVS (`configs/paper.yaml`)"),
-            (("fixed",), "calibrated (ViSP-style)"),
-            (("gradient",), "adaptive HBVS (gradient, γ = 0.4)"),
-        ),
-        (THETA, D34, ZHAT, VS_REF, PIX),
-        quoted=(("the paper (real robot), CL-HBVS", "—", "—", "< 2 cm", "4.88 %", "≈ 0.4 px"),),
-    ),
-    Table(
-        "lab-methods",
-        "configs/sweeps/lab-bundle.yaml",
-        ("case",),
-        (
-            (("kind ml",), "kind ml (the pose alone)"),
-            (("kind bundle",), "**kind bundle** (the pose, K, lens, joints, clock, tag)"),
-            (("calibrated",), "the procedure calibration"),
-        ),
-        (
-            THETA,
-            D34,
-            ZHAT,
-            Col("θ efficiency", "theta_error_over_nuisance_bound", stat="rms"),
-            Col("d34 efficiency", "d34_error_over_nuisance_bound", stat="rms"),
-        ),
-        first="method on `lab.yaml`",
-    ),
-)
 
 
 def sweep_name(table: Table, root: Path = Path(".")) -> str:
@@ -243,9 +43,11 @@ def sweep_name(table: Table, root: Path = Path(".")) -> str:
 
 
 def _number(x: float, unit: str) -> str:
-    """Three significant figures, trailing zeros kept (0.100, not 0.1)."""
+    """Three significant figures, trailing zeros kept (0.100, not 0.1); from 1000 on, whole
+    numbers (1117, not 1.12e+03)."""
     scale, _ = _UNITS.get(unit, (1.0, ""))
-    return f"{scale * x:#.3g}".rstrip(".")
+    v = scale * x
+    return f"{v:.0f}" if abs(v) >= 999.5 else f"{v:#.3g}".rstrip(".")
 
 
 def cell(col: Col, values: list[float]) -> str:
@@ -289,15 +91,26 @@ def render(table: Table, rows: list[dict[str, str]]) -> str:
         f"| {table.first} | runs | " + " | ".join(c.header for c in table.cols) + " |",
         "|---|---|" + "---|" * len(table.cols),
     ]
-    counts = []
-    for values, label in table.rows:
-        sel = [
+
+    def runs(values: tuple[str, ...], take: tuple[tuple[str, str], ...] = ()) -> list[dict]:
+        want = dict(zip(table.by, values)) | dict(take)
+        return [
             r
             for r in rows
-            if tuple(r[a] for a in table.by) == values and r["status"] in ("completed", "failed")
+            if all(r[a] == v for a, v in want.items()) and r["status"] in ("completed", "failed")
         ]
-        counts.append(len(sel))
-        cells = [cell(c, [_float(r[c.metric]) for r in sel]) for c in table.cols]
+
+    def column(c: Col, values: tuple[str, ...], label: str) -> str:
+        sel = runs(values, c.take)
+        text = cell(c, [_float(r[c.metric]) for r in sel])
+        if c.paren and label not in table.bare:
+            if (rms := rms_over_runs([_float(r[c.paren]) for r in sel])) is not None:
+                text += f" ({rms[0]:.2f})"
+        return text
+
+    for values, label in table.rows:
+        sel = runs(values)
+        cells = [column(c, values, label) for c in table.cols]
         lines.append(f"| {label} | {len(sel)} | " + " | ".join(cells) + " |")
     for quoted in table.quoted:
         lines.append(f"| {quoted[0]} | | " + " | ".join(quoted[1:]) + " |")
@@ -315,7 +128,8 @@ def metrics_of(sweep: str) -> list[str]:
     cols = ["job_id", "status"]
     for t in TABLES:
         if t.sweep == sweep:
-            cols += [*t.by, *(c.metric for c in t.cols)]
+            cols += [*t.by, *(a for c in t.cols for a, _ in c.take)]
+            cols += [m for c in t.cols for m in (c.metric, c.paren) if m]
     return list(dict.fromkeys(cols))
 
 

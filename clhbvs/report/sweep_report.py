@@ -62,6 +62,8 @@ METRIC_COLUMNS = [
     "theta_error_over_nuisance_bound",
     "d34_error_over_nuisance_bound",
     "psi_min_eig_frozen",
+    "pixel_error_rms_after_30s",
+    "depth_estimation_error_max_after_30s_m",
 ]
 
 
