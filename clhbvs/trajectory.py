@@ -246,7 +246,7 @@ class TagTrajectory:
             out[i + 1, mid] = (ds / T)[:, None] * d
         return out
 
-    def sample_many(self, t: np.ndarray) -> Rows[PoseSample]:
+    def sample_many(self, t: np.ndarray | Sequence[float]) -> Rows[PoseSample]:
         """sample at each of t (n,), bit for bit, computed together."""
         t = np.asarray(t, float)
         p, v, r, dr = self._waypoints_many(t)

@@ -213,7 +213,7 @@ def _label_waypoints(fig: plt.Figure, ax, marked: list[tuple[int, np.ndarray]]) 
     """Each waypoint's number beside its point, 7 pt to its left or right in the image —
     the side away from the points' median (the path runs between them), so it sits off the path."""
     from matplotlib.transforms import offset_copy
-    from mpl_toolkits.mplot3d import proj3d
+    from mpl_toolkits.mplot3d import proj3d  # type: ignore[import-untyped]
 
     fig.canvas.draw()  # the 3-D projection is set when drawn
     u = [proj3d.proj_transform(*p, ax.get_proj())[0] for _, p in marked]
