@@ -177,7 +177,10 @@ def test_no_truth_is_reachable_from_the_controller(lab_loop):
     for name, arr in truths.items():  # the lab knows estimates, all different
         assert not np.allclose(arr, 0.0), name
     objs = _reachable(loop.agent)
-    assert len(objs) > 1000
+    ids = {id(o) for o in objs}
+    a = loop.agent  # the walk reaches what the agent holds, its reference's arrays included
+    held = [a.est, a.arm, a.measurer, a.lab, *a.reference.arrays, *a.desired.arrays]
+    assert all(id(o) in ids for o in held) and len(objs) > 500
     for o in objs:
         cls = type(o).__name__
         assert cls not in WORLD_TYPES or (cls == "Panda" and o is not loop.plant.robot), cls
