@@ -1117,6 +1117,34 @@ def test_sigterm_at_random_instants_of_plot(tmp_path, tiny_config_file):
         assert {f: (run_dir / f).read_bytes() for f in before} == before
 
 
+def test_a_sigterm_that_a_library_wraps_in_its_own_error_still_exits_130_quietly():
+    """A SIGTERM whose SystemExit a library turns into an error of its own (pydantic-core does,
+    building a schema inside an import: `clhbvs plot` stopped there printed a SchemaError's
+    traceback) ends the command with 130 and no traceback; without a SIGTERM the same error is
+    still the error it is."""
+    script = (
+        "import os, signal, sys, time\n"
+        "from clhbvs.cli import _App\n"
+        "app = _App()\n"
+        "@app.command()\n"
+        "def f() -> None:\n"
+        "    try:\n"
+        "        if os.environ.get('STOP'):\n"
+        "            os.kill(os.getpid(), signal.SIGTERM)\n"
+        "            time.sleep(30)\n"
+        "        raise ValueError('no stop')\n"
+        "    except BaseException as exc:\n"
+        "        raise RuntimeError('a library error') from exc\n"
+        "app()\n"
+    )
+    stopped = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                             timeout=60, env={**os.environ, "STOP": "1"})
+    assert (stopped.returncode, stopped.stderr) == (130, ""), stopped.stderr
+    plain = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                           timeout=60)
+    assert plain.returncode == 1 and "RuntimeError: a library error" in plain.stderr
+
+
 class _FullDisk:
     """A file that takes ``room`` bytes, then fails every write as a full disk does."""
 

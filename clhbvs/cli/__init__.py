@@ -25,7 +25,14 @@ if _in_a_worker():  # a spawned worker watches its parent from here, before its 
     watch_parent_early()
 
 
+# the SIGTERMs this process took through ``_exit_130``: a library that turns the SystemExit into
+# its own error (pydantic-core building a schema during an import: a SchemaError) must still end
+# the command quietly with 130, not print that error's traceback
+_TERMINATED: list[int] = []
+
+
 def _exit_130(signum, frame) -> None:
+    _TERMINATED.append(signum)
     raise SystemExit(130)
 
 
@@ -92,7 +99,7 @@ def os_error_line(exc: OSError) -> str:
 class _App(typer.Typer):
     """The command line: an OSError no command handled (stdout on a full disk or a closed
     pipe, a file it could not write) is a one-line error and exit 1, not a traceback (what was
-    computed is already on disk)."""
+    computed is already on disk); any error after a SIGTERM is that stop: exit 130."""
 
     def __call__(self, *args, **kwargs):
         if sys.stdout is None:  # started with its standard output closed (`>&-`)
@@ -104,7 +111,11 @@ class _App(typer.Typer):
             raise SystemExit(2)
         try:
             return super().__call__(*args, **kwargs)
-        except OSError as exc:
+        except Exception as exc:
+            if _TERMINATED:  # a stop that some library wrapped in an error of its own
+                raise SystemExit(130) from None
+            if not isinstance(exc, OSError):
+                raise
             try:
                 sys.stderr.write(os_error_line(exc) + "\n")
             except OSError:
