@@ -22,8 +22,11 @@ def test_every_table_is_in_the_docs_and_every_marker_is_a_table():
     assert set(names) == {t.name for t in TABLES}
     assert found.count("end") == len(names)
     for t in TABLES:
-        assert (ROOT / t.sweep).is_file(), t.sweep
-        assert (ROOT / results.RESULTS_DIR / f"{results.sweep_name(t, ROOT)}.csv").is_file()
+        source = (
+            t.config if isinstance(t, (results.RunTable, results.CalibrationTable)) else t.sweep
+        )
+        assert (ROOT / source).is_file(), source
+        assert (ROOT / results.RESULTS_DIR / f"{results.csv_name(t, ROOT)}.csv").is_file()
 
 
 def test_a_cell_is_the_median_and_iqr_of_its_runs():
@@ -78,7 +81,7 @@ def test_sweeps_dir_takes_the_tables_columns_of_a_finished_sweep(tmp_path, monke
     import io
 
     root = _copy_docs(tmp_path)
-    for table in TABLES:
+    for table in {t.sweep: t for t in results.sweep_tables()}.values():  # two tables may share one
         dest = root / results.RESULTS_DIR / f"{results.sweep_name(table, ROOT)}.csv"
         src = dest.read_text("utf-8")
         rows = list(csv.DictReader(io.StringIO(src)))
@@ -95,7 +98,7 @@ def test_sweeps_dir_takes_the_tables_columns_of_a_finished_sweep(tmp_path, monke
     monkeypatch.chdir(root)
     out = CliRunner().invoke(app, ["results", "--sweeps-dir", str(tmp_path / "sweeps")])
     assert out.exit_code == 0, out.output
-    for table in TABLES:
+    for table in results.sweep_tables():
         name = results.sweep_name(table, ROOT)
         got = (root / results.RESULTS_DIR / f"{name}.csv").read_text("utf-8")
         assert got == (ROOT / results.RESULTS_DIR / f"{name}.csv").read_text("utf-8"), name
@@ -155,3 +158,123 @@ def test_a_column_can_take_another_rows_runs_and_show_an_efficiency_beside_its_m
     line = render(table, rows).splitlines()[2]
     rms = np.sqrt((1.0 + 9.0) / 2)  # √5 = 2.24, over the two runs of A at 0.5 px
     assert line == f"| A | 3 | 2.00 % ({rms:.2f}) | 30.0 % | 5.00 % |"  # one run: no RMS
+
+
+def test_a_keyed_table_has_a_column_per_nuisance_from_the_sweeps_csv(tmp_path):
+    """Per-nuisance metrics (JSON objects in metrics.json) reach sweep.csv as JSON and a keyed
+    table: a column per key, the median of the bound's std (scaled: rad → mrad) and the RMS over
+    runs of error / std, over the selected case's finished runs only."""
+    import json
+
+    from clhbvs.report.results import KeyedTable, read_rows, render
+    from clhbvs.report.sweep_report import collect, write_csv
+
+    out = tmp_path / "sw"
+    jobs = []
+    per_run = [  # (case, status, std of q2, ratios of f_x and q2)
+        ("b", "completed", 1e-4, -1.0, 2.0),
+        ("b", "completed", 3e-4, 3.0, None),
+        ("b", "completed", 2e-4, 1.0, 2.0),
+        ("b", "running", 9.0, 9.0, 9.0),  # unfinished: left out
+        ("ml", "completed", 5.0, 5.0, 5.0),  # another case: left out
+    ]
+    for i, (case, status, sd, rf, rq) in enumerate(per_run):
+        jid = f"j{i}"
+        jobs.append({"id": jid, "overrides": {"case": case}})
+        (out / "jobs" / jid).mkdir(parents=True)
+        metrics = {"status": status, "theta_rel_error_final": 0.001,
+                   "nuisance_bound_std": {"f_x": 0.5 + i, "q2": sd},
+                   "nuisance_error_over_bound": {"f_x": rf, "q2": rq}}  # fmt: skip
+        (out / "jobs" / jid / "metrics.json").write_text(json.dumps(metrics))
+    (out / "sweep.json").write_text(json.dumps({"spec": {"cases": {}}, "jobs": jobs}))
+    rows, axes = collect(out)
+    write_csv(rows, axes, out / "sweep.csv")
+    table = KeyedTable(
+        "k",
+        "x.yaml",
+        (("case", "b"),),
+        (("f_x", "f_x (px)", 1.0), ("q2", "q2 (mrad)", 1e3)),
+        (("std", "nuisance_bound_std", "median"), ("ratio", "nuisance_error_over_bound", "rms")),
+    )
+    lines = render(table, read_rows(out / "sweep.csv")).splitlines()
+    assert lines[0] == "| 3 runs | f_x (px) | q2 (mrad) |"
+    rms_fx = np.sqrt((1.0 + 9.0 + 1.0) / 3)  # 1.91; q2's: √4 over its two runs with a ratio
+    assert lines[2] == "| std | 1.50 | 0.200 |"  # medians of 0.5, 1.5, 2.5 and 0.1, 0.3, 0.2 mrad
+    assert lines[3] == f"| ratio | {rms_fx:.2f} | 2.00 |"
+
+
+def test_a_run_table_lays_out_its_cells_and_names_a_missing_one():
+    from clhbvs.report.results import RunTable, render
+
+    table = RunTable(
+        "b", "configs/paper.yaml", ("seed=1",), "nuisance-bounds", 0.2, "unknown",
+        (("nothing", "Nothing"), ("links", "Links")),
+        (("theta", "θ", "%"), ("d34", "d34", "mm")),
+    )  # fmt: skip
+    cells = [("links", "theta", ""), ("nothing", "d34", "0.0001234"), ("links", "d34", "0.002"),
+             ("nothing", "theta", "0.00155")]  # fmt: skip
+    rows = [dict(zip(("row", "col", "value"), c)) for c in cells]
+    lines = render(table, rows).splitlines()
+    assert lines[:4] == [
+        "| unknown | θ | d34 |",
+        "|---|---|---|",
+        "| Nothing | 0.155 % | 0.123 mm |",
+        "| Links | — | 2.00 mm |",
+    ]
+    assert (
+        "`clhbvs run configs/paper.yaml --set seed=1`, then `python -m clhbvs.report.bounds "
+        "RUN_DIR 0.2`" in lines[5]
+    )
+    with pytest.raises(ValueError, match=r"b\.csv: no cell \('links', 'd34'\)"):
+        render(table, [r for r in rows if (r["row"], r["col"]) != ("links", "d34")])
+
+
+def test_the_committed_run_tables_are_what_their_runs_compute(tmp_path):
+    """Each run table's config, run here, and the calibrations of each calibration table's
+    first M: their numbers equal the committed cells (to 1e-9, the last bits being the machine's
+    BLAS), and `python -m clhbvs.report.bounds` prints the same."""
+    from clhbvs.report import bounds
+    from clhbvs.report.results import RESULTS_DIR, read_rows, refresh_runs
+
+    root = tmp_path / "root"
+    (root / RESULTS_DIR).mkdir(parents=True)
+    shutil.copytree(ROOT / "configs", root / "configs")
+    written = refresh_runs(root, tmp_path / "runs", first_row_only=True)
+    assert {p.name for p in written} == {"paper-bounds.csv", "lab-nuisance-bounds.csv",
+                                         "calibration-poses.csv"}  # fmt: skip
+    for path in written:
+        want = {(r["row"], r["col"]): r for r in read_rows(ROOT / RESULTS_DIR / path.name)}
+        got = read_rows(path)
+        assert len(got) >= 4, path.name  # the first M: one calibration a column
+        for g in got:
+            w = want[g["row"], g["col"]]
+            for k in g:
+                if k in ("row", "col") or (g[k] == "" and w[k] == ""):
+                    continue
+                assert float(g[k]) == pytest.approx(float(w[k]), rel=1e-9), (path.name, g, w)
+    paper_run = next((tmp_path / "runs").glob("paper-*"))
+    printed = bounds.bound_table(str(paper_run))[1]  # "  qe  dlt   d34 given      0–25 s 6.311 % …"
+    first = read_rows(ROOT / RESULTS_DIR / "paper-bounds.csv")[0]
+    assert f"0–25 s {100 * float(first['value']):.3f} %" in printed
+
+
+def test_a_csv_without_a_column_its_table_reads_exits_2_naming_file_and_column(
+    tmp_path, monkeypatch
+):
+    import csv
+    import io
+
+    root = _copy_docs(tmp_path)
+    path = root / results.RESULTS_DIR / "monte-carlo.csv"
+    rows = list(csv.DictReader(io.StringIO(path.read_text("utf-8"))))
+    cols = [c for c in rows[0] if c != "theta_convergence_time_s"]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, cols, extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    path.write_text(buf.getvalue(), "utf-8")
+    monkeypatch.chdir(root)
+    out = CliRunner().invoke(app, ["results"])
+    assert out.exit_code == 2, out.output
+    assert "monte-carlo.csv: no column theta_convergence_time_s" in out.output
+    assert "'monte-carlo'" in out.output

@@ -1137,11 +1137,17 @@ def test_a_sigterm_that_a_library_wraps_in_its_own_error_still_exits_130_quietly
         "        raise RuntimeError('a library error') from exc\n"
         "app()\n"
     )
-    stopped = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                             timeout=60, env={**os.environ, "STOP": "1"})
+    stopped = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "STOP": "1"},
+    )
     assert (stopped.returncode, stopped.stderr) == (130, ""), stopped.stderr
-    plain = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                           timeout=60)
+    plain = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60
+    )
     assert plain.returncode == 1 and "RuntimeError: a library error" in plain.stderr
 
 

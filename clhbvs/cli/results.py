@@ -20,6 +20,14 @@ def results(
             "`clhbvs sweep`) into docs/results/ first.",
         ),
     ] = None,
+    runs: Annotated[
+        bool,
+        typer.Option(
+            "--runs",
+            help="Rerun the runs and calibrations the run tables read (two runs, 12 calibrations; "
+            "≈ 1 min) into docs/results/ first.",
+        ),
+    ] = False,
     check: Annotated[
         bool, typer.Option("--check", help="Write nothing; exit 1 naming the tables that differ.")
     ] = False,
@@ -33,13 +41,13 @@ def results(
     ] = False,
 ) -> None:
     """Regenerate every results table of README.md and docs/ from docs/results/*.csv."""
-    from clhbvs.report.results import TABLES, refresh, rewrite
+    from clhbvs.report.results import TABLES, refresh, refresh_runs, rewrite, sweep_tables
 
     root = Path.cwd()
     if list_sweeps:
         from clhbvs.visp import available
 
-        for sweep, needs in dict.fromkeys((t.sweep, t.needs) for t in TABLES):
+        for sweep, needs in dict.fromkeys((t.sweep, t.needs) for t in sweep_tables()):
             if needs == "visp" and not available():
                 typer.echo(f"skipped {sweep}: it needs the ViSP backend (make visp)", err=True)
             else:
@@ -52,6 +60,12 @@ def results(
             fail(f"--sweeps-dir {sweeps_dir}: not a directory")
         for path in refresh(sweeps_dir, root):
             typer.echo(f"{path}: refreshed", err=True)
+    if runs:
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="clhbvs-results-") as work:
+            for path in refresh_runs(root, Path(work)):
+                typer.echo(f"{path}: refreshed", err=True)
     try:
         differ = rewrite(root, check=check)
     except ValueError as exc:

@@ -12,15 +12,35 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import re
 from pathlib import Path
 
 import numpy as np
 
 from clhbvs.report.efficiency import rms_over_runs
-from clhbvs.report.results_tables import TABLES, Col, Table
+from clhbvs.report.results_tables import TABLES
+from clhbvs.report.table_kinds import (
+    AnyTable,
+    CalibrationTable,
+    Col,
+    KeyedTable,
+    RunTable,
+    Table,
+)
 
-__all__ = ["TABLES", "Col", "Table", "cell", "render", "rewrite", "refresh"]
+__all__ = [
+    "TABLES",
+    "CalibrationTable",
+    "Col",
+    "KeyedTable",
+    "RunTable",
+    "Table",
+    "cell",
+    "render",
+    "rewrite",
+    "refresh",
+]
 
 RESULTS_DIR = Path("docs") / "results"
 DOCS = ("README.md", "docs")  # where tables may live: a file, or every .md in a folder
@@ -28,7 +48,7 @@ BEGIN, END = "<!-- results:{} -->\n", "<!-- results:end -->"
 _UNITS = {"%": (100.0, " %"), "mm": (1e3, " mm"), "px": (1.0, " px"), "rad": (1.0, " rad")}
 
 
-def sweep_name(table: Table, root: Path = Path(".")) -> str:
+def sweep_name(table: Table | KeyedTable, root: Path = Path(".")) -> str:
     """The sweep's own name (its file's ``name:``, else the file's stem): its directory under
     runs/sweeps/ and its CSV's under docs/results/."""
     import yaml
@@ -84,9 +104,107 @@ def _float(text: str) -> float:
     return float(text) if text not in ("", "None") else float("nan")
 
 
-def render(table: Table, rows: list[dict[str, str]]) -> str:
+def _render_run(table: RunTable, rows: list[dict[str, str]]) -> str:
+    """A run table: its cells (row, col, value) laid out by the table's rows and columns."""
+    value = {(r["row"], r["col"]): r["value"] for r in rows}
+    lines = [
+        f"| {table.first} | " + " | ".join(h for _, h, _ in table.cols) + " |",
+        "|---|" + "---|" * len(table.cols),
+    ]
+    for key, label in table.rows:
+        cells = []
+        for col, _, unit in table.cols:
+            if (key, col) not in value:
+                raise ValueError(
+                    f"{RESULTS_DIR / table.name}.csv: no cell ({key!r}, {col!r}) of results "
+                    f"table {table.name!r} (run clhbvs results --runs)"
+                )
+            v = value[key, col]
+            cells.append("—" if v == "" else _number(float(v), unit) + _UNITS[unit][1])
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    what = "√tr(CRLB)/‖θ‖" if table.source == "bounds" else "θ: √tr(CRLB)/‖θ‖, d34: its std"
+    note = (
+        f"*`{table.command()}` prints them ({what}, at {table.sigma_px:g} px); `clhbvs results "
+        "--runs` reruns the run and rewrites the table.*"
+    )
+    return "\n".join([*lines, "", note]) + "\n"
+
+
+def _render_calibration(table: CalibrationTable, rows: list[dict[str, str]]) -> str:
+    """A calibration table: per M and setting, rotation / translation / d34 errors as `clhbvs
+    calibrate` prints them."""
+    by = {(r["row"], r["col"]): r for r in rows}
+    lines = [
+        "| M | " + " | ".join(h for _, h, _ in table.settings) + " |",
+        "|---|" + "---|" * len(table.settings),
+    ]
+    for m in table.poses:
+        cells = []
+        for key, _, _ in table.settings:
+            if (str(m), key) not in by:
+                raise ValueError(
+                    f"{RESULTS_DIR / table.name}.csv: no calibration of M = {m}, {key!r} (run "
+                    "clhbvs results --runs)"
+                )
+            r = by[str(m), key]
+            d34 = f"{float(r['d34_mm']):+.2f}".replace("-", "−")
+            cells.append(
+                f"{float(r['rotation_deg']):.4f}° / {float(r['translation_mm']):.2f} mm / {d34} mm"
+            )
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    sets = "; ".join(
+        f"{h}: `{' '.join(f'--set {x}' for x in xs)}`" for _, h, xs in table.settings if xs
+    )
+    note = (
+        f"*`clhbvs calibrate {table.config} --poses M` for each M (the columns' settings — "
+        f"{sets}); `clhbvs results --runs` reruns them and rewrites the table.*"
+    )
+    return "\n".join([*lines, "", note]) + "\n"
+
+
+def _footnote(table: Table | KeyedTable, what: str) -> str:
+    return (
+        f"*{what}. `clhbvs sweep {table.sweep}`, then `clhbvs results --sweeps-dir "
+        f"runs/sweeps` (`make results` does both for every table).*"
+    )
+
+
+def _render_keyed(table: KeyedTable, rows: list[dict[str, str]]) -> str:
+    """A keyed table: a column per key, a row per statistic over the selected runs."""
+    sel = [
+        r
+        for r in rows
+        if all(r[a] == v for a, v in table.select) and r["status"] in ("completed", "failed")
+    ]
+    lines = [
+        f"| {len(sel)} runs | " + " | ".join(h for _, h, _ in table.keys) + " |",
+        "|---|" + "---|" * len(table.keys),
+    ]
+    for label, metric, stat in table.rows:
+        per_run = [json.loads(r[metric]) if r[metric] else {} for r in sel]
+        cells = []
+        for key, _, scale in table.keys:
+            values = [d.get(key) for d in per_run]
+            if stat == "rms":
+                rms = rms_over_runs(list[float | None](values))
+                cells.append("—" if rms is None else f"{rms[0]:.2f}")
+            else:
+                a = np.asarray([v for v in values if v is not None], float)
+                cells.append(_number(float(np.median(a)) * scale, "") if len(a) else "—")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    what = f"Over the runs of {', '.join(f'{a} = {v}' for a, v in table.select)}"
+    return "\n".join([*lines, "", _footnote(table, what)]) + "\n"
+
+
+def render(table: AnyTable, rows: list[dict[str, str]]) -> str:
     """The table's Markdown from the sweep's rows (sweep.csv's, as text), with the command that
     regenerates it."""
+    if isinstance(table, KeyedTable):
+        return _render_keyed(table, rows)
+    if isinstance(table, RunTable):
+        return _render_run(table, rows)
+    if isinstance(table, CalibrationTable):
+        return _render_calibration(table, rows)
     lines = [
         f"| {table.first} | runs | " + " | ".join(c.header for c in table.cols) + " |",
         "|---|---|" + "---|" * len(table.cols),
@@ -114,22 +232,85 @@ def render(table: Table, rows: list[dict[str, str]]) -> str:
         lines.append(f"| {label} | {len(sel)} | " + " | ".join(cells) + " |")
     for quoted in table.quoted:
         lines.append(f"| {quoted[0]} | | " + " | ".join(quoted[1:]) + " |")
-    lines += [
-        "",
-        f"*Median [IQR] over the runs of a row (an efficiency: the RMS over runs of the error over "
-        f"its bound [95 % CI]). `clhbvs sweep {table.sweep}`, then `clhbvs results --sweeps-dir "
-        f"runs/sweeps` (`make results` does both for every table).*",
-    ]
+    what = (
+        "Median [IQR] over the runs of a row (an efficiency: the RMS over runs of the error over "
+        "its bound [95 % CI])"
+    )
+    lines += ["", _footnote(table, what)]
     return "\n".join(lines) + "\n"
+
+
+def sweep_tables() -> list[Table | KeyedTable]:
+    return [t for t in TABLES if isinstance(t, (Table, KeyedTable))]
+
+
+def csv_name(table: AnyTable, root: Path = Path(".")) -> str:
+    """Its CSV's name under docs/results/: a sweep's name (shared by its tables), or the run
+    or calibration table's own."""
+    return sweep_name(table, root) if isinstance(table, (Table, KeyedTable)) else table.name
+
+
+def _write_csv(path: Path, header: list[str], rows) -> Path:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    path.write_text(buf.getvalue(), encoding="utf-8")
+    return path
+
+
+def _calibrations(root: Path, table: CalibrationTable, poses: tuple[int, ...]) -> list[tuple]:
+    from clhbvs.calibration.solve import opencv_method
+    from clhbvs.config_io import load_config
+    from clhbvs.setup import calibrate_lab
+
+    out = []
+    for m in poses:
+        for key, _, sets in table.settings:
+            cfg = load_config(root / table.config, list(sets))
+            _, truth = calibrate_lab(cfg, m, opencv_method(cfg.calibration.method))
+            errors = (
+                truth[k] for k in ("rotation_error_deg", "translation_error_mm", "d34_error_mm")
+            )
+            out.append((m, key, *(repr(float(e)) for e in errors)))
+    return out
+
+
+def refresh_runs(root: Path, work: Path, first_row_only: bool = False) -> list[Path]:
+    """Run each run table's config (in ``work``, without a recording) and each calibration
+    table's calibrations (``first_row_only``: its first M's), and write their cells to
+    docs/results/<name>.csv; the CSVs written."""
+    from clhbvs.config_io import load_config
+    from clhbvs.report import bounds
+    from clhbvs.runner import run_to_dir
+    from clhbvs.setup import build_setup
+
+    written = []
+    for table in TABLES:
+        dest = root / RESULTS_DIR / f"{table.name}.csv"
+        if isinstance(table, CalibrationTable):
+            header = ["row", "col", "rotation_deg", "translation_mm", "d34_mm"]
+            poses = table.poses[:1] if first_row_only else table.poses
+            written.append(_write_csv(dest, header, _calibrations(root, table, poses)))
+        if not isinstance(table, RunTable):
+            continue
+        cfg = load_config(root / table.config, list(table.sets))
+        run_dir, _ = run_to_dir(cfg, build_setup(cfg), work, rerun=False)
+        if table.source == "bounds":
+            cells = bounds.bound_cells(str(run_dir), table.sigma_px)
+        else:
+            cells = bounds.nuisance_cells(str(run_dir), table.sigma_px)[0]
+        values = ((r, c, "" if v is None else repr(v)) for r, c, v in cells)
+        written.append(_write_csv(dest, ["row", "col", "value"], values))
+    return written
 
 
 def metrics_of(sweep: str) -> list[str]:
     """The columns of a sweep's CSV the tables read."""
     cols = ["job_id", "status"]
-    for t in TABLES:
+    for t in sweep_tables():
         if t.sweep == sweep:
-            cols += [*t.by, *(a for c in t.cols for a, _ in c.take)]
-            cols += [m for c in t.cols for m in (c.metric, c.paren) if m]
+            cols += t.columns()
     return list(dict.fromkeys(cols))
 
 
@@ -142,7 +323,7 @@ def refresh(sweeps_dir: Path, root: Path) -> list[Path]:
     """Copy the columns the tables read from each finished sweep's sweep.csv into
     docs/results/<name>.csv; the CSVs written."""
     written = []
-    for table in {t.sweep: t for t in TABLES}.values():
+    for table in {t.sweep: t for t in sweep_tables()}.values():
         sweep, name = table.sweep, sweep_name(table, root)
         src = sweeps_dir / name / "sweep.csv"
         if not src.is_file():
@@ -172,11 +353,21 @@ def markers(text: str) -> list[str]:
 
 
 def generated(root: Path) -> dict[str, str]:
-    """Every table's Markdown from the committed CSVs."""
-    return {
-        t.name: render(t, read_rows(root / RESULTS_DIR / f"{sweep_name(t, root)}.csv"))
-        for t in TABLES
-    }
+    """Every table's Markdown from the committed CSVs (ValueError naming a CSV that lacks a
+    column its table reads: a sweep summarised before the column existed)."""
+    out = {}
+    for t in TABLES:
+        path = root / RESULTS_DIR / f"{csv_name(t, root)}.csv"
+        rows = read_rows(path)
+        if isinstance(t, (Table, KeyedTable)) and rows:
+            if missing := [c for c in t.columns() if c not in rows[0]]:
+                raise ValueError(
+                    f"{path}: no column {', '.join(missing)} for results table {t.name!r} (its "
+                    f"sweep.csv is older: `clhbvs sweep {t.sweep}` on the finished sweep "
+                    "rewrites it, then `clhbvs results --sweeps-dir`)"
+                )
+        out[t.name] = render(t, rows)
+    return out
 
 
 def rewrite(root: Path, check: bool = False) -> list[str]:

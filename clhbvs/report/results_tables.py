@@ -1,42 +1,11 @@
-"""The docs' generated results tables: each one's sweep, its rows (values of the sweep's axes)
-and its columns (a metric of metrics.json and the statistic over a row's runs). results.py
-renders them."""
+"""The docs' generated results tables: each one's sweep (or run), its rows (values of the
+sweep's axes) and its columns (a metric of metrics.json and the statistic over a row's runs);
+table_kinds.py defines the kinds, results.py renders them."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-
-@dataclass(frozen=True)
-class Col:
-    """A column: a metric of metrics.json, its unit and the statistic over a row's runs —
-    ``median`` [IQR] (``abs``: of the magnitude), or ``rms`` (the RMS over runs of an
-    error-over-bound ratio [95 % CI], efficiency.py)."""
-
-    header: str
-    metric: str
-    unit: str = ""
-    stat: str = "median"  # median | abs | rms | share (of runs below ``below``) | reached
-    iqr: bool = True
-    below: float = 0.0  # share: the threshold
-    # the runs of another row of the same sweep: (axis, value) replacing the row's own values
-    # (a baseline's column beside a method's: ("estimator.kind", "fixed"))
-    take: tuple[tuple[str, str], ...] = ()
-    paren: str = ""  # a second metric (an efficiency), its RMS over the same runs in parentheses
-
-
-@dataclass(frozen=True)
-class Table:
-    name: str
-    sweep: str  # the sweep file, from the repository's root
-    by: tuple[str, ...]  # the sweep axes whose values make the rows (grid fields or "case")
-    rows: tuple[tuple[tuple[str, ...], str], ...]  # (values of the axes in sweep.csv, label)
-    cols: tuple[Col, ...]
-    first: str = "method"  # the first column's header
-    quoted: tuple[tuple[str, ...], ...] = ()  # rows of numbers quoted from elsewhere (the paper)
-    needs: str = ""  # an optional backend its sweep needs ("visp": `make visp`)
-    bare: tuple[str, ...] = ()  # rows (by label) whose cells leave out ``paren`` (no bound applies)
-
+from clhbvs.report.run_tables import RUN_TABLES
+from clhbvs.report.table_kinds import AnyTable, Col, KeyedTable, Table
 
 THETA = Col("final ‖θ̃‖/‖θ‖", "theta_rel_error_final", "%")
 D34 = Col("\\|d̂34 − d34\\|", "d34_error_final_m", "mm", "abs")
@@ -110,7 +79,7 @@ _LAB_RENDERED_EFFECTS = (
     ("+ rolling shutter", "+ rolling shutter (20 ms) = rendered `lab.yaml`"),
 )
 
-TABLES = (
+TABLES: tuple[AnyTable, ...] = (
     Table(
         "lab-designed",
         "configs/sweeps/lab-designed.yaml",
@@ -139,6 +108,39 @@ TABLES = (
                 "success: ‖θ̃‖/‖θ‖ < 1 % at 100 s", "theta_rel_error_final", stat="share", below=0.01
             ),
             THETA,
+            Col("time to < 1 % (s)", "theta_convergence_time_s", stat="reached"),
+        ),
+        first="pixel noise",
+    ),
+    Table(
+        "noise-free",
+        "configs/sweeps/noise-free.yaml",
+        ("case",),
+        (
+            (("nothing more",), "nothing more"),
+            (("d34 5 % off",), "`--set estimator.d34_scale=1.05`"),
+            (("gradient",), "`--set estimator.kind=gradient`"),
+        ),
+        (
+            Col(THETA.header, THETA.metric, "%", iqr=False),
+            Col("time to < 1 % (s)", "theta_convergence_time_s", iqr=False),
+            PIX,
+            EW,
+            ZD,
+            Col(ZHAT.header, ZHAT.metric, "mm", iqr=False),
+        ),
+        first="`noise-free.yaml`, + what",
+    ),
+    Table(
+        "information",
+        "configs/sweeps/information.yaml",
+        ("camera.pixel_noise_std_px",),
+        tuple(((f"{v}",), f"{v:g} px") for v in (0.0, 0.25, 0.5, 1.0, 2.0)),
+        (
+            Col("success (< 1 % at 100 s)", "theta_rel_error_final", stat="share", below=0.01),
+            THETA,
+            Col("its CRLB", "theta_crlb_rel", "%", iqr=False),
+            EFF,
             Col("time to < 1 % (s)", "theta_convergence_time_s", stat="reached"),
         ),
         first="pixel noise",
@@ -255,6 +257,21 @@ TABLES = (
             Col("d34 efficiency", "d34_error_over_nuisance_bound", stat="rms"),
         ),
         first="method on `lab.yaml`",
+    ),
+    KeyedTable(
+        "lab-bundle-nuisances",
+        "configs/sweeps/lab-bundle.yaml",
+        (("case", "kind bundle"),),
+        (
+            *((k, f"{k} (px)", 1.0) for k in ("f_x", "f_y", "c_x", "c_y")),
+            ("k1", "k1", 1.0),
+            ("k2", "k2", 1.0),
+            *((f"q{j}", f"q{j} (mrad)", 1e3) for j in range(2, 8)),
+        ),
+        (
+            ("the bound's std (median)", "nuisance_bound_std", "median"),
+            ("RMS over runs of error / std", "nuisance_error_over_bound", "rms"),
+        ),
     ),
     Table(
         "noise-floor",
@@ -415,4 +432,5 @@ TABLES = (
             ),
         )
     ),
+    *RUN_TABLES,
 )

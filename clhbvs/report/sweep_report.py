@@ -67,7 +67,13 @@ METRIC_COLUMNS = [
 ]
 
 
+# per learnt nuisance, a JSON object a job (metrics.json's, its keys the nuisances' names)
+KEYED_COLUMNS = ["nuisance_bound_std", "nuisance_error_over_bound"]
+
+
 def _cell(v):
+    if isinstance(v, dict):
+        return json.dumps(v) if v else ""
     if isinstance(v, list):
         return json.dumps(v)
     return "" if v is None else v
@@ -95,7 +101,7 @@ def collect(out: Path) -> tuple[list[dict], list[str]]:
                 "job_id": job["id"],
                 **{a: job["overrides"].get(a) for a in axes},
                 **{k: metrics.get(k) for k in METRIC_COLUMNS},
-                "nuisance_error_over_bound": metrics.get("nuisance_error_over_bound") or {},
+                **{k: metrics.get(k) or {} for k in KEYED_COLUMNS},
                 "success": ok,
             }
         )
@@ -103,7 +109,7 @@ def collect(out: Path) -> tuple[list[dict], list[str]]:
 
 
 def write_csv(rows: list[dict], axes: list[str], path: Path) -> None:
-    cols = ["job_id", *axes, *METRIC_COLUMNS, "success"]
+    cols = ["job_id", *axes, *METRIC_COLUMNS, "success", *KEYED_COLUMNS]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
