@@ -100,12 +100,17 @@ def test_a_live_run_serves_every_channel_of_its_log_with_its_schema(tmp_path):
         url = _url(proc)
         # the run lasts 6 s at real time; every topic of the log repeats but the latched ones
         channels, counts = _listen(
-            url, lambda ch, n: len(n) >= 13 and n.get("/clhbvs/tick", 0) >= 150
+            url,
+            lambda ch, n: len(n) >= 13 and ROBOT_TOPIC in n and n.get("/clhbvs/tick", 0) >= 150,
         )
+        # its directory is printed when the run has ended (it then serves until Ctrl-C): on a
+        # loaded machine the ticks above arrive before the run's last second is simulated
+        run_line = proc.stdout.readline()
     finally:
         code = _stop(proc)
     assert code in (0, 130)
     (run_dir,) = runs.iterdir()
+    assert run_line.strip() == str(run_dir)
     log = run_dir / "log.mcap"
     with_messages = {c.topic for _, c, _ in make_reader(open(log, "rb")).iter_messages()}
     assert set(channels) == set(_log_channels(log)) | {ROBOT_TOPIC}
@@ -129,7 +134,9 @@ def test_view_foxglove_replays_a_finished_run(tmp_path):
     proc = _start("view", str(run_dir), "--foxglove", "--port", "0", "--speed", "0.5")
     try:
         url = _url(proc)
-        channels, counts = _listen(url, lambda ch, n: n.get("/clhbvs/tick", 0) >= 61)
+        channels, counts = _listen(
+            url, lambda ch, n: n.get("/clhbvs/tick", 0) >= 61 and ROBOT_TOPIC in n
+        )
     finally:
         _stop(proc)
     _check_schemas(channels, run_dir / "log.mcap")
