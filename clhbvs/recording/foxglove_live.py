@@ -21,6 +21,7 @@ DEFAULT_PORT = 8765  # Foxglove's own default: one SSH tunnel (-L 8765:127.0.0.1
 ROBOT_TOPIC = topics.ROBOT
 # sent once: a client that subscribes later is given the last one again
 LATCHED = (ROBOT_TOPIC, topics.CAMERA_CALIBRATION)
+RESEND_AFTER_S = 0.5  # a latched topic's second send after a subscription
 
 
 class FoxgloveTaken(RuntimeError):
@@ -111,6 +112,11 @@ class _Latch:
         self.server.subscribed.set()
         if channel.topic in LATCHED:
             self.server.resend(channel.topic)
+            # and once more shortly after: the callback may run before the subscription takes
+            # effect (on a loaded machine the first resend then reached nobody: no /robot)
+            later = threading.Timer(RESEND_AFTER_S, self.server.resend, (channel.topic,))
+            later.daemon = True
+            later.start()
 
 
 def _descriptor(cls) -> bytes:
