@@ -13,6 +13,7 @@ import numpy as np
 from pydantic import Field, field_validator
 
 from clhbvs.frames import L_omega
+from clhbvs.lapack import eigh
 from clhbvs.options import Options, PosFloat, Vec3
 
 
@@ -102,7 +103,7 @@ def damped_solve(
     """damped_pinv(J)[0] @ r for a wide J (m ≤ n) without forming the pseudo-inverse, through
     J Jᵀ = U diag(σ²) Uᵀ: V diag(σ/(σ² + λ²)) Uᵀ r = Jᵀ U diag(1/(σ² + λ²)) Uᵀ r.
     Returns (J⁺ r, σ descending; σ below ≈ 1e-8 σ_max come out ≈ 1e-8 σ_max, not 0)."""
-    s2, U = np.linalg.eigh(J @ J.T)  # ascending
+    s2, U = eigh(J @ J.T)  # ascending
     s = np.sqrt(np.maximum(s2[::-1], 0.0))
     lam2 = _damping(float(s[-1]), eps, lam_max)
     return J.T @ (U @ ((U.T @ r) / (np.maximum(s2, 0.0) + lam2))), s

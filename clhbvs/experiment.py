@@ -197,7 +197,7 @@ class ClosedLoop:
         frames = [
             self.cam_tf,
             FrameTransform("base", "camera_estimate", -R_est @ t_hat, matrix_to_quat_xyzw(R_est)),
-            FrameTransform("base", "tag", kin.bx[:3], matrix_to_quat_xyzw(kin.R_base_tag)),
+            FrameTransform("base", "tag", kin.p, matrix_to_quat_xyzw(kin.R_base_tag)),
             *(FrameTransform("base", name, p, q) for name, p, q in links),
         ]
         self.sink.write(Transforms(t, frames))
@@ -206,7 +206,7 @@ class ClosedLoop:
         kin, kin_exp, shot = truth.kin, truth.kin_image, truth.shot
         D, lab = self.plant.D, self.S.lab
         R_cam_tag = D[:, :3] @ kin.R_base_tag
-        corners = kin_exp.bx[:3] + self.S.world.P_tag @ kin_exp.R_base_tag.T  # where seen
+        corners = kin_exp.p + self.S.world.P_tag @ kin_exp.R_base_tag.T  # where seen
         # the noise-free pixels in the controller's frame (undistorted with K̂), as the measured
         return GroundTruth(
             t=t,
@@ -214,7 +214,7 @@ class ClosedLoop:
             d34=float(D[2, 3]),
             z=self.plant.depth_now(kin, shot),
             p_true=lab.intrinsics.to_controller(shot.pixels_true).reshape(-1).tolist(),
-            x_base=kin.bx[:3].tolist(),
+            x_base=kin.p.tolist(),
             x_d_base=self.agent.reference[k].p.tolist(),
             vartheta_true=matrix_to_rotvec(R_cam_tag @ self.R_ref_true.T).tolist(),
             corners_base=corners.reshape(-1).tolist(),

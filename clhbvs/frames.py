@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from clhbvs.lapack import svd
+
 _EPS = 1e-9
 
 
@@ -109,7 +111,7 @@ def left_jacobian(rv: np.ndarray) -> np.ndarray:
 
 def project_to_so3(M: np.ndarray) -> np.ndarray:
     """Nearest rotation matrix (orthogonal Procrustes, det = +1).  M: (3, 3) → (3, 3)."""
-    U, _, Vt = np.linalg.svd(M)
+    U, _, Vt = svd(M)
     R = U @ Vt
     if np.dot(R[0], cross3(R[1], R[2])) < 0:  # det −1: flip the least significant axis
         U[:, 2] = -U[:, 2]

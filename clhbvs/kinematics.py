@@ -24,6 +24,14 @@ class Kinematics:
         return self.bx[:3] + P_tag @ self.R_base_tag.T
 
 
+@dataclass(frozen=True)
+class TagPose:
+    """Q_e's pose in {B} without the Jacobians: what the simulator's truth needs of the tag."""
+
+    p: np.ndarray  # position of Q_e in {B} (3,)
+    R_base_tag: np.ndarray  # (3, 3)
+
+
 class KinematicModel(Protocol):
     """A model of the arm: kinematics at a configuration, and its joint limits."""
 

@@ -14,7 +14,7 @@ from clhbvs.arm import INTERFACES, RobotConfig
 from clhbvs.camera import bumped_extrinsics, project
 from clhbvs.cameras import CameraConfig, PinholeView, Shot, make_camera
 from clhbvs.exposure import Clock, Exposure
-from clhbvs.kinematics import Kinematics
+from clhbvs.kinematics import TagPose
 from clhbvs.observation import Reading
 from clhbvs.robot import ArmModel, JointReading, Panda
 from clhbvs.streams import stream
@@ -25,8 +25,8 @@ from clhbvs.world import World
 class Truth:
     """What only the simulator knows at the same tick."""
 
-    kin: Kinematics  # the tag's true pose now
-    kin_image: Kinematics  # … and when the image was exposed
+    kin: TagPose  # the tag's true pose now
+    kin_image: TagPose  # … and when the image was exposed
     shot: Shot  # the frame, with its noise-free pixels and depths
 
 
@@ -89,15 +89,15 @@ class Plant:
     def sense(self, t: float) -> tuple[Reading, Truth]:
         """The joint readings and the image of this tick, and their truth."""
         q9, qd9 = self.robot.joint_state()
-        kin = self.robot.kinematics(q9)  # the truth: where the tag is
+        kin = TagPose(*self.robot.tag_pose())  # the truth: where the tag is
         q_read = self.joints.read(q9)
         kin_exp, q_image, ex = kin, None, self.exposure
         if ex.latency:
-            kin_exp = self.twin.kinematics(ex.mid(q9))  # type: ignore[union-attr]
+            kin_exp = TagPose(*self.twin.tag_pose(ex.mid(q9)))  # type: ignore[union-attr]
         if self.cam_cfg.timestamps and (ex.latency or ex.clock):
             q_image = self.joints.read(ex.stamped(q9, t))  # the joint state at the stamp
         pose_at = self._pose_at(q9) if ex.readout else None
-        shot = self.camera.observe(kin_exp.bx[:3], kin_exp.R_base_tag, self._motion(q9), pose_at)
+        shot = self.camera.observe(kin_exp.p, kin_exp.R_base_tag, self._motion(q9), pose_at)
         t_image = t - ex.latency / self.physics_hz + (ex.clock.error(t) if ex.clock else 0.0)
         reading = Reading(
             t, q_read, self._velocity(q_read, qd9), q_image, t_image, shot.observation
@@ -128,16 +128,15 @@ class Plant:
         a rolling shutter, whose frame samples the motion itself)."""
         if not self.exposure.half or self.exposure.readout:
             return None
-        kins = [self.twin.kinematics(q) for q in self.exposure.during(q9)]  # type: ignore[union-attr]
-        return [(k.bx[:3], k.R_base_tag) for k in kins]
+        return [self.twin.tag_pose(q) for q in self.exposure.during(q9)]  # type: ignore[union-attr]
 
     def actuate(self, qd_c: np.ndarray) -> None:
         """Hold q̇_c over one control period of physics steps."""
         self.robot.qdot_c = qd_c
         self.robot.step(self.substeps)
 
-    def depth_now(self, kin: Kinematics, shot: Shot) -> float:
+    def depth_now(self, kin: TagPose, shot: Shot) -> float:
         """The true depth of Q_e at the tick (the image's is latency_s older)."""
         if not self.exposure.latency:
             return float(shot.depths_true[0])
-        return float(project(self.world.K, self.D, kin.bx[None, :3])[1][0])
+        return float(project(self.world.K, self.D, kin.p[None])[1][0])

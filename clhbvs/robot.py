@@ -21,6 +21,8 @@ from clhbvs.urdf import panda_urdf
 ARM_JOINTS = list(range(7))
 FINGER_JOINTS = [9, 10]
 MOVABLE = ARM_JOINTS + FINGER_JOINTS  # pybullet's DoF order for dynamics calls
+_ZEROS = [0.0] * len(MOVABLE)
+_AT_REST = [[0.0]] * len(MOVABLE)  # resetJointStatesMultiDof's velocities
 HAND_LINK = 8
 FINGER_OPENING_M = 0.02
 
@@ -128,7 +130,7 @@ class Panda:
     def _move_to(self, q9: np.ndarray) -> None:
         values = [[v] for v in q9.tolist()]
         pb.resetJointStatesMultiDof(
-            self.body, MOVABLE, values, [[0.0]] * len(values), physicsClientId=self.client
+            self.body, MOVABLE, values, _AT_REST, physicsClientId=self.client
         )
 
     def hand_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -147,20 +149,16 @@ class Panda:
         """bx(q), J_v(q), J_ω(q) of Q_e at the current state: what the controller knows (21)."""
         c, R_c = self.hand_pose()
         p = c + R_c @ self._T_inertial_tag[:3, 3]
-        zeros = [0.0] * len(MOVABLE)
         Jt, Jr = pb.calculateJacobian(
-            self.body,
-            HAND_LINK,
-            self._com_local,
-            q9.tolist(),
-            zeros,
-            zeros,
+            self.body, HAND_LINK, self._com_local, q9.tolist(), _ZEROS, _ZEROS,
             physicsClientId=self.client,
-        )
+        )  # fmt: skip
         J_w = np.asarray(Jr)[:, :7]
         J_v = np.zeros((4, 7))
-        J_v[:3] = np.asarray(Jt)[:, :7] - skew(p - c) @ J_w  # v_x = v_c + ω × (x − c)
-        return Kinematics(np.append(p, 1.0), J_v, J_w, R_c @ self._T_inertial_tag[:3, :3])
+        J_v[:3] = np.asarray(Jt)[:, :7] - skew((p - c).tolist()) @ J_w  # v_x = v_c + ω × (x − c)
+        bx = np.ones(4)
+        bx[:3] = p
+        return Kinematics(bx, J_v, J_w, R_c @ self._T_inertial_tag[:3, :3])
 
     def link_poses(self) -> list[tuple[str, tuple, tuple]]:
         """(link name, position, quaternion xyzw) of every link's URDF frame in {B}, from the

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from scipy.linalg.lapack import dsyev as scipy_dsyev
 
 from clhbvs import lapack
@@ -47,3 +48,33 @@ def test_a_run_imports_no_scipy():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root
     )
     assert out.stdout.strip() == "[]"
+
+
+def test_svd_and_eigh_without_numpys_wrapper_are_numpys_to_the_bit():
+    rng = np.random.default_rng(1)
+    for n in (2, 3, 6, 9):
+        for _ in range(50):
+            A = rng.normal(size=(n, n)) * 10.0 ** rng.uniform(-8, 4)
+            U, s, Vt = lapack.svd(A)
+            U_n, s_n, Vt_n = np.linalg.svd(A)
+            assert U.tobytes() == U_n.tobytes() and s.tobytes() == s_n.tobytes()
+            assert Vt.tobytes() == Vt_n.tobytes()
+            S = A @ A.T
+            w, v = lapack.eigh(S)
+            w_n, v_n = np.linalg.eigh(S)
+            assert w.tobytes() == w_n.tobytes() and v.tobytes() == v_n.tobytes()
+    A = rng.normal(size=(8, 9))  # the homography's wide system: full matrices
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(lapack.svd(A), np.linalg.svd(A)))
+
+
+def test_svd_and_eigh_of_a_non_finite_matrix_do_what_numpys_do():
+    bad = np.eye(3)
+    bad[1, 1] = np.nan
+    with np.errstate(invalid="ignore"):
+        with pytest.raises(np.linalg.LinAlgError):
+            np.linalg.svd(bad)
+        with pytest.raises(np.linalg.LinAlgError):
+            lapack.svd(bad)
+        w, v = lapack.eigh(bad)  # numpy's eigh returns NaNs here
+        w_n, v_n = np.linalg.eigh(bad)
+    assert w.tobytes() == w_n.tobytes() and v.tobytes() == v_n.tobytes() and np.isnan(w).any()
