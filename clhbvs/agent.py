@@ -13,10 +13,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from clhbvs.camera import D_from_theta, homogeneous, prediction_error, project, theta_from_D
+from clhbvs.camera import (
+    D_from_theta,
+    Phi,
+    homogeneous,
+    prediction_error,
+    project,
+    theta_from_D,
+)
 from clhbvs.change import ChangeDetector
 from clhbvs.control import ControllerConfig, Gains, hbvs_law
-from clhbvs.estimators import Data, Tick, WindowedEstimator
+from clhbvs.estimators import Data, QeRegressor, Tick, WindowedEstimator
 from clhbvs.feature_filter import FeatureFilter
 from clhbvs.kinematics import KinematicModel, Kinematics
 from clhbvs.lab import Lab
@@ -185,7 +192,8 @@ class Agent:
             self.lab.T_hand_tag, self.lab.height, reading.observation.pixels,
             self.lab.intrinsics.dist,
         )  # fmt: skip
-        xi = est.step(t, Data.provide(est.data, tick))
+        data = Data.provide(est.data, tick)
+        xi = est.step(t, data)
         if self.diverged(est.theta_hat):
             norm = np.linalg.norm(est.theta_hat)
             why = (
@@ -195,7 +203,9 @@ class Agent:
             self.events.append((t, "estimate_diverged", why))
             return Action(self.qd_c, xi, True, self.events, ("failed", why))
         p_h, bx_image = homogeneous(pix[0]), kin_image.bx
-        eps = prediction_error(K, p_h, bx_image, theta_hat, d34)
+        # Φ(p, bx) of this tick's image is the estimator's data when it reads Q_e's regressor
+        Phi_pb = data[QeRegressor].Phi if QeRegressor in est.data else Phi(K, p_h, bx_image)
+        eps = prediction_error(K, p_h, bx_image, theta_hat, d34, Phi_pb)
         if self.change_detection and self.detector.update(t, est.window.t_frozen, float(eps @ eps)):
             why = f"‖ε_p‖² rose {self.detector.ratio:.1f}× above its level after convergence"
             est.restart_learning(t, why)
@@ -209,7 +219,9 @@ class Agent:
             "z_hat": law.z_hat,
             "jp_cond": law.cond,
             "eps_p": eps.tolist(),
-            "eps_p_ref": prediction_error(K, p_h, bx_image, self.theta_ref, self.d34_ref).tolist(),
+            "eps_p_ref": prediction_error(
+                K, p_h, bx_image, self.theta_ref, self.d34_ref, Phi_pb
+            ).tolist(),
         }
         return Action(self.qd_c, xi, True, self.events)
 

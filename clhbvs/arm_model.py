@@ -5,6 +5,7 @@ its kinematics with pybullet (robot.py), which this model matches to ≈ 1e-15 m
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from functools import lru_cache
 from pathlib import Path
@@ -58,6 +59,31 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
 
 
+_I3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+
+
+def _dot(a: list[float], b: list[float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _mul(A: list[list[float]], B: list[list[float]]) -> list[list[float]]:
+    """A B of 3 × 3 matrices as nested lists."""
+    cols = list(zip(*B))
+    return [[_dot(row, col) for col in cols] for row in A]
+
+
+def _rodrigues(axis: list[float], angle: float) -> list[list[float]]:
+    """The rotation by ``angle`` about the unit ``axis`` (as _rotation), as nested lists."""
+    x, y, z = axis
+    s, c = math.sin(angle), math.cos(angle)
+    v = 1.0 - c
+    return [
+        [c + x * x * v, x * y * v - z * s, x * z * v + y * s],
+        [x * y * v + z * s, c + y * y * v, y * z * v - x * s],
+        [x * z * v - y * s, y * z * v + x * s, c + z * z * v],
+    ]
+
+
 class PandaKinematics:
     """The arm's kinematic model (what solve_ik and the set-up checks need of a robot)."""
 
@@ -71,6 +97,8 @@ class PandaKinematics:
             self.chain = tuple(
                 (_moved(T, e), axis, lo, hi) for (T, axis, lo, hi), e in zip(self.chain, d)
             )
+        self._float_chain = [(T[:3, :3].tolist(), T[:3, 3].tolist()) for T, _, _, _ in self.chain]
+        self._axes = [None if a is None else a.tolist() for _, a, _, _ in self.chain]
         joints = [j for j in self.chain if j[1] is not None]
         self.q_lower = np.array([j[2] for j in joints])
         self.q_upper = np.array([j[3] for j in joints])
@@ -79,22 +107,25 @@ class PandaKinematics:
     def reset(self, q: np.ndarray) -> None:
         self.q = np.asarray(q, float)[:7].copy()
 
-    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
-        """T_base_tag and (origin, axis in {B}) of each revolute joint at q."""
-        T, axes, i = np.eye(4), [], 0
-        for T_joint, axis, _, _ in self.chain:
-            T = T @ T_joint
+    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, list[list[float]], list[list[float]]]:
+        """T_base_tag, and the origin and the axis in {B} of each revolute joint at q, in Python
+        floats (a 4 × 4 NumPy product a joint costs more than its arithmetic)."""
+        R, o, origins, axes, i = _I3, [0.0, 0.0, 0.0], [], [], 0
+        for (Rj, tj), axis in zip(self._float_chain, self._axes):
+            o = [o[r] + _dot(R[r], tj) for r in range(3)]  # T ← T T_joint
+            R = _mul(R, Rj)
             if axis is not None:
-                axes.append((T[:3, 3].copy(), T[:3, :3] @ axis))
-                R = np.eye(4)
-                R[:3, :3] = _rotation(axis, float(q[i]))
-                T = T @ R
+                origins.append(o)
+                axes.append([_dot(row, axis) for row in R])
+                R = _mul(R, _rodrigues(axis, float(q[i])))
                 i += 1
-        return T @ self.T_hand_tag, axes
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, o
+        return T @ self.T_hand_tag, origins, axes
 
     def tag_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(position of Q_e, R_base_tag) in {B} at the configuration set by ``reset``."""
-        T, _ = self._frames(self.q)
+        T = self._frames(self.q)[0]
         return T[:3, 3], T[:3, :3]
 
     def batch(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -128,10 +159,9 @@ class PandaKinematics:
         return p, T[:, :3, :3], J_v, Z.transpose(0, 2, 1), np.stack(parents, axis=1)
 
     def kinematics(self, q9: np.ndarray) -> Kinematics:
-        T, axes = self._frames(np.asarray(q9, float))
-        p = T[:3, 3]
-        origins, Z = (np.array(a) for a in zip(*axes, strict=True))
+        T, origins, axes = self._frames(np.asarray(q9, float))
+        p, Z = T[:3, 3], np.array(axes)
         J_w = Z.T
         J_v = np.zeros((4, 7))
-        J_v[:3] = np.cross(Z, p - origins).T  # one call: per-row identical, 20× faster
+        J_v[:3] = np.cross(Z, p - np.array(origins)).T  # one call: per-row identical, 20× faster
         return Kinematics(np.append(p, 1.0), J_v, J_w, T[:3, :3])

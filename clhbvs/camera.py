@@ -106,10 +106,17 @@ def regressor_y(K: np.ndarray, eta: np.ndarray, gamma: np.ndarray, d34: float) -
 
 
 def prediction_error(
-    K: np.ndarray, p: np.ndarray, bx: np.ndarray, theta_hat: np.ndarray, d34: float
+    K: np.ndarray,
+    p: np.ndarray,
+    bx: np.ndarray,
+    theta_hat: np.ndarray,
+    d34: float,
+    Phi_pb: np.ndarray | None = None,
 ) -> np.ndarray:
-    """ε_p := y(p, bx) − Φᵀ(p, bx) θ̂  (Sec. IV, Fig. 5); zero for θ̂ = θ by (11).  (3,)"""
-    return regressor_y(K, p, bx, d34) - Phi(K, p, bx).T @ theta_hat
+    """ε_p := y(p, bx) − Φᵀ(p, bx) θ̂  (Sec. IV, Fig. 5); zero for θ̂ = θ by (11).  (3,)
+    ``Phi_pb``: Φ(K, p, bx) when the caller has it."""
+    Phi_pb = Phi(K, p, bx) if Phi_pb is None else Phi_pb
+    return regressor_y(K, p, bx, d34) - Phi_pb.T @ theta_hat
 
 
 def distort(K: np.ndarray, dist, pix: np.ndarray, K_inv: np.ndarray | None = None) -> np.ndarray:

@@ -161,3 +161,27 @@ def test_the_lab_knows_the_nominal_tag_and_arm():
             assert np.linalg.norm(built.hand_pose()[0] - p_hand) > 5e-4
     finally:
         pb.disconnect(c)
+
+
+def test_the_numpy_models_one_configuration_kinematics_are_pybullets(rng):
+    """PandaKinematics.kinematics (one configuration, in floats: what the reachability check's
+    IK calls) = pybullet's pose and Jacobians of the same arm, nominal and as built (1e-12)."""
+    from clhbvs.arm_model import PandaKinematics
+
+    T_hand_tag, _ = tag_mount(0.2, [0.07, 0.0, 0.06])
+    c = pb.connect(pb.DIRECT)
+    try:
+        for errors in (None, rng.normal(0.0, 3e-4, (N_LINKS, 3))):
+            model = PandaKinematics(T_hand_tag, errors)
+            urdf = panda_urdf(np.zeros((N_LINKS, 3)) if errors is None else errors)
+            built = Panda(c, 1 / 990, T_hand_tag, urdf=urdf)
+            for _ in range(20):
+                q9 = np.concatenate([rng.uniform(model.q_lower, model.q_upper), [0.02, 0.02]])
+                a, b = model.kinematics(q9), built.kinematics_at(q9)
+                for f in ("bx", "J_v", "J_w", "R_base_tag"):
+                    np.testing.assert_allclose(getattr(a, f), getattr(b, f), atol=1e-12, err_msg=f)
+                model.reset(q9)
+                p, R = model.tag_pose()
+                assert np.array_equal(p, a.bx[:3]) and np.array_equal(R, a.R_base_tag)
+    finally:
+        pb.disconnect(c)
