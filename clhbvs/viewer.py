@@ -108,6 +108,11 @@ class _FileHandler(SimpleHTTPRequestHandler):
 
     only: frozenset[str] | None = None
     origin = "*"
+    extra: dict[str, Path] = {}  # name → a file elsewhere, served too
+
+    def translate_path(self, path: str) -> str:
+        name = path.split("?", 1)[0].lstrip("/")
+        return str(self.extra[name]) if name in self.extra else super().translate_path(path)
 
     def _allowed(self) -> bool:
         port = self.server.server_address[1]  # type: ignore[index]  # an (host, port) pair
@@ -115,6 +120,8 @@ class _FileHandler(SimpleHTTPRequestHandler):
             self.send_error(403, "not this host")
             return False
         name = self.path.split("?", 1)[0].lstrip("/")
+        if name in self.extra:
+            return True
         path = Path(self.directory) / name
         if (
             "/" in name
@@ -143,10 +150,15 @@ class _FileHandler(SimpleHTTPRequestHandler):
 
 
 @contextmanager
-def serve_file(directory: Path, port: int | None = None, only=None, origin: str = "*"):
-    """An HTTP server of ``directory``'s files (``only``: those names alone) on HOST (a free
-    port unless given), CORS for ``origin`` → its port."""
-    fields = {"only": None if only is None else frozenset(only), "origin": origin}
+def serve_file(directory: Path, port: int | None = None, only=None, origin: str = "*", extra=None):
+    """An HTTP server of ``directory``'s files (``only``: those names alone; ``extra``: name →
+    a file elsewhere, served too) on HOST (a free port unless given), CORS for ``origin`` → its
+    port."""
+    fields = {
+        "only": None if only is None else frozenset(only),
+        "origin": origin,
+        "extra": dict(extra or {}),
+    }
     handler_class = type("_Files", (_FileHandler,), fields)
     handler = partial(handler_class, directory=str(directory))
     server = ThreadingHTTPServer((HOST, port or 0), handler)
@@ -195,16 +207,19 @@ def _viewer_process(args: list[str], viewer_port: int):
 
 
 @contextmanager
-def serve_web(rrd: Path, port: int | None = None):
+def serve_web(rrd: Path, port: int | None = None, blueprint: Path | None = None):
     """Serve ``rrd`` to Rerun's web viewer on HOST → Served once its page answers; the viewer
-    on ``port``, the file on the next (port_pair). PortTaken if either is taken; ViewerDied if
-    the viewer exits first."""
+    on ``port``, the file (and the ``blueprint`` file, which the page loads after it) on the
+    next (port_pair). PortTaken if either is taken; ViewerDied if the viewer exits first."""
     viewer_port, file_port = port_pair(port)
     origin = f"http://{HOST}:{viewer_port}"  # the viewer's page alone may fetch the recording
-    with serve_file(rrd.parent, file_port, only={rrd.name}, origin=origin) as file_port:
+    extra = {} if blueprint is None else {blueprint.name: blueprint}
+    with serve_file(rrd.parent, file_port, {rrd.name}, origin, extra) as file_port:
         file_url = f"http://{HOST}:{file_port}/{rrd.name}"
         with _viewer_process([file_url], viewer_port) as proc:
             url = f"http://{HOST}:{viewer_port}/?url={file_url}"
+            if blueprint is not None:
+                url += f"&url=http://{HOST}:{file_port}/{blueprint.name}"
             yield Served(proc, viewer_port, file_port, url, file_url)
 
 
@@ -251,11 +266,15 @@ def stop(proc: subprocess.Popen) -> None:
             proc.wait()
 
 
-def open_native(rrd: Path, settle_s: float = 3.0) -> subprocess.Popen:
-    """Start the native viewer; ViewerDied if it exits within ``settle_s`` (no usable display,
-    no GPU driver), so that nobody is told a viewer opened that did not."""
+def open_native(
+    rrd: Path, settle_s: float = 3.0, blueprint: Path | None = None
+) -> subprocess.Popen:
+    """Start the native viewer on ``rrd`` (then the ``blueprint`` file); ViewerDied if it exits
+    within ``settle_s`` (no usable display, no GPU driver), so that nobody is told a viewer
+    opened that did not."""
+    files = [str(rrd)] + ([] if blueprint is None else [str(blueprint)])
     proc = subprocess.Popen(
-        [rerun_binary(), "--new", "--bind", HOST, str(rrd)],  # its own viewer, not another's
+        [rerun_binary(), "--new", "--bind", HOST, *files],  # its own viewer, not another's
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         env={**os.environ, "RERUN_ANALYTICS": "0"},

@@ -301,14 +301,20 @@ def test_view_web_serves_the_viewer_and_the_recording_on_localhost(rendered_run)
         assert f"-L {port}:127.0.0.1:{port} -L {port + 1}:127.0.0.1:{port + 1}" in lines[2]
         with urllib.request.urlopen(url, timeout=10) as r:  # the viewer's page
             assert r.status == 200 and b"re_viewer" in r.read()
-        rrd_url = url.split("?url=", 1)[1]
+        from urllib.parse import parse_qs, urlsplit
+
+        rrd_url, rbl_url = parse_qs(urlsplit(url).query)["url"]  # the recording, then the view's
         with urllib.request.urlopen(rrd_url, timeout=10) as r:  # the recording it is told of
             # fetched by the viewer's page alone: CORS for its origin, not any page's
             assert r.headers["Access-Control-Allow-Origin"] == f"http://127.0.0.1:{port}"
             assert r.read() == (rendered_run / "recording.rrd").read_bytes()
         base = rrd_url.rsplit("/", 1)[0]
+        assert rbl_url == f"{base}/view.rbl"  # its blueprint (legends off the data) beside it
+        with urllib.request.urlopen(rbl_url, timeout=10) as r:
+            assert r.read().startswith(b"RRF")  # a Rerun file, written for this view
+        assert not (rendered_run / "view.rbl").exists()  # not into the run's directory
         for name in ("", "manifest.json", "log.mcap", "../config.yaml", "%2e%2e/config.yaml"):
-            with pytest.raises(urllib.error.HTTPError) as e:  # the recording alone is served
+            with pytest.raises(urllib.error.HTTPError) as e:  # nothing else is served
                 urllib.request.urlopen(f"{base}/{name}", timeout=10)
             assert e.value.code == 404, name
         rebound = urllib.request.Request(rrd_url, headers={"Host": f"evil.example:{port + 1}"})
@@ -560,7 +566,7 @@ def test_the_viewers_ports_are_fixed_by_default(monkeypatch, rendered_run):
     asked = []
 
     @contextlib.contextmanager
-    def fake(rrd, port=None):
+    def fake(rrd, port=None, blueprint=None):
         asked.append(port)
         raise PortTaken("stop here")
         yield
@@ -691,3 +697,63 @@ def test_a_live_viewer_that_died_is_not_announced_as_serving(tmp_path):
     assert "warning: the live viewer exited during the run" in err
     assert "serving it until Ctrl-C" not in err
     assert Path(out.strip().splitlines()[-1]).is_dir()
+
+
+def test_the_views_legends_cover_none_of_the_runs_data(rendered_run):
+    """`clhbvs view`'s blueprint (recording/legend.py, from the run's log): every panel's legend
+    box, in the y range the viewer is given (or the data's own), holds none of the panel's
+    points — counted here from the log's values, independently of legend_place."""
+    import numpy as np
+
+    from clhbvs.config_io import load_config
+    from clhbvs.recording.legend import LINE_OF_PLOT, PAD, WIDTH_OF_PLOT, panel_legends
+    from clhbvs.recording.mcap_log import read_log
+    from clhbvs.recording.panels import PANELS, plot_values
+    from clhbvs.recording.rerun_view import REFERENCE_LINES
+
+    log = read_log(rendered_run / "log.mcap")
+    tk, gt = log["/clhbvs/tick"], log["/clhbvs/ground_truth"]
+    values = plot_values(tk, gt)
+    cfg = load_config(rendered_run / "config.yaml")
+    legends = panel_legends(tk["t"], values, cfg)
+    assert set(legends) == set(PANELS)
+    for key, panel in PANELS.items():
+        ys = [values[f"plots/{key}/{leaf}"] for leaf, _ in panel.series]
+        ys += [np.full(len(tk["t"]), v(cfg)) for k, _, _, v in REFERENCE_LINES if k == key]
+        lines = len(ys) + 2
+        h = lines * LINE_OF_PLOT + PAD
+        if h >= 0.6:
+            continue  # too tall to make room for: the viewer's range is kept
+        corner, y_range = legends[key]
+        y_all = np.concatenate(ys)
+        lo, hi = y_range or (y_all.min(), y_all.max())
+        right = corner.startswith("Right")
+        t = tk["t"]
+        in_x = (
+            t >= cfg.duration_s * (1 - WIDTH_OF_PLOT)
+            if right
+            else t <= cfg.duration_s * WIDTH_OF_PLOT
+        )
+        for y in ys:
+            frac = (y - lo) / max(hi - lo, 1e-12)
+            in_y = frac > 1 - h if corner.endswith("Top") else frac < h
+            assert not np.any(in_x & in_y & np.isfinite(y)), (key, corner, y_range)
+
+
+def test_the_recording_server_serves_the_views_blueprint_beside_the_recording(
+    rendered_run, tmp_path
+):
+    import urllib.error
+    import urllib.request
+
+    from clhbvs.recording.legend import view_blueprint
+    from clhbvs.viewer import serve_file
+
+    bp = tmp_path / "view.rbl"
+    view_blueprint(rendered_run).save("clhbvs", bp)
+    with serve_file(rendered_run, only={"recording.rrd"}, extra={"view.rbl": bp}) as port:
+        got = urllib.request.urlopen(f"http://127.0.0.1:{port}/view.rbl", timeout=10).read()
+        assert got == bp.read_bytes() and len(got) > 1000
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/log.mcap", timeout=10)
+    assert e.value.code == 404

@@ -42,6 +42,8 @@ def view(
     or (--web) the web viewer served from here, until Ctrl-C; or (--foxglove) serve its log to
     Foxglove."""
     import os
+    import tempfile
+    from pathlib import Path
 
     if foxglove:
         _foxglove(run_dir, port, speed)
@@ -55,7 +57,14 @@ def view(
         fail(f"{rrd}: missing (was the run made with --no-rerun?)")
     if web:
         try:
-            with serve_web(rrd, DEFAULT_PORT if port is None else (port or None)) as v:
+            with (
+                tempfile.TemporaryDirectory(prefix="clhbvs-view-") as tmp,
+                serve_web(
+                    rrd,
+                    DEFAULT_PORT if port is None else (port or None),
+                    _blueprint_file(run_dir, Path(tmp)),
+                ) as v,
+            ):
                 typer.echo(f"serving {rrd} to Rerun's web viewer on 127.0.0.1 (Ctrl-C stops):")
                 typer.echo(f"  open {v.url}")
                 typer.echo(f"  from another machine: {v.tunnel_hint()}, then open the same URL")
@@ -74,8 +83,8 @@ def view(
             f"open {run_dir / 'log.mcap'} in Foxglove.",
             1,
         )
-    try:
-        open_native(rrd)
+    try:  # the blueprint's file stays for the viewer, which outlives this command
+        open_native(rrd, blueprint=_blueprint_file(run_dir, Path(tempfile.mkdtemp("-clhbvs-view"))))
     except ViewerDied as exc:
         fail(
             f"the Rerun viewer exited at start ({exc}); `clhbvs view {run_dir} --web` works "
@@ -83,6 +92,23 @@ def view(
             1,
         )
     typer.echo(f"opened {rrd} in the Rerun viewer")
+
+
+def _blueprint_file(run_dir, directory):
+    """view.rbl in ``directory``: the view's blueprint with each legend off the run's data
+    (recording/legend.py), or None with a warning if the run's log cannot be read (the viewer
+    then uses the recording's own)."""
+    from clhbvs.recording.legend import view_blueprint
+
+    path = directory / "view.rbl"
+    try:
+        view_blueprint(run_dir).save("clhbvs", path)
+    except Exception as exc:  # a damaged or partial log: the recording's blueprint will do
+        typer.echo(
+            f"warning: legends left in their corners ({type(exc).__name__}: {exc})", err=True
+        )
+        return None
+    return path
 
 
 _WAITING = "foxglove: waiting for a client to subscribe; the replay starts then"

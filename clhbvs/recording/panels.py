@@ -12,13 +12,15 @@ from typing import Literal
 
 import numpy as np
 
+Corner = Literal["LeftBottom", "LeftTop", "RightBottom", "RightTop"]  # a legend's
+
 
 @dataclass(frozen=True)
 class Panel:
     key: str
     title: str
     series: tuple[tuple[str, str], ...]  # (entity leaf, legend name with unit)
-    legend: Literal["LeftBottom", "LeftTop", "RightBottom", "RightTop"] = "RightTop"  # free
+    legend: Corner = "RightTop"  # where it covers least, before legend.py places it
 
 
 def _theta(i: int) -> tuple[str, str]:

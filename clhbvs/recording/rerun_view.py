@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from clhbvs.recording.panels import PANELS, TABS, Panel
+from clhbvs.recording.panels import PANELS, TABS, Corner, Panel
 
 TIMELINE = "sim_time"
 PALETTE = [  # matplotlib's tab10
@@ -61,12 +61,22 @@ def blueprint_views() -> list[tuple[str, str, str]]:
     ] + [("series", p.title, f"plots/{p.key}") for p in PANELS.values()]
 
 
+Legends = dict[str, tuple[Corner, tuple[float, float] | None]]  # panel → (corner, y range)
+
+
 def make_blueprint(
-    duration_s: float, width_px: int, height_px: int, live: bool = False, active_tab: int = 0
+    duration_s: float,
+    width_px: int,
+    height_px: int,
+    live: bool = False,
+    active_tab: int = 0,
+    legends: Legends | None = None,
 ) -> rrb.Blueprint:
     """The whole run in every plot (0 … duration_s, whatever the time cursor), the cursor paused
     at the start (``live``: following the newest data), the camera view framed on the image,
-    the tab ``active_tab`` of TABS shown."""
+    the tab ``active_tab`` of TABS shown; each panel's legend where ``legends`` puts it (legend.py:
+    off the data), else in its panel's corner."""
+    legends = legends or {}
     whole = rrb.TimeAxis(
         view_range=rrb.TimeRange(
             start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
@@ -80,12 +90,14 @@ def make_blueprint(
     )
 
     def series(p: Panel) -> rrb.TimeSeriesView:
+        corner, y_range = legends.get(p.key, (p.legend, None))
         return rrb.TimeSeriesView(
             origin=f"plots/{p.key}",
             name=p.title,
             axis_x=whole,
+            axis_y=None if y_range is None else rrb.ScalarAxis(range=y_range),
             time_ranges=everything,
-            plot_legend=rrb.PlotLegend(corner=p.legend, visible=True),
+            plot_legend=rrb.PlotLegend(corner=corner, visible=True),
         )
 
     def cells(panels: list[Panel]) -> list:

@@ -116,31 +116,33 @@ def _settled(chrome: DevTools, session: str, settle_s: float, timeout_s: float) 
 
 
 def screenshot(run_dir: Path, out: Path, size=(1920, 1080), settle_s=4.0, timeout_s=180.0) -> None:
-    with serve_web(run_dir / "recording.rrd") as viewer, tempfile.TemporaryDirectory() as profile:
-        chrome = DevTools(viewer.url, size, profile)
-        try:
-            out.write_bytes(_settled(chrome, chrome.page_session(), settle_s, timeout_s))
-        finally:
-            chrome.close()
+    """The view `clhbvs view RUN_DIR --web` shows (its blueprint beside the recording)."""
+    from clhbvs.recording.legend import view_blueprint
+
+    with tempfile.TemporaryDirectory() as profile:
+        blueprint = Path(profile) / "view.rbl"
+        view_blueprint(run_dir).save("clhbvs", blueprint)
+        with serve_web(run_dir / "recording.rrd", blueprint=blueprint) as viewer:
+            chrome = DevTools(viewer.url, size, profile)
+            try:
+                out.write_bytes(_settled(chrome, chrome.page_session(), settle_s, timeout_s))
+            finally:
+                chrome.close()
     print(out)
 
 
 def tab_screenshots(run_dir: Path, out_dir: Path, size=(1920, 1080)) -> list[Path]:
     """A screenshot of every tab of the view: the recording with a blueprint file whose active
-    tab is that one (the viewer takes the newest blueprint of the application)."""
-    import yaml
-
+    tab is that one (the viewer takes the newest blueprint of the application), its legends off
+    the data as `clhbvs view` places them (recording/legend.py)."""
+    from clhbvs.recording.legend import view_blueprint
     from clhbvs.recording.panels import TABS
-    from clhbvs.recording.rerun_view import make_blueprint
     from clhbvs.viewer import serve_file
 
-    cfg = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8"))
-    c = cfg["camera"]
     written = []
     with tempfile.TemporaryDirectory() as tmp, serve_file(run_dir) as rrd_port:
         for i in range(len(TABS)):
-            bp = make_blueprint(cfg["duration_s"], c["width_px"], c["height_px"], active_tab=i)
-            bp.save("clhbvs", Path(tmp) / f"tab{i}.rbl")
+            view_blueprint(run_dir, active_tab=i).save("clhbvs", Path(tmp) / f"tab{i}.rbl")
         with serve_file(Path(tmp)) as bp_port:
             for i, name in enumerate(TABS):
                 rrd = f"http://127.0.0.1:{rrd_port}/recording.rrd"
