@@ -69,7 +69,7 @@ sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s, ≈ 6 min) on 2 wo
 results: $(STAMP)  ## rerun the sweeps, runs and calibrations behind the docs' results tables (≈ 2.5 h on 2 cores, ViSP's with `make visp`; resumable) and regenerate them
 	@start=$$(date +%s); set -e; for f in $$($(BIN)/clhbvs results --list); do \
 	  echo "== $$f"; $(BIN)/clhbvs sweep $$f --workers 2 --no-plots > /dev/null; done; \
-	$(BIN)/clhbvs results --sweeps-dir runs/sweeps --runs; \
+	$(BIN)/clhbvs results --sweeps-dir runs/sweeps --runs --studies; \
 	echo "make results: $$(( $$(date +%s) - start )) s"
 
 bench: $(STAMP)  ## benchmarks (≈ 25 min): real-time factors, logging, tick µs, sweep, whole processes, peak memory, growth → bench.json

@@ -16,10 +16,15 @@ Frame convention (used everywhere in clhbvs):
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
-from clhbvs.lapack import svd
+_gufuncs: Any
+try:  # numpy.linalg's own LAPACK gufuncs (what np.linalg.svd calls)
+    from numpy.linalg import _umath_linalg as _gufuncs
+except ImportError:  # pragma: no cover - another NumPy layout
+    _gufuncs = None
 
 _EPS = 1e-9
 
@@ -107,6 +112,19 @@ def left_jacobian(rv: np.ndarray) -> np.ndarray:
     if phi < 1e-6:
         return np.eye(3) + 0.5 * S + S @ S / 6.0
     return np.eye(3) + ((1.0 - np.cos(phi)) / phi**2) * S + ((phi - np.sin(phi)) / phi**3) * S @ S
+
+
+def svd(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.linalg.svd(a)`` of a real float64 matrix (full matrices): (U, s, Vt), without its
+    wrapper (its checks and errstate cost more than the routine at 3 × 3; the same routine, the
+    same bits); a non-finite result goes through numpy's wrapper, which decides whether it is a
+    LinAlgError."""
+    if _gufuncs is None:
+        return np.linalg.svd(a)
+    U, s, Vt = _gufuncs.svd_f(a, signature="d->ddd")
+    if not np.isfinite(s).all():
+        return np.linalg.svd(a)
+    return U, s, Vt
 
 
 def project_to_so3(M: np.ndarray) -> np.ndarray:

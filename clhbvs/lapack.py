@@ -1,5 +1,5 @@
-"""LAPACK's dsyev, called in SciPy's own OpenBLAS without importing SciPy; NumPy's SVD and
-symmetric eigensolver without their wrapper.
+"""LAPACK's dsyev, called in SciPy's own OpenBLAS without importing SciPy; NumPy's symmetric
+eigensolver without its wrapper.
 
 ``scipy.linalg.lapack`` costs a process 0.15–0.2 s to import (SciPy's array-API layer clones
 NumPy's modules), a third of what a run spends outside its loop. The routine is the same
@@ -15,6 +15,7 @@ import ctypes
 import importlib.util
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -69,24 +70,15 @@ def dsyev(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     return w, v, info.value
 
 
-# numpy.linalg's own LAPACK gufuncs, called without its wrapper (its type checks and errstate
-# cost more than the routine at 3 × 3): the same routines, so the same results to the bit
+# numpy.linalg's own LAPACK gufunc, called without its wrapper (its type checks and errstate
+# cost more than the routine at 6 × 6): the same routine, so the same results to the bit
 # (tests/test_lapack.py); a non-finite result goes through numpy's wrapper, which decides
-# whether it is a LinAlgError (a nonconvergence) or NaNs
+# whether it is a LinAlgError (a nonconvergence) or NaNs (frames.svd does the same for SVD)
+_gufuncs: Any
 try:
     from numpy.linalg import _umath_linalg as _gufuncs
 except ImportError:  # pragma: no cover - another NumPy layout
     _gufuncs = None
-
-
-def svd(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``np.linalg.svd(a)`` of a real float64 matrix (full matrices): (U, s, Vt)."""
-    if _gufuncs is None:
-        return np.linalg.svd(a)
-    U, s, Vt = _gufuncs.svd_f(a, signature="d->ddd")
-    if not np.isfinite(s).all():
-        return np.linalg.svd(a)
-    return U, s, Vt
 
 
 def eigh(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,4 +1,5 @@
-"""dsyev without SciPy's import gives SciPy's dsyev to the bit (clhbvs/lapack.py)."""
+"""dsyev without SciPy's import gives SciPy's dsyev to the bit (clhbvs/lapack.py); NumPy's SVD
+and eigh without their wrapper give NumPy's."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import pytest
 from scipy.linalg.lapack import dsyev as scipy_dsyev
 
 from clhbvs import lapack
+from clhbvs.frames import svd
 
 
 def test_dsyev_is_scipys_to_the_bit():
@@ -55,7 +57,7 @@ def test_svd_and_eigh_without_numpys_wrapper_are_numpys_to_the_bit():
     for n in (2, 3, 6, 9):
         for _ in range(50):
             A = rng.normal(size=(n, n)) * 10.0 ** rng.uniform(-8, 4)
-            U, s, Vt = lapack.svd(A)
+            U, s, Vt = svd(A)
             U_n, s_n, Vt_n = np.linalg.svd(A)
             assert U.tobytes() == U_n.tobytes() and s.tobytes() == s_n.tobytes()
             assert Vt.tobytes() == Vt_n.tobytes()
@@ -64,7 +66,7 @@ def test_svd_and_eigh_without_numpys_wrapper_are_numpys_to_the_bit():
             w_n, v_n = np.linalg.eigh(S)
             assert w.tobytes() == w_n.tobytes() and v.tobytes() == v_n.tobytes()
     A = rng.normal(size=(8, 9))  # the homography's wide system: full matrices
-    assert all(x.tobytes() == y.tobytes() for x, y in zip(lapack.svd(A), np.linalg.svd(A)))
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(svd(A), np.linalg.svd(A)))
 
 
 def test_svd_and_eigh_of_a_non_finite_matrix_do_what_numpys_do():
@@ -74,7 +76,7 @@ def test_svd_and_eigh_of_a_non_finite_matrix_do_what_numpys_do():
         with pytest.raises(np.linalg.LinAlgError):
             np.linalg.svd(bad)
         with pytest.raises(np.linalg.LinAlgError):
-            lapack.svd(bad)
+            svd(bad)
         w, v = lapack.eigh(bad)  # numpy's eigh returns NaNs here
         w_n, v_n = np.linalg.eigh(bad)
     assert w.tobytes() == w_n.tobytes() and v.tobytes() == v_n.tobytes() and np.isnan(w).any()

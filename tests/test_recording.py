@@ -746,7 +746,7 @@ def test_the_recording_server_serves_the_views_blueprint_beside_the_recording(
     import urllib.error
     import urllib.request
 
-    from clhbvs.recording.legend import view_blueprint
+    from clhbvs.report.view_blueprint import view_blueprint
     from clhbvs.viewer import serve_file
 
     bp = tmp_path / "view.rbl"

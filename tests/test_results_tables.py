@@ -22,6 +22,9 @@ def test_every_table_is_in_the_docs_and_every_marker_is_a_table():
     assert set(names) == {t.name for t in TABLES}
     assert found.count("end") == len(names)
     for t in TABLES:
+        if isinstance(t, results.StudyTable):
+            assert results.study_path(ROOT, t).is_file(), t.study
+            continue
         source = (
             t.config if isinstance(t, (results.RunTable, results.CalibrationTable)) else t.sweep
         )
@@ -278,3 +281,64 @@ def test_a_csv_without_a_column_its_table_reads_exits_2_naming_file_and_column(
     assert out.exit_code == 2, out.output
     assert "monte-carlo.csv: no column theta_convergence_time_s" in out.output
     assert "'monte-carlo'" in out.output
+
+
+def _study(seeds):
+    """A ViSP calibration study's JSON with the given per-seed (ours, visp) rotation errors."""
+    runs = []
+    for i, (a, b) in enumerate(seeds):
+
+        def errs(x):
+            return {"rotation_error_deg": x, "translation_error_mm": 10 * x, "d34_error_mm": -x}
+
+        runs.append(
+            {
+                "seed": i,
+                "ours": errs(a),
+                "visp": errs(b),
+                "ours_minus_visp": {"rotation_deg": a - b, "translation_mm": 1.0, "d34_mm": b - a},
+                "reprojection_rms_px": {"ours": 0.05, "visp": 0.1 * (i + 1)},
+            }
+        )
+    spread = {"rotation_deg": 0.5, "translation_mm": 5.0, "d34_mm": 0.25}
+    return {"runs": runs, "difference_rms": spread, "spread_ours": spread, "spread_visp": spread}
+
+
+def test_the_visp_study_tables_are_laid_out_from_the_studys_json():
+    from clhbvs.report.study_tables import STUDY_TABLES, render_study
+
+    by = {t.name: t for t in STUDY_TABLES}
+    data = _study([(1.0, 2.0), (2.0, 4.0), (3.0, 9.0)])
+    text = render_study(by["visp-calibration"], data)
+    # ours: median 2, range [1, 3]; ViSP: median 4, [2, 9]; d34 = −error: median −2 [−3, −1]
+    assert (
+        "| 2.00° [1.00, 3.00] | 20.0 mm [10.0, 30.0] | −2.00 mm [−3.00, −1.00] | 0.0500 px |"
+        in text
+    )
+    assert (
+        "| 4.00° [2.00, 9.00] | 40.0 mm [20.0, 90.0] | −4.00 mm [−9.00, −2.00] | 0.200 px |" in text
+    )
+    rms = lambda v: np.sqrt(np.mean(np.square(v)))  # noqa: E731
+    assert f"| {rms([1, 2, 3]):#.3g}° / {rms([2, 4, 9]):#.3g}° |" in text  # RMS over the seeds
+    diff = render_study(by["visp-calibration-difference"], data)
+    assert "| median \\|difference\\| over the seeds | 2.00° | 1.00 mm | 2.00 mm |" in diff
+    assert "python -m clhbvs.report.visp_study calibration --seeds 7" in diff
+    det = {
+        "frames": 200,
+        "ours": {"detected": 200, "corner_rms_px": 0.0119, "frame_ms_median": 3.46},
+        "visp": {"detected": 199, "corner_rms_px": 0.05412, "frame_ms_median": 53.2},
+    }
+    text = render_study(by["visp-detector"], det)
+    assert (
+        "| 200 / 200 | 0.0119 px | 3.5 ms |" in text and "| 199 / 200 | 0.0541 px | 53 ms" in text
+    )
+
+
+def test_results_studies_without_the_visp_backend_says_so_and_keeps_the_tables(monkeypatch):
+    from clhbvs import visp
+
+    monkeypatch.setattr(visp, "available", lambda: False)
+    monkeypatch.chdir(ROOT)
+    res = CliRunner().invoke(app, ["results", "--studies", "--check"])
+    assert res.exit_code == 0, res.output
+    assert "skipped the ViSP studies: they need the ViSP backend (make visp)" in res.output

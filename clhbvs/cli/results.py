@@ -28,6 +28,15 @@ def results(
             "≈ 1 min) into docs/results/ first.",
         ),
     ] = False,
+    studies: Annotated[
+        bool,
+        typer.Option(
+            "--studies",
+            help="Rerun the ViSP studies the study tables read (python -m "
+            "clhbvs.report.visp_study …; ≈ 5 min, needs `make visp`, skipped without it) into "
+            "docs/results/ first.",
+        ),
+    ] = False,
     check: Annotated[
         bool, typer.Option("--check", help="Write nothing; exit 1 naming the tables that differ.")
     ] = False,
@@ -41,7 +50,7 @@ def results(
     ] = False,
 ) -> None:
     """Regenerate every results table of README.md and docs/ from docs/results/*.csv."""
-    from clhbvs.report.results import TABLES, refresh, refresh_runs, rewrite, sweep_tables
+    from clhbvs.report.results import TABLES, rewrite, sweep_tables
 
     root = Path.cwd()
     if list_sweeps:
@@ -55,6 +64,22 @@ def results(
         return
     if not (root / "docs" / "results").is_dir():
         fail(f"{root}: no docs/results/ here; run clhbvs results in the repository's root")
+    _refresh(root, sweeps_dir, runs, studies)
+    try:
+        differ = rewrite(root, check=check)
+    except ValueError as exc:
+        fail(str(exc))
+    if check and differ:
+        typer.echo(f"out of date: {', '.join(differ)} (run clhbvs results)", err=True)
+        raise typer.Exit(1)
+    verb = "differ" if check else "rewritten"
+    typer.echo(f"{len(TABLES)} tables, {len(differ)} {verb}")
+
+
+def _refresh(root: Path, sweeps_dir: Path | None, runs: bool, studies: bool) -> None:
+    """docs/results/ from finished sweeps, reruns of the run tables, and the ViSP studies."""
+    from clhbvs.report.results import refresh, refresh_runs, refresh_studies
+
     if sweeps_dir is not None:
         if not sweeps_dir.is_dir():
             fail(f"--sweeps-dir {sweeps_dir}: not a directory")
@@ -66,12 +91,11 @@ def results(
         with tempfile.TemporaryDirectory(prefix="clhbvs-results-") as work:
             for path in refresh_runs(root, Path(work)):
                 typer.echo(f"{path}: refreshed", err=True)
-    try:
-        differ = rewrite(root, check=check)
-    except ValueError as exc:
-        fail(str(exc))
-    if check and differ:
-        typer.echo(f"out of date: {', '.join(differ)} (run clhbvs results)", err=True)
-        raise typer.Exit(1)
-    verb = "differ" if check else "rewritten"
-    typer.echo(f"{len(TABLES)} tables, {len(differ)} {verb}")
+    if studies:
+        from clhbvs.visp import available
+
+        if not available():
+            typer.echo("skipped the ViSP studies: they need the ViSP backend (make visp)", err=True)
+        else:
+            for path in refresh_studies(root):
+                typer.echo(f"{path}: refreshed", err=True)

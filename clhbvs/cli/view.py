@@ -50,32 +50,13 @@ def view(
         return
 
     from clhbvs.runner import RRD_NAME
-    from clhbvs.viewer import DEFAULT_PORT, PortTaken, ViewerDied, open_native, serve_web
+    from clhbvs.viewer import ViewerDied, open_native
 
     rrd = run_dir / RRD_NAME
     if not rrd.is_file():
         fail(f"{rrd}: missing (was the run made with --no-rerun?)")
     if web:
-        try:
-            with (
-                tempfile.TemporaryDirectory(prefix="clhbvs-view-") as tmp,
-                serve_web(
-                    rrd,
-                    DEFAULT_PORT if port is None else (port or None),
-                    _blueprint_file(run_dir, Path(tmp)),
-                ) as v,
-            ):
-                typer.echo(f"serving {rrd} to Rerun's web viewer on 127.0.0.1 (Ctrl-C stops):")
-                typer.echo(f"  open {v.url}")
-                typer.echo(f"  from another machine: {v.tunnel_hint()}, then open the same URL")
-                code = v.proc.wait()
-            fail(f"the web viewer exited (exit code {code})", 1)
-        except PortTaken as exc:
-            fail(f"--port {port or DEFAULT_PORT}: {exc}; choose another with --port (0: free ones)")
-        except ViewerDied as exc:
-            fail(f"the web viewer did not start ({exc})", 1)
-        except KeyboardInterrupt:
-            raise typer.Exit(130) from None
+        _web(run_dir, rrd, port)
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         fail(
             f"no display here. `clhbvs view {run_dir} --web` serves the web viewer (open it "
@@ -94,11 +75,40 @@ def view(
     typer.echo(f"opened {rrd} in the Rerun viewer")
 
 
+def _web(run_dir, rrd, port: int | None) -> None:
+    """--web: the recording and the view's blueprint served to Rerun's web viewer until Ctrl-C."""
+    import tempfile
+    from pathlib import Path
+
+    from clhbvs.viewer import DEFAULT_PORT, PortTaken, ViewerDied, serve_web
+
+    try:
+        with (
+            tempfile.TemporaryDirectory(prefix="clhbvs-view-") as tmp,
+            serve_web(
+                rrd,
+                DEFAULT_PORT if port is None else (port or None),
+                _blueprint_file(run_dir, Path(tmp)),
+            ) as v,
+        ):
+            typer.echo(f"serving {rrd} to Rerun's web viewer on 127.0.0.1 (Ctrl-C stops):")
+            typer.echo(f"  open {v.url}")
+            typer.echo(f"  from another machine: {v.tunnel_hint()}, then open the same URL")
+            code = v.proc.wait()
+        fail(f"the web viewer exited (exit code {code})", 1)
+    except PortTaken as exc:
+        fail(f"--port {port or DEFAULT_PORT}: {exc}; choose another with --port (0: free ones)")
+    except ViewerDied as exc:
+        fail(f"the web viewer did not start ({exc})", 1)
+    except KeyboardInterrupt:
+        raise typer.Exit(130) from None
+
+
 def _blueprint_file(run_dir, directory):
     """view.rbl in ``directory``: the view's blueprint with each legend off the run's data
     (recording/legend.py), or None with a warning if the run's log cannot be read (the viewer
     then uses the recording's own)."""
-    from clhbvs.recording.legend import view_blueprint
+    from clhbvs.report.view_blueprint import view_blueprint
 
     path = directory / "view.rbl"
     try:

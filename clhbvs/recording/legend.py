@@ -1,12 +1,9 @@
 """Where a panel's legend goes so that it covers no data: the corner whose box holds the fewest
 of the panel's points, and, when every corner holds some, the y range widened until the best
-one is clear. Computed from a finished run's log: `clhbvs view` and the docs' screenshots give the
-viewer this blueprint beside the recording (whose own, sent as the run starts, has each legend in
-its panel's corner)."""
+one is clear, from a finished run's values (report/view_blueprint.py: the blueprint `clhbvs view`
+gives the viewer beside the recording, whose own has each legend in its panel's corner)."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 
@@ -80,27 +77,3 @@ def panel_legends(t: np.ndarray, values: dict[str, np.ndarray], cfg) -> dict:
         lines = len(series) + 2  # and the two kinds of marks
         out[panel.key] = legend_place(t, series, lines, cfg.duration_s, panel.legend)
     return out
-
-
-def view_blueprint(run_dir: Path, active_tab: int = 0):
-    """The view's blueprint (rerun_view.make_blueprint) for a finished run, each legend placed
-    off its data by ``panel_legends`` of the run's log."""
-    import yaml
-
-    from clhbvs.config_io import run_config
-    from clhbvs.recording import topics
-    from clhbvs.recording.mcap_log import read_log
-    from clhbvs.recording.panels import plot_values
-    from clhbvs.recording.rerun_view import make_blueprint
-
-    log = read_log(run_dir / "log.mcap")
-    tk, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
-    n = min(len(tk["t"]), len(gt["t"]))
-    tk, gt = {k: v[:n] for k, v in tk.items()}, {k: v[:n] for k, v in gt.items()}
-    with open(run_dir / "config.yaml", encoding="utf-8") as f:
-        cfg = run_config(yaml.safe_load(f), str(run_dir))
-    legends = panel_legends(tk["t"], plot_values(tk, gt), cfg)
-    c = cfg.camera
-    return make_blueprint(
-        cfg.duration_s, c.width_px, c.height_px, active_tab=active_tab, legends=legends
-    )

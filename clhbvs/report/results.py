@@ -20,12 +20,14 @@ import numpy as np
 
 from clhbvs.report.efficiency import rms_over_runs
 from clhbvs.report.results_tables import TABLES
+from clhbvs.report.study_tables import render_study
 from clhbvs.report.table_kinds import (
     AnyTable,
     CalibrationTable,
     Col,
     KeyedTable,
     RunTable,
+    StudyTable,
     Table,
 )
 
@@ -205,6 +207,8 @@ def render(table: AnyTable, rows: list[dict[str, str]]) -> str:
         return _render_run(table, rows)
     if isinstance(table, CalibrationTable):
         return _render_calibration(table, rows)
+    if isinstance(table, StudyTable):
+        raise TypeError(f"{table.name}: a study table is laid out from its JSON (render_study)")
     lines = [
         f"| {table.first} | runs | " + " | ".join(c.header for c in table.cols) + " |",
         "|---|---|" + "---|" * len(table.cols),
@@ -305,6 +309,25 @@ def refresh_runs(root: Path, work: Path, first_row_only: bool = False) -> list[P
     return written
 
 
+def study_path(root: Path, table: StudyTable) -> Path:
+    return root / RESULTS_DIR / f"{table.study}.json"
+
+
+def refresh_studies(root: Path) -> list[Path]:
+    """Rerun each study the study tables read (python -m clhbvs.report.visp_study …) and keep
+    its JSON as docs/results/<study>.json; the files written."""
+    from clhbvs.report import visp_study
+
+    written = []
+    for table in {t.study: t for t in TABLES if isinstance(t, StudyTable)}.values():
+        args = table.command.split()[3:]  # after "python -m clhbvs.report.visp_study"
+        data = visp_study.run(args)
+        path = study_path(root, table)
+        path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+        written.append(path)
+    return written
+
+
 def metrics_of(sweep: str) -> list[str]:
     """The columns of a sweep's CSV the tables read."""
     cols = ["job_id", "status"]
@@ -357,6 +380,9 @@ def generated(root: Path) -> dict[str, str]:
     column its table reads: a sweep summarised before the column existed)."""
     out = {}
     for t in TABLES:
+        if isinstance(t, StudyTable):
+            out[t.name] = render_study(t, json.loads(study_path(root, t).read_text("utf-8")))
+            continue
         path = root / RESULTS_DIR / f"{csv_name(t, root)}.csv"
         rows = read_rows(path)
         if isinstance(t, (Table, KeyedTable)) and rows:

@@ -5,6 +5,7 @@ table_kinds.py defines the kinds, results.py renders them."""
 from __future__ import annotations
 
 from clhbvs.report.run_tables import RUN_TABLES
+from clhbvs.report.study_tables import STUDY_TABLES
 from clhbvs.report.table_kinds import AnyTable, Col, KeyedTable, Table
 
 THETA = Col("final ‖θ̃‖/‖θ‖", "theta_rel_error_final", "%")
@@ -131,19 +132,22 @@ TABLES: tuple[AnyTable, ...] = (
         ),
         first="`noise-free.yaml`, + what",
     ),
-    Table(
-        "information",
-        "configs/sweeps/information.yaml",
-        ("camera.pixel_noise_std_px",),
-        tuple(((f"{v}",), f"{v:g} px") for v in (0.0, 0.25, 0.5, 1.0, 2.0)),
-        (
-            Col("success (< 1 % at 100 s)", "theta_rel_error_final", stat="share", below=0.01),
-            THETA,
-            Col("its CRLB", "theta_crlb_rel", "%", iqr=False),
-            EFF,
-            Col("time to < 1 % (s)", "theta_convergence_time_s", stat="reached"),
-        ),
-        first="pixel noise",
+    *(
+        Table(
+            name,
+            f"configs/sweeps/{name}.yaml",
+            ("camera.pixel_noise_std_px",),
+            tuple(((f"{v}",), f"{v:g} px") for v in (0.0, 0.25, 0.5, 1.0, 2.0)),
+            (
+                Col("success (< 1 % at 100 s)", THETA.metric, stat="share", below=0.01),
+                THETA,
+                Col("its CRLB", "theta_crlb_rel", "%", iqr=False),
+                EFF,
+                Col("time to < 1 % (s)", "theta_convergence_time_s", stat="reached"),
+            ),
+            first="pixel noise",
+        )
+        for name in ("information",)
     ),
     *(
         Table(
@@ -433,4 +437,5 @@ TABLES: tuple[AnyTable, ...] = (
         )
     ),
     *RUN_TABLES,
+    *STUDY_TABLES,
 )

@@ -100,4 +100,15 @@ class CalibrationTable:
     needs: str = ""
 
 
-AnyTable = Table | KeyedTable | RunTable | CalibrationTable
+@dataclass(frozen=True)
+class StudyTable:
+    """A table of a study's JSON output, kept as docs/results/<study>.json: ``command`` prints
+    it (from the repository's root), study_tables.py lays it out."""
+
+    name: str
+    study: str  # the JSON's name under docs/results/
+    command: str
+    needs: str = ""  # what the command needs installed (`clhbvs results --studies` checks)
+
+
+AnyTable = Table | KeyedTable | RunTable | CalibrationTable | StudyTable

@@ -117,7 +117,7 @@ def _settled(chrome: DevTools, session: str, settle_s: float, timeout_s: float) 
 
 def screenshot(run_dir: Path, out: Path, size=(1920, 1080), settle_s=4.0, timeout_s=180.0) -> None:
     """The view `clhbvs view RUN_DIR --web` shows (its blueprint beside the recording)."""
-    from clhbvs.recording.legend import view_blueprint
+    from clhbvs.report.view_blueprint import view_blueprint
 
     with tempfile.TemporaryDirectory() as profile:
         blueprint = Path(profile) / "view.rbl"
@@ -135,8 +135,8 @@ def tab_screenshots(run_dir: Path, out_dir: Path, size=(1920, 1080)) -> list[Pat
     """A screenshot of every tab of the view: the recording with a blueprint file whose active
     tab is that one (the viewer takes the newest blueprint of the application), its legends off
     the data as `clhbvs view` places them (recording/legend.py)."""
-    from clhbvs.recording.legend import view_blueprint
     from clhbvs.recording.panels import TABS
+    from clhbvs.report.view_blueprint import view_blueprint
     from clhbvs.viewer import serve_file
 
     written = []

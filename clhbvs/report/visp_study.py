@@ -160,7 +160,18 @@ def detector(frames: int, seed: int = 0) -> dict:
     }
 
 
-def main(argv: list[str] | None = None) -> None:
+def run(argv: list[str]) -> dict:
+    """The study that ``argv`` (this module's command line) names: its JSON as a dict
+    (VispMissing without the backend)."""
+    args = _parser().parse_args(argv)
+    return (
+        calibration(args.config, args.seeds)
+        if args.what == "calibration"
+        else detector(args.frames)
+    )
+
+
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m clhbvs.report.visp_study", description=__doc__)
     sub = ap.add_subparsers(dest="what", required=True)
     c = sub.add_parser("calibration")
@@ -168,15 +179,14 @@ def main(argv: list[str] | None = None) -> None:
     c.add_argument("--config", default="configs/lab.yaml")
     d = sub.add_parser("detector")
     d.add_argument("--frames", type=int, default=200)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
     from clhbvs.visp import VispMissing
 
     try:
-        out = (
-            calibration(args.config, args.seeds)
-            if args.what == "calibration"
-            else detector(args.frames)
-        )
+        out = run(sys.argv[1:] if argv is None else argv)
     except VispMissing as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
