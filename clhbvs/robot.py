@@ -178,8 +178,9 @@ class Panda:
         limits (no velocity that would carry a joint past its margin within 0.1 s)."""
         lo = (self.q_lower + self.limit_margin - q[:7]) / 0.1
         hi = (self.q_upper - self.limit_margin - q[:7]) / 0.1
-        qd = np.clip(qdot_c, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
-        ratio = np.max(np.abs(qd) / self.qd_max)
+        # np.clip's arithmetic, without its dispatch (the same values)
+        qd = np.minimum(np.maximum(qdot_c, np.minimum(lo, 0.0)), np.maximum(hi, 0.0))
+        ratio = (np.abs(qd) / self.qd_max).max()
         return qd / ratio if ratio > 1.0 else qd
 
     def centering(self, q: np.ndarray, speed: float) -> np.ndarray:
@@ -190,11 +191,12 @@ class Panda:
 
     def at_limit(self, q: np.ndarray) -> str:
         """'' or a description of the joints within their position-limit margin."""
-        near = np.nonzero(
-            (q[:7] <= self.q_lower + self.limit_margin)
-            | (q[:7] >= self.q_upper - self.limit_margin)
-        )[0]
-        return ", ".join(f"joint {j + 1} at {q[j]:.3f} rad" for j in near)
+        near = (q[:7] <= self.q_lower + self.limit_margin) | (
+            q[:7] >= self.q_upper - self.limit_margin
+        )
+        if not near.any():
+            return ""
+        return ", ".join(f"joint {j + 1} at {q[j]:.3f} rad" for j in np.flatnonzero(near))
 
     def step(self, n_steps: int) -> None:
         """Advance n physics steps tracking ``self.qdot_c`` (zero-order hold), through

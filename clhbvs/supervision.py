@@ -60,7 +60,7 @@ class DivergenceGuard:
         self.bound = DIVERGED * max(1.0, float(np.linalg.norm(self.theta0)))
 
     def __call__(self, theta_hat: np.ndarray) -> bool:
-        if not np.all(np.isfinite(theta_hat)):
+        if not np.isfinite(theta_hat).all():
             return True
         return bool(np.linalg.norm(theta_hat - self.theta0) > self.bound)
 
