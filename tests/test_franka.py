@@ -180,3 +180,22 @@ def test_a_differenced_joint_velocity_is_the_readings_motion_over_a_tick():
             assert np.array_equal(err, np.zeros_like(err))
         else:
             assert np.std(err) == pytest.approx(np.sqrt(2) * noise * fps, rel=0.1)  # 833 draws
+
+
+def test_the_joint_limit_command_is_np_clips_to_the_bit(rng):
+    """limit_command's clip without np.clip equals np.clip's result, limits binding or not."""
+    T, _ = tag_mount(0.2, [0.07, 0.0, 0.06])
+    c = pb.connect(pb.DIRECT)
+    try:
+        r = Panda(c, 1 / 990, T)
+        for _ in range(200):
+            q = rng.uniform(r.q_lower - 0.1, r.q_upper + 0.1)
+            qdot = rng.normal(0.0, 2.0, 7)
+            lo = (r.q_lower + r.limit_margin - q) / 0.1
+            hi = (r.q_upper - r.limit_margin - q) / 0.1
+            want = np.clip(qdot, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
+            ratio = np.max(np.abs(want) / r.qd_max)
+            want = want / ratio if ratio > 1.0 else want
+            assert r.limit_command(np.r_[q, 0.0, 0.0], qdot).tobytes() == want.tobytes()
+    finally:
+        pb.disconnect(c)
