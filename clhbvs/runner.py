@@ -199,46 +199,48 @@ def _simulate_into(
 def _simulate_owned(
     cfg, setup, run_dir, config_path, overrides, progress, rerun, command, stop, live, tags
 ) -> dict:
-    manifest = new_manifest(config_path, overrides or [], cfg.seed, command, tags)
-    if pin := cache_pin(cfg):  # the procedure calibration's cache entry D̂_r came from
-        manifest["calibration_cache"] = pin
-    atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
-    atomic_write_json(run_dir / "manifest.json", manifest)
-    log, recorders, sinks = _open_logs(cfg, setup, run_dir, rerun, live)
-    wall0 = time.perf_counter()
-    status, reason, full, result = "failed", "the run did not start", None, None
-    try:
-        with stop or StopOnSignals() as own:
+    # signals are taken from before the manifest says running: one that comes while the logs
+    # open ends the run interrupted at its first tick, its directory complete
+    with stop or StopOnSignals() as own:
+        manifest = new_manifest(config_path, overrides or [], cfg.seed, command, tags)
+        if pin := cache_pin(cfg):  # the procedure calibration's cache entry D̂_r came from
+            manifest["calibration_cache"] = pin
+        atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
+        atomic_write_json(run_dir / "manifest.json", manifest)
+        log, recorders, sinks = _open_logs(cfg, setup, run_dir, rerun, live)
+        wall0 = time.perf_counter()
+        status, reason, full, result = "failed", "the run did not start", None, None
+        try:
             result = run_experiment(cfg, FanOut(sinks), setup, progress, own.requested)
-        status, reason = result.status, result.reason
-    except Exception as exc:
-        status, reason = "failed", f"{type(exc).__name__}: {exc}"
-        if not (isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)):
-            raise
-        full = exc  # a full disk ends the run; the manifest gets its reason below
-    finally:
-        wall = time.perf_counter() - wall0
-        manifest.update(
-            status=status,
-            reason=reason,
-            wall_time_s=wall,
-            finished_utc=datetime.now(UTC).isoformat(),
-        )
-        try:
-            # wall-clock and host fields stay out of the log so that it is byte-reproducible
-            if result is not None and result.learnt is not None:
-                log.add_metadata("learnt", result.learnt)
-            log.add_metadata("manifest", {"json": json.dumps(log_manifest(manifest))})
-            FanOut(sinks).close()
-        except OSError as exc:  # a full disk: the log is left unfinished, for salvage
-            full = full or exc
-        if full is not None:  # also when it filled while the log was being finished
-            manifest.update(status="failed", reason=_disk_full_reason(full))
-        marked = True
-        try:
-            atomic_write_json(run_dir / "manifest.json", manifest)
-        except OSError as exc:
-            full, marked = full or exc, False
+            status, reason = result.status, result.reason
+        except Exception as exc:
+            status, reason = "failed", f"{type(exc).__name__}: {exc}"
+            if not (isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)):
+                raise
+            full = exc  # a full disk ends the run; the manifest gets its reason below
+        finally:
+            wall = time.perf_counter() - wall0
+            manifest.update(
+                status=status,
+                reason=reason,
+                wall_time_s=wall,
+                finished_utc=datetime.now(UTC).isoformat(),
+            )
+            try:
+                # wall-clock and host fields stay out of the log so that it is byte-reproducible
+                if result is not None and result.learnt is not None:
+                    log.add_metadata("learnt", result.learnt)
+                log.add_metadata("manifest", {"json": json.dumps(log_manifest(manifest))})
+                FanOut(sinks).close()
+            except OSError as exc:  # a full disk: the log is left unfinished, for salvage
+                full = full or exc
+            if full is not None:  # also when it filled while the log was being finished
+                manifest.update(status="failed", reason=_disk_full_reason(full))
+            marked = True
+            try:
+                atomic_write_json(run_dir / "manifest.json", manifest)
+            except OSError as exc:
+                full, marked = full or exc, False
     metrics = None
     try:
         if full is not None:

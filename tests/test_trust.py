@@ -1428,3 +1428,28 @@ def test_the_reaper_kills_what_it_saw_under_its_root_when_its_stdin_ends():
         assert _wait_gone([child], timeout=5 if killed else 0.5) == ([] if killed else [child])
         if not killed:
             os.kill(child, signal.SIGKILL)
+
+
+def test_a_signal_while_a_jobs_logs_open_ends_it_interrupted_not_running(tmp_path, monkeypatch):
+    """A sweep job's worker is told to stop (Ray's cancel: SIGINT) just after its manifest says
+    `running`, while its logs open: the run takes the signal as it takes one mid-run — it ends
+    `interrupted` at its first tick, its directory complete — instead of a KeyboardInterrupt
+    that left the manifest saying `running` (test_sigterm_and_sigkill_to_a_ray_sweep, loaded)."""
+    from clhbvs import runner
+    from clhbvs.config_io import build_config
+    from clhbvs.setup import build_setup
+
+    opened = runner._open_logs
+
+    def open_then_signalled(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)  # delivered here, before the loop's first tick
+        return opened(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "_open_logs", open_then_signalled)
+    cfg = build_config(tiny_dict(), str(tmp_path))
+    job = tmp_path / "job"
+    metrics = runner.run_into_dir(cfg, build_setup(cfg), job)
+    manifest = json.loads((job / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted" and metrics["status"] == "interrupted"
+    assert "SIGINT" in manifest["reason"] and (job / "log.mcap").is_file()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
