@@ -20,6 +20,7 @@ ZD = Col("max \\|z − z_d\\|", "depth_tracking_error_max_steady_m", "mm", iqr=F
 NOISE = Col("corner error RMS", "pixel_noise_std_measured", "px", iqr=False)
 XD = Col("max ‖x − x_d‖ in {B}", "base_path_error_max_steady_m", "mm", iqr=False)
 EFF = Col("θ efficiency", "theta_error_over_bound", stat="rms")  # against its own data's bound
+_CALIBRATED = "calibrated (ViSP-style, the synthetic 1°/2 cm D̂_r)"
 PAPER_ROW = ("the paper (real robot), CL-HBVS", "—", "4.88 %", "≈ 0.4 px", "—", "≈ 0.1 rad")
 
 _WAYS = (
@@ -147,7 +148,7 @@ TABLES: tuple[AnyTable, ...] = (
             ),
             first="pixel noise",
         )
-        for name in ("information",)
+        for name in ("information", "information-designed")
     ),
     *(
         Table(
@@ -364,20 +365,25 @@ TABLES: tuple[AnyTable, ...] = (
         ),
         first="rendered `lab.yaml`, + effect",
     ),
-    Table(
-        "information-methods",
-        "configs/sweeps/information-methods.yaml",
-        ("case",),
-        (
-            (("paper, raw",), "the paper's law, raw (`regressor_filter_s: 0`)"),
-            (("paper, filtered",), "the paper's law, filtered (paper.yaml)"),
-            (("ml, Q_e only",), "kind ml, Q_e's pixels only"),
-            (("ml, four corners",), "kind ml, the four corners"),
-            (("calibrated",), "calibrated (ViSP-style, the synthetic 1°/2 cm D̂_r)"),
-        ),
-        _by_noise(("0.0", "0.25", "0.5", "1.0", "2.0")),
-        first="method (5 draws a noise level)",
-        bare=("calibrated (ViSP-style, the synthetic 1°/2 cm D̂_r)",),
+    *(
+        Table(
+            name,
+            f"configs/sweeps/{name}.yaml",
+            ("case",),
+            (
+                (("paper, raw",), "the paper's law, raw (`regressor_filter_s: 0`)"),
+                (("paper, filtered",), f"the paper's law, filtered{law}"),
+                (("ml, Q_e only",), "kind ml, Q_e's pixels only"),
+                (("ml, four corners",), "kind ml, the four corners"),
+                (("calibrated",), _CALIBRATED),
+            ),
+            _by_noise(("0.0", "0.25", "0.5", "1.0", "2.0")),
+            first=first,
+            bare=(_CALIBRATED,),
+        )
+        for name, first, law in (
+            ("information-methods", "method (5 draws a noise level)", " (paper.yaml)"),
+        )
     ),
     Table(
         "designed",
