@@ -383,6 +383,11 @@ TABLES: tuple[AnyTable, ...] = (
         )
         for name, first, law in (
             ("information-methods", "method (5 draws a noise level)", " (paper.yaml)"),
+            (
+                "information-methods-designed",
+                "method on `information-designed.yaml` (5 draws a noise level)",
+                "",
+            ),
         )
     ),
     Table(
