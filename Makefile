@@ -72,7 +72,7 @@ results: $(STAMP)  ## rerun the sweeps, runs and calibrations behind the docs' r
 	$(BIN)/clhbvs results --sweeps-dir runs/sweeps --runs --studies; \
 	echo "make results: $$(( $$(date +%s) - start )) s"
 
-bench: $(STAMP)  ## benchmarks (≈ 25 min): real-time factors, logging, tick µs, sweep, whole processes, peak memory, growth → bench.json
+bench: $(STAMP)  ## benchmarks (≈ 25 min): real-time factors, logging, tick µs, sweep, whole processes, peak memory, growth → bench.json (`clhbvs results --bench bench.json` puts it in the docs)
 	$(BIN)/python -m compileall -q clhbvs  # bytecode cached, as an installed package has it
 	$(BIN)/python -m clhbvs.bench
 

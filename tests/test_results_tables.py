@@ -342,3 +342,90 @@ def test_results_studies_without_the_visp_backend_says_so_and_keeps_the_tables(m
     res = CliRunner().invoke(app, ["results", "--studies", "--check"])
     assert res.exit_code == 0, res.output
     assert "skipped the ViSP studies: they need the ViSP backend (make visp)" in res.output
+
+
+def _bench(tick_us=150.0, ratio=2.3, speedup=1.9):
+    """A bench.json with every key the speed tables read."""
+    keys = (
+        "physics only", "closed loop, no logging", "closed loop + MCAP",
+        "closed loop + MCAP + Rerun", "clhbvs run (set-up, loop, logs, metrics)",
+        "rendered camera, no logging", "rendered camera: clhbvs run",
+        "lab.yaml (every lab effect): clhbvs run",
+    )  # fmt: skip
+    rows = {k: {"wall_s_median": 5.0, "real_time_factor": 20.0} for k in keys}
+    proc = {"wall_s_median": 6.0}
+    growth = {"runs": {"100": {"wall_per_sim_s": 0.04}, "800": {"wall_per_sim_s": 0.05}}}
+    return {
+        "sim_duration_s": 100.0,
+        "repeats": 3,
+        "machine": {"processor": "a CPU", "cpus": 2},
+        "physics_us_per_step": 17.7,
+        "results": rows,
+        "plot_wall_s_median": 6.5,
+        "logging_overhead_fraction": {"closed loop + MCAP": 0.07,
+                                      "closed loop + MCAP + Rerun": 0.09},
+        "live_overhead_fraction": 0.14,
+        "tick": {"controller_us": 100.0, "estimator_us": tick_us - 100.0,
+                 "controller_plus_estimator_us": tick_us},
+        "sweep": {"jobs": 8, "job_sim_s": 100.0, "repeats": 3, "speedup_2_vs_1": speedup,
+                  "workers_1": {"wall_s": 40.0}, "workers_2": {"wall_s": 40.0 / speedup}},
+        "vision": {"frame_ms_median": 4.0, "corner_rms_px_noise_free": 0.01,
+                   "corner_rms_px_default_noise": 0.012, "default_noise_std_gray": 2.0},
+        "whole_process": {
+            "processes": {"clhbvs run configs/paper.yaml": proc,
+                          "clhbvs run configs/paper.yaml --no-rerun": proc,
+                          "physics floor (python -m clhbvs.physics_floor)":
+                              {"wall_s_median": 6 / ratio}},
+            "ratio_to_physics_floor": {"clhbvs run configs/paper.yaml": ratio,
+                                       "clhbvs run configs/paper.yaml --no-rerun": ratio},
+            "help": {"wall_s_median": 0.22},
+        },
+        "peak_memory": {"100": {"peak_rss_bytes": 131 * 2**20, "log_mcap_bytes": 4 * 2**20,
+                                "recording_rrd_bytes": 11 * 2**20}},
+        "growth": {"cases": {"kind ml (information.yaml)": {**growth, "growth": 1.25}}},
+    }  # fmt: skip
+
+
+def test_the_speed_tables_judge_each_target_from_its_number():
+    from clhbvs.report.bench_tables import BENCH_TABLES
+    from clhbvs.report.study_tables import render_study
+
+    by = {t.name: t for t in BENCH_TABLES}
+    costs = render_study(by["bench-costs"], _bench(tick_us=150.0, speedup=1.9))
+    assert "| **150 µs** | ≤ 200 µs |" in costs and "| **1.90×** | ≥ 1.8× |" in costs
+    assert "| 7.0 % | ≤ 6 %: **not met** |" in costs and "| 9.0 % | ≤ 10 % |" in costs
+    costs = render_study(by["bench-costs"], _bench(tick_us=250.0, speedup=1.5))
+    assert "≤ 200 µs: **not met**" in costs and "≥ 1.8×: **not met**" in costs
+    proc = render_study(by["bench-process"], _bench(ratio=2.3))
+    assert "| 2.30× the physics floor | ≤ 2.0×: **not met** |" in proc
+    assert "| `clhbvs --help` | 0.22 s | | ≤ 0.3 s |" in proc
+    assert "≤ 2.0×: **not met**" not in render_study(by["bench-process"], _bench(ratio=1.9))
+    growth = render_study(by["bench-growth"], _bench())
+    assert (
+        "| kind ml (`information.yaml`) | 40.0 ms | 50.0 ms | **1.25** | ≤ 1.15: **not met** |"
+        in growth
+    )
+    assert "a CPU, 2 CPUs; medians of 3" in growth
+
+
+def test_results_bench_takes_a_bench_json_in_and_refuses_another_file(tmp_path, monkeypatch):
+    import json
+
+    root = tmp_path / "repo"
+    shutil.copytree(ROOT / "docs", root / "docs")
+    shutil.copy(ROOT / "README.md", root / "README.md")
+    for d in ("configs",):
+        shutil.copytree(ROOT / d, root / d)
+    monkeypatch.chdir(root)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"results": {}}))
+    res = CliRunner().invoke(app, ["results", "--bench", str(bad)])
+    assert res.exit_code == 2 and "bad.json: not what `make bench` writes" in res.output
+    assert (root / "docs/results/bench.json").read_bytes() == (
+        ROOT / "docs/results/bench.json"
+    ).read_bytes()
+    good = tmp_path / "bench.json"
+    good.write_text(json.dumps(_bench(ratio=1.5)))
+    res = CliRunner().invoke(app, ["results", "--bench", str(good)])
+    assert res.exit_code == 0, res.output
+    assert "| 1.50× the physics floor | ≤ 2.0× |" in (root / "docs/performance.md").read_text()

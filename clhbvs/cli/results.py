@@ -37,6 +37,14 @@ def results(
             "docs/results/ first.",
         ),
     ] = False,
+    bench: Annotated[
+        Path | None,
+        typer.Option(
+            "--bench",
+            help="Take FILE (the bench.json `make bench` writes) into docs/results/ first: the "
+            "speed tables of docs/performance.md and docs/rendered-camera.md.",
+        ),
+    ] = None,
     check: Annotated[
         bool, typer.Option("--check", help="Write nothing; exit 1 naming the tables that differ.")
     ] = False,
@@ -65,6 +73,13 @@ def results(
     if not (root / "docs" / "results").is_dir():
         fail(f"{root}: no docs/results/ here; run clhbvs results in the repository's root")
     _refresh(root, sweeps_dir, runs, studies)
+    if bench is not None:
+        from clhbvs.report.results import take_bench
+
+        try:
+            typer.echo(f"{take_bench(root, bench)}: refreshed", err=True)
+        except ValueError as exc:
+            fail(str(exc))
     try:
         differ = rewrite(root, check=check)
     except ValueError as exc:

@@ -319,13 +319,33 @@ def refresh_studies(root: Path) -> list[Path]:
     from clhbvs.report import visp_study
 
     written = []
+    visp = "python -m clhbvs.report.visp_study"
     for table in {t.study: t for t in TABLES if isinstance(t, StudyTable)}.values():
+        if not table.command.startswith(visp):
+            continue  # the bench's: `make bench`, then `clhbvs results --bench`
         args = table.command.split()[3:]  # after "python -m clhbvs.report.visp_study"
         data = visp_study.run(args)
         path = study_path(root, table)
         path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
         written.append(path)
     return written
+
+
+def take_bench(root: Path, bench_json: Path) -> Path:
+    """A `make bench` result into docs/results/bench.json, once every speed table can be laid
+    out from it (ValueError naming the file and what it lacks)."""
+    try:
+        data = json.loads(bench_json.read_text(encoding="utf-8"))
+        for t in TABLES:
+            if isinstance(t, StudyTable) and t.study == "bench":
+                render_study(t, data)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{bench_json}: not a bench.json ({exc})") from None
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"{bench_json}: not what `make bench` writes (no {exc})") from None
+    path = root / RESULTS_DIR / "bench.json"
+    path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    return path
 
 
 def metrics_of(sweep: str) -> list[str]:

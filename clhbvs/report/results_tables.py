@@ -1,9 +1,10 @@
-"""The docs' generated results tables: each one's sweep (or run), its rows (values of the
-sweep's axes) and its columns (a metric of metrics.json and the statistic over a row's runs);
-table_kinds.py defines the kinds, results.py renders them."""
+"""The docs' generated results tables: each sweep table's rows (values of its axes) and columns
+(a metric of metrics.json, a statistic over a row's runs); the run, study and bench tables are
+in their own modules, table_kinds.py defines the kinds, results.py renders them."""
 
 from __future__ import annotations
 
+from clhbvs.report.bench_tables import BENCH_TABLES
 from clhbvs.report.run_tables import RUN_TABLES
 from clhbvs.report.study_tables import STUDY_TABLES
 from clhbvs.report.table_kinds import AnyTable, Col, KeyedTable, Table
@@ -20,16 +21,12 @@ ZD = Col("max \\|z − z_d\\|", "depth_tracking_error_max_steady_m", "mm", iqr=F
 NOISE = Col("corner error RMS", "pixel_noise_std_measured", "px", iqr=False)
 XD = Col("max ‖x − x_d‖ in {B}", "base_path_error_max_steady_m", "mm", iqr=False)
 EFF = Col("θ efficiency", "theta_error_over_bound", stat="rms")  # against its own data's bound
+_DESIGNED = "information-designed.yaml"
 _CALIBRATED = "calibrated (ViSP-style, the synthetic 1°/2 cm D̂_r)"
 PAPER_ROW = ("the paper (real robot), CL-HBVS", "—", "4.88 %", "≈ 0.4 px", "—", "≈ 0.1 rad")
 
-_WAYS = (
-    "as a lab knows",
-    "as a lab knows, 30 frames",
-    "exact reference image",
-    "path facing the true camera",
-    "idealised",
-)
+_WAYS = ("as a lab knows", "as a lab knows, 30 frames", "exact reference image",
+         "path facing the true camera", "idealised")  # fmt: skip
 _REFERENCE_COLS = (
     THETA,
     Col("true mean ‖e_ω‖", "rotation_error_true_mean_steady", "rad"),
@@ -383,11 +380,7 @@ TABLES: tuple[AnyTable, ...] = (
         )
         for name, first, law in (
             ("information-methods", "method (5 draws a noise level)", " (paper.yaml)"),
-            (
-                "information-methods-designed",
-                "method on `information-designed.yaml` (5 draws a noise level)",
-                "",
-            ),
+            ("information-methods-designed", f"method on `{_DESIGNED}` (5 draws a level)", ""),
         )
     ),
     Table(
@@ -449,4 +442,5 @@ TABLES: tuple[AnyTable, ...] = (
     ),
     *RUN_TABLES,
     *STUDY_TABLES,
+    *BENCH_TABLES,
 )

@@ -103,6 +103,17 @@ LAYOUTS: dict[str, Callable[[dict], list[str]]] = {
 
 
 def render_study(table: StudyTable, data: dict) -> str:
+    """The table's Markdown from its study's JSON, with what regenerates it."""
+    from clhbvs.report.bench_tables import LAYOUTS as BENCH_LAYOUTS
+
+    if table.study == "bench":
+        m = data["machine"]
+        note = (
+            f"*`make bench` measured it ({m['processor']}, {m['cpus']} CPUs; medians of "
+            f"{data['repeats']}), kept as docs/results/bench.json; `clhbvs results --bench "
+            "bench.json` takes a new one in and rewrites the tables.*"
+        )
+        return "\n".join([*BENCH_LAYOUTS[table.name](data), "", note]) + "\n"
     note = (
         f"*`{table.command}` prints the study (kept as docs/results/{table.study}.json; needs "
         "`make visp`); `clhbvs results --studies` reruns it and rewrites the table.*"
