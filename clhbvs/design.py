@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from clhbvs._pybullet import pb
+from clhbvs.bound_metrics import BoundInputs
 from clhbvs.camera import project
 from clhbvs.cameras import faces_camera, in_image
 from clhbvs.config import ExperimentConfig
@@ -34,7 +35,6 @@ from clhbvs.experiment import RunResult, run_experiment
 from clhbvs.franka import MAX_ACC, MAX_VEL
 from clhbvs.information import PAPER_DATA, DataModel, theta_crlb_rel
 from clhbvs.lab import Lab
-from clhbvs.metrics import BoundInputs
 from clhbvs.nuisance import pose_bound, pose_frames, sensor_rows, theta_d34_bound
 from clhbvs.options import ConfigError
 from clhbvs.recording.records import Event
@@ -253,7 +253,7 @@ def design_excitation(
     """The excitation on [0, T_e] that minimises the predicted bound of ``data`` within
     ``lim``, from the lab's knowledge: the bound of the data the kind learns from (``span``
     "data": the whole run for kind ml), or of the learning window's only ("window"); with
-    ``nuisance`` (metrics.bound_inputs of the lab) the Bayesian nuisance bound's θ × d34
+    ``nuisance`` (bound_metrics.bound_inputs of the lab) the Bayesian nuisance bound's θ × d34
     (predicted_nuisance_bound, at the config's pixel noise) instead of the known-nuisance
     bound of θ. ``progress(generation, iterations, best)`` after each generation (best: the
     predicted CRLB at 1 px, or θ's × d34's nuisance bound), and ``progress(-1, iterations,

@@ -240,6 +240,11 @@ def pose_bound(
     prior's information (the Bayesian bound); a std of 0 makes that parameter known, ∞ leaves
     it without a prior. ``dist``: of the raw pixels of this lens (pixel_jacobian)."""
     F, _ = information(K, D, frames, sigma_px, nuisances, prior_std, dist)
+    return schur_bound(F)
+
+
+def schur_bound(F: np.ndarray) -> np.ndarray:
+    """``pose_bound`` from the information F over (w, t, ν) (prior's included)."""
     S = F[:6, :6]
     if len(F) > 6:  # F_νν's null directions (no data, no prior) move no pixel, so no pose: pinv
         d = np.sqrt(np.diag(F[6:, 6:]))
@@ -261,7 +266,14 @@ def information(
     """(the information of φ = (w, t, ν) with the prior's, over the parameters kept; the mask
     of those over φ: a prior std of 0 makes a parameter known, and it is left out)."""
     J = pixel_jacobian(K, D, frames, nuisances, dist)
-    F = J.T @ J / sigma_px**2
+    return with_prior(J.T @ J / sigma_px**2, nuisances, prior_std)
+
+
+def with_prior(
+    F_data: np.ndarray, nuisances: tuple[str, ...], prior_std: dict[str, np.ndarray] | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``information``'s result from the data's information F_data = Σ JᵀJ/σ² over
+    (w, t, ``nuisances``)."""
     std = np.concatenate(
         [np.full(6, np.inf)]
         + [
@@ -270,7 +282,17 @@ def information(
         ]
     )
     keep = std > 0.0
-    return F[np.ix_(keep, keep)] + np.diag(1.0 / std[keep] ** 2), keep
+    return F_data[np.ix_(keep, keep)] + np.diag(1.0 / std[keep] ** 2), keep
+
+
+def of_blocks(F: np.ndarray, blocks: tuple[str, ...], nuisances: tuple[str, ...]) -> np.ndarray:
+    """The part of an information F over (w, t, ``blocks``) that is over (w, t, ``nuisances``)
+    (some of the blocks, in the order given): JᵀJ's entries depend on their two columns only."""
+    at = block_slices(blocks)
+    idx = np.concatenate(
+        [np.arange(6)] + [6 + np.arange(at[b].start, at[b].stop) for b in nuisances]
+    )
+    return F[np.ix_(idx, idx)]
 
 
 def nuisance_std(
@@ -284,7 +306,11 @@ def nuisance_std(
 ) -> np.ndarray:
     """The bound on each nuisance's std (its marginal: √ of the diagonal of F⁻¹), in the order
     of ``nuisances``' blocks; 0 where a prior std of 0 makes it known."""
-    F, keep = information(K, D, frames, sigma_px, nuisances, prior_std, dist)
+    return marginal_std(*information(K, D, frames, sigma_px, nuisances, prior_std, dist))
+
+
+def marginal_std(F: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """``nuisance_std`` from ``with_prior``'s (F, keep)."""
     out = np.zeros(len(keep))
     out[keep] = np.sqrt(np.diag(inverse_or_inf(F)))
     return out[6:]

@@ -18,12 +18,13 @@ from typing import Any
 import yaml
 
 from clhbvs import __version__
+from clhbvs.bound_metrics import bound_inputs
 from clhbvs.calibration.cache import cache_pin
 from clhbvs.cameras import CAMERA_MODELS
 from clhbvs.config import ExperimentConfig, config_to_yaml
 from clhbvs.config_io import run_config
 from clhbvs.experiment import Setup, run_experiment
-from clhbvs.metrics import bound_inputs, compute_metrics, theta_ref_from_setup
+from clhbvs.metrics import LOGGED_FIELDS, compute_metrics, theta_ref_from_setup
 from clhbvs.options import ConfigError
 from clhbvs.ownership import own_run
 from clhbvs.recording.foxglove_live import FoxgloveLive
@@ -331,7 +332,11 @@ def metrics_for_run(run_dir: str | Path) -> dict:
         "reason": manifest.get("reason", ""),
         "wall_time_s": manifest.get("wall_time_s"),
         "d34_used": float(meta["setup"]["d34_used"]),
-        **compute_metrics(read_log(log_path), theta_ref_from_setup(setup), _bound(meta, log_path)),
+        **compute_metrics(
+            read_log(log_path, only=LOGGED_FIELDS),
+            theta_ref_from_setup(setup),
+            _bound(meta, log_path),
+        ),
     }
     if metrics["wall_time_s"]:
         metrics["real_time_factor"] = metrics["sim_duration_s"] / metrics["wall_time_s"]

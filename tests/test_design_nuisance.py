@@ -11,11 +11,11 @@ from conftest import PAPER, paper_dict
 from typer.testing import CliRunner
 
 from clhbvs.arm_model import PandaKinematics
+from clhbvs.bound_metrics import BoundInputs
 from clhbvs.camera import project
 from clhbvs.cli import app
 from clhbvs.design import SAMPLE_HZ, predicted_nuisance_bound
 from clhbvs.information import DataModel
-from clhbvs.metrics import BoundInputs
 from clhbvs.nuisance import frames_of, pose_bound, pose_frames, sensor_rows, theta_d34_bound
 from clhbvs.robot import tag_mount
 

@@ -6,6 +6,7 @@ import pytest
 from conftest import estimator
 from test_estimator import D34, P_TAG, THETA, D, K, tag_samples
 
+from clhbvs.bound_metrics import BoundInputs, information_metrics
 from clhbvs.camera import D_from_theta, project
 from clhbvs.estimators import TagCorners
 from clhbvs.estimators.ml import PoseFit, rigid_from_dlt
@@ -19,7 +20,6 @@ from clhbvs.information import (
     theta_crlb_rel,
     theta_jacobian_rigid,
 )
-from clhbvs.metrics import BoundInputs, information_metrics
 from clhbvs.robot import tag_mount
 
 

@@ -17,10 +17,13 @@ from clhbvs.nuisance import (
     Frames,
     corner_jacobians,
     frames_of,
+    information,
     nuisance_std,
+    of_blocks,
     pixel_jacobian,
     pose_bound,
     theta_d34_bound,
+    with_prior,
 )
 from clhbvs.robot import tag_mount
 
@@ -245,6 +248,21 @@ def test_a_nuisances_marginal_is_the_inverse_of_the_pose_eliminated_information(
     assert got[0] < 2.0 and got[7] < 2e-4  # the data add to the prior
 
 
+def test_a_subset_of_the_blocks_is_the_information_computed_with_that_subset(rng):
+    """of_blocks: the rows and columns of (w, t, some blocks) taken from the information over
+    every block are the information computed with those blocks alone (with their prior)."""
+    _, fr = _frames(rng)
+    D, every = _camera(), ("intrinsics", "distortion", "joints", "clock", "mount", "tag_size")
+    J = pixel_jacobian(K, D, fr, every)
+    F_all = J.T @ J / 0.3**2
+    prior = {"intrinsics": np.full(4, 2.0), "joints": np.zeros(6), "mount": np.full(6, 1e-3)}
+    for subset in ((), ("joints",), ("clock", "mount"), ("intrinsics", "joints", "tag_size")):
+        direct, keep = information(K, D, fr, 0.3, subset, prior)
+        taken, keep2 = with_prior(of_blocks(F_all, every, subset), subset, prior)
+        np.testing.assert_array_equal(keep, keep2)
+        np.testing.assert_allclose(taken, direct, rtol=1e-12, atol=1e-12 * np.abs(direct).max())
+
+
 def test_a_prior_lies_between_known_and_unknown(rng):
     """std 0: the nuisances are known (the plain bound); ∞: no prior (the Schur bound); a
     finite spread in between, and the narrower the spread the nearer the known bound."""
@@ -287,14 +305,19 @@ def test_an_unknown_block_is_refused():
 
 
 @pytest.mark.system
-def test_a_run_reports_the_nuisance_bounds_beside_the_known_one(tmp_path):
+def test_a_run_reports_the_nuisance_bounds_beside_the_known_one(tmp_path, monkeypatch):
     """A 6-s run of kind ml at 0.5 px: its metrics carry the four-corner bound with nothing
     unknown (= theta_crlb_rel: the same data, the nominal arm is the true one here), the
     Schur bound with K, k1 k2, joints 2–7 and the clock unknown, and the Bayesian one with the
     lab's stated spreads (here K and the joints calibrated: only the clock left unknown)."""
     from conftest import tiny_dict
 
+    from clhbvs import bound_metrics
+    from clhbvs.bound_metrics import bound_inputs
     from clhbvs.config_io import build_config
+    from clhbvs.metrics import compute_metrics, theta_ref_from_setup
+    from clhbvs.recording import topics
+    from clhbvs.recording.mcap_log import read_log, read_metadata
     from clhbvs.runner import run_to_dir
     from clhbvs.setup import build_setup
 
@@ -302,6 +325,23 @@ def test_a_run_reports_the_nuisance_bounds_beside_the_known_one(tmp_path):
     d["camera"]["pixel_noise_std_px"] = 0.5
     cfg = build_config(d, "tiny")
     run_dir, m = run_to_dir(cfg, build_setup(cfg), tmp_path, rerun=False)
+    # the metrics decode only the log's LOGGED_FIELDS: the same as from every field
+    log_path, meta = run_dir / "log.mcap", read_metadata(run_dir / "log.mcap")
+    theta_ref = theta_ref_from_setup(meta["setup"])
+    full = compute_metrics(read_log(log_path), theta_ref, bound_inputs(meta["setup"], cfg))
+    assert {k: m[k] for k in full} == full
+    # the nuisance bound's data summed over blocks of 37 ticks: the run's data in one
+    log = read_log(log_path)
+    tick, gt = log[topics.TICK], log[topics.GROUND_TRUTH]
+    seen, b = tick["target_visible"] > 0.5, bound_inputs(meta["setup"], cfg)
+    monkeypatch.setattr(bound_metrics, "CHUNK_TICKS", 37)
+    assert len(seen) > 4 * 37
+    blocks = bound_metrics.nuisance_metrics(tick, gt, seen, b)
+    monkeypatch.setattr(bound_metrics, "CHUNK_TICKS", len(seen))
+    whole = bound_metrics.nuisance_metrics(tick, gt, seen, b)
+    for key, value in whole.items():  # without a prior the Schur complement is ill-conditioned:
+        rel = 1e-6 if "_nuisance" in key and "prior" not in key else 1e-11  # rounding × 1e8
+        assert blocks[key] == pytest.approx(value, rel=rel), key
     assert m["theta_crlb_rel_corners"] == pytest.approx(m["theta_crlb_rel"], rel=1e-9)
     assert m["d34_crlb_corners_m"] == pytest.approx(m["d34_crlb_m"], rel=1e-9)
     for name in ("theta_crlb_rel", "d34_crlb"):
@@ -332,8 +372,8 @@ def test_the_bound_counts_the_drift_readout_and_links_where_the_lab_has_them():
 
     from conftest import ROOT
 
+    from clhbvs.bound_metrics import NUISANCES, bound_inputs
     from clhbvs.config_io import load_config
-    from clhbvs.metrics import NUISANCES, bound_inputs
 
     for name, extra in (("lab", ("drift", "readout", "links")), ("paper", ())):
         cfg = load_config(ROOT / "configs" / f"{name}.yaml", [])
@@ -353,8 +393,8 @@ def test_kind_bundles_bound_counts_the_priors_it_uses():
 
     from conftest import ROOT
 
+    from clhbvs.bound_metrics import bound_inputs
     from clhbvs.config_io import load_config
-    from clhbvs.metrics import bound_inputs
 
     sets = ["estimator.kind=bundle", "estimator.bundle_prior_drift_ppm=7.0"]
     cfg = load_config(ROOT / "configs/lab.yaml", sets)

@@ -58,7 +58,7 @@ def design(
     if bound == "nuisance":
         import json
 
-        from clhbvs.metrics import bound_inputs
+        from clhbvs.bound_metrics import bound_inputs
 
         lab_bound = bound_inputs({"K": json.dumps(setup.lab.K.tolist())}, cfg)
     progress = _progress(lab_bound is not None)

@@ -162,7 +162,7 @@ class BundleOptions(MLOptions):
 
     def nuisance_prior(self, K: np.ndarray) -> dict[str, np.ndarray]:
         """prior_std per block (nuisance.py's names): the priors the bound of this kind's
-        estimates counts (metrics.bound_inputs)."""
+        estimates counts (bound_metrics.bound_inputs)."""
         std = self.prior_std(K)
         return {name: std[at] for name, at in block_slices(NUISANCES).items()}
 

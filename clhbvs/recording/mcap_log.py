@@ -22,7 +22,7 @@ The resolved config, the set-up and the final manifest are MCAP metadata records
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -76,11 +76,15 @@ _PLOT_TRUTH = ("theta", "z")
 
 class _PlotRows:
     """The values of the /plots channels, kept at PLOT_HZ as the ticks come (every n-th tick,
-    n from the first two ticks' spacing), as arrays: not the records (memory that grew with the
-    run: 300 MiB in an 800-s run)."""
+    n from the first two ticks' spacing), a flat row of doubles a kept tick: not the records
+    (300 MiB in an 800-s run), nor an array a field (1.8 kB a row where the doubles are 0.4)."""
+
+    FIELDS = (*_PLOT_TICK, *_PLOT_TRUTH)
 
     def __init__(self):
-        self.rows: list[tuple[list, list]] = []
+        self.rows: list[np.ndarray] = []
+        self.widths: tuple[int | None, ...] | None = None  # fields' lengths (None: a scalar)
+        self.width = 0  # a row's
         self.n = 0  # ticks seen
         self.step = 0  # known from the second tick on
         self.t0 = 0.0
@@ -94,20 +98,25 @@ class _PlotRows:
         if i % (self.step or 1) and i != 1:
             return
         tk, gt = vars(tick), vars(truth)
-        self.rows.append(
-            (
-                [np.asarray(tk[f], float) for f in _PLOT_TICK],
-                [np.asarray(gt[f], float) for f in _PLOT_TRUTH],
-            )
-        )
+        values = [tk[f] for f in _PLOT_TICK] + [gt[f] for f in _PLOT_TRUTH]
+        if self.widths is None:  # from the first row
+            self.widths = tuple(np.size(v) if np.ndim(v) else None for v in values)
+            self.width = sum(1 if w is None else w for w in self.widths)
+        row = np.hstack(values).astype(float, copy=False)
+        if row.size != self.width:
+            raise ValueError("a tick's plotted fields changed length during the run")
+        self.rows.append(row)
         if i == 1 and self.step != 1:
             self.rows.pop()  # kept only to learn the spacing
 
     def columns(self, start: int = 0) -> tuple[dict, dict]:
         rows = self.rows[start:]
-        tk = {f: np.array([r[0][j] for r in rows], float) for j, f in enumerate(_PLOT_TICK)}
-        gt = {f: np.array([r[1][j] for r in rows], float) for j, f in enumerate(_PLOT_TRUTH)}
-        return tk, gt
+        table = np.array(rows, float) if rows else np.empty((0, self.width))
+        out, at = {}, 0
+        for f, w in zip(self.FIELDS, self.widths or (None,) * len(self.FIELDS)):
+            out[f] = table[:, at] if w is None else table[:, at : at + w]
+            at += 1 if w is None else w
+        return {f: out[f] for f in _PLOT_TICK}, {f: out[f] for f in _PLOT_TRUTH}
 
 
 class McapLog(Sink):
@@ -319,7 +328,7 @@ def _decoded(path: str | Path, topics: list[str]):
 
 
 def read_log(
-    path: str | Path, only: dict[str, list[str]] | None = None
+    path: str | Path, only: Mapping[str, Iterable[str]] | None = None
 ) -> dict[str, dict[str, np.ndarray]]:
     """topic → field → array stacked over ticks (scalars (T,), vectors (T, n)).
     ``only``: topic → the fields wanted (the others are not decoded into arrays)."""

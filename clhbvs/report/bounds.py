@@ -75,13 +75,13 @@ def nuisance_cells(run_dir: str, sigma_px: float = 0.2) -> tuple[list[Cell], str
     every measured tick (the nominal arm at the logged joint readings) with each set of
     nuisances unknown (rows: the set, ", "-joined, or "nothing"): without a prior (columns
     "theta", "d34": the Schur complement) and with the lab's stated spreads, or a kind's own
-    priors (kind bundle's; metrics.bound_inputs; "theta prior", "d34 prior"); the last row every
-    nuisance the lab has (metrics.json's), the link errors with their prior only. Returns (cells,
-    what the prior is, the frames seen)."""
+    priors (kind bundle's; bound_metrics.bound_inputs; "theta prior", "d34 prior"); the last
+    row every nuisance the lab has (metrics.json's), the link errors with their prior only.
+    Returns (cells, what the prior is, the frames seen)."""
     import yaml
 
+    from clhbvs.bound_metrics import bound_inputs, logged_frames
     from clhbvs.config_io import run_config
-    from clhbvs.metrics import bound_inputs, logged_frames
     from clhbvs.nuisance import pose_bound, theta_d34_bound
 
     path = f"{run_dir}/log.mcap"

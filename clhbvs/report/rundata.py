@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from clhbvs.bound_metrics import bound_inputs
 from clhbvs.config import ConfigError, ExperimentConfig
 from clhbvs.config_io import read_text, run_config
 from clhbvs.estimators import ESTIMATORS
-from clhbvs.metrics import bound_inputs, compute_metrics, theta_ref_from_setup
+from clhbvs.metrics import compute_metrics, theta_ref_from_setup
 from clhbvs.recording import topics
 from clhbvs.recording.mcap_log import read_log, read_metadata
 from clhbvs.recording.salvage import salvage
