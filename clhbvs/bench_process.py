@@ -12,6 +12,10 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
+from clhbvs.physics_floor import FLOOR, STILL, commands_of
+
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = str(ROOT / "configs" / "paper.yaml")
 CLI = [sys.executable, "-m", "clhbvs.cli"]
@@ -41,19 +45,23 @@ def _median_of(argv: list[str], repeats: int) -> dict:
 
 
 def whole_process(repeats: int = 3) -> dict:
-    """``clhbvs run configs/paper.yaml`` (with and without Rerun) and the physics floor
-    (python -m clhbvs.physics_floor), alternating within each repeat; ``clhbvs --help``."""
+    """``clhbvs run configs/paper.yaml`` (with and without Rerun) against the physics floor
+    (python -m clhbvs.physics_floor: the same physics steps replaying the run's commands, and
+    with the arm at rest), alternating within each repeat; ``clhbvs --help``."""
     with tempfile.TemporaryDirectory() as tmp:
         runs = ["--runs-dir", tmp, "-q"]
+        print("whole processes: the run's commands …", file=sys.stderr, flush=True)
+        first = Path(tmp) / "commands"
+        _process([*CLI, "run", PAPER, "--runs-dir", str(first), "-q", "--no-rerun"])
+        (run_dir,) = [p for p in first.iterdir() if p.is_dir()]
+        commands = Path(tmp) / "commands.npy"
+        np.save(commands, commands_of(run_dir))
+        floor = [sys.executable, "-m", "clhbvs.physics_floor", PAPER]
         argvs = {
             "clhbvs run configs/paper.yaml": [*CLI, "run", PAPER, *runs],
             "clhbvs run configs/paper.yaml --no-rerun": [*CLI, "run", PAPER, *runs, "--no-rerun"],
-            "physics floor (python -m clhbvs.physics_floor)": [
-                sys.executable,
-                "-m",
-                "clhbvs.physics_floor",
-                PAPER,
-            ],
+            FLOOR: [*floor, str(commands)],
+            STILL: floor,
         }
         walls: dict[str, list[float]] = {k: [] for k in argvs}
         for i in range(repeats):
@@ -61,11 +69,12 @@ def whole_process(repeats: int = 3) -> dict:
             for key, argv in argvs.items():
                 walls[key].append(_process(argv)[0])
     rows = {k: {"wall_s_median": statistics.median(v), "wall_s_all": v} for k, v in walls.items()}
-    floor = statistics.median(walls["physics floor (python -m clhbvs.physics_floor)"])
-    ratios = {k: statistics.median(v) / floor for k, v in walls.items() if k.startswith("clhbvs")}
+    median = {k: statistics.median(v) for k, v in walls.items()}
+    runs_ = [k for k in walls if k.startswith("clhbvs")]
     return {
         "processes": rows,
-        "ratio_to_physics_floor": ratios,
+        "ratio_to_physics_floor": {k: median[k] / median[FLOOR] for k in runs_},
+        "ratio_to_still_floor": {k: median[k] / median[STILL] for k in runs_},
         "help": _median_of([*CLI, "--help"], 5),
     }
 
@@ -112,8 +121,8 @@ def print_process(result: dict, memory: dict) -> None:
     for k, r in result["processes"].items():
         ratio = result["ratio_to_physics_floor"].get(k)
         tail = f"  {ratio:.2f}× the physics floor" if ratio else ""
-        print(f"  {k:48s} {r['wall_s_median']:6.2f} s{tail}")
-    print(f"  {'clhbvs --help':48s} {result['help']['wall_s_median']:6.2f} s")
+        print(f"  {k:72s} {r['wall_s_median']:6.2f} s{tail}")
+    print(f"  {'clhbvs --help':72s} {result['help']['wall_s_median']:6.2f} s")
     print("peak memory of a logged paper run's process (MCAP + Rerun)")
     for T, m in memory.items():
         print(

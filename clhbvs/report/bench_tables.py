@@ -87,19 +87,24 @@ def _costs(b: dict) -> list[str]:
 
 
 def _process(b: dict) -> list[str]:
+    from clhbvs.physics_floor import FLOOR, STILL  # pybullet: only for these tables
+
     w = b["whole_process"]
-    p, ratio = w["processes"], w["ratio_to_physics_floor"]
+    p, ratio, still = w["processes"], w["ratio_to_physics_floor"], w["ratio_to_still_floor"]
     run, bare = "clhbvs run configs/paper.yaml", "clhbvs run configs/paper.yaml --no-rerun"
-    floor = "physics floor (python -m clhbvs.physics_floor)"
     help_s = w["help"]["wall_s_median"]
     return [
-        "| | wall | ratio | target |",
+        "| | wall | ratio to the physics floor (at rest) | target |",
         "|---|---|---|---|",
-        f"| `{run}` | {p[run]['wall_s_median']:.2f} s | {ratio[run]:.2f}× the physics floor | "
-        f"{_target(ratio[run], 2.0, text='≤ 2.0×')} |",
-        f"| `{bare}` | {p[bare]['wall_s_median']:.2f} s | {ratio[bare]:.2f}× | |",
-        "| `python -m clhbvs.physics_floor configs/paper.yaml` (the same steps, nothing else) | "
-        f"{p[floor]['wall_s_median']:.2f} s | 1 | |",
+        f"| `{run}` | {p[run]['wall_s_median']:.2f} s | **{ratio[run]:.2f}×** "
+        f"({still[run]:.2f}×) | {_target(ratio[run], 2.0, text='≤ 2.0×')} |",
+        f"| `{bare}` | {p[bare]['wall_s_median']:.2f} s | {ratio[bare]:.2f}× "
+        f"({still[bare]:.2f}×) | |",
+        "| physics floor: `python -m clhbvs.physics_floor configs/paper.yaml COMMANDS.npy` (the "
+        f"run's own physics steps, replaying its logged q̇_c; nothing else) | "
+        f"{p[FLOOR]['wall_s_median']:.2f} s | 1 | |",
+        "| … the arm at rest: `python -m clhbvs.physics_floor configs/paper.yaml` (as many "
+        f"steps, q̇_c = 0) | {p[STILL]['wall_s_median']:.2f} s | | |",
         f"| `clhbvs --help` | {help_s:.2f} s | | {_target(help_s, 0.3, text='≤ 0.3 s')} |",
     ]
 
@@ -119,6 +124,17 @@ def _memory(b: dict) -> list[str]:
             for T in Ts
         )
         + " |",
+    ] + _memory_growth(m[Ts[0]], m[Ts[-1]], f"{Ts[0]} → {Ts[-1]} s", len(Ts))
+
+
+def _memory_growth(first: dict, last: dict, span: str, n: int) -> list[str]:
+    """The row saying whether the peak grew no faster than the log over ``span``."""
+    grew = (last["peak_rss_bytes"] - first["peak_rss_bytes"]) / _MIB
+    log = (last["log_mcap_bytes"] - first["log_mcap_bytes"]) / _MIB
+    met = "grows no faster than the log" if grew <= log else "**faster than the log**"
+    return [
+        f"| growth {span}: peak memory / `log.mcap` | {grew:.1f} / {log:.1f} MiB: {met} |"
+        + " |" * (n - 1)
     ]
 
 
