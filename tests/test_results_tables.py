@@ -344,8 +344,10 @@ def test_results_studies_without_the_visp_backend_says_so_and_keeps_the_tables(m
     assert "skipped the ViSP studies: they need the ViSP backend (make visp)" in res.output
 
 
-def _bench(tick_us=150.0, ratio=2.3, speedup=1.9):
+def _bench(tick_us=150.0, ratio=2.3, speedup=1.9, grew=14.0):
     """A bench.json with every key the speed tables read."""
+    from clhbvs.physics_floor import FLOOR, STILL
+
     keys = (
         "physics only", "closed loop, no logging", "closed loop + MCAP",
         "closed loop + MCAP + Rerun", "clhbvs run (set-up, loop, logs, metrics)",
@@ -374,14 +376,19 @@ def _bench(tick_us=150.0, ratio=2.3, speedup=1.9):
         "whole_process": {
             "processes": {"clhbvs run configs/paper.yaml": proc,
                           "clhbvs run configs/paper.yaml --no-rerun": proc,
-                          "physics floor (python -m clhbvs.physics_floor)":
-                              {"wall_s_median": 6 / ratio}},
+                          FLOOR: {"wall_s_median": 6 / ratio},
+                          STILL: {"wall_s_median": 5 / ratio}},
             "ratio_to_physics_floor": {"clhbvs run configs/paper.yaml": ratio,
                                        "clhbvs run configs/paper.yaml --no-rerun": ratio},
+            "ratio_to_still_floor": {"clhbvs run configs/paper.yaml": 1.2 * ratio,
+                                     "clhbvs run configs/paper.yaml --no-rerun": 1.2 * ratio},
             "help": {"wall_s_median": 0.22},
         },
         "peak_memory": {"100": {"peak_rss_bytes": 131 * 2**20, "log_mcap_bytes": 4 * 2**20,
-                                "recording_rrd_bytes": 11 * 2**20}},
+                                "recording_rrd_bytes": 11 * 2**20},
+                        "800": {"peak_rss_bytes": (131 + grew) * 2**20,
+                                "log_mcap_bytes": 29 * 2**20,
+                                "recording_rrd_bytes": 52 * 2**20}},
         "growth": {"cases": {"kind ml (information.yaml)": {**growth, "growth": 1.25}}},
     }  # fmt: skip
 
@@ -397,9 +404,14 @@ def test_the_speed_tables_judge_each_target_from_its_number():
     costs = render_study(by["bench-costs"], _bench(tick_us=250.0, speedup=1.5))
     assert "≤ 200 µs: **not met**" in costs and "≥ 1.8×: **not met**" in costs
     proc = render_study(by["bench-process"], _bench(ratio=2.3))
-    assert "| 2.30× the physics floor | ≤ 2.0×: **not met** |" in proc
+    assert "| 6.00 s | **2.30×** (2.76×) | ≤ 2.0×: **not met** |" in proc
+    assert "replaying its logged q̇_c; nothing else) | 2.61 s | 1 | |" in proc
     assert "| `clhbvs --help` | 0.22 s | | ≤ 0.3 s |" in proc
     assert "≤ 2.0×: **not met**" not in render_study(by["bench-process"], _bench(ratio=1.9))
+    memory = render_study(by["bench-memory"], _bench(grew=14.0))
+    assert "| 14.0 / 25.0 MiB: grows no faster than the log |" in memory
+    memory = render_study(by["bench-memory"], _bench(grew=40.0))
+    assert "| 40.0 / 25.0 MiB: **faster than the log** |" in memory
     growth = render_study(by["bench-growth"], _bench())
     assert (
         "| kind ml (`information.yaml`) | 40.0 ms | 50.0 ms | **1.25** | ≤ 1.15: **not met** |"
@@ -428,4 +440,4 @@ def test_results_bench_takes_a_bench_json_in_and_refuses_another_file(tmp_path, 
     good.write_text(json.dumps(_bench(ratio=1.5)))
     res = CliRunner().invoke(app, ["results", "--bench", str(good)])
     assert res.exit_code == 0, res.output
-    assert "| 1.50× the physics floor | ≤ 2.0× |" in (root / "docs/performance.md").read_text()
+    assert "| **1.50×** (1.80×) | ≤ 2.0× |" in (root / "docs/performance.md").read_text()
