@@ -26,25 +26,30 @@ DURATIONS_S = (100.0, 400.0, 800.0)
 
 def growth_bench(repeats: int = 3, durations=DURATIONS_S) -> dict:
     """{case: {duration: {wall_s_median, wall_s_all, wall_per_sim_s}}}, and per case the
-    ratio of the longest run's wall per simulated second to the shortest's."""
+    ratio of the longest run's wall per simulated second to the shortest's. The lengths
+    alternate within each repeat (100, 400, 800 s, then again): a machine whose speed drifts
+    over the minutes this takes slows every length alike, not the last one measured."""
     out: dict = {}
     for name, (file, sets) in CASES.items():
-        rows = {}
-        for T in durations:
-            cfg = load_config(ROOT / "configs" / file, [*sets, f"duration_s={T}"])
-            walls = []
-            for i in range(repeats):
+        cfgs = {
+            T: load_config(ROOT / "configs" / file, [*sets, f"duration_s={T}"]) for T in durations
+        }
+        walls: dict[float, list[float]] = {T: [] for T in durations}
+        for i in range(repeats):
+            for T, cfg in cfgs.items():
                 print(f"{name}, {T:g} s, repeat {i + 1}/{repeats} …", file=sys.stderr, flush=True)
                 setup = build_setup(cfg)
                 t0 = time.perf_counter()
                 run_experiment(cfg, Sink(), setup)
-                walls.append(time.perf_counter() - t0)
-            wall = statistics.median(walls)
-            rows[f"{T:g}"] = {
-                "wall_s_median": wall,
-                "wall_s_all": walls,
-                "wall_per_sim_s": wall / T,
+                walls[T].append(time.perf_counter() - t0)
+        rows = {
+            f"{T:g}": {
+                "wall_s_median": statistics.median(w),
+                "wall_s_all": w,
+                "wall_per_sim_s": statistics.median(w) / T,
             }
+            for T, w in walls.items()
+        }
         first, last = rows[f"{durations[0]:g}"], rows[f"{durations[-1]:g}"]
         out[name] = {"runs": rows, "growth": last["wall_per_sim_s"] / first["wall_per_sim_s"]}
     return {"repeats": repeats, "cases": out}

@@ -357,6 +357,7 @@ def _bench(tick_us=150.0, ratio=2.3, speedup=1.9, grew=14.0):
     rows = {k: {"wall_s_median": 5.0, "real_time_factor": 20.0} for k in keys}
     proc = {"wall_s_median": 6.0}
     growth = {"runs": {"100": {"wall_per_sim_s": 0.04}, "800": {"wall_per_sim_s": 0.05}}}
+    law = {"runs": {"100": {"wall_per_sim_s": 0.04}, "800": {"wall_per_sim_s": 0.04}}}
     return {
         "sim_duration_s": 100.0,
         "repeats": 3,
@@ -389,7 +390,8 @@ def _bench(tick_us=150.0, ratio=2.3, speedup=1.9, grew=14.0):
                         "800": {"peak_rss_bytes": (131 + grew) * 2**20,
                                 "log_mcap_bytes": 29 * 2**20,
                                 "recording_rrd_bytes": 52 * 2**20}},
-        "growth": {"cases": {"kind ml (information.yaml)": {**growth, "growth": 1.25}}},
+        "growth": {"cases": {"kind ml (information.yaml)": {**growth, "growth": 1.25},
+                             "the paper's law (paper.yaml)": {**law, "growth": 1.0}}},
     }  # fmt: skip
 
 
@@ -417,6 +419,7 @@ def test_the_speed_tables_judge_each_target_from_its_number():
         "| kind ml (`information.yaml`) | 40.0 ms | 50.0 ms | **1.25** | ≤ 1.15: **not met** |"
         in growth
     )
+    assert "| kind ml over the paper's law, at 800 s | | | **1.25** | ≤ 1.5 |" in growth
     assert "a CPU, 2 CPUs; medians of 3" in growth
 
 

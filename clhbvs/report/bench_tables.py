@@ -159,6 +159,13 @@ def _growth(b: dict) -> list[str]:
         goal = "" if limit is None else _target(g, limit)
         ratio = f"**{g:.2f}**" if limit is not None else f"{g:.2f}"
         lines.append(f"| {label} | {cells} | {ratio} | {goal} |")
+    ml, law = cases.get("kind ml (information.yaml)"), cases.get("the paper's law (paper.yaml)")
+    if ml and law:  # what learning costs at the longest run, over the paper's law
+        r = ml["runs"][Ts[-1]]["wall_per_sim_s"] / law["runs"][Ts[-1]]["wall_per_sim_s"]
+        lines.append(
+            f"| kind ml over the paper's law, at {Ts[-1]} s |" + " |" * len(Ts)
+            + f" **{r:.2f}** | {_target(r, 1.5)} |"
+        )  # fmt: skip
     return lines
 
 
