@@ -3,6 +3,8 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# the OpenBLAS kernels the committed run tables were computed with (tests/conftest.py: the same)
+BLAS_CORE := $(shell grep -qs avx2 /proc/cpuinfo && echo Haswell)
 
 .PHONY: help install lock test test-fast paper beyond sweep results bench bench-growth screenshots lint docs clean visp
 
@@ -69,7 +71,7 @@ sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s, ≈ 6 min) on 2 wo
 results: $(STAMP)  ## rerun the sweeps, runs and calibrations behind the docs' results tables (≈ 3.5 h on 2 cores, ViSP's with `make visp`; resumable) and regenerate them
 	@start=$$(date +%s); set -e; for f in $$($(BIN)/clhbvs results --list); do \
 	  echo "== $$f"; $(BIN)/clhbvs sweep $$f --workers 2 --no-plots > /dev/null; done; \
-	$(BIN)/clhbvs results --sweeps-dir runs/sweeps --runs --studies; \
+	$(if $(BLAS_CORE),OPENBLAS_CORETYPE=$(BLAS_CORE)) $(BIN)/clhbvs results --sweeps-dir runs/sweeps --runs --studies; \
 	echo "make results: $$(( $$(date +%s) - start )) s"
 
 bench: $(STAMP)  ## benchmarks (≈ 25 min): real-time factors, logging, tick µs, sweep, whole processes, peak memory, growth → bench.json (`clhbvs results --bench bench.json` puts it in the docs)

@@ -42,7 +42,7 @@ def growth_bench(repeats: int = 3, durations=DURATIONS_S) -> dict:
                 t0 = time.perf_counter()
                 run_experiment(cfg, Sink(), setup)
                 walls[T].append(time.perf_counter() - t0)
-        rows = {
+        rows: dict[str, dict] = {
             f"{T:g}": {
                 "wall_s_median": statistics.median(w),
                 "wall_s_all": w,

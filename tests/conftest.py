@@ -1,8 +1,20 @@
 from __future__ import annotations
 
+import os
+import platform
 from pathlib import Path
 
-import numpy as np
+# OpenBLAS picks its kernels by CPU (Haswell's AVX2, SkylakeX's AVX-512) and their sums differ
+# in the last bits, which a nonlinear fit carries to 1e-7; the committed results tables were
+# computed with Haswell's, so the tests use them on every x86 CPU that has AVX2 (set before NumPy
+# loads; the subprocesses inherit it). `make results` does the same.
+_CPUINFO = Path("/proc/cpuinfo")
+if platform.machine() == "x86_64" and "avx2" in (
+    _CPUINFO.read_text(errors="replace") if _CPUINFO.exists() else ""
+):
+    os.environ.setdefault("OPENBLAS_CORETYPE", "Haswell")
+
+import numpy as np  # noqa: E402
 import pytest
 import yaml
 

@@ -232,6 +232,12 @@ def test_a_run_table_lays_out_its_cells_and_names_a_missing_one():
         render(table, [r for r in rows if (r["row"], r["col"]) != ("links", "d34")])
 
 
+# the nuisance bounds are Schur complements of an ill-conditioned information: four `clhbvs
+# results --runs` processes agree to the bit, but this test's process computes them up to 4.1e-8
+# apart from those (measured; the same OpenBLAS kernels), 5x that is allowed
+REL_OF_RUN_TABLE = {"lab-nuisance-bounds.csv": 2e-7}
+
+
 def test_the_committed_run_tables_are_what_their_runs_compute(tmp_path):
     """Each run table's config, run here, and the calibrations of each calibration table's
     first M: their numbers equal the committed cells (to 1e-9, the last bits being the machine's
@@ -254,7 +260,8 @@ def test_the_committed_run_tables_are_what_their_runs_compute(tmp_path):
             for k in g:
                 if k in ("row", "col") or (g[k] == "" and w[k] == ""):
                     continue
-                assert float(g[k]) == pytest.approx(float(w[k]), rel=1e-9), (path.name, g, w)
+                rel = REL_OF_RUN_TABLE.get(path.name, 1e-9)
+                assert float(g[k]) == pytest.approx(float(w[k]), rel=rel), (path.name, g, w)
     paper_run = next((tmp_path / "runs").glob("paper-*"))
     printed = bounds.bound_table(str(paper_run))[1]  # "  qe  dlt   d34 given      0–25 s 6.311 % …"
     first = read_rows(ROOT / RESULTS_DIR / "paper-bounds.csv")[0]

@@ -8,12 +8,6 @@ from collections.abc import Callable
 
 from clhbvs.report.table_kinds import StudyTable
 
-_BENCH = "make bench"
-BENCH_TABLES = tuple(
-    StudyTable(name, "bench", _BENCH)
-    for name in ("bench-runs", "bench-costs", "bench-process", "bench-memory", "bench-growth",
-                 "bench-rendered")
-)  # fmt: skip
 _MIB = 2.0**20
 
 
@@ -185,7 +179,16 @@ def _rendered(b: dict) -> list[str]:
     ]
 
 
-LAYOUTS: dict[str, Callable[[dict], list[str]]] = {
+def _note(data: dict) -> str:
+    m = data["machine"]
+    return (
+        f"*`make bench` measured it ({m['processor']}, {m['cpus']} CPUs; medians of "
+        f"{data['repeats']}), kept as docs/results/bench.json; `clhbvs results --bench "
+        "bench.json` takes a new one in and rewrites the tables.*"
+    )
+
+
+_LAYOUTS: dict[str, Callable[[dict], list[str]]] = {
     "bench-runs": _runs,
     "bench-costs": _costs,
     "bench-process": _process,
@@ -193,3 +196,6 @@ LAYOUTS: dict[str, Callable[[dict], list[str]]] = {
     "bench-growth": _growth,
     "bench-rendered": _rendered,
 }
+BENCH_TABLES = tuple(
+    StudyTable(name, "bench", "make bench", layout, _note) for name, layout in _LAYOUTS.items()
+)

@@ -316,15 +316,11 @@ def study_path(root: Path, table: StudyTable) -> Path:
 def refresh_studies(root: Path) -> list[Path]:
     """Rerun each study the study tables read (python -m clhbvs.report.visp_study …) and keep
     its JSON as docs/results/<study>.json; the files written."""
-    from clhbvs.report import visp_study
-
     written = []
-    visp = "python -m clhbvs.report.visp_study"
     for table in {t.study: t for t in TABLES if isinstance(t, StudyTable)}.values():
-        if not table.command.startswith(visp):
+        if table.rerun is None:
             continue  # the bench's: `make bench`, then `clhbvs results --bench`
-        args = table.command.split()[3:]  # after "python -m clhbvs.report.visp_study"
-        data = visp_study.run(args)
+        data = table.rerun()
         path = study_path(root, table)
         path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
         written.append(path)

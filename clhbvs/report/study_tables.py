@@ -10,13 +10,7 @@ import numpy as np
 
 from clhbvs.report.table_kinds import StudyTable
 
-_CAL = "python -m clhbvs.report.visp_study calibration --seeds 7"
-_DET = "python -m clhbvs.report.visp_study detector --frames 200"
-STUDY_TABLES = (
-    StudyTable("visp-calibration", "visp-calibration", _CAL, "visp"),
-    StudyTable("visp-calibration-difference", "visp-calibration", _CAL, "visp"),
-    StudyTable("visp-detector", "visp-detector", _DET, "visp"),
-)
+_VISP = "python -m clhbvs.report.visp_study"
 _KEYS = ("rotation_error_deg", "translation_error_mm", "d34_error_mm")
 _DIFF = ("rotation_deg", "translation_mm", "d34_mm")
 _UNIT = ("°", " mm", " mm")
@@ -95,27 +89,35 @@ def _detector(data: dict) -> list[str]:
     ]
 
 
-LAYOUTS: dict[str, Callable[[dict], list[str]]] = {
-    "visp-calibration": _calibration,
-    "visp-calibration-difference": _difference,
-    "visp-detector": _detector,
-}
+def _visp(*args: str) -> tuple[str, Callable[[dict], str], Callable[[], dict]]:
+    """(the command, its note, its rerun) of ``python -m clhbvs.report.visp_study ARGS``."""
+    command = " ".join([_VISP, *args])
+
+    def note(data: dict) -> str:
+        study = "visp-" + args[0]
+        return (
+            f"*`{command}` prints the study (kept as docs/results/{study}.json; needs "
+            "`make visp`); `clhbvs results --studies` reruns it and rewrites the table.*"
+        )
+
+    def rerun() -> dict:
+        from clhbvs.report import visp_study  # ViSP's bindings: only to rerun it
+
+        return visp_study.run(list(args))
+
+    return command, note, rerun
+
+
+_CAL, _DET = _visp("calibration", "--seeds", "7"), _visp("detector", "--frames", "200")
+STUDY_TABLES = (
+    StudyTable("visp-calibration", "visp-calibration", _CAL[0], _calibration, *_CAL[1:], "visp"),
+    StudyTable(
+        "visp-calibration-difference", "visp-calibration", _CAL[0], _difference, *_CAL[1:], "visp"
+    ),
+    StudyTable("visp-detector", "visp-detector", _DET[0], _detector, *_DET[1:], "visp"),
+)
 
 
 def render_study(table: StudyTable, data: dict) -> str:
     """The table's Markdown from its study's JSON, with what regenerates it."""
-    from clhbvs.report.bench_tables import LAYOUTS as BENCH_LAYOUTS
-
-    if table.study == "bench":
-        m = data["machine"]
-        note = (
-            f"*`make bench` measured it ({m['processor']}, {m['cpus']} CPUs; medians of "
-            f"{data['repeats']}), kept as docs/results/bench.json; `clhbvs results --bench "
-            "bench.json` takes a new one in and rewrites the tables.*"
-        )
-        return "\n".join([*BENCH_LAYOUTS[table.name](data), "", note]) + "\n"
-    note = (
-        f"*`{table.command}` prints the study (kept as docs/results/{table.study}.json; needs "
-        "`make visp`); `clhbvs results --studies` reruns it and rewrites the table.*"
-    )
-    return "\n".join([*LAYOUTS[table.name](data), "", note]) + "\n"
+    return "\n".join([*table.layout(data), "", table.note(data)]) + "\n"

@@ -5,6 +5,7 @@ renders them."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 
@@ -102,12 +103,17 @@ class CalibrationTable:
 
 @dataclass(frozen=True)
 class StudyTable:
-    """A table of a study's JSON output, kept as docs/results/<study>.json: ``command`` prints
-    it (from the repository's root), study_tables.py lays it out."""
+    """A table of a study's JSON output, kept as docs/results/<study>.json: ``command`` makes
+    it (from the repository's root), ``layout`` lays it out, ``note`` says under it what
+    regenerates it; ``rerun`` makes the JSON again for `clhbvs results --studies` (None: a
+    study that command does not rerun, `make bench`'s)."""
 
     name: str
     study: str  # the JSON's name under docs/results/
     command: str
+    layout: Callable[[dict], list[str]]
+    note: Callable[[dict], str]
+    rerun: Callable[[], dict] | None = None
     needs: str = ""  # what the command needs installed (`clhbvs results --studies` checks)
 
 
