@@ -37,6 +37,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from mcap_protobuf.schema import register_schema
 
 from clhbvs.recording import ros2, topics
+from clhbvs.recording.flat_pack import FlatPacker, TransformsPacker
 from clhbvs.recording.log_arrays import read_arrays
 from clhbvs.recording.mcap_writer import FastWriter
 from clhbvs.recording.panels import PANELS, plot_values
@@ -50,7 +51,7 @@ from clhbvs.recording.records import (
     TickRecord,
     Transforms,
 )
-from clhbvs.recording.schema import TOPICS
+from clhbvs.recording.schema import TICK_FIELDS, TOPICS, TRUTH_FIELDS
 from clhbvs.recording.sink import Sink
 
 _OWN = {topics.TICK: "Tick", topics.GROUND_TRUTH: "GroundTruth", topics.EVENTS: "Event"}
@@ -63,6 +64,10 @@ _FOXGLOVE = {
     topics.CAMERA_IMAGE: CompressedImage,
     topics.TAG_POSE: PoseInFrame,
 }
+
+
+def _serializer(cls: type) -> Callable[[Any], bytes]:
+    return lambda record: cls(**vars(record)).SerializeToString()
 
 
 def _stamp(msg, ns: int) -> None:
@@ -170,11 +175,14 @@ class McapLog(Sink):
                     f"/plots/{key}", "cdr", sid, metadata={"series": names}
                 )
                 self._seq[f"/plots/{key}"] = 0
-        self._own = {
-            TickRecord: (topics.TICK, self._classes["Tick"]),
-            GroundTruth: (topics.GROUND_TRUTH, self._classes["GroundTruth"]),
-            Event: (topics.EVENTS, self._classes["Event"]),
-        }
+        self._own: dict[type, tuple[str, Callable[[Any], bytes]]] = {
+            TickRecord: (topics.TICK, FlatPacker(TICK_FIELDS, self._classes["Tick"])),
+            GroundTruth: (
+                topics.GROUND_TRUTH, FlatPacker(TRUTH_FIELDS, self._classes["GroundTruth"])
+            ),
+            Event: (topics.EVENTS, _serializer(self._classes["Event"])),
+        }  # fmt: skip
+        self._pack_tf = TransformsPacker()
         self._others: dict[type, Callable[[Any], None]] = {
             Transforms: self._transforms,
             Image: self._image,
@@ -216,8 +224,8 @@ class McapLog(Sink):
         for record in self._pending:
             kind = type(record)
             if kind in own:
-                topic, cls = own[kind]
-                self._add(topic, record.t, cls(**vars(record)).SerializeToString())
+                topic, encode = own[kind]
+                self._add(topic, record.t, encode(record))
                 if plots is not None:  # a tick's truth follows its TickRecord
                     if isinstance(record, TickRecord):
                         self._last_tick = record
@@ -240,30 +248,11 @@ class McapLog(Sink):
         self._add(topics.CAMERA_IMAGE, rec.t, msg.SerializeToString())
 
     def _transforms(self, rec: Transforms) -> None:
-        t = rec.t
-        sec, nanos = divmod(int(round(t * 1e9)), 1_000_000_000)
-        stamp = {"seconds": sec, "nanos": nanos}
-        msg = FrameTransforms()
-        add = msg.transforms.add
-        for parent, child, p, q in rec.frames:
-            x, y, z = p.tolist() if type(p) is np.ndarray else p  # Python floats: cheaper
-            qx, qy, qz, qw = q.tolist() if type(q) is np.ndarray else q
-            translation, rotation = {"x": x, "y": y, "z": z}, {"x": qx, "y": qy, "z": qz, "w": qw}
-            add(  # nested fields as dicts: one call, ≈ 30 % cheaper than setting them one by one
-                timestamp=stamp,
-                parent_frame_id=parent,
-                child_frame_id=child,
-                translation=translation,
-                rotation=rotation,
-            )
-            if child == "tag":
-                pose = PoseInFrame(
-                    timestamp=stamp,
-                    frame_id=parent,
-                    pose={"position": translation, "orientation": rotation},  # type: ignore[arg-type]
-                )
-                self._add(topics.TAG_POSE, t, pose.SerializeToString())
-        self._add(topics.TF, t, msg.SerializeToString())
+        tag = next((i for i, f in enumerate(rec.frames) if f[1] == "tag"), None)
+        tf, pose = self._pack_tf(int(round(rec.t * 1e9)), rec.frames, tag)
+        if pose is not None:
+            self._add(topics.TAG_POSE, rec.t, pose)
+        self._add(topics.TF, rec.t, tf)
 
     def _calibration(self, rec: CameraInfo) -> None:
         t, K, width, height = rec.t, rec.K, rec.width, rec.height
