@@ -123,3 +123,30 @@ def test_the_tf_and_tag_pose_messages_are_those_built_afresh(tmp_path):
         want_tf.append(msg.SerializeToString())
     assert got[topics.TF] == want_tf
     assert got[topics.TAG_POSE] == want_pose
+
+
+def test_plot_rows_keep_the_same_doubles_from_lists_or_arrays():
+    """The /plots rows kept a tick: its fields' doubles whether the records hold lists (the
+    loop's) or NumPy arrays (through hstack), every PLOT_HZ-th tick."""
+    from clhbvs.recording.mcap_log import _PlotRows
+
+    rng = np.random.default_rng(5)
+    ticks = _records(rng, TICK_FIELDS, TickRecord, 60)
+    truths = _records(rng, TRUTH_FIELDS, GroundTruth, 60)
+    for k, (a, b) in enumerate(zip(ticks, truths)):
+        for r, fields in ((a, TICK_FIELDS), (b, TRUTH_FIELDS)):
+            for name, (n, _) in fields.items():
+                if n:
+                    setattr(r, name, rng.normal(size=n).tolist())
+        a.t = b.t = k / 30.0
+    as_lists, as_arrays = _PlotRows(), _PlotRows()
+    for a, b in zip(ticks, truths):
+        as_lists.add(a, b)
+        arr = {k: np.asarray(v) if isinstance(v, list) else v for k, v in vars(a).items()}
+        as_arrays.add(TickRecord(**arr), b)
+    got, want = as_lists.columns(), as_arrays.columns()
+    assert len(as_lists.rows) == 20  # ticks 0, 3, 6, … at 10 Hz of 30
+    for g, w in zip(got, want):
+        for name in g:
+            np.testing.assert_array_equal(g[name], w[name])
+    np.testing.assert_array_equal(got[0]["p"], np.array([t.p for t in ticks[::3]]))

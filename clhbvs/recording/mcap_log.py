@@ -22,6 +22,7 @@ The resolved config, the set-up and the final manifest are MCAP metadata records
 
 from __future__ import annotations
 
+from array import array
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -87,7 +88,7 @@ class _PlotRows:
     FIELDS = (*_PLOT_TICK, *_PLOT_TRUTH)
 
     def __init__(self):
-        self.rows: list[np.ndarray] = []
+        self.rows: list[array] = []
         self.widths: tuple[int | None, ...] | None = None  # fields' lengths (None: a scalar)
         self.width = 0  # a row's
         self.n = 0  # ticks seen
@@ -107,8 +108,17 @@ class _PlotRows:
         if self.widths is None:  # from the first row
             self.widths = tuple(np.size(v) if np.ndim(v) else None for v in values)
             self.width = sum(1 if w is None else w for w in self.widths)
-        row = np.hstack(values).astype(float, copy=False)
-        if row.size != self.width:
+        flat: list = []
+        for v in values:  # lists and floats, as the records hold them: 5× cheaper than hstack
+            if type(v) is list:
+                flat += v
+            else:
+                flat.append(v)
+        try:
+            row = array("d", flat)
+        except TypeError:  # an array among them
+            row = array("d", np.hstack(values).astype(float).tolist())
+        if len(row) != self.width:
             raise ValueError("a tick's plotted fields changed length during the run")
         self.rows.append(row)
         if i == 1 and self.step != 1:
@@ -116,7 +126,7 @@ class _PlotRows:
 
     def columns(self, start: int = 0) -> tuple[dict, dict]:
         rows = self.rows[start:]
-        table = np.array(rows, float) if rows else np.empty((0, self.width))
+        table = np.frombuffer(b"".join(rows), float).reshape(len(rows), self.width).copy()
         out, at = {}, 0
         for f, w in zip(self.FIELDS, self.widths or (None,) * len(self.FIELDS)):
             out[f] = table[:, at] if w is None else table[:, at : at + w]
