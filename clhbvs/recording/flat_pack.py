@@ -7,7 +7,8 @@ when it is +0.0 (proto3; −0.0 is written); a repeated double as its key, its b
 doubles (packed), left out when empty; a string or a submessage as its key, its length and its
 bytes. So a message whose arrays have known lengths, whose strings are known and whose zero
 doubles are known has a fixed layout, one struct format; each packer keeps one for each such
-layout it meets (a run meets a few: before and after T_e, ticks with and without the links).
+layout it meets: a few for Tick (before and after T_e), about a hundred frames' in a paper run
+(a link's exact zeros come and go, and change sign, as the arm moves).
 
 * ``FlatPacker``: the Tick and GroundTruth messages (protobuf_schema.py), from their records;
   a record whose arrays do not have the schema's lengths goes through the protobuf class.
