@@ -70,10 +70,27 @@ def _bits(a) -> bytes:
     return np.asarray(a, float).tobytes()
 
 
+def _simd_pow() -> bool:
+    """NumPy dispatches its AVX-512 (SVML) pow, exp and sin on arrays here: they differ from the
+    scalar routines in the last bits (measured: sin³ by np.power in 25 of 1 001 values)."""
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    return bool(__cpu_features__.get("AVX512_SKX"))
+
+
+def _same(a, b) -> bool:
+    """Bit for bit; on an AVX-512 CPU to 1e-13 relative and 1e-15 absolute (the array and the
+    scalar routines' last bits: measured ≤ 1.1e-16 on the poses' entries)."""
+    if not _simd_pow():
+        return _bits(a) == _bits(b)
+    return np.allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-13, atol=1e-15)
+
+
 def test_sampled_together_the_trajectory_has_the_bits_of_one_sample_at_a_time():
     """sample_many and desired_features_many (the reference generated ahead of the loop) give
-    exactly what sample and desired_features give one instant at a time: before, on and after
-    the waypoints, at both ends of the excitation window, at a rest (φ = 0 rotation)."""
+    exactly what sample and desired_features give one instant at a time (to the last bits
+    where NumPy's AVX-512 routines take the arrays): before, on and after the waypoints, at both
+    ends of the excitation window, at a rest (φ = 0 rotation)."""
     tr = make()
     rest = TagTrajectory([0, 10], [[0.35, -0.15, 0.5]] * 2, np.zeros((2, 3)), R0)
     ts = np.r_[np.arange(0, 3600) / 30.0, [0.0, 25.0, 30.0, 60.0, 100.0, 120.0, 1e-9, 24.999999]]
@@ -81,10 +98,10 @@ def test_sampled_together_the_trajectory_has_the_bits_of_one_sample_at_a_time():
         many = traj.sample_many(ts)
         one = [traj.sample(float(t)) for t in ts]
         for a, b in zip(one, many, strict=True):
-            assert all(_bits(getattr(a, f)) == _bits(getattr(b, f)) for f in "pvRw")
+            assert all(_same(getattr(a, f), getattr(b, f)) for f in "pvRw")
         D1 = [desired_features(K, D, P_TAG, s, R0.T @ D[:, :3].T, 1.2) for s in one]
         D2 = desired_features_many(K, D, P_TAG, many, R0.T @ D[:, :3].T, 1.2)
         fields = ("p_d", "p_ed", "pdot_ed", "vartheta_d", "varthetadot_d", "alpha_d", "z_d")
         for a, b in zip(D1, D2, strict=True):
-            assert all(_bits(getattr(a, f)) == _bits(getattr(b, f)) for f in fields)
+            assert all(_same(getattr(a, f), getattr(b, f)) for f in fields)
     assert np.array_equal(rest.sample_many([3.0])[0].R, R0)  # the φ < 1e-6 series taken
