@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import errno
 import io
+from functools import partial
 
 import numpy as np
+import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from clhbvs.recording.mcap_writer import FastWriter
 
 
-def _write(cls, messages, chunk_size: int, compression) -> bytes:
+def _write(cls, messages, chunk_size: int, compression, end: str = "flush") -> bytes:
+    """The file of ``messages``; ``end``: the writer's method that ends a chunk early."""
     out = io.BytesIO()
     w = cls(out, chunk_size=chunk_size, compression=compression)
     w.start(profile="", library="test")
@@ -20,7 +24,7 @@ def _write(cls, messages, chunk_size: int, compression) -> bytes:
     for k, (ch, log_time, data, publish_time, seq) in enumerate(messages):
         w.add_message(channels[ch], log_time, data, publish_time, seq)
         if k % 97 == 96:
-            w.flush()  # chunks ended early, as McapLog does once a sim-second
+            getattr(w, end)()  # chunks ended early, as McapLog does once a sim-second
         if k == 300:
             w.add_metadata("m", {"k": "v"})
     w.finish()
@@ -50,8 +54,14 @@ def test_the_fast_writer_writes_the_librarys_bytes():
         (2, 1500, CompressionType.NONE),
     ):
         messages = _messages(seed)
-        ours = _write(FastWriter, messages, chunk_size, compression)
-        assert ours == _write(Writer, messages, chunk_size, compression)
+        library = _write(Writer, messages, chunk_size, compression)
+        for cls, end in (
+            (FastWriter, "flush"),
+            (FastWriter, "end_chunk"),  # chunks written by the worker thread
+            (partial(FastWriter, background=False), "end_chunk"),
+        ):
+            ours = _write(cls, messages, chunk_size, compression, end)
+            assert ours == library, (seed, cls, end)
     reader = make_reader(io.BytesIO(ours), validate_crcs=True)
     read = [(m.log_time, m.data, m.publish_time, m.sequence) for *_, m in reader.iter_messages()]
     assert sorted(read) == sorted(m[1:] for m in messages)
@@ -67,3 +77,86 @@ def test_the_fast_writer_falls_back_where_the_library_is_not_what_it_expects():
     assert _write(unchunked(FastWriter), messages, 4096, CompressionType.NONE) == _write(
         unchunked(Writer), messages, 4096, CompressionType.NONE
     )
+
+
+def _write_batches(cls, messages, chunk_size: int, compression, seed: int, publish: bool):
+    """``messages`` given to add_many in runs of random length (0 to 150), flushed and with
+    metadata between runs at the places _write flushes; publish=False: publish = log time."""
+    out = io.BytesIO()
+    w = cls(out, chunk_size=chunk_size, compression=compression)
+    w.start(profile="", library="test")
+    sid = w.register_schema("s", "protobuf", b"schema")
+    channels = [w.register_channel(f"/c{i}", "protobuf", sid) for i in range(3)]
+    rng, k = np.random.default_rng(seed), 0
+    while k < len(messages):
+        run = messages[k : k + int(rng.integers(0, 151))]
+        c, t, d, p, s = (list(x) for x in zip(*run)) if run else ([],) * 5
+        w.add_many([channels[i] for i in c], t, d, s, p if publish else None)
+        k += len(run)
+        if rng.random() < 0.3:
+            getattr(w, "end_chunk", w.flush)()
+        if rng.random() < 0.1:
+            w.add_metadata("m", {"k": str(k)})
+    w.finish()
+    return out.getvalue()
+
+
+def test_add_many_writes_the_bytes_of_add_message_one_by_one():
+    for seed, chunk_size, compression, publish in (
+        (4, 1024 * 1024, CompressionType.ZSTD, True),
+        (5, 4096, CompressionType.ZSTD, True),  # chunks closed by size inside a run
+        (6, 1500, CompressionType.NONE, False),  # a chunk or more a run
+        (7, 200, CompressionType.NONE, True),  # a chunk a message
+    ):
+        messages = _messages(seed, 900)
+        if not publish:
+            messages = [(c, t, d, t, s) for c, t, d, _, s in messages]
+        args = (messages, chunk_size, compression, seed)
+        library = _write_batches(_OneByOne, *args, publish)
+        assert _write_batches(FastWriter, *args, publish) == library
+        assert library == _write_batches(_OneByOne, *args, True)  # what publish=False means
+    unchunked = FastWriter(io.BytesIO(), use_chunking=False)
+    assert not unchunked._fast  # and add_many falls back to add_message:
+    assert _write_batches(
+        lambda out, **k: FastWriter(out, use_chunking=False, **k), *args, True
+    ) == _write_batches(lambda out, **k: _OneByOne(out, use_chunking=False, **k), *args, True)
+
+
+class _OneByOne(Writer):
+    """The library's Writer, given add_many as add_message one message at a time."""
+
+    def add_many(self, channel_ids, log_times, datas, sequences, publish_times=None):
+        publish = log_times if publish_times is None else publish_times
+        for message in zip(channel_ids, log_times, datas, publish, sequences):
+            self.add_message(*message)
+
+
+class _Disk(io.BytesIO):
+    """A file that fills after ``room`` bytes."""
+
+    def __init__(self, room: int):
+        super().__init__()
+        self.room = room
+
+    def write(self, b) -> int:
+        if self.tell() + len(b) > self.room:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return super().write(b)
+
+
+def test_a_full_disk_met_by_the_worker_is_raised_by_the_writers_next_call():
+    messages = _messages(8, 400)
+    whole = len(_write(Writer, messages, 1024 * 1024, CompressionType.NONE))
+    disk = _Disk(whole // 2)
+    w = FastWriter(disk, chunk_size=1024 * 1024, compression=CompressionType.NONE)
+    w.start(profile="", library="test")
+    sid = w.register_schema("s", "protobuf", b"schema")
+    ch = w.register_channel("/c", "protobuf", sid)
+    with pytest.raises(OSError, match="No space left") as raised:
+        for k, (_, log_time, data, publish_time, seq) in enumerate(messages):
+            w.add_message(ch, log_time, data, publish_time, seq)
+            if k % 50 == 49:
+                w.end_chunk()
+        w.finish()
+    assert raised.value.errno == errno.ENOSPC
+    assert 0 < disk.tell() <= whole // 2  # what fitted, chunk by chunk

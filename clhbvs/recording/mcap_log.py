@@ -172,6 +172,7 @@ class McapLog(Sink):
                 self._add_channel(topic, register_schema(self._w, cls))
         self._plots = _PlotRows() if plots else None
         self._pending: list[Record] = []
+        self._batch: tuple[list, list, list, list] = ([], [], [], [])  # channel, ns, data, seq
         self._tee = tee
         self._teed: list[tuple[str, int, bytes]] = []
         self._live_plots = live_plots and plots and tee is not None
@@ -210,8 +211,13 @@ class McapLog(Sink):
         self._seq[topic] = 0
 
     def _add(self, topic: str, t: float, data: bytes) -> None:
+        """A message for the writer at the drain's end (add_many: a batch costs less)."""
         ns = int(round(t * 1e9))
-        self._w.add_message(self._channels[topic], ns, data, ns, self._seq[topic])
+        channels, times, datas, sequences = self._batch
+        channels.append(self._channels[topic])
+        times.append(ns)
+        datas.append(data)
+        sequences.append(self._seq[topic])
         self._seq[topic] += 1
         if self._tee is not None:
             self._teed.append((topic, ns, data))
@@ -225,7 +231,7 @@ class McapLog(Sink):
         # chunks hold whole ticks and a killed run loses at most about flush_every_s of sim time
         if t >= self._next_flush:
             self._drain()
-            self._w.flush()
+            self._w.end_chunk()  # compressed and written on the writer's thread
             self._next_flush = t + self._flush_every
 
     def _drain(self) -> None:
@@ -244,6 +250,9 @@ class McapLog(Sink):
             else:
                 others[kind](record)
         self._pending.clear()
+        if self._batch[0]:
+            self._w.add_many(*self._batch)
+            self._batch = ([], [], [], [])
         if self._live_plots and plots is not None and len(plots.rows) > self._plots_teed:
             for topic, ns, messages in self._plot_messages(self._plots_teed):
                 self._teed += [(topic, t, data) for t, data in zip(ns, messages)]
@@ -301,9 +310,7 @@ class McapLog(Sink):
         if self._plots is None or not self._plots.rows:
             return
         for topic, ns, messages in self._plot_messages():
-            channel = self._channels[topic]
-            for seq, (t, data) in enumerate(zip(ns, messages)):
-                self._w.add_message(channel, t, data, t, seq)
+            self._w.add_many([self._channels[topic]] * len(ns), ns, messages, range(len(ns)))
             self._seq[topic] = len(ns)
 
     def channels(self) -> list[tuple[str, str, str, str, bytes, dict[str, str]]]:

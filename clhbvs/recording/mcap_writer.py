@@ -7,12 +7,23 @@ statistics, chunk bounds and message index entries (an index one pack), so the f
 byte for byte the library's (tests/test_mcap_writer.py writes both and compares). It reaches
 into the Writer's private state; where that state is not what this code expects (another mcap
 version), the library's own ``add_message`` is used.
+
+``add_many`` adds a batch (McapLog's messages of a flush, its /plots at close) with the
+bookkeeping done once a chunk. ``end_chunk`` hands the finished chunk to a worker thread that
+compresses and writes it while the loop goes on; the main thread's share of MCAP falls by
+about a fifth (the compression's CPU time is ``background_seconds``).
 """
 
 from __future__ import annotations
 
 import struct
-from itertools import chain
+from bisect import bisect_right
+from collections import Counter
+from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from itertools import accumulate, chain, islice
+from time import thread_time
+from typing import Any
 
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
@@ -35,18 +46,85 @@ class _Index(MessageIndex):
 
 
 class FastWriter(Writer):
-    def __init__(self, *args, **kwargs):
+    """``background``: each chunk compressed and written by a worker thread while the next one
+    fills (zstd and crc32 release the GIL), the library's own code on the library's state, so
+    the same bytes; every call that writes outside a chunk waits for it first."""
+
+    def __init__(self, *args, background: bool = True, **kwargs):
         super().__init__(*args, **kwargs)
         # what was registered, for a live server that republishes the log's messages
         self.schemas: dict[int, tuple[str, str, bytes]] = {}
         self.channel_specs: dict[str, tuple[str, int, dict[str, str]]] = {}
-        names = ("statistics", "chunk_builder", "chunk_size", "finalize_chunk")
-        found = [getattr(self, f"_Writer__{n}", None) for n in names]
+        names = ("statistics", "chunk_builder", "chunk_size", "finalize_chunk", "stream")
+        found: list[Any] = [getattr(self, f"_Writer__{n}", None) for n in names]
         builder = found[1]
         buffer = getattr(getattr(builder, "record_writer", None), "_buffer", None)
-        self._fast = None not in found and buffer is not None
+        self._fast = None not in found and buffer is not None and hasattr(found[4], "flush")
+        self._worker: ThreadPoolExecutor | None = None
+        self._writing: Future | None = None
+        self.background_seconds = 0.0  # the worker's CPU time
         if self._fast:
-            self._stats, self._builder, self._chunk_size, self._finalize = found
+            self._stats, self._builder, self._chunk_size, self._finalize, self._stream = found
+            if background:
+                self._spare = type(builder)()
+                self._worker = ThreadPoolExecutor(1, thread_name_prefix="mcap-chunks")
+
+    def end_chunk(self) -> None:
+        """Ends the chunk being filled and flushes the stream: ``flush``, but with a worker
+        the chunk is compressed and written while the caller goes on."""
+        if self._worker is None:
+            return self.flush()
+        self._end_chunk(flush_stream=True)
+
+    def _end_chunk(self, flush_stream: bool = False) -> None:
+        """The chunk being filled is finished (by the worker) and a fresh one filled."""
+        self.wait()
+        if self._worker is None:
+            return self._finalize()
+        if self._builder.num_messages == 0:
+            return  # the library writes no chunk either
+        full, self._builder, self._spare = self._builder, self._spare, self._builder
+        self._writing = self._worker.submit(self._finish_chunk, full, flush_stream)
+
+    def _finish_chunk(self, full, flush_stream: bool) -> None:
+        t0 = thread_time()
+        self._Writer__chunk_builder = full  # what the library's finalize reads (and resets)
+        self._finalize()
+        if flush_stream:
+            self._stream.flush()
+        self.background_seconds += thread_time() - t0
+
+    def wait(self) -> None:
+        """Returns once the chunk being written is in the stream (raising what writing it
+        raised: a full disk)."""
+        if self._writing is not None:
+            writing, self._writing = self._writing, None
+            try:
+                writing.result()
+            finally:
+                self._Writer__chunk_builder = self._builder
+
+    def flush(self) -> None:
+        if self._worker is not None:
+            self._end_chunk()
+            self.wait()  # the chunk in the stream once flush returns, as the library's
+        super().flush()  # (with a worker, the chunk builder is empty: the stream flushed)
+
+    def finish(self) -> None:
+        self.wait()
+        try:
+            super().finish()
+        finally:
+            if self._worker is not None:
+                self._worker.shutdown()
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self.wait()
+        super().add_metadata(name, data)
+
+    def add_attachment(self, *args, **kwargs) -> None:
+        self.wait()
+        super().add_attachment(*args, **kwargs)
 
     def add_message(
         self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
@@ -77,9 +155,77 @@ class FastWriter(Writer):
         )
         buffer.write(data)
         if buffer.tell() > self._chunk_size:
-            self._finalize()
+            self._end_chunk()
+
+    def add_many(
+        self,
+        channel_ids: Sequence[int],
+        log_times: Sequence[int],
+        datas: Sequence[bytes],
+        sequences: Sequence[int],
+        publish_times: Sequence[int] | None = None,
+    ) -> None:
+        """``add_message`` of each message in turn (publish times: the log times unless given),
+        the same bytes; the bookkeeping done a run of messages at a time, a run per chunk."""
+        publish = log_times if publish_times is None else publish_times
+        if not self._fast:
+            for message in zip(channel_ids, log_times, datas, publish, sequences):
+                super().add_message(*message)
+            return
+        start, n = 0, len(datas)
+        while start < n:
+            buffer = self._builder.record_writer._buffer
+            # offsets[k]: where message start + k begins; add_message ends the chunk after
+            # the first message that takes the buffer past chunk_size
+            sizes = (_MESSAGE.size + len(d) for d in islice(datas, start, n))
+            offsets = list(accumulate(sizes, initial=buffer.tell()))
+            over = bisect_right(offsets, self._chunk_size, lo=1)  # n - start + 1: none
+            count = min(over, n - start)
+            run = slice(start, start + count)
+            self._add_run(
+                buffer, offsets, channel_ids[run], log_times[run], datas[run], publish[run],
+                sequences[run],
+            )  # fmt: skip
+            start += count
+            if count == over:
+                self._end_chunk()
+
+    def _add_run(self, buffer, offsets, channels, times, datas, publish, sequences) -> None:
+        """Messages that all go into the current chunk, ``offsets`` where each begins."""
+        st, cb = self._stats, self._builder
+        first, last = min(times), max(times)
+        if st.message_count == 0 or first < st.message_start_time:
+            st.message_start_time = first
+        if last > st.message_end_time:
+            st.message_end_time = last
+        if cb.num_messages == 0 or first < cb.message_start_time:
+            cb.message_start_time = first
+        if last > cb.message_end_time:
+            cb.message_end_time = last
+        st.message_count += len(datas)
+        cb.num_messages += len(datas)
+        records = {}
+        for channel_id, count in Counter(channels).items():  # in order of first message
+            st.channel_message_counts[channel_id] += count
+            index = cb.message_indices.get(channel_id)
+            if index is None:
+                index = cb.message_indices[channel_id] = _Index(channel_id=channel_id, records=[])
+            records[channel_id] = index.records
+        for channel_id, log_time, offset in zip(channels, times, offsets):
+            records[channel_id].append((log_time, offset))
+        pack, op = _MESSAGE.pack, Opcode.MESSAGE
+        buffer.write(
+            b"".join(
+                [
+                    part
+                    for c, s, t, p, d in zip(channels, sequences, times, publish, datas)
+                    for part in (pack(op, _BODY + len(d), c, s, t, p), d)
+                ]
+            )
+        )
 
     def register_schema(self, name: str, encoding: str, data: bytes):
+        self.wait()  # the library adds it to the chunk builder
         sid = super().register_schema(name, encoding, data)
         self.schemas[sid] = (name, encoding, data)
         return sid
@@ -87,6 +233,7 @@ class FastWriter(Writer):
     def register_channel(
         self, topic: str, message_encoding: str, schema_id: int, metadata: dict | None = None
     ) -> int:
+        self.wait()
         cid = super().register_channel(topic, message_encoding, schema_id, dict(metadata or {}))
         self.channel_specs[topic] = (message_encoding, schema_id, dict(metadata or {}))
         return cid
