@@ -2,20 +2,16 @@
 
 from __future__ import annotations
 
-import errno
 import io
-from functools import partial
 
 import numpy as np
-import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from clhbvs.recording.mcap_writer import FastWriter
 
 
-def _write(cls, messages, chunk_size: int, compression, end: str = "flush") -> bytes:
-    """The file of ``messages``; ``end``: the writer's method that ends a chunk early."""
+def _write(cls, messages, chunk_size: int, compression) -> bytes:
     out = io.BytesIO()
     w = cls(out, chunk_size=chunk_size, compression=compression)
     w.start(profile="", library="test")
@@ -24,7 +20,7 @@ def _write(cls, messages, chunk_size: int, compression, end: str = "flush") -> b
     for k, (ch, log_time, data, publish_time, seq) in enumerate(messages):
         w.add_message(channels[ch], log_time, data, publish_time, seq)
         if k % 97 == 96:
-            getattr(w, end)()  # chunks ended early, as McapLog does once a sim-second
+            w.flush()  # chunks ended early, as McapLog does once a sim-second
         if k == 300:
             w.add_metadata("m", {"k": "v"})
     w.finish()
@@ -55,13 +51,8 @@ def test_the_fast_writer_writes_the_librarys_bytes():
     ):
         messages = _messages(seed)
         library = _write(Writer, messages, chunk_size, compression)
-        for cls, end in (
-            (FastWriter, "flush"),
-            (FastWriter, "end_chunk"),  # chunks written by the worker thread
-            (partial(FastWriter, background=False), "end_chunk"),
-        ):
-            ours = _write(cls, messages, chunk_size, compression, end)
-            assert ours == library, (seed, cls, end)
+        ours = _write(FastWriter, messages, chunk_size, compression)
+        assert ours == library
     reader = make_reader(io.BytesIO(ours), validate_crcs=True)
     read = [(m.log_time, m.data, m.publish_time, m.sequence) for *_, m in reader.iter_messages()]
     assert sorted(read) == sorted(m[1:] for m in messages)
@@ -94,7 +85,7 @@ def _write_batches(cls, messages, chunk_size: int, compression, seed: int, publi
         w.add_many([channels[i] for i in c], t, d, s, p if publish else None)
         k += len(run)
         if rng.random() < 0.3:
-            getattr(w, "end_chunk", w.flush)()
+            w.flush()
         if rng.random() < 0.1:
             w.add_metadata("m", {"k": str(k)})
     w.finish()
@@ -129,34 +120,3 @@ class _OneByOne(Writer):
         publish = log_times if publish_times is None else publish_times
         for message in zip(channel_ids, log_times, datas, publish, sequences):
             self.add_message(*message)
-
-
-class _Disk(io.BytesIO):
-    """A file that fills after ``room`` bytes."""
-
-    def __init__(self, room: int):
-        super().__init__()
-        self.room = room
-
-    def write(self, b) -> int:
-        if self.tell() + len(b) > self.room:
-            raise OSError(errno.ENOSPC, "No space left on device")
-        return super().write(b)
-
-
-def test_a_full_disk_met_by_the_worker_is_raised_by_the_writers_next_call():
-    messages = _messages(8, 400)
-    whole = len(_write(Writer, messages, 1024 * 1024, CompressionType.NONE))
-    disk = _Disk(whole // 2)
-    w = FastWriter(disk, chunk_size=1024 * 1024, compression=CompressionType.NONE)
-    w.start(profile="", library="test")
-    sid = w.register_schema("s", "protobuf", b"schema")
-    ch = w.register_channel("/c", "protobuf", sid)
-    with pytest.raises(OSError, match="No space left") as raised:
-        for k, (_, log_time, data, publish_time, seq) in enumerate(messages):
-            w.add_message(ch, log_time, data, publish_time, seq)
-            if k % 50 == 49:
-                w.end_chunk()
-        w.finish()
-    assert raised.value.errno == errno.ENOSPC
-    assert 0 < disk.tell() <= whole // 2  # what fitted, chunk by chunk

@@ -231,7 +231,7 @@ class McapLog(Sink):
         # chunks hold whole ticks and a killed run loses at most about flush_every_s of sim time
         if t >= self._next_flush:
             self._drain()
-            self._w.end_chunk()  # compressed and written on the writer's thread
+            self._w.flush()
             self._next_flush = t + self._flush_every
 
     def _drain(self) -> None:

@@ -9,9 +9,9 @@ into the Writer's private state; where that state is not what this code expects 
 version), the library's own ``add_message`` is used.
 
 ``add_many`` adds a batch (McapLog's messages of a flush, its /plots at close) with the
-bookkeeping done once a chunk. ``end_chunk`` hands the finished chunk to a worker thread that
-compresses and writes it while the loop goes on; the main thread's share of MCAP falls by
-about a fifth (the compression's CPU time is ``background_seconds``).
+bookkeeping done once a chunk. (Compressing chunks on a worker thread was tried: the loop's
+thread gained nothing measurable, the GIL handed back and forth, and the worker spent 2-3 % of
+the run's time.)
 """
 
 from __future__ import annotations
@@ -20,9 +20,7 @@ import struct
 from bisect import bisect_right
 from collections import Counter
 from collections.abc import Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
 from itertools import accumulate, chain, islice
-from time import thread_time
 from typing import Any
 
 from mcap.opcode import Opcode
@@ -46,85 +44,18 @@ class _Index(MessageIndex):
 
 
 class FastWriter(Writer):
-    """``background``: each chunk compressed and written by a worker thread while the next one
-    fills (zstd and crc32 release the GIL), the library's own code on the library's state, so
-    the same bytes; every call that writes outside a chunk waits for it first."""
-
-    def __init__(self, *args, background: bool = True, **kwargs):
+    def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         # what was registered, for a live server that republishes the log's messages
         self.schemas: dict[int, tuple[str, str, bytes]] = {}
         self.channel_specs: dict[str, tuple[str, int, dict[str, str]]] = {}
-        names = ("statistics", "chunk_builder", "chunk_size", "finalize_chunk", "stream")
+        names = ("statistics", "chunk_builder", "chunk_size", "finalize_chunk")
         found: list[Any] = [getattr(self, f"_Writer__{n}", None) for n in names]
         builder = found[1]
         buffer = getattr(getattr(builder, "record_writer", None), "_buffer", None)
-        self._fast = None not in found and buffer is not None and hasattr(found[4], "flush")
-        self._worker: ThreadPoolExecutor | None = None
-        self._writing: Future | None = None
-        self.background_seconds = 0.0  # the worker's CPU time
+        self._fast = None not in found and buffer is not None
         if self._fast:
-            self._stats, self._builder, self._chunk_size, self._finalize, self._stream = found
-            if background:
-                self._spare = type(builder)()
-                self._worker = ThreadPoolExecutor(1, thread_name_prefix="mcap-chunks")
-
-    def end_chunk(self) -> None:
-        """Ends the chunk being filled and flushes the stream: ``flush``, but with a worker
-        the chunk is compressed and written while the caller goes on."""
-        if self._worker is None:
-            return self.flush()
-        self._end_chunk(flush_stream=True)
-
-    def _end_chunk(self, flush_stream: bool = False) -> None:
-        """The chunk being filled is finished (by the worker) and a fresh one filled."""
-        self.wait()
-        if self._worker is None:
-            return self._finalize()
-        if self._builder.num_messages == 0:
-            return  # the library writes no chunk either
-        full, self._builder, self._spare = self._builder, self._spare, self._builder
-        self._writing = self._worker.submit(self._finish_chunk, full, flush_stream)
-
-    def _finish_chunk(self, full, flush_stream: bool) -> None:
-        t0 = thread_time()
-        self._Writer__chunk_builder = full  # what the library's finalize reads (and resets)
-        self._finalize()
-        if flush_stream:
-            self._stream.flush()
-        self.background_seconds += thread_time() - t0
-
-    def wait(self) -> None:
-        """Returns once the chunk being written is in the stream (raising what writing it
-        raised: a full disk)."""
-        if self._writing is not None:
-            writing, self._writing = self._writing, None
-            try:
-                writing.result()
-            finally:
-                self._Writer__chunk_builder = self._builder
-
-    def flush(self) -> None:
-        if self._worker is not None:
-            self._end_chunk()
-            self.wait()  # the chunk in the stream once flush returns, as the library's
-        super().flush()  # (with a worker, the chunk builder is empty: the stream flushed)
-
-    def finish(self) -> None:
-        self.wait()
-        try:
-            super().finish()
-        finally:
-            if self._worker is not None:
-                self._worker.shutdown()
-
-    def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self.wait()
-        super().add_metadata(name, data)
-
-    def add_attachment(self, *args, **kwargs) -> None:
-        self.wait()
-        super().add_attachment(*args, **kwargs)
+            self._stats, self._builder, self._chunk_size, self._finalize = found
 
     def add_message(
         self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
@@ -155,7 +86,7 @@ class FastWriter(Writer):
         )
         buffer.write(data)
         if buffer.tell() > self._chunk_size:
-            self._end_chunk()
+            self._finalize()
 
     def add_many(
         self,
@@ -188,7 +119,7 @@ class FastWriter(Writer):
             )  # fmt: skip
             start += count
             if count == over:
-                self._end_chunk()
+                self._finalize()
 
     def _add_run(self, buffer, offsets, channels, times, datas, publish, sequences) -> None:
         """Messages that all go into the current chunk, ``offsets`` where each begins."""
@@ -225,7 +156,6 @@ class FastWriter(Writer):
         )
 
     def register_schema(self, name: str, encoding: str, data: bytes):
-        self.wait()  # the library adds it to the chunk builder
         sid = super().register_schema(name, encoding, data)
         self.schemas[sid] = (name, encoding, data)
         return sid
@@ -233,7 +163,6 @@ class FastWriter(Writer):
     def register_channel(
         self, topic: str, message_encoding: str, schema_id: int, metadata: dict | None = None
     ) -> int:
-        self.wait()
         cid = super().register_channel(topic, message_encoding, schema_id, dict(metadata or {}))
         self.channel_specs[topic] = (message_encoding, schema_id, dict(metadata or {}))
         return cid
