@@ -13,6 +13,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from time import perf_counter
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from clhbvs.experiment import run_experiment
 from clhbvs.frames import rotvec_to_matrix
 from clhbvs.measurement import HomographyMeasurer, extended_errors
 from clhbvs.physics_floor import step_alone
-from clhbvs.recording.sink import FanOut, Forward, Sink
+from clhbvs.recording.sink import FanOut, Sink
 from clhbvs.robot import Panda, tag_mount
 from clhbvs.runner import LIVE_FLUSH_S, run_to_dir
 from clhbvs.setup import build_setup
@@ -44,18 +45,29 @@ class _NullSink(Sink):
     """Discards everything: the loop's cost without logging."""
 
 
-class _TimedSink(Forward):
+class _TimedSink(Sink):
     """Forwards to a sink and accumulates the time spent inside it (logging's own cost,
-    measured in the same run as the loop, so machine noise cancels)."""
+    measured in the same run as the loop, so machine noise cancels); no closure a call, so
+    that the timing adds little of its own."""
 
     def __init__(self, inner: Sink):
-        super().__init__(inner)
+        self.inner = inner
         self.seconds = 0.0
 
-    def forward(self, method) -> None:
-        t0 = time.perf_counter()
-        super().forward(method)
-        self.seconds += time.perf_counter() - t0
+    def write(self, record) -> None:
+        t0 = perf_counter()
+        self.inner.write(record)
+        self.seconds += perf_counter() - t0
+
+    def end_tick(self, t: float) -> None:
+        t0 = perf_counter()
+        self.inner.end_tick(t)
+        self.seconds += perf_counter() - t0
+
+    def close(self) -> None:
+        t0 = perf_counter()
+        self.inner.close()
+        self.seconds += perf_counter() - t0
 
 
 def _cpu_model() -> str:
