@@ -68,7 +68,7 @@ beyond: $(STAMP)  ## beyond the paper: excitation window, scale recovery, bumped
 sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s, ≈ 6 min) on 2 workers
 	$(BIN)/clhbvs sweep configs/sweeps/monte-carlo.yaml --workers 2
 
-results: $(STAMP)  ## rerun the sweeps, runs and calibrations behind the docs' results tables (≈ 3.5 h on 2 cores, ViSP's with `make visp`; resumable) and regenerate them
+results: $(STAMP)  ## rerun the sweeps, runs and calibrations behind the docs' results tables (hours on 2 cores, ViSP's with `make visp`; resumable) and regenerate them; prints the sweeps' wall time, every invocation added up
 	@start=$$(date +%s); set -e; for f in $$($(BIN)/clhbvs results --list); do \
 	  echo "== $$f"; $(BIN)/clhbvs sweep $$f --workers 2 --no-plots > /dev/null; done; \
 	$(if $(BLAS_CORE),OPENBLAS_CORETYPE=$(BLAS_CORE)) $(BIN)/clhbvs results --sweeps-dir runs/sweeps --runs --studies; \

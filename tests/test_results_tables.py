@@ -1,5 +1,6 @@
 """Results as code: the docs' results tables are what their sweeps' committed CSVs generate."""
 
+import json
 import shutil
 
 import numpy as np
@@ -98,9 +99,21 @@ def test_sweeps_dir_takes_the_tables_columns_of_a_finished_sweep(tmp_path, monke
         w.writerows({"extra": "x", **r} for r in rows)
         (sweep / "sweep.csv").write_text(buf.getvalue(), "utf-8")
         dest.unlink()
+    names = list(dict.fromkeys(results.sweep_name(t, ROOT) for t in results.sweep_tables()))
+    for name, walls in zip(names, ([3600.0, 25.5], [60.0])):  # two sweeps timed, one resumed
+        invocations = [{"started_utc": "2026-01-01T00:00:00+00:00", "workers": 2,
+                        "jobs_run": 3, "wall_s": w} for w in walls]  # fmt: skip
+        (tmp_path / "sweeps" / name / "wall.json").write_text(
+            json.dumps({"invocations": invocations}), "utf-8"
+        )
+    (tmp_path / "sweeps" / names[2] / "wall.json").write_text("{not json", "utf-8")
     monkeypatch.chdir(root)
     out = CliRunner().invoke(app, ["results", "--sweeps-dir", str(tmp_path / "sweeps")])
     assert out.exit_code == 0, out.output
+    assert (
+        f"the tables' sweeps took 1h01m26s of wall time (2 sweeps, 3 invocations, from their "
+        f"wall.json); not timed (no wall.json): {', '.join(names[2:])}\n"
+    ) in out.output
     for table in results.sweep_tables():
         name = results.sweep_name(table, ROOT)
         got = (root / results.RESULTS_DIR / f"{name}.csv").read_text("utf-8")

@@ -4,6 +4,7 @@ import csv
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ from clhbvs.config import ConfigError
 from clhbvs.config_io import load_config
 from clhbvs.report.sweep_report import aggregate
 from clhbvs.setup import build_setup
-from clhbvs.sweep import load_sweep, run_sweep
+from clhbvs.sweep import load_sweep, read_walls, run_sweep
 
 pytestmark = pytest.mark.system  # end to end: closed-loop runs, subprocesses, sweeps, figures
 
@@ -154,12 +155,19 @@ def test_resume_after_kill_runs_only_unfinished_jobs(tmp_path):
     done_before = {j.id for j in jobs if (out / "jobs" / j.id / "metrics.json").is_file()}
     assert 2 <= len(done_before) < len(jobs)
     stamps = {i: (out / "jobs" / i / "metrics.json").stat().st_mtime_ns for i in done_before}
+    (killed,) = read_walls(out)  # the killed invocation's time, to its last finished job
+    assert 2 <= killed["jobs_run"] <= len(done_before) and killed["workers"] == 1
+    t0 = time.perf_counter()
     _, ran = run_sweep(p, out, workers=2)
+    took = time.perf_counter() - t0
     assert set(ran) == {j.id for j in jobs} - done_before
     for i, st in stamps.items():  # finished jobs are neither rerun nor overwritten
         assert (out / "jobs" / i / "metrics.json").stat().st_mtime_ns == st
+    assert read_walls(out)[0] == killed
+    resumed = read_walls(out)[1]
+    assert resumed["jobs_run"] == len(ran) and 0 < resumed["wall_s"] <= took
     _, ran = run_sweep(p, out, workers=2)
-    assert ran == []
+    assert ran == [] and len(read_walls(out)) == 2  # nothing run, nothing timed
     rows, summ = aggregate(out)
     assert len(rows) == len(jobs) and all(r["status"] == "completed" for r in rows)
     assert {s["value"] for s in summ} == {"0.0", "0.5"}

@@ -100,6 +100,7 @@ def _refresh(root: Path, sweeps_dir: Path | None, runs: bool, studies: bool) -> 
             fail(f"--sweeps-dir {sweeps_dir}: not a directory")
         for path in refresh(sweeps_dir, root):
             typer.echo(f"{path}: refreshed", err=True)
+        _echo_wall(sweeps_dir, root)
     if runs:
         import tempfile
 
@@ -114,3 +115,18 @@ def _refresh(root: Path, sweeps_dir: Path | None, runs: bool, studies: bool) -> 
         else:
             for path in refresh_studies(root):
                 typer.echo(f"{path}: refreshed", err=True)
+
+
+def _echo_wall(sweeps_dir: Path, root: Path) -> None:
+    """How long the tables' sweeps took, every invocation of each added up."""
+    from clhbvs.cli.sweep import hms
+    from clhbvs.report.results import sweeps_wall
+
+    total, runs, timed, untimed = sweeps_wall(sweeps_dir, root)
+    line = (
+        f"{sweeps_dir}: the tables' sweeps took {hms(total)} of wall time ({len(timed)} sweeps, "
+        f"{runs} invocations, from their wall.json)"
+    )
+    if untimed:
+        line += f"; not timed (no wall.json): {', '.join(untimed)}"
+    typer.echo(line)

@@ -8,8 +8,10 @@ import json
 import os
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from contextlib import contextmanager
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +34,7 @@ from clhbvs.setup import build_setup
 from clhbvs.sweep.spec import Job, SweepSpec, load_sweep
 
 JOBS_DIR = "jobs"
+WALL_NAME = "wall.json"  # each invocation's wall time (WallLog)
 LOCK_NAME = ".sweep.lock"  # held (flock) by the one `clhbvs sweep` running in a directory
 
 
@@ -117,6 +120,7 @@ def run_sweep(
     ``loaded``: load_sweep(sweep_file), if the caller has it already."""
     if backend not in ("process", "ray"):
         raise ConfigError(f"--backend: {backend!r} is not one of process, ray")
+    started = time.perf_counter()
     pool = _start_pool(workers) if backend == "process" and workers > 1 else None
     try:
         spec, jobs = loaded or load_sweep(sweep_file)  # while the workers start up
@@ -127,9 +131,11 @@ def run_sweep(
     stop = ForwardTermination(lambda: pool_pids(pool) if pool else [])
     try:
         with sweep_lock(Path(out)), stop:
+            clock = WallLog(Path(out), workers, started)
             return _run_loaded(
-                spec, jobs, sweep_file, out, workers, backend, address, on_done, pool, stop
-            )
+                spec, jobs, sweep_file, out, workers, backend, address, clock.counting(on_done),
+                pool, stop,
+            )  # fmt: skip
     except KeyboardInterrupt:
         if pool is not None:
             stop_workers(pool)
@@ -159,6 +165,44 @@ def _run_loaded(spec, jobs, sweep_file, out, workers, backend, address, on_done,
         results = _run_processes(todo, out, pool, on_done, stop)
     ran = [j.id for j in results]
     return jobs, ran
+
+
+class WallLog:
+    """Each invocation's wall time (from its start to its last finished job) and jobs run, in
+    ``out/wall.json``, rewritten as each job finishes: a sweep killed and resumed keeps the
+    time of every invocation (``make results`` adds them up)."""
+
+    def __init__(self, out: Path, workers: int, started: float):
+        self.path, self.started = out / WALL_NAME, started
+        self.before = read_walls(out)
+        utc = datetime.now(UTC) - timedelta(seconds=time.perf_counter() - started)
+        self.entry = {
+            "started_utc": utc.isoformat(timespec="seconds"),
+            "workers": workers,
+            "jobs_run": 0,
+            "wall_s": 0.0,
+        }
+
+    def counting(self, on_done: Callable[[Job, dict], None] | None) -> Callable[[Job, dict], None]:
+        def done(job: Job, metrics: dict) -> None:
+            self.entry["jobs_run"] += 1
+            self.entry["wall_s"] = round(time.perf_counter() - self.started, 3)
+            atomic_write_json(self.path, {"invocations": [*self.before, self.entry]})
+            if on_done is not None:
+                on_done(job, metrics)
+
+        return done
+
+
+def read_walls(out: Path) -> list[dict]:
+    """The invocations wall.json records (none where it is missing or unreadable: it is only
+    timing, and the next invocation rewrites it)."""
+    try:
+        found = json.loads((out / WALL_NAME).read_text(encoding="utf-8"))["invocations"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    ok = isinstance(found, list) and all(isinstance(e, dict) and "wall_s" in e for e in found)
+    return found if ok else []
 
 
 def _warm_up(parent: int) -> None:
