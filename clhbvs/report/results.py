@@ -384,7 +384,9 @@ def sweeps_wall(sweeps_dir: Path, root: Path) -> tuple[float, int, list[str], li
     the tables read, from each sweep's wall.json (every invocation, resumes included)."""
     from clhbvs.sweep import read_walls
 
-    total, runs, timed, untimed = 0.0, 0, [], []
+    total, runs = 0.0, 0
+    timed: list[str] = []
+    untimed: list[str] = []
     for name in dict.fromkeys(sweep_name(t, root) for t in sweep_tables()):
         walls = read_walls(sweeps_dir / name)
         (timed if walls else untimed).append(name)

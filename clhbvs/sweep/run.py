@@ -13,6 +13,7 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -176,7 +177,7 @@ class WallLog:
         self.path, self.started = out / WALL_NAME, started
         self.before = read_walls(out)
         utc = datetime.now(UTC) - timedelta(seconds=time.perf_counter() - started)
-        self.entry = {
+        self.entry: dict[str, Any] = {
             "started_utc": utc.isoformat(timespec="seconds"),
             "workers": workers,
             "jobs_run": 0,
