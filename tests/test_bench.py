@@ -53,3 +53,24 @@ def test_the_physics_floor_replays_the_runs_own_motion_to_the_bit(tmp_path):
             np.testing.assert_array_equal(robot.joint_state()[0][:7], q[k + 1])
     finally:
         pb.disconnect(client)
+
+
+def test_both_mcap_writers_keep_every_message_and_what_a_kill_left(tmp_path):
+    """bench_writers: the run's writer and foxglove-sdk's, on a run's own records, read back
+    every message (CRCs checked), give the same bytes twice, and a process SIGKILLed after
+    half the chunks leaves exactly those chunks' messages readable."""
+    from conftest import tiny_dict
+
+    from clhbvs.bench_writers import WRITERS, measure
+    from clhbvs.config_io import build_config
+    from clhbvs.runner import run_to_dir
+    from clhbvs.setup import build_setup
+
+    cfg = build_config(tiny_dict(), "tiny")
+    run_dir, _ = run_to_dir(cfg, build_setup(cfg), tmp_path, rerun=False)
+    r = measure(run_dir, repeats=2)
+    assert r["chunks_written_before_the_kill"] >= 2 and r["messages_before_the_kill"] > 0
+    for k in WRITERS:
+        w = r["writers"][k]
+        assert w["reads_back_every_message"] and w["same_bytes_twice"], k
+        assert w["killed_after_half"]["messages"] == r["messages_before_the_kill"], k
