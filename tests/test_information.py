@@ -194,6 +194,11 @@ def test_efficiency_is_the_rms_over_runs(rng):
     assert rms_over_runs(list(biased))[1] > 1.5
     assert rms_over_runs([1.0]) is None and rms_over_runs([None, 2.0]) is None
     assert rms_over_runs(list(ratios)) == (rms, lo, hi)  # seeded: the same report each time
+    # and whatever the runs' order (a sweep's rows follow its job ids, which a new config
+    # field changes): the same bits
+    for k in range(3):
+        shuffled = ratios[np.random.default_rng(k).permutation(len(ratios))]
+        assert rms_over_runs(list(shuffled))[1:] == (lo, hi)
 
 
 def test_singular_information_is_told_by_rank_not_by_a_zero_pivot(rng):
