@@ -20,6 +20,8 @@ import numpy as np
 from clhbvs._pybullet import pb
 from clhbvs.bench_growth import growth_bench, print_growth
 from clhbvs.bench_process import peak_memory, print_process, whole_process
+from clhbvs.bench_writers import bench as writers_bench
+from clhbvs.bench_writers import print_report as print_writers
 from clhbvs.camera import project, tag_facing_camera
 from clhbvs.config_io import load_config
 from clhbvs.control import Gains, hbvs_law
@@ -401,9 +403,12 @@ def main(repeats: int = 3) -> dict:
     result["whole_process"] = whole_process(repeats)
     result["peak_memory"] = peak_memory()
     result["growth"] = growth_bench(repeats)
+    result["writers"] = writers_bench()
     print_report(result)
     print_process(result["whole_process"], result["peak_memory"])
     print_growth(result["growth"])
+    print()
+    print_writers(result["writers"])
     (ROOT / "bench.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     print(f"wrote {ROOT / 'bench.json'}")
     return result

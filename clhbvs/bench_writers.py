@@ -197,6 +197,21 @@ def measure(run_dir: Path, repeats: int = 5) -> dict:
     }
 
 
+def bench(repeats: int = 5) -> dict:
+    """``measure`` on a paper run of its own (make bench's rows of the two writers)."""
+    from clhbvs.config_io import load_config
+    from clhbvs.runner import run_to_dir
+    from clhbvs.setup import build_setup
+
+    cfg = load_config(Path(__file__).resolve().parent.parent / "configs" / "paper.yaml")
+    print("MCAP writers side by side …", file=sys.stderr, flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir, _ = run_to_dir(cfg, build_setup(cfg), Path(tmp), rerun=False)
+        result = measure(run_dir, repeats)
+    result["run"] = "configs/paper.yaml"
+    return result
+
+
 def print_report(r: dict) -> None:
     print(
         f"{r['run']}: {r['messages']} messages; SIGKILL after {r['chunks_written_before_the_kill']}"

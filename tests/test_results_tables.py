@@ -364,6 +364,12 @@ def test_results_studies_without_the_visp_backend_says_so_and_keeps_the_tables(m
     assert "skipped the ViSP studies: they need the ViSP backend (make visp)" in res.output
 
 
+def _writer(wall_ms: float, same: bool = True, kept: int = 600) -> dict:
+    return {"wall_s_median": wall_ms / 1e3, "cpu_s_median": wall_ms / 1e3, "bytes": 4 * 2**20,
+            "chunks": 102, "same_bytes_twice": same, "reads_back_every_message": True,
+            "killed_after_half": {"messages": kept, "chunks": 51}}  # fmt: skip
+
+
 def _bench(tick_us=150.0, ratio=2.3, speedup=1.9, grew=14.0):
     """A bench.json with every key the speed tables read."""
     from clhbvs.physics_floor import FLOOR, STILL
@@ -412,6 +418,10 @@ def _bench(tick_us=150.0, ratio=2.3, speedup=1.9, grew=14.0):
                                 "recording_rrd_bytes": 52 * 2**20}},
         "growth": {"cases": {"kind ml (information.yaml)": {**growth, "growth": 1.25},
                              "the paper's law (paper.yaml)": {**law, "growth": 1.0}}},
+        "writers": {"messages": 23017, "chunks_written_before_the_kill": 51,
+                    "messages_before_the_kill": 612, "repeats": 5,
+                    "writers": {"python": _writer(38.0, kept=612),
+                                "rust": _writer(44.0, False, 590)}},
     }  # fmt: skip
 
 
@@ -441,6 +451,14 @@ def test_the_speed_tables_judge_each_target_from_its_number():
     )
     assert "| kind ml over the paper's law, at 800 s | | | **1.25** | ≤ 1.5 |" in growth
     assert "a CPU, 2 CPUs; medians of 3" in growth
+    writers = render_study(by["bench-writers"], _bench())
+    assert "after a SIGKILL at chunk 51 |" in writers
+    assert "| python | 38.0 ms | 38.0 ms | 4.00 MiB | 102 | yes | yes | 612 of 612 messages |" in (
+        writers
+    )
+    assert "| rust | 44.0 ms | 44.0 ms | 4.00 MiB | 102 | **no** | yes | 590 of 612 messages |" in (
+        writers
+    )
 
 
 def test_results_bench_takes_a_bench_json_in_and_refuses_another_file(tmp_path, monkeypatch):

@@ -179,6 +179,26 @@ def _rendered(b: dict) -> list[str]:
     ]
 
 
+def _writers(b: dict) -> list[str]:
+    w = b["writers"]
+    lines = [
+        f"| writer (medians of {w['repeats']} writes) | wall | CPU | `log.mcap` | chunks | the "
+        "same bytes twice | every message read back | after a SIGKILL at chunk "
+        f"{w['chunks_written_before_the_kill']} |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    yes = {True: "yes", False: "**no**"}
+    for name, r in w["writers"].items():
+        kill = r["killed_after_half"]
+        kept = f"{kill['messages']} of {w['messages_before_the_kill']} messages"
+        lines.append(
+            f"| {name} | {1e3 * r['wall_s_median']:.1f} ms | {1e3 * r['cpu_s_median']:.1f} ms | "
+            f"{r['bytes'] / _MIB:.2f} MiB | {r['chunks']} | {yes[r['same_bytes_twice']]} | "
+            f"{yes[r['reads_back_every_message']]} | {kept} |"
+        )
+    return lines
+
+
 def _note(data: dict) -> str:
     m = data["machine"]
     return (
@@ -195,6 +215,7 @@ _LAYOUTS: dict[str, Callable[[dict], list[str]]] = {
     "bench-memory": _memory,
     "bench-growth": _growth,
     "bench-rendered": _rendered,
+    "bench-writers": _writers,
 }
 BENCH_TABLES = tuple(
     StudyTable(name, "bench", "make bench", layout, _note) for name, layout in _LAYOUTS.items()
