@@ -20,7 +20,7 @@ import numpy as np
 from clhbvs._pybullet import pb
 from clhbvs.bench_growth import growth_bench, print_growth
 from clhbvs.bench_process import peak_memory, print_process, whole_process
-from clhbvs.bench_writers import bench as writers_bench
+from clhbvs.bench_writers import measure as measure_writers
 from clhbvs.bench_writers import print_report as print_writers
 from clhbvs.camera import project, tag_facing_camera
 from clhbvs.config_io import load_config
@@ -396,6 +396,14 @@ def print_report(result: dict) -> None:
         f"(speed-up {sw['speedup_2_vs_1']:.2f}×; medians of {sw['repeats']})"
     )
     print(f"clhbvs plot (load log + all figures, 2 workers): {result['plot_wall_s_median']:.2f} s")
+
+
+def writers_bench(repeats: int = 5) -> dict:
+    """bench_writers.measure on a paper run of its own: the two MCAP writers side by side."""
+    cfg = load_config(ROOT / "configs" / "paper.yaml")
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir, _ = run_to_dir(cfg, build_setup(cfg), Path(tmp), rerun=False)
+        return measure_writers(run_dir, repeats, "configs/paper.yaml")
 
 
 def main(repeats: int = 3) -> dict:

@@ -159,7 +159,9 @@ def _killed(run_dir: Path, writer: str, out: Path, half: int) -> dict:
     return {"messages": messages, "chunks": report.chunks_ok}
 
 
-def measure(run_dir: Path, repeats: int = 5) -> dict:
+def measure(run_dir: Path, repeats: int = 5, label: str | None = None) -> dict:
+    """Every figure of the module's docstring (``label``: the run's name in the result)."""
+    print("MCAP writers side by side …", file=sys.stderr, flush=True)
     log = read_back(run_dir / "log.mcap")
     truth = _messages(run_dir / "log.mcap")
     writers = {WRITERS[0]: write_python, WRITERS[1]: write_foxglove}
@@ -188,28 +190,13 @@ def measure(run_dir: Path, repeats: int = 5) -> dict:
                 "killed_after_half": killed,
             }
     return {
-        "run": str(run_dir),
+        "run": label or str(run_dir),
         "messages": len(truth),
         "chunks_written_before_the_kill": half,
         "messages_before_the_kill": sum(len(g) for g in log["groups"][:half]),
         "repeats": repeats,
         "writers": out,
     }
-
-
-def bench(repeats: int = 5) -> dict:
-    """``measure`` on a paper run of its own (make bench's rows of the two writers)."""
-    from clhbvs.config_io import load_config
-    from clhbvs.runner import run_to_dir
-    from clhbvs.setup import build_setup
-
-    cfg = load_config(Path(__file__).resolve().parent.parent / "configs" / "paper.yaml")
-    print("MCAP writers side by side …", file=sys.stderr, flush=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        run_dir, _ = run_to_dir(cfg, build_setup(cfg), Path(tmp), rerun=False)
-        result = measure(run_dir, repeats)
-    result["run"] = "configs/paper.yaml"
-    return result
 
 
 def print_report(r: dict) -> None:

@@ -120,9 +120,17 @@ def _refresh(root: Path, sweeps_dir: Path | None, runs: bool, studies: bool) -> 
 def _echo_wall(sweeps_dir: Path, root: Path) -> None:
     """How long the tables' sweeps took, every invocation of each added up."""
     from clhbvs.cli.sweep import hms
-    from clhbvs.report.results import sweeps_wall
+    from clhbvs.report.results import sweep_name, sweep_tables
+    from clhbvs.sweep import read_walls
 
-    total, runs, timed, untimed = sweeps_wall(sweeps_dir, root)
+    total, runs = 0.0, 0
+    timed: list[str] = []
+    untimed: list[str] = []
+    for name in dict.fromkeys(sweep_name(t, root) for t in sweep_tables()):
+        walls = read_walls(sweeps_dir / name)  # every invocation, resumes included
+        (timed if walls else untimed).append(name)
+        total += sum(float(e["wall_s"]) for e in walls)
+        runs += len(walls)
     line = (
         f"{sweeps_dir}: the tables' sweeps took {hms(total)} of wall time ({len(timed)} sweeps, "
         f"{runs} invocations, from their wall.json)"

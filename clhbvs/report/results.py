@@ -379,22 +379,6 @@ def refresh(sweeps_dir: Path, root: Path) -> list[Path]:
     return written
 
 
-def sweeps_wall(sweeps_dir: Path, root: Path) -> tuple[float, int, list[str], list[str]]:
-    """(wall seconds, invocations, the sweeps timed, those without a wall.json) of the sweeps
-    the tables read, from each sweep's wall.json (every invocation, resumes included)."""
-    from clhbvs.sweep import read_walls
-
-    total, runs = 0.0, 0
-    timed: list[str] = []
-    untimed: list[str] = []
-    for name in dict.fromkeys(sweep_name(t, root) for t in sweep_tables()):
-        walls = read_walls(sweeps_dir / name)
-        (timed if walls else untimed).append(name)
-        total += sum(float(e["wall_s"]) for e in walls)
-        runs += len(walls)
-    return total, runs, timed, untimed
-
-
 def doc_files(root: Path) -> list[Path]:
     out = []
     for d in DOCS:
