@@ -9,9 +9,9 @@ into the Writer's private state; where that state is not what this code expects 
 version), the library's own ``add_message`` is used.
 
 ``add_many`` adds a batch (McapLog's messages of a flush, its /plots at close) with the
-bookkeeping done once a chunk. (Compressing chunks on a worker thread was tried: the loop's
-thread gained nothing measurable, the GIL handed back and forth, and the worker spent 2-3 % of
-the run's time.)
+bookkeeping done once a chunk. Chunks are compressed on the caller's thread: on a worker
+thread the loop's share drops by nothing measurable (the GIL goes back and forth) and the
+worker costs 2-3 % of a run's time (docs/performance.md).
 """
 
 from __future__ import annotations
