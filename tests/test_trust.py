@@ -887,6 +887,18 @@ def test_huge_sweeps_are_refused_or_need_yes(tmp_path):
 # ---- issue 16 item 4 and the random-signal test: every ending leaves a complete directory -----
 
 
+def _finished(run_dir: Path) -> float | None:
+    """The time (s since the epoch) the run's manifest says it finished; None: not yet."""
+    from datetime import datetime
+
+    try:
+        manifest = json.loads((run_dir / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return None
+    stamp = manifest.get("finished_utc")
+    return None if stamp is None else datetime.fromisoformat(stamp).timestamp()
+
+
 def test_sigterm_at_random_instants_of_a_run_leaves_complete_directories(tmp_path):
     """SIGTERM at 8 seeded instants across the whole life of `clhbvs run` (start-up, set-up,
     the loop, the metrics, after the last tick): exit 130 whenever the signal arrived before
@@ -906,17 +918,22 @@ def test_sigterm_at_random_instants_of_a_run_leaves_complete_directories(tmp_pat
         proc = subprocess.Popen([*base, "--runs-dir", str(runs)], stderr=subprocess.PIPE, text=True)
         time.sleep(at)
         ended_first = proc.poll() is not None
+        sent = time.time()
         proc.send_signal(signal.SIGTERM)
         code = proc.wait(timeout=60)
         err = proc.stderr.read()
         assert "Traceback" not in err, err
         made = list(runs.glob("*/")) if runs.exists() else []
+        # whether the run had ended (its manifest's finished_utc) when the signal was sent:
+        # the run's own clock, not a guess from the reference run's length (a busy machine)
+        ended = [_finished(d) for d in made]
+        after_end = bool(made) and all(e is not None and sent >= e for e in ended)
         # 130, or killed by the signal where Python runs no handler: while it starts (before
-        # clhbvs is imported, nothing made) or while it shuts down (the directory complete);
+        # clhbvs is imported, nothing made) or while it shuts down (the run ended);
         # exit 0 only if the signal came as the process was already exiting
-        ok = code == 130 or (code == -signal.SIGTERM and (not made or at > 0.8 * life))
-        ok = ok or (code == 0 and (ended_first or at > 0.8 * life) and len(made) == 1)
-        assert ok, (at, life, code, err)
+        ok = code == 130 or (code == -signal.SIGTERM and (not made or after_end))
+        ok = ok or (code == 0 and (ended_first or after_end) and len(made) == 1)
+        assert ok, (at, life, code, err, ended, sent)
         for run_dir in made:
             manifest = json.loads((run_dir / "manifest.json").read_text())
             assert manifest["status"] in ("completed", "interrupted"), (at, manifest["status"])
