@@ -218,7 +218,8 @@ def main(argv: list[str]) -> None:
     if not argv or not (Path(argv[0]) / "log.mcap").is_file():
         print("usage: python -m clhbvs.bench_writers RUN_DIR [REPEATS]", file=sys.stderr)
         raise SystemExit(2)
-    repeats = int(argv[1]) if len(argv) > 1 and argv[1].isdigit() else 5 if len(argv) < 2 else 0
+    given = argv[1] if len(argv) > 1 else "5"
+    repeats = int(given) if given.isdigit() else 0
     if repeats < 2:
         print(f"REPEATS: {argv[1]!r} is not a whole number ≥ 2 (the bytes are compared between "
               "two writes)", file=sys.stderr)  # fmt: skip
