@@ -5,6 +5,8 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 # the OpenBLAS kernels the committed run tables were computed with (tests/conftest.py: the same)
 BLAS_CORE := $(shell grep -qs avx2 /proc/cpuinfo && echo Haswell)
+# parallel jobs of `make sweep` and `make results`
+WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
 
 .PHONY: help install lock test test-fast paper beyond sweep results bench bench-growth screenshots lint docs clean visp
 
@@ -65,12 +67,12 @@ beyond: $(STAMP)  ## beyond the paper: excitation window, scale recovery, bumped
 	  $(BIN)/clhbvs compare $$a $$b --out runs/beyond/$$name; \
 	done
 
-sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s, ≈ 6 min) on 2 workers
-	$(BIN)/clhbvs sweep configs/sweeps/monte-carlo.yaml --workers 2
+sweep: $(STAMP)  ## the Monte-Carlo sweep (150 runs of 100 s, ≈ 6 min on 2 cores) on WORKERS workers (default: the CPUs)
+	$(BIN)/clhbvs sweep configs/sweeps/monte-carlo.yaml --workers $(WORKERS)
 
-results: $(STAMP)  ## rerun the sweeps, runs and calibrations behind the docs' results tables (hours on 2 cores, ViSP's with `make visp`; resumable) and regenerate them; prints the sweeps' wall time, every invocation added up
+results: $(STAMP)  ## rerun the sweeps, runs and calibrations behind the docs' results tables (hours on 2 cores: docs/usage.md's sweep-costs table; ViSP's with `make visp`; resumable) and regenerate them; prints the sweeps' wall time, every invocation added up
 	@start=$$(date +%s); set -e; for f in $$($(BIN)/clhbvs results --list); do \
-	  echo "== $$f"; $(BIN)/clhbvs sweep $$f --workers 2 --no-plots > /dev/null; done; \
+	  echo "== $$f"; $(BIN)/clhbvs sweep $$f --workers $(WORKERS) --no-plots > /dev/null; done; \
 	$(if $(BLAS_CORE),OPENBLAS_CORETYPE=$(BLAS_CORE)) $(BIN)/clhbvs results --sweeps-dir runs/sweeps --runs --studies; \
 	echo "make results: $$(( $$(date +%s) - start )) s"
 

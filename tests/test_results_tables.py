@@ -9,7 +9,7 @@ from conftest import ROOT
 from typer.testing import CliRunner
 
 from clhbvs.cli import app
-from clhbvs.report import results
+from clhbvs.report import results, sweep_costs
 from clhbvs.report.results import TABLES, Col, cell, doc_files, markers, rewrite
 
 
@@ -119,6 +119,66 @@ def test_sweeps_dir_takes_the_tables_columns_of_a_finished_sweep(tmp_path, monke
         got = (root / results.RESULTS_DIR / f"{name}.csv").read_text("utf-8")
         assert got == (ROOT / results.RESULTS_DIR / f"{name}.csv").read_text("utf-8"), name
     assert out.output.endswith(f"{len(TABLES)} tables, 0 rewritten\n")
+
+
+def _timed_sweep(sweeps, name: str, rows: int, jobs_run: list[int], machine=None) -> None:
+    """A finished sweep of ``rows`` jobs (its sweep.csv) and invocations running ``jobs_run``."""
+    d = sweeps / name
+    d.mkdir(parents=True)
+    (d / "sweep.csv").write_text("job_id,status\n" + "x,completed\n" * rows, "utf-8")
+    runs = [
+        {"started_utc": f"2026-01-0{i + 1}T23:00:00+00:00", "workers": 1 + i, "jobs_run": n,
+         "wall_s": 1000.0 * (i + 1) + 0.25, **({"machine": machine} if machine else {})}
+        for i, n in enumerate(jobs_run)
+    ]  # fmt: skip
+    (d / "wall.json").write_text(json.dumps({"invocations": runs}), "utf-8")
+
+
+def test_sweeps_dir_records_a_sweeps_cost_once_all_its_jobs_ran_timed(tmp_path, monkeypatch):
+    """A finished sweep whose two invocations ran all 7 jobs gets its row (their walls added,
+    the last one's date); one whose timed invocations ran 5 of its 7 keeps its committed row;
+    the total counts the timed rows only."""
+    from clhbvs.report.sweep_costs import STUDY
+
+    root = _copy_docs(tmp_path)
+    names = list(dict.fromkeys(results.sweep_name(t, ROOT) for t in results.sweep_tables()))
+    files = list(dict.fromkeys(t.sweep for t in results.sweep_tables()))
+    path = root / results.RESULTS_DIR / f"{STUDY}.json"
+    committed = json.loads(path.read_text("utf-8"))["sweeps"]
+    _timed_sweep(tmp_path / "sweeps", names[0], 7, [4, 3], "2 × Test CPU")
+    _timed_sweep(tmp_path / "sweeps", names[1], 7, [5])
+    monkeypatch.chdir(root)
+    out = CliRunner().invoke(app, ["results", "--sweeps-dir", str(tmp_path / "sweeps")])
+    assert out.exit_code == 0, out.output
+    got = json.loads(path.read_text("utf-8"))["sweeps"]
+    assert list(got) == names  # every table's sweep, in make results' order
+    assert got[names[0]] == {
+        "file": files[0], "jobs": 7, "workers": 2, "invocations": 2, "wall_s": 3000.5,
+        "measured": "2026-01-02", "machine": "2 × Test CPU",
+    }  # fmt: skip
+    assert got[names[1]] == committed[names[1]]
+    table = (root / "docs" / "usage.md").read_text("utf-8")
+    assert f"| `{files[0]}` | 7 | 50m00s (2) | 857.3 s | 2026-01-02, 2 × Test CPU |" in table
+    timed = [e for e in got.values() if "wall_s" in e]
+    total = sum(e["wall_s"] for e in timed)
+    jobs = sum(e["jobs"] for e in timed)
+    what = f"all {len(got)}" if len(timed) == len(got) else f"{len(timed)} of {len(got)} timed"
+    assert f"| **{what}** | {jobs} | **{sweep_costs.hms(total)}** | | |" in table
+    assert f"{path}: refreshed" in out.output
+
+
+def test_the_sweep_costs_name_every_tables_sweep_in_make_results_order():
+    """The committed costs: a row for each sweep `make results` runs, in its order, and a
+    timed one of as many jobs as the sweep's committed CSV has rows."""
+    from clhbvs.report.sweep_costs import STUDY
+
+    data = json.loads((ROOT / results.RESULTS_DIR / f"{STUDY}.json").read_text("utf-8"))
+    csv_of = {t.sweep: results.sweep_name(t, ROOT) for t in results.sweep_tables()}
+    assert [e["file"] for e in data["sweeps"].values()] == list(csv_of)
+    for e in data["sweeps"].values():
+        if "wall_s" in e:
+            rows = results.read_rows(ROOT / results.RESULTS_DIR / f"{csv_of[e['file']]}.csv")
+            assert e["jobs"] == len(rows), e["file"]
 
 
 @pytest.mark.parametrize("args", [["--sweeps-dir", "/nonexistent"], []])

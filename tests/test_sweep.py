@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 import subprocess
 import sys
 import time
@@ -166,6 +167,9 @@ def test_resume_after_kill_runs_only_unfinished_jobs(tmp_path):
     assert read_walls(out)[0] == killed
     resumed = read_walls(out)[1]
     assert resumed["jobs_run"] == len(ran) and 0 < resumed["wall_s"] <= took
+    models = [ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if "model name" in ln]
+    assert resumed["machine"] == killed["machine"]  # the machine that ran them: its CPUs, model
+    assert resumed["machine"].startswith(f"{os.cpu_count()} × {models[0] if models else ''}")
     _, ran = run_sweep(p, out, workers=2)
     assert ran == [] and len(read_walls(out)) == 2  # nothing run, nothing timed
     rows, summ = aggregate(out)

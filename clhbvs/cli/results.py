@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated
 
@@ -118,23 +119,33 @@ def _refresh(root: Path, sweeps_dir: Path | None, runs: bool, studies: bool) -> 
 
 
 def _echo_wall(sweeps_dir: Path, root: Path) -> None:
-    """How long the tables' sweeps took, every invocation of each added up."""
-    from clhbvs.cli.sweep import hms
-    from clhbvs.report.results import sweep_name, sweep_tables
+    """How long the tables' sweeps took, every invocation of each added up; the finished and
+    wholly timed ones into docs/results/sweep-costs.json (report.sweep_costs)."""
+    from clhbvs.report import sweep_costs
+    from clhbvs.report.results import RESULTS_DIR, read_rows, sweep_name, sweep_tables
     from clhbvs.sweep import read_walls
 
     total, runs = 0.0, 0
     timed: list[str] = []
     untimed: list[str] = []
-    for name in dict.fromkeys(sweep_name(t, root) for t in sweep_tables()):
+    entries: dict[str, dict] = {}
+    for table in {t.sweep: t for t in sweep_tables()}.values():
+        name = sweep_name(table, root)
         walls = read_walls(sweeps_dir / name)  # every invocation, resumes included
         (timed if walls else untimed).append(name)
         total += sum(float(e["wall_s"]) for e in walls)
         runs += len(walls)
+        summary = sweeps_dir / name / "sweep.csv"
+        rows = len(read_rows(summary)) if summary.is_file() else 0
+        entries[name] = sweep_costs.entry(table.sweep, rows, walls if rows else [])
     line = (
-        f"{sweeps_dir}: the tables' sweeps took {hms(total)} of wall time ({len(timed)} sweeps, "
-        f"{runs} invocations, from their wall.json)"
+        f"{sweeps_dir}: the tables' sweeps took {sweep_costs.hms(total)} of wall time "
+        f"({len(timed)} sweeps, {runs} invocations, from their wall.json)"
     )
     if untimed:
         line += f"; not timed (no wall.json): {', '.join(untimed)}"
     typer.echo(line)
+    path = root / RESULTS_DIR / f"{sweep_costs.STUDY}.json"
+    old = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    if sweep_costs.write(path, sweep_costs.merged(old, entries, list(entries))):
+        typer.echo(f"{path}: refreshed", err=True)

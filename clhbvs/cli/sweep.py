@@ -11,16 +11,12 @@ from typing import Annotated
 import typer
 
 from clhbvs.cli.common import fail
+from clhbvs.report.sweep_costs import hms
 
 
 class Backend(str, Enum):
     process = "process"
     ray = "ray"
-
-
-def hms(seconds: float) -> str:
-    m, s = divmod(int(round(seconds)), 60)
-    return f"{m // 60}h{m % 60:02d}m{s:02d}s" if m >= 60 else f"{m}m{s:02d}s"
 
 
 def sweep(

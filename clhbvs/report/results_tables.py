@@ -7,6 +7,7 @@ from __future__ import annotations
 from clhbvs.report.bench_tables import BENCH_TABLES
 from clhbvs.report.run_tables import RUN_TABLES
 from clhbvs.report.study_tables import STUDY_TABLES
+from clhbvs.report.sweep_costs import COST_TABLES
 from clhbvs.report.table_kinds import AnyTable, Col, KeyedTable, Table
 
 THETA = Col("final ‖θ̃‖/‖θ‖", "theta_rel_error_final", "%")
@@ -443,4 +444,5 @@ TABLES: tuple[AnyTable, ...] = (
     *RUN_TABLES,
     *STUDY_TABLES,
     *BENCH_TABLES,
+    *COST_TABLES,
 )

@@ -6,6 +6,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import platform
 import subprocess
 import sys
 import time
@@ -182,6 +183,7 @@ class WallLog:
             "workers": workers,
             "jobs_run": 0,
             "wall_s": 0.0,
+            "machine": machine(),
         }
 
     def counting(self, on_done: Callable[[Job, dict], None] | None) -> Callable[[Job, dict], None]:
@@ -193,6 +195,19 @@ class WallLog:
                 on_done(job, metrics)
 
         return done
+
+
+def machine() -> str:
+    """'<logical CPUs> × <CPU model>', as wall.json names the machine that ran an invocation."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8").splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{os.cpu_count()} × {model}"
 
 
 def read_walls(out: Path) -> list[dict]:
