@@ -226,9 +226,10 @@ def _timed(walls: dict, key: str, fn, *args):
 
 def _logged_runs(i: int, cfg, setup, tmp: str, server, walls: dict, in_sink: dict) -> None:
     """The paper run into MCAP, MCAP + Rerun (as `clhbvs run` writes it: its recorder in a
-    process of its own, waited for at the end), and MCAP + Rerun + a live stream."""
+    process of its own, waited for at the end), and MCAP + Rerun + a live stream (by the same
+    process, as `clhbvs run --live` makes it)."""
     from clhbvs.recording.mcap_log import McapLog
-    from clhbvs.recording.rerun_child import RerunInChild, tee
+    from clhbvs.recording.rerun_child import RerunInChild, Stream, tee
 
     for key, rerun in (("closed loop + MCAP", False), ("closed loop + MCAP + Rerun", True)):
         t0 = time.perf_counter()
@@ -248,16 +249,14 @@ def _logged_runs(i: int, cfg, setup, tmp: str, server, walls: dict, in_sink: dic
             timed.seconds += time.perf_counter() - t1  # none of it overlaps anything here
         walls[key].append(time.perf_counter() - t0)
         in_sink[key].append(timed.seconds / (walls[key][-1] - timed.seconds))
-    t0 = time.perf_counter()  # --live: the stream to a gRPC server nobody watches
-    children = [
-        RerunInChild(Path(tmp) / f"l{i}.rrd", cfg, setup, f"l{i}"),
-        RerunInChild(None, cfg, setup, f"l{i}", server.data_url, LIVE_FLUSH_S),
-    ]
-    sinks = [McapLog(Path(tmp) / f"l{i}.mcap", "bench", tee=tee(children)), *children]
+    t0 = time.perf_counter()  # --live: the file and a stream to a gRPC server nobody watches
+    stream = Stream(server.data_url, LIVE_FLUSH_S, float("inf"))
+    child = RerunInChild(Path(tmp) / f"l{i}.rrd", cfg, setup, f"l{i}", stream=stream)
+    sinks = [McapLog(Path(tmp) / f"l{i}.mcap", "bench", tee=tee([child])), child]
     run_experiment(cfg, FanOut(sinks), setup)
     FanOut(sinks).close()
-    for child in children:
-        if why := child.wait():
+    for why in (child.wait_file(), child.wait()):
+        if why:
             raise RuntimeError(f"the Rerun recorder failed: {why}")
     walls["closed loop + MCAP + Rerun + live (no viewer)"].append(time.perf_counter() - t0)
 

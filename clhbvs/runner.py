@@ -30,7 +30,7 @@ from clhbvs.ownership import own_run
 from clhbvs.recording.foxglove_live import FoxgloveLive
 from clhbvs.recording.mcap_log import McapLog, read_log, read_metadata
 from clhbvs.recording.records import TickRecord
-from clhbvs.recording.rerun_child import RerunInChild, tee
+from clhbvs.recording.rerun_child import RerunInChild, Stream, tee
 from clhbvs.recording.sink import FanOut, Sink
 from clhbvs.rundir import (
     atomic_write_json,
@@ -141,24 +141,27 @@ def run_into_dir(cfg: ExperimentConfig, setup: Setup, run_dir: Path, rerun: bool
 
 
 def _open_logs(cfg, setup, run_dir: Path, rerun: bool, live: Live | None):
-    """(log.mcap's McapLog, the Rerun recorders with their names, every sink in closing
-    order), the log's config and set-up metadata written."""
+    """(log.mcap's McapLog, the Rerun recorder's process (or None), what to wait for with its
+    name, every sink in closing order), the log's config and set-up metadata written."""
     images = CAMERA_MODELS[cfg.camera.model].images
-    # recording.rrd and a live stream: each written by a process of its own, from the log's
-    # messages (one that fails or hangs costs itself alone)
-    recorders: list[tuple[Path | str, RerunInChild]] = []
-    if rerun:
-        recorders.append(
-            (run_dir / RRD_NAME, RerunInChild(run_dir / RRD_NAME, cfg, setup, run_dir.name))
-        )
+    # recording.rrd and a live stream: written by a process of their own, from the log's
+    # messages (one that fails costs itself alone; the file is complete before the stream is
+    # waited for)
+    waits: list[tuple[str, Callable[[], str]]] = []
+    stream = None
     if live is not None and live.connect:
-        stream = RerunInChild(
-            None, cfg, setup, run_dir.name, live.connect, LIVE_FLUSH_S, LIVE_CLOSE_TIMEOUT_S,
-            live.gone,
-        )  # fmt: skip
-        recorders.append((f"the live stream to {live.connect}", stream))
+        stream = Stream(live.connect, LIVE_FLUSH_S, LIVE_CLOSE_TIMEOUT_S, live.gone)
+    child = None
+    if rerun:
+        child = RerunInChild(run_dir / RRD_NAME, cfg, setup, run_dir.name, stream=stream)
+        waits.append((str(run_dir / RRD_NAME), child.wait_file if stream else child.wait))
+    elif stream is not None:
+        child = RerunInChild(None, cfg, setup, run_dir.name, *stream)
+    if stream is not None:
+        assert child is not None
+        waits.append((f"the live stream to {stream.connect}", child.wait))
     foxglove = FoxgloveLive(live.foxglove) if live is not None and live.foxglove else None
-    give = tee([r for _, r in recorders] + ([foxglove] if foxglove else []))
+    give = tee([r for r in (child, foxglove) if r is not None])
     log = McapLog(
         run_dir / LOG_NAME,
         library=f"clhbvs/{__version__}",
@@ -168,7 +171,7 @@ def _open_logs(cfg, setup, run_dir: Path, rerun: bool, live: Live | None):
     )
     if foxglove is not None:
         foxglove.start(log)
-    sinks: list[Sink] = [log, *(r for _, r in recorders)]  # closed in this order
+    sinks: list[Sink] = [log, *([child] if child is not None else [])]  # closed in this order
     if live is not None and live.realtime:
         sinks.append(RealTimePacer())
     log.add_metadata("config", {"yaml": config_to_yaml(cfg)})
@@ -183,7 +186,7 @@ def _open_logs(cfg, setup, run_dir: Path, rerun: bool, live: Live | None):
             "K": json.dumps(lab.K.tolist()),
         },
     )
-    return log, recorders, sinks
+    return log, child, waits, sinks
 
 
 def _simulate_into(
@@ -208,7 +211,7 @@ def _simulate_owned(
             manifest["calibration_cache"] = pin
         atomic_write_text(run_dir / "config.yaml", config_to_yaml(cfg))
         atomic_write_json(run_dir / "manifest.json", manifest)
-        log, recorders, sinks = _open_logs(cfg, setup, run_dir, rerun, live)
+        log, child, waits, sinks = _open_logs(cfg, setup, run_dir, rerun, live)
         wall0 = time.perf_counter()
         status, reason, full, result = "failed", "the run did not start", None, None
         try:
@@ -249,10 +252,10 @@ def _simulate_owned(
         metrics = metrics_for_run(run_dir)  # while the recording is finished
         return metrics
     finally:
-        for _, recorder in recorders:
-            recorder.finish(metrics)  # its results panel
-        for name, recorder in recorders:
-            if why := recorder.wait():
+        if child is not None:
+            child.finish(metrics)  # its results panel
+        for name, wait in waits:
+            if why := wait():
                 print(f"warning: {name}: {why}", file=sys.stderr)
 
 

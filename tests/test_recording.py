@@ -644,7 +644,9 @@ def test_the_recording_server_follows_no_symlink(tmp_path):
 
 def test_a_viewer_closed_mid_run_costs_the_stream_alone(tmp_path):
     """The viewer a run streams to dies (SIGKILL) 2 s into a 6-s run at real time: the run
-    ends completed with its log and metrics, and a warning names the stream."""
+    ends completed with its log, metrics and a complete recording.rrd (written by the same
+    recorder process as the stream, and finished before the stream is waited for), and a
+    warning names the stream."""
     d = tiny_dict()
     cfg = tmp_path / "t.yaml"
     cfg.write_text(yaml.safe_dump(d))
@@ -657,14 +659,24 @@ def test_a_viewer_closed_mid_run_costs_the_stream_alone(tmp_path):
         for line in proc.stderr:
             err.append(line)
             if line.startswith("sim t = 2.000"):
+                recorders = [
+                    c
+                    for c in Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+                    if b"rerun_child" in Path(f"/proc/{c}/cmdline").read_bytes()
+                ]
                 viewer.kill()  # the viewer goes away mid-run
                 break
         out, rest = proc.communicate(timeout=300)
     assert proc.returncode == 0, "".join(err) + rest
+    assert len(recorders) == 1  # the file's and the stream's
     run = Path(out.strip().splitlines()[-1])
     assert json.loads((run / "manifest.json").read_text())["status"] == "completed"
-    assert (run / "metrics.json").is_file() and (run / "recording.rrd").is_file()
+    assert (run / "metrics.json").is_file()
+    res = subprocess.run([RERUN, "rrd", "verify", str(run / "recording.rrd")], capture_output=True)
+    assert res.returncode == 0, res.stderr
+    assert _rows(run / "recording.rrd", "/plots/pixels/u") == 6 * 30 + 1  # every tick
     assert f"warning: the live stream to {url}:" in rest
+    assert f"warning: {run / 'recording.rrd'}" not in rest
 
 
 def test_a_live_viewer_that_died_is_not_announced_as_serving(tmp_path):

@@ -7,9 +7,14 @@ has encoded anyway (McapLog's ``tee``): the child decodes them into the recorder
 recorder that fails costs the recording alone: the run, its log and metrics go on, and ``wait``
 says why.
 
-The child reads pickles from its stdin: first (path, cfg, setup, recording_id), then lists of
-(topic, log time ns, bytes); end of input (the run finished, or died by any signal) closes
-the recording.
+The child reads pickles from its stdin: first (targets, cfg, setup, recording_id), then lists
+of (topic, log time ns, bytes); end of input (the run finished, or died by any signal) closes
+the recording. A target is the file, or a live stream to a gRPC server: `clhbvs run --live`
+gives one process both (the messages decoded once, rerun-sdk imported once: a second process
+cost the run a tenth of its wall time on two cores). A target that fails is dropped and the
+others go on; as each is closed (the file first) the child writes on its stdout a line
+``<target>\t<why it failed, or nothing>``, so the run knows the file is complete before it
+waits for a stream, which a viewer that went away may hold up.
 It ignores SIGINT and SIGTERM (its own session: a terminal's Ctrl-C goes to the run, which ends
 the recording), so a stopped run still leaves a complete recording.
 """
@@ -27,6 +32,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 from clhbvs.recording import topics
 from clhbvs.recording.records import Event, Image
@@ -40,6 +46,18 @@ _ANSI = re.compile(r"\x1b\[[0-9;]*m")  # rerun-sdk colours its log lines
 # waits for little more than the last second's
 FLUSH_EVERY_S = 1.0
 DATA_DONE = "data done"  # every message sent: the child finishes the data (then the metrics)
+WAIT_MAX_S = 3600.0
+
+
+class Stream(NamedTuple):
+    """A live stream beside the file: to the gRPC server ``connect``, sent every
+    ``flush_every_s`` of wall time, given ``close_timeout_s`` at the end; ``gone()``: why its
+    viewer is gone ('' while it is there), so that nobody waits for it."""
+
+    connect: str
+    flush_every_s: float
+    close_timeout_s: float
+    gone: Callable[[], str] | None = None
 
 
 class RerunInChild(Sink):
@@ -57,10 +75,17 @@ class RerunInChild(Sink):
         flush_every_s: float = FLUSH_EVERY_S,
         close_timeout_s: float = float("inf"),
         gone=None,
+        stream: Stream | None = None,
     ):
         """To the file ``path``, or streamed to the gRPC server ``connect`` (a live view);
         ``flush_every_s`` and ``close_timeout_s`` as RerunRecorder's; ``gone()``: why what it
-        streams to is gone ('' while it is there), so that ``wait`` need not wait for it."""
+        streams to is gone ('' while it is there), so that ``wait`` need not wait for it.
+        ``stream``: a live stream beside the file, by the same process (``wait_file`` then
+        ``wait``)."""
+        targets = [(None if path is None else str(path), connect, flush_every_s, close_timeout_s)]
+        if stream is not None:
+            targets.append((None, stream.connect, stream.flush_every_s, stream.close_timeout_s))
+            gone, close_timeout_s = stream.gone, max(close_timeout_s, stream.close_timeout_s)
         self.gone = gone
         self._err = tempfile.TemporaryFile()
         self.proc = subprocess.Popen(
@@ -72,11 +97,12 @@ class RerunInChild(Sink):
         )
         self._messages: list[tuple[str, int, bytes]] = []
         self._ready = False
+        self._out = b""  # the child's stdout after READY, not yet a whole line
+        self.statuses: dict[int, str] = {}  # target → why it failed ('' once it is complete)
+        self._waited: str | None = None  # what wait said
         self.failed = ""
         self.close_timeout_s = close_timeout_s
-        where = None if path is None else str(path)
-        opened = (where, cfg, setup, recording_id, connect, flush_every_s, close_timeout_s)
-        self._send(opened)  # ≈ 8 kB: fits in the pipe
+        self._send((targets, cfg, setup, recording_id))  # ≈ 8 kB: fits in the pipe
 
     def _send(self, obj) -> None:
         if self.failed:
@@ -99,6 +125,25 @@ class RerunInChild(Sink):
                 if not self._ready:  # end of its output: it has died
                     self.failed = "the recorder's process ended before it was ready"
         return self._ready
+
+    def _read_statuses(self, timeout_s: float) -> bool:
+        """Take in the targets' lines the child has written (waiting up to ``timeout_s`` for
+        some); False at the end of its output."""
+        out = self.proc.stdout
+        assert out is not None
+        if not select.select([out], [], [], timeout_s)[0]:
+            return True
+        data = os.read(out.fileno(), 4096)
+        if not data:
+            return False
+        if not self._ready and data[:1] == READY:  # not read by take (no message yet)
+            self._ready, data = True, data[1:]
+        self._out += data
+        *lines, self._out = self._out.split(b"\n")
+        for line in lines:
+            target, _, why = line.decode(errors="replace").partition("\t")
+            self.statuses[int(target)] = why
+        return True
 
     def take(self, messages: list[tuple[str, int, bytes]]) -> None:
         """(topic, log time ns, bytes) of the log's messages, in the log's order."""
@@ -128,13 +173,32 @@ class RerunInChild(Sink):
         except OSError:
             pass
 
+    def wait_file(self, timeout_s: float = WAIT_MAX_S) -> str:
+        """'' once the file (the first target) is complete, else why not; the child may go on
+        with a stream (``wait``). Its input is ended first (if ``finish`` was not called)."""
+        self.finish()
+        t_end = time.monotonic() + timeout_s
+        while 0 not in self.statuses and time.monotonic() < t_end:
+            if not self._read_statuses(min(0.5, max(t_end - time.monotonic(), 0.0))):
+                break  # the child has ended (or died): wait says why
+        if 0 in self.statuses:
+            return self.statuses[0]
+        return self.wait() or "the recorder ended before the file was complete"
+
     def wait(self, timeout_s: float | None = None) -> str:
         """'' once the recording is written, else why it is not (the child is killed after
         ``timeout_s``, by default the close timeout and a minute, or as soon as ``gone()``
-        says what it sends to is gone: a live viewer that exited)."""
+        says what it sends to is gone: a live viewer that exited). With a stream beside the
+        file: the stream's."""
+        if self._waited is not None:
+            return self._waited
+        self._waited = self._wait(timeout_s)
+        return self._waited
+
+    def _wait(self, timeout_s: float | None) -> str:
         gone = self.gone
         if timeout_s is None:
-            timeout_s = min(self.close_timeout_s + 60.0, 3600.0)
+            timeout_s = min(self.close_timeout_s + 60.0, WAIT_MAX_S)
         self.finish()  # its input ends (if finish was not called)
         t_end = time.monotonic() + timeout_s
         try:
@@ -151,6 +215,8 @@ class RerunInChild(Sink):
                         self.proc.kill()
                         self.proc.wait()
                         return f"the recorder took more than {timeout_s:g} s and was stopped"
+            while self._read_statuses(0):
+                pass
         finally:
             if self.proc.stdout is not None:
                 self.proc.stdout.close()
@@ -158,6 +224,9 @@ class RerunInChild(Sink):
         text = _ANSI.sub("", self._err.read().decode(errors="replace"))
         lines = text.strip().splitlines()
         self._err.close()
+        last = max(self.statuses, default=None)
+        if last is not None and (last > 0 or self.statuses[last]):
+            return self.statuses[last]  # the stream's (or the one target's failure)
         if code != 0:  # its own last word says more than the broken pipe it left
             return f"the recorder failed (exit {code})" + (f": {lines[-1]}" if lines else "")
         return self.failed
@@ -220,44 +289,81 @@ def _fields(kept: tuple[str, ...], table: dict) -> tuple[tuple[str, int], ...]:
     return tuple((k, table[k][0]) for k in kept)
 
 
+def _open(targets: list, cfg, setup, recording_id: str) -> tuple[list, dict[int, str]]:
+    """A RerunRecorder a target (None where it failed) and why each failed."""
+    from clhbvs.recording.rerun_log import RerunRecorder  # the heavy import, after the start
+
+    recorders: list = []
+    failed: dict[int, str] = {}
+    for i, (path, connect, flush_every_s, close_timeout_s) in enumerate(targets):
+        try:
+            recorders.append(
+                RerunRecorder(
+                    path, cfg, setup, recording_id, connect, flush_every_s, close_timeout_s
+                )
+            )
+        except Exception as exc:
+            recorders.append(None)
+            failed[i] = _failure(exc)
+    return recorders, failed
+
+
+def _each(recorders: list, failed: dict[int, str], method: str, *args) -> None:
+    """``method(*args)`` of every target's recorder; one that fails is dropped, the rest go on."""
+    for i, recorder in enumerate(recorders):
+        if recorder is not None and i not in failed:
+            try:
+                getattr(recorder, method)(*args)
+            except Exception as exc:
+                failed[i] = _failure(exc)
+
+
+def _failure(exc: Exception) -> str:
+    return f"the recorder failed ({type(exc).__name__}: {exc})"
+
+
 def main() -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     stdin = sys.stdin.buffer
-    path, cfg, setup, recording_id, connect, flush_every_s, close_timeout_s = pickle.load(stdin)
-    from clhbvs.recording.rerun_log import RerunRecorder  # the heavy import, after the start
-
-    recorder = RerunRecorder(
-        path, cfg, setup, recording_id, connect, flush_every_s, close_timeout_s
-    )
+    targets, cfg, setup, recording_id = pickle.load(stdin)
+    recorders, failed = _open(targets, cfg, setup, recording_id)
     decoder = _Decoder()
     os.write(sys.stdout.fileno(), READY)
+
     while True:
         try:
             messages = pickle.load(stdin)
         except (EOFError, pickle.UnpicklingError):  # the end, or a run killed mid-send
             break
         if messages == DATA_DONE:
-            recorder.end_data()  # while the run computes its metrics
+            _each(recorders, failed, "end_data")  # while the run computes its metrics
             continue
         if isinstance(messages, dict):
-            recorder.results(messages["metrics"])
+            _each(recorders, failed, "results", messages["metrics"])
             continue
         for message in messages:
             row = decoder.row(*message)
             if row is not None:
-                recorder.add(row)
-    code = 0
-    try:
-        recorder.close()  # flushed to the file and closed
-    except Exception as exc:  # a viewer that is not there: its time-out
-        print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
-        code = 1
+                _each(recorders, failed, "add", row)
+    streamed = False
+    for i, recorder in enumerate(recorders):  # the file first: complete before any stream
+        if recorder is not None and i not in failed:
+            try:
+                recorder.close()  # flushed to the file (or sent) and closed
+                streamed = streamed or recorder.connect is not None
+            except Exception as exc:  # a viewer that is not there: its time-out
+                failed[i] = _failure(exc)
+        why = failed.get(i, "").replace("\n", " ")
+        os.write(sys.stdout.fileno(), f"{i}\t{why}\n".encode())
+    code = 1 if failed else 0
+    for why in failed.values():
+        print(why, file=sys.stderr)
     sys.stderr.flush()
-    if connect and code == 0:
+    if streamed:
         # a stream: flushed is not yet delivered; rerun-sdk's own teardown sends what its
         # gRPC client still holds (ended at once, a loaded machine's viewer received nothing)
-        sys.exit(0)
+        sys.exit(code)
     # a file is complete once flushed: the interpreter's teardown with rerun-sdk loaded takes
     # 0.1 s; after a failed flush rerun-sdk would try once more for its whole time-out
     os._exit(code)
