@@ -10,8 +10,8 @@ says why.
 The child reads pickles from its stdin: first (targets, cfg, setup, recording_id), then lists
 of (topic, log time ns, bytes); end of input (the run finished, or died by any signal) closes
 the recording. A target is the file, or a live stream to a gRPC server: `clhbvs run --live`
-gives one process both (the messages decoded once, rerun-sdk imported once: a second process
-cost the run a tenth of its wall time on two cores). A target that fails is dropped and the
+gives one process both (the messages decoded once, rerun-sdk imported once: on two cores a
+second process made the run compete for the CPU, and `--live` cost it a third of its wall time). A target that fails is dropped and the
 others go on; as each is closed (the file first) the child writes on its stdout a line
 ``<target>\t<why it failed, or nothing>``, so the run knows the file is complete before it
 waits for a stream, which a viewer that went away may hold up.
