@@ -88,7 +88,7 @@ def _note(data: dict) -> str:
         "included), taken in by `clhbvs results --sweeps-dir runs/sweeps`, which `make results` "
         "runs after the sweeps; a sweep is timed once all its jobs ran in timed invocations. "
         "Rows measured on different days or machines add up only roughly: a 2-core machine's "
-        "speed varies by up to 2× from day to day.*"
+        "speed varies by up to 3× from one hour to the next.*"
     )
 
 
