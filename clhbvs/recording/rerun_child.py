@@ -11,8 +11,9 @@ The child reads pickles from its stdin: first (targets, cfg, setup, recording_id
 of (topic, log time ns, bytes); end of input (the run finished, or died by any signal) closes
 the recording. A target is the file, or a live stream to a gRPC server: `clhbvs run --live`
 gives one process both (the messages decoded once, rerun-sdk imported once: on two cores a
-second process made the run compete for the CPU, and `--live` cost it a third of its wall time). A target that fails is dropped and the
-others go on; as each is closed (the file first) the child writes on its stdout a line
+second process made the run compete for the CPU, and `--live` cost it a third of its wall
+time). A target that fails is dropped and the others go on; as each is closed (the file
+first) the child writes on its stdout a line
 ``<target>\t<why it failed, or nothing>``, so the run knows the file is complete before it
 waits for a stream, which a viewer that went away may hold up.
 It ignores SIGINT and SIGTERM (its own session: a terminal's Ctrl-C goes to the run, which ends
